@@ -1,0 +1,173 @@
+"""The ``pfseg`` command line: one click group, thin commands, errors as one ``error:`` line.
+
+Exit status: 0 success, 2 bad input/config/usage, 1 internal failure,
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import shlex
+import sys
+import traceback
+
+import click
+import yaml
+
+from . import __version__
+from .config import SECTIONS, config_to_dict, describe_schema, load_config
+from .errors import PfsegError
+from .tracking import TRACKERS
+
+
+def config_options(fn):
+    """-c FILE and repeatable --set section.key=value, shared by every command that takes a config."""
+    fn = click.option("--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
+                      help="Override one config key, e.g. --set levelset.iterations=60 (repeatable).")(fn)
+    fn = click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
+                      help="YAML config file (see configs/); defaults apply to keys it leaves out.")(fn)
+    return fn
+
+
+def run_options(fn):
+    fn = click.option("--debug", is_flag=True, help="Show a traceback on errors.")(fn)
+    fn = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(fn)
+    return fn
+
+
+@contextlib.contextmanager
+def _progress(total, quiet):
+    from tqdm import tqdm
+
+    with tqdm(total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(),
+              dynamic_ncols=True) as bar:
+        yield bar
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="pfseg")
+def cli():
+    """Segment a deforming region through a sequence of images.
+
+    Outline the region once in the first image; pfseg follows it through
+    every slice of a volume or frame of a video and writes masks, contours,
+    a JSON report and an overview picture.
+
+    \b
+    Example:
+      pfseg track sample_data/colin27_ventricles.nii.gz \\
+            --init sample_data/colin27_ventricles_init.png -o out/demo
+    """
+
+
+@cli.command()
+@click.argument("input_path", metavar="INPUT", type=click.Path())
+@click.option("--init", "init", required=True, metavar="SPEC",
+              help="First contour: a mask image of the first frame (non-zero = inside), a label volume on the "
+                   "input's grid (each labelled slice is a key frame), circle:X,Y,R, box:X0,Y0,X1,Y1 "
+                   "(pixels, X = column, Y = row) or auto.")
+@click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
+@click.option("--method", type=click.Choice(list(TRACKERS)), default=None,
+              help="Tracking method (overrides tracker.method).")
+@click.option("--axis", type=click.Choice(["x", "y", "z"]), default=None,
+              help="Volume axis to slice along (default z, the first axis of SimpleITK's (z, y, x) array).")
+@click.option("--series", default=None, metavar="UID", help="DICOM SeriesInstanceUID when a folder holds several.")
+@click.option("--window", default=None, metavar="LO,HI",
+              help="Fixed intensity window mapped to [0, 1] (e.g. CT: --window -100,200); default robust percentiles.")
+@click.option("--point", default=None, metavar="X,Y", help="With --init auto: keep the region under this pixel.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@config_options
+@run_options
+def track(input_path, init, out, method, axis, series, window, point, seed, overwrite, config_path, overrides,
+          quiet, debug):
+    """Track the region through INPUT and write masks, contours, report and overview to OUT.
+
+    INPUT is a folder of images (PNG, TIFF, JPEG, BMP; natural order), a
+    multi-page TIFF, a volume (.nii, .nii.gz, .mha, .mhd, .nrrd), a DICOM
+    series folder, or a video (.mp4, .avi, .mov; needs pfseg[video]).
+
+    \b
+    Examples:
+      pfseg track slices/ --init circle:120,96,15 -o out/run1
+      pfseg track t1.nii.gz --axis z --init labels.nii.gz -o out/t1 --set levelset.iterations=60
+      pfseg track cine.mp4 --init auto --point 80,64 -o out/cine -c configs/video.yaml
+    """
+    from .pipeline import track as run_track
+
+    extra = list(overrides)
+    if method:
+        extra.append(f"tracker.method={method}")
+    if axis:
+        extra.append(f"input.axis={axis}")
+    if series:
+        extra.append(f"input.series={series!r}")
+    if window:
+        extra.append(f"input.window=[{window}]")
+    config = load_config(config_path, extra)
+    report = run_track(input_path, init, out, config, seed=seed, point=point, overwrite=overwrite,
+                       progress_factory=lambda n: _progress(n, quiet), command=shlex.join(["pfseg"] + sys.argv[1:]))
+    if not quiet:
+        click.echo(f"tracked {len(report['frames'])} frames with {report['method']} in "
+                   f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)")
+        for w in report["warnings"]:
+            click.echo(f"warning: {w}", err=True)
+
+
+@cli.group()
+def config():
+    """Show the resolved configuration and the schema."""
+
+
+@config.command("show")
+@config_options
+@click.option("--schema", is_flag=True, help="List every key with its default and allowed values instead.")
+def config_show(config_path, overrides, schema):
+    """Print the resolved config (defaults <- -c FILE <- --set) as YAML.
+
+    \b
+    Example:
+      pfseg config show -c configs/mri.yaml --set levelset.iterations=60
+    """
+    if schema:
+        click.echo(describe_schema())
+        return
+    click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
+
+
+def _wants_debug(argv) -> bool:
+    return "--debug" in argv
+
+
+def main(argv=None):
+    """Console entry point: map every failure to an exit status and one line on stderr."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = _wants_debug(argv)
+    try:
+        cli.main(args=argv, prog_name="pfseg", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.Abort:
+        click.echo("error: interrupted; no output was written", err=True)
+        sys.exit(130)
+    except click.UsageError as exc:
+        hint = f" (see pfseg {exc.ctx.command_path.split(' ', 1)[1]} --help)" if exc.ctx and " " in exc.ctx.command_path else " (see pfseg --help)"
+        click.echo(f"error: {exc.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except PfsegError as exc:
+        if debug:
+            traceback.print_exc()
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        click.echo("error: interrupted; no output was written", err=True)
+        sys.exit(130)
+    except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
+        if debug:
+            traceback.print_exc()
+        click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)", err=True)
+        sys.exit(1)
+    sys.exit(0)
+
+
+__all__ = ["SECTIONS", "cli", "main"]

@@ -1,0 +1,245 @@
+"""The configuration schema: frozen dataclasses, strict validation, YAML in and out.
+
+Every section is a frozen dataclass whose fields carry their allowed values
+or range in ``metadata``.  :func:`load_config` merges, in order, the built-in
+defaults, an optional YAML file and ``--set section.key=value`` overrides,
+and rejects unknown keys, wrong types and out-of-range values with a
+:class:`~pfseg.errors.PfsegError` that names the dotted path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import yaml
+
+from .errors import PfsegError
+
+
+def _choice(default, choices, doc):
+    return field(default=default, metadata={"choices": tuple(choices), "doc": doc})
+
+
+def _num(default, lo=None, hi=None, doc="", lo_open=False):
+    return field(default=default, metadata={"range": (lo, hi), "lo_open": lo_open, "doc": doc})
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    axis: str = _choice("z", ("x", "y", "z"), "volume axis to slice along (image axes; z is the first axis of SimpleITK's (z, y, x) array)")
+    window: tuple | None = field(default=None, metadata={"doc": "fixed intensity window [lo, hi] (CT); null = robust percentiles"})
+    percentiles: tuple = field(default=(1.0, 99.0), metadata={"doc": "robust normalisation percentiles [lo, hi] over the whole sequence"})
+    series: str | None = field(default=None, metadata={"doc": "DICOM SeriesInstanceUID to read when a folder holds several"})
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    kind: str = _choice("region", ("region", "edge", "mixed"), "observation energy: Chan-Vese region, geodesic edge, or their weighted sum")
+    potential: str = _choice("truncated", ("squared", "lorentzian", "leclerc", "truncated"), "error potential rho of the region term")
+    potential_scale: float = _num(0.5, 0.0, 10.0, "sigma/tau of the robust potential as a fraction of the contrast |c_in - c_out|", lo_open=True)
+    region_stats: str = _choice("band", ("band", "window", "fixed", "global"), "where c_in/c_out come from: a band around the contour, a window around it, fixed from the key frame, or the whole frame")
+    stats_band: float = _num(6.0, 1.0, 100.0, "width in pixels of the band (or window margin) used for region statistics")
+    mu: float = _num(0.2, 0.0, 5.0, "weight of the length (curvature) term")
+    edge_weight: float = _num(0.5, 0.0, 1.0, "weight of the edge energy when kind is mixed (region gets 1 - edge_weight)")
+    edge_sigma: float = _num(1.5, 0.0, 20.0, "Gaussian smoothing (pixels) before the gradient of the edge energy", lo_open=True)
+    edge_lambda: float = _num(0.05, 0.0, 10.0, "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]", lo_open=True)
+    balloon: float = _num(0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step")
+
+
+@dataclass(frozen=True)
+class LevelSetConfig:
+    iterations: int = _num(40, 1, 10000, "level-set steps per frame")
+    band_width: float = _num(4.0, 2.0, 50.0, "half width in pixels of the narrow band that is evolved")
+    dt: float = _num(0.4, 0.0, 1.0, "time step (pixels per step at unit speed)", lo_open=True)
+    reinit_every: int = _num(5, 1, 1000, "steps between reinitialisations of the signed distance")
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    method: str = _choice("single", ("single",), "tracking method")
+
+
+@dataclass(frozen=True)
+class InitConfig:
+    auto_iterations: int = _num(200, 1, 10000, "level-set steps of the Chan-Vese segmentation behind --init auto")
+    min_area: int = _num(4, 1, 10**9, "smallest initial region in pixels")
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    overview_frames: int = _num(12, 1, 64, "frames shown in overview.png")
+    contour_points: int = _num(0, 0, 100000, "resample each contour to this many points (0 = one point per pixel of perimeter)")
+
+
+@dataclass(frozen=True)
+class Config:
+    input: InputConfig = field(default_factory=InputConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
+    levelset: LevelSetConfig = field(default_factory=LevelSetConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    init: InitConfig = field(default_factory=InitConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+
+SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(Config)}
+
+
+def _type_name(tp) -> str:
+    return {int: "an integer", float: "a number", str: "a string", bool: "true/false"}.get(tp, str(tp))
+
+
+def _coerce_field(section_cls, fld, value, path: str):
+    """Check one value against its field's type, choices and range; return the stored value."""
+    hints = get_type_hints(section_cls)
+    tp = hints[fld.name]
+    meta = fld.metadata
+    optional = type(None) in getattr(tp, "__args__", ())
+    if value is None:
+        if optional:
+            return None
+        raise PfsegError(f"{path}: must not be null; default is {fld.default!r}")
+    base = tp
+    if optional:
+        base = next(a for a in tp.__args__ if a is not type(None))
+    if base is tuple or getattr(base, "__origin__", None) is tuple:
+        if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        ):
+            raise PfsegError(f"{path}: expected a pair of numbers [lo, hi], got {value!r}")
+        lo, hi = float(value[0]), float(value[1])
+        if not lo < hi:
+            raise PfsegError(f"{path}: expected lo < hi, got [{lo}, {hi}]")
+        if path.endswith("percentiles") and not (0.0 <= lo and hi <= 100.0):
+            raise PfsegError(f"{path}: percentiles must lie in [0, 100], got [{lo}, {hi}]")
+        return (lo, hi)
+    if base is bool:
+        if not isinstance(value, bool):
+            raise PfsegError(f"{path}: expected true/false, got {value!r}")
+        return value
+    if base is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise PfsegError(f"{path}: expected an integer, got {value!r}")
+    elif base is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise PfsegError(f"{path}: expected a number, got {value!r}")
+        value = float(value)
+    elif base is str:
+        if not isinstance(value, str):
+            raise PfsegError(f"{path}: expected a string, got {value!r}")
+    choices = meta.get("choices")
+    if choices and value not in choices:
+        raise PfsegError(f"{path}: {value!r} is not allowed; choose one of {', '.join(choices)}")
+    lo, hi = meta.get("range", (None, None))
+    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
+        op = ">" if meta.get("lo_open") else ">="
+        raise PfsegError(f"{path}: must be {op} {lo}, got {value}")
+    if hi is not None and value > hi:
+        raise PfsegError(f"{path}: must be <= {hi}, got {value}")
+    return value
+
+
+def _build_section(name: str, values: dict) -> Any:
+    cls = SECTIONS[name]
+    if not isinstance(values, dict):
+        raise PfsegError(f"{name}: expected a mapping of keys, got {values!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        if key not in fields:
+            raise PfsegError(f"{name}.{key}: unknown key; allowed keys are {', '.join(fields)}")
+        kwargs[key] = _coerce_field(cls, fields[key], value, f"{name}.{key}")
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict | None) -> Config:
+    """Validate a nested mapping (as read from YAML) into a :class:`Config`."""
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise PfsegError(f"config: expected a mapping of sections, got {type(data).__name__}")
+    sections = {}
+    for name, values in data.items():
+        if name not in SECTIONS:
+            raise PfsegError(f"{name}: unknown config section; allowed sections are {', '.join(SECTIONS)}")
+        sections[name] = _build_section(name, values or {})
+    return Config(**sections)
+
+
+def config_to_dict(config: Config) -> dict:
+    """Plain nested dict of a config (tuples as lists), for YAML/JSON output."""
+
+    def plain(v):
+        return list(v) if isinstance(v, tuple) else v
+
+    return {
+        f.name: {k: plain(v) for k, v in dataclasses.asdict(getattr(config, f.name)).items()}
+        for f in dataclasses.fields(config)
+    }
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """Split ``section.key=value`` into (section, key, YAML-parsed value)."""
+    if "=" not in text:
+        raise PfsegError(f"--set {text!r}: expected section.key=value, e.g. --set levelset.iterations=60")
+    path, raw = text.split("=", 1)
+    parts = path.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise PfsegError(f"--set {text!r}: expected section.key=value, e.g. --set levelset.iterations=60")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise PfsegError(f"--set {text!r}: value is not valid YAML ({exc.problem})") from None
+    return parts[0], parts[1], value
+
+
+def read_yaml(path: str | Path) -> dict:
+    """Read a YAML config file into a dict, with clear errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise PfsegError(f"config file {str(path)!r} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise PfsegError(f"config file {str(path)!r} is not valid YAML{where}: {problem}") from None
+    except UnicodeDecodeError:
+        raise PfsegError(f"config file {str(path)!r} is not a text file") from None
+    if data is not None and not isinstance(data, dict):
+        raise PfsegError(f"config file {str(path)!r}: expected a mapping of sections at the top level")
+    return data or {}
+
+
+def load_config(path: str | Path | None = None, overrides: tuple[str, ...] | list[str] = ()) -> Config:
+    """Defaults, then the YAML file at ``path``, then ``section.key=value`` overrides."""
+    data = read_yaml(path) if path is not None else {}
+    data = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for text in overrides:
+        section, key, value = parse_override(text)
+        if section not in SECTIONS:
+            raise PfsegError(f"--set {text!r}: unknown section {section!r}; allowed sections are {', '.join(SECTIONS)}")
+        current = data.setdefault(section, {})
+        if not isinstance(current, dict):
+            current = data[section] = {}
+        current[key] = value
+    return config_from_dict(data)
+
+
+def describe_schema() -> str:
+    """Human-readable list of every key with its default and allowed values."""
+    lines = []
+    for name, cls in SECTIONS.items():
+        lines.append(f"{name}:")
+        for f in dataclasses.fields(cls):
+            meta = f.metadata
+            allowed = ""
+            if meta.get("choices"):
+                allowed = f" [{'|'.join(meta['choices'])}]"
+            elif meta.get("range", (None, None)) != (None, None):
+                lo, hi = meta["range"]
+                allowed = f" [{lo}..{hi}]"
+            lines.append(f"  {f.name}: {f.default!r}{allowed}  # {meta.get('doc', '')}")
+    return "\n".join(lines)

@@ -1,0 +1,71 @@
+"""``overview.png``: contours drawn on a montage of frames, readable at a glance."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..levelset import mask_polygons
+
+
+def pick_frames(n_frames: int, n_show: int, keys=()) -> list:
+    """Evenly spaced frame indices, always including the key frames when there is room."""
+    if n_frames <= n_show:
+        return list(range(n_frames))
+    picks = set(sorted(keys)[:n_show])
+    for t in np.linspace(0, n_frames - 1, n_show).round().astype(int):
+        if len(picks) >= n_show:
+            break
+        picks.add(int(t))
+    return sorted(picks)
+
+
+def crop_window(masks, shape, margin=0.6, min_size=48):
+    """Rows/columns around every mask, grown by ``margin`` of its size, so a small object is visible."""
+    any_mask = np.asarray(masks).any(axis=0)
+    if not any_mask.any():
+        return slice(0, shape[0]), slice(0, shape[1])
+    rows, cols = np.nonzero(any_mask)
+    out = []
+    for lo, hi, n in ((rows.min(), rows.max(), shape[0]), (cols.min(), cols.max(), shape[1])):
+        half = max((hi - lo + 1) * (0.5 + margin), min_size / 2)
+        centre = 0.5 * (lo + hi)
+        a, b = int(max(0, np.floor(centre - half))), int(min(n, np.ceil(centre + half) + 1))
+        out.append(slice(a, b))
+    return tuple(out)
+
+
+def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labels=None):
+    """Montage of up to ``n_show`` frames with the mask outlines in colour (key frames in yellow)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = pick_frames(len(frames), n_show, keys)
+    rows_sl, cols_sl = crop_window(masks, frames.shape[1:])
+    frames = frames[:, rows_sl, cols_sl]
+    masks = np.asarray(masks)[:, rows_sl, cols_sl]
+    cols = min(len(shown), 4 if len(shown) <= 8 else 6)
+    rows = int(np.ceil(len(shown) / cols))
+    h, w = frames.shape[1:]
+    size = 2.6
+    fig, axes = plt.subplots(rows, cols, figsize=(cols * size, rows * size * h / w + 0.5), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, t in zip(axes.ravel(), shown):
+        ax.imshow(frames[t], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        colour = "yellow" if t in keys else "red"
+        for p in mask_polygons(masks[t]):
+            closed = np.vstack([p, p[:1]])
+            ax.plot(closed[:, 1], closed[:, 0], color=colour, linewidth=1.2)
+        text = f"{t}" + (" key" if t in keys else "")
+        if labels is not None:
+            text += f"  {labels[t]}"
+        ax.set_title(text, fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

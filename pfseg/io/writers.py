@@ -1,0 +1,102 @@
+"""Writers: masks, mask volume, contours, report and overview, into an output folder made atomically."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import SimpleITK as sitk
+
+from ..errors import PfsegError
+from ..levelset import closed_length, mask_polygons, resample_closed
+from .readers import Geometry
+
+REPORT_SCHEMA_VERSION = 1
+CONTOURS_SCHEMA_VERSION = 1
+
+
+def check_output_dir(out: Path, overwrite: bool):
+    """Refuse a non-empty existing output unless ``overwrite``; refuse files and unwritable parents."""
+    if out.exists() and not out.is_dir():
+        raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise PfsegError(f"output folder {str(out)!r} is not empty; choose another -o or pass --overwrite")
+    parent = out.resolve().parent
+    if parent.exists() and not os.access(parent, os.W_OK):
+        raise PfsegError(f"cannot write into {str(parent)!r}; choose another -o")
+
+
+@contextlib.contextmanager
+def atomic_output_dir(out: Path, overwrite: bool):
+    """Yield a temporary folder beside ``out``; on success it replaces ``out``, on any failure it is removed.
+
+    Only the final rename makes the output visible, so an interrupted run
+    never leaves a folder that looks complete.
+    """
+    out = Path(out)
+    check_output_dir(out, overwrite)
+    out.resolve().parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.resolve().parent))
+    try:
+        yield tmp
+        if out.exists():
+            trash = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.resolve().parent))
+            os.replace(out, trash / "old")
+            os.replace(tmp, out)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def write_masks(folder: Path, masks: np.ndarray):
+    from skimage import io as skio
+
+    (folder / "masks").mkdir()
+    for t, m in enumerate(masks):
+        skio.imsave(folder / "masks" / f"{t:04d}.png", (np.asarray(m, bool) * 255).astype(np.uint8),
+                    check_contrast=False)
+
+
+def write_mask_volume(folder: Path, masks: np.ndarray, geometry: Geometry) -> str | None:
+    """``mask.<ext>`` on the input grid, 0/1 uint8; returns its name, None for frame inputs."""
+    if not geometry.is_volume:
+        return None
+    name = "mask" + (geometry.mask_ext or ".mha")
+    sitk.WriteImage(geometry.mask_image(masks), str(folder / name), useCompression=True)
+    return name
+
+
+def frame_polygons(mask, n_points=0):
+    """Outlines of one mask as row/column polygons resampled to equal arclength."""
+    polys = []
+    for p in mask_polygons(mask):
+        n = n_points or max(8, int(round(closed_length(p))))
+        polys.append(resample_closed(p, n))
+    return polys
+
+
+def contours_document(masks, geometry: Geometry, n_points=0) -> dict:
+    frames = []
+    for t, m in enumerate(masks):
+        polys = []
+        for p in frame_polygons(m, n_points):
+            entry = {"points": np.round(p, 3).tolist()}
+            phys = geometry.physical_points(t, p)
+            if phys is not None:
+                entry["physical"] = np.round(phys, 4).tolist()
+            polys.append(entry)
+        frames.append({"index": t, "polygons": polys})
+    return {"schema_version": CONTOURS_SCHEMA_VERSION, "coordinates": "pixel (row, column); physical (x, y, z) in the "
+            "input's world frame for volumes", "frames": frames}
+
+
+def write_json(path: Path, doc: dict):
+    path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")

@@ -1,0 +1,18 @@
+"""Level-set numerics: numba kernels and thin drivers.
+
+Knows nothing of configs, files or random generators.
+"""
+
+from .contour import closed_length, extract_contours, mask_polygons, polygon_area, resample_closed
+from .energy import STATS_MODES, Flow, edge_map, energy, region_means
+from .evolve import evolve
+from .kernels import POTENTIAL_CODES
+from .sdf import reinitialise, sdf_from_mask, sdf_from_polygons
+
+POTENTIALS = tuple(POTENTIAL_CODES)
+
+__all__ = [
+    "Flow", "POTENTIALS", "STATS_MODES", "closed_length", "edge_map", "energy", "evolve",
+    "extract_contours", "mask_polygons", "polygon_area", "region_means", "reinitialise",
+    "resample_closed", "sdf_from_mask", "sdf_from_polygons",
+]

@@ -1,0 +1,152 @@
+"""Observation energies of design.md section 3: region (Chan-Vese), edge (geodesic), mixed.
+
+:class:`Flow` gathers the plain numbers an evolution or an energy
+evaluation needs; it knows nothing of config files.  Region statistics are
+taken locally (a band or a window around the contour), over the whole
+frame, or fixed from a key frame, because a whole-frame mean fails on real
+MRI where the background holds tissue of the object's intensity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from . import kernels
+from .contour import extract_contours
+
+STATS_MODES = ("band", "window", "fixed", "global")
+MIN_CONTRAST = 0.02
+
+
+@dataclass(frozen=True)
+class Flow:
+    """Weights and parameters of the energy and of its gradient flow.
+
+    ``w_region`` and ``w_edge`` weight the region and edge terms; ``mu`` the
+    length term.  ``potential_scale`` sets sigma/tau of the robust
+    potentials as a fraction of the contrast |c_in - c_out|.
+    """
+
+    w_region: float = 1.0
+    w_edge: float = 0.0
+    mu: float = 0.2
+    potential: str = "truncated"
+    potential_scale: float = 0.5
+    stats: str = "band"
+    stats_band: float = 6.0
+    fixed_means: tuple | None = None
+    edge_sigma: float = 1.5
+    edge_lambda: float = 0.05
+    balloon: float = 0.0
+
+    def __post_init__(self):
+        if self.potential not in kernels.POTENTIAL_CODES:
+            raise ValueError(f"potential must be one of {list(kernels.POTENTIAL_CODES)}, got {self.potential!r}")
+        if self.stats not in STATS_MODES:
+            raise ValueError(f"stats must be one of {STATS_MODES}, got {self.stats!r}")
+        if self.stats == "fixed" and self.fixed_means is None:
+            raise ValueError("stats='fixed' needs fixed_means=(c_in, c_out)")
+        if self.w_region < 0 or self.w_edge < 0 or self.mu < 0:
+            raise ValueError("w_region, w_edge and mu must be >= 0")
+
+
+def edge_map(image, sigma, lam):
+    """Edge-stopping function ``g = 1 / (1 + (|grad G_sigma * Y| / lam)^2)`` and its gradient.
+
+    Returns
+    -------
+    g, g_r, g_c : (M, N) float64 ndarrays
+    """
+    image = np.asarray(image, dtype=np.float64)
+    grad = ndimage.gaussian_gradient_magnitude(image, sigma)
+    g = 1.0 / (1.0 + (grad / lam) ** 2)
+    g_r, g_c = np.gradient(g)
+    return g, np.ascontiguousarray(g_r), np.ascontiguousarray(g_c)
+
+
+def region_means(image, phi, flow: Flow):
+    """(c_in, c_out) under the flow's statistics mode.
+
+    ``band``: medians inside/outside within ``stats_band`` pixels of the
+    zero level; ``window``: medians inside/outside within the contour's
+    bounding box grown by ``stats_band`` plus half its size; ``global``: means over the frame;
+    ``fixed``: ``flow.fixed_means``.
+    """
+    if flow.stats == "fixed":
+        return tuple(float(v) for v in flow.fixed_means)
+    inside = phi < 0
+    if flow.stats == "global":
+        sel_in, sel_out = inside, ~inside
+        reduce = np.mean
+    else:
+        if flow.stats == "band":
+            near = np.abs(phi) < flow.stats_band
+        else:
+            near = np.zeros(phi.shape, dtype=bool)
+            rows, cols = np.nonzero(inside)
+            if len(rows):
+                # grow by the object's own size too, so the window holds enough outside pixels
+                m = int(np.ceil(flow.stats_band + 0.5 * max(np.ptp(rows), np.ptp(cols))))
+                near[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+        sel_in, sel_out = inside & near, ~inside & near
+        reduce = np.median
+    c_in = float(reduce(image[sel_in])) if sel_in.any() else float(image.mean())
+    c_out = float(reduce(image[sel_out])) if sel_out.any() else float(image.mean())
+    return c_in, c_out
+
+
+def potential_scale(flow: Flow, c_in, c_out):
+    """sigma/tau of the potential and the normaliser of the region force."""
+    contrast = max(abs(c_in - c_out), MIN_CONTRAST)
+    scale = flow.potential_scale * contrast
+    norm = float(kernels.rho(contrast, kernels.POTENTIAL_CODES[flow.potential], scale))
+    return scale, max(norm, 1e-12)
+
+
+def contour_length_and_edge(phi, g=None):
+    """Length of the zero level of ``phi`` and, with ``g``, the integral of g along it."""
+    length = 0.0
+    edge = 0.0
+    for c in extract_contours(phi):
+        seg = np.hypot(*np.diff(c, axis=0).T)
+        length += float(seg.sum())
+        if g is not None and len(c) > 1:
+            mid = 0.5 * (c[1:] + c[:-1])
+            gv = ndimage.map_coordinates(g, mid.T, order=1, mode="nearest")
+            edge += float(np.dot(gv, seg))
+    return length, edge
+
+
+def energy(image, phi, flow: Flow, band=None, means=None, edges=None):
+    """Total energy E(Y, C) of the zero level of ``phi`` on ``image``.
+
+    ``E = w_region * sum_band rho / norm + mu * length + w_edge * integral g ds``,
+    the region sum taken over pixels within ``band`` (default
+    ``flow.stats_band``) of the contour so that it is local like the
+    statistics.
+
+    Returns
+    -------
+    dict with ``total``, ``region``, ``length``, ``edge``, ``c_in``, ``c_out``.
+    """
+    image = np.ascontiguousarray(image, dtype=np.float64)
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    if image.shape != phi.shape:
+        raise ValueError(f"image and phi must have the same shape, got {image.shape} and {phi.shape}")
+    band = flow.stats_band if band is None else band
+    c_in, c_out = region_means(image, phi, flow) if means is None else means
+    scale, norm = potential_scale(flow, c_in, c_out)
+    region = 0.0
+    if flow.w_region > 0:
+        code = kernels.POTENTIAL_CODES[flow.potential]
+        region = kernels.region_energy(image, phi, c_in, c_out, code, scale, float(band)) / norm
+    g = None
+    if flow.w_edge > 0:
+        g = edges[0] if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)[0]
+    length, edge = contour_length_and_edge(phi, g)
+    total = flow.w_region * region + flow.mu * length + flow.w_edge * edge
+    return {"total": float(total), "region": float(region), "length": length, "edge": edge,
+            "c_in": c_in, "c_out": c_out}

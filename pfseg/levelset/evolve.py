@@ -1,0 +1,73 @@
+"""Narrow-band level-set evolution under the energies of :mod:`pfseg.levelset.energy`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import kernels
+from .energy import Flow, edge_map, potential_scale, region_means
+from .sdf import reinitialise
+
+
+def band_indices(phi, width):
+    """Row and column indices (int64) of the pixels with |phi| < width."""
+    rows, cols = np.nonzero(np.abs(phi) < width)
+    return rows.astype(np.int64), cols.astype(np.int64)
+
+
+def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None):
+    """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
+
+    Parameters
+    ----------
+    phi : (M, N) ndarray
+        Initial level set, negative inside (any function with the right zero level).
+    image : (M, N) ndarray
+        Frame, float in [0, 1].
+    flow : Flow
+    iterations : int
+        Number of steps.
+    band_width : float
+        Half width of the evolved band in pixels; values beyond are clamped.
+    dt : float
+        Time step; speeds are at most about one pixel per unit time.
+    reinit_every : int
+        Steps between reinitialisations (and band and statistics updates).
+    edges : tuple of three (M, N) ndarrays, optional
+        Precomputed :func:`edge_map` of ``image``.
+
+    Returns
+    -------
+    (M, N) float64 ndarray
+        The evolved level set, a signed distance within ``band_width``.
+    """
+    image = np.ascontiguousarray(image, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    if image.ndim != 2 or image.shape != phi.shape:
+        raise ValueError(f"image and phi must be 2-D of the same shape, got {image.shape} and {phi.shape}")
+    if iterations < 0 or band_width < 2 or not 0 < dt <= 1 or reinit_every < 1:
+        raise ValueError(f"need iterations >= 0, band_width >= 2, 0 < dt <= 1, reinit_every >= 1; "
+                         f"got {iterations}, {band_width}, {dt}, {reinit_every}")
+    if flow.w_edge > 0:
+        g, g_r, g_c = edges if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)
+    else:
+        g = g_r = g_c = np.zeros((1, 1))
+    code = kernels.POTENTIAL_CODES[flow.potential]
+    # The curvature term is a diffusion: keep dt * weight under the explicit-scheme limit.
+    diffusion = flow.mu + flow.w_edge
+    dt = min(dt, 0.25 / diffusion) if diffusion > 0 else dt
+    phi = np.ascontiguousarray(reinitialise(phi, band_width))
+    done = 0
+    while done < iterations:
+        rows, cols = band_indices(phi, band_width)
+        if len(rows) == 0:
+            break
+        c_in, c_out = region_means(image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out)
+        for _ in range(min(reinit_every, iterations - done)):
+            speed = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm,
+                                       flow.w_region, flow.w_edge, flow.mu, flow.balloon)
+            kernels.apply_update(phi, rows, cols, speed, dt, band_width)
+            done += 1
+        phi = np.ascontiguousarray(reinitialise(phi, band_width))
+    return phi

@@ -1,0 +1,182 @@
+"""Numba kernels of the level-set core.
+
+Plain loops over pixels or segments, compiled with ``cache=True``.  Every
+kernel has a NumPy reference in ``tests/levelset`` and is checked against
+it.  Kernels take arrays of the dtypes their drivers guarantee
+(float64 images and level sets, int64 index lists) and never allocate more
+than their output; validation lives in the drivers.
+
+Sign convention: the level set ``phi`` is negative inside the region.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+SQUARED, LORENTZIAN, LECLERC, TRUNCATED = 0, 1, 2, 3
+POTENTIAL_CODES = {"squared": SQUARED, "lorentzian": LORENTZIAN, "leclerc": LECLERC, "truncated": TRUNCATED}
+
+
+@njit(cache=True)
+def rho(s, kind, scale):
+    """Error potential of a residual ``s``; ``scale`` is sigma (or tau)."""
+    s2 = s * s
+    if kind == SQUARED:
+        return s2
+    if kind == LORENTZIAN:
+        return math.log(1.0 + s2 / (2.0 * scale * scale))
+    if kind == LECLERC:
+        return 1.0 - math.exp(-s2 / (scale * scale))
+    return min(s2, scale * scale)
+
+
+@njit(cache=True)
+def _segment_distance(pr, pc, ar, ac, br, bc):
+    dr = br - ar
+    dc = bc - ac
+    length2 = dr * dr + dc * dc
+    t = 0.0
+    if length2 > 0.0:
+        t = ((pr - ar) * dr + (pc - ac) * dc) / length2
+        t = min(1.0, max(0.0, t))
+    er = pr - (ar + t * dr)
+    ec = pc - (ac + t * dc)
+    return math.sqrt(er * er + ec * ec)
+
+
+@njit(cache=True)
+def polygon_sdf_dense(points, starts, shape_r, shape_c):
+    """Signed distance to a set of closed polygons on a full grid.
+
+    ``points`` is (P, 2) row/column vertices of all polygons concatenated,
+    ``starts`` (n_polygons + 1,) the offsets of each polygon in ``points``.
+    Inside is decided by the even-odd rule over all polygons, so a polygon
+    inside another makes a hole.
+    """
+    out = np.empty((shape_r, shape_c))
+    n_poly = starts.shape[0] - 1
+    for i in range(shape_r):
+        for j in range(shape_c):
+            best = np.inf
+            inside = False
+            for p in range(n_poly):
+                a = starts[p]
+                b = starts[p + 1]
+                n = b - a
+                for k in range(n):
+                    ar = points[a + k, 0]
+                    ac = points[a + k, 1]
+                    br = points[a + (k + 1) % n, 0]
+                    bc = points[a + (k + 1) % n, 1]
+                    d = _segment_distance(i, j, ar, ac, br, bc)
+                    if d < best:
+                        best = d
+                    # crossing number along +column from (i, j)
+                    if (ar > i) != (br > i):
+                        cross = ac + (i - ar) * (bc - ac) / (br - ar)
+                        if j < cross:
+                            inside = not inside
+            out[i, j] = -best if inside else best
+    return out
+
+
+@njit(cache=True)
+def band_distance(segments, shape_r, shape_c, width):
+    """Unsigned distance to line segments, exact within ``width``, ``width`` beyond.
+
+    ``segments`` is (S, 4) rows of (r0, c0, r1, c1).  Each segment only visits
+    the pixels of its bounding box grown by ``width``, so the cost scales
+    with contour length times band area, not with the image area.
+    """
+    out = np.full((shape_r, shape_c), width)
+    w = int(math.ceil(width))
+    for s in range(segments.shape[0]):
+        ar = segments[s, 0]
+        ac = segments[s, 1]
+        br = segments[s, 2]
+        bc = segments[s, 3]
+        r_lo = max(0, int(math.floor(min(ar, br))) - w)
+        r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
+        c_lo = max(0, int(math.floor(min(ac, bc))) - w)
+        c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+        for i in range(r_lo, r_hi + 1):
+            for j in range(c_lo, c_hi + 1):
+                d = _segment_distance(i, j, ar, ac, br, bc)
+                if d < out[i, j]:
+                    out[i, j] = d
+    return out
+
+
+@njit(cache=True)
+def curvature_at(phi, i, j):
+    """Mean curvature div(grad phi / |grad phi|) at (i, j), central differences, clipped to [-1, 1]."""
+    m, n = phi.shape
+    ip = min(i + 1, m - 1)
+    im = max(i - 1, 0)
+    jp = min(j + 1, n - 1)
+    jm = max(j - 1, 0)
+    pr = 0.5 * (phi[ip, j] - phi[im, j])
+    pc = 0.5 * (phi[i, jp] - phi[i, jm])
+    prr = phi[ip, j] - 2.0 * phi[i, j] + phi[im, j]
+    pcc = phi[i, jp] - 2.0 * phi[i, j] + phi[i, jm]
+    prc = 0.25 * (phi[ip, jp] - phi[ip, jm] - phi[im, jp] + phi[im, jm])
+    g2 = pr * pr + pc * pc
+    kappa = (prr * pc * pc - 2.0 * pr * pc * prc + pcc * pr * pr) / (g2 + 1e-10) ** 1.5
+    return min(1.0, max(-1.0, kappa)), pr, pc, math.sqrt(g2)
+
+
+@njit(cache=True)
+def band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
+               w_region, w_edge, mu, balloon):
+    """Level-set velocity ``d phi / dt`` at the band pixels ``(rows[k], cols[k])``.
+
+    ``phi_t = |grad phi| (w_region F + mu kappa + w_edge g (kappa - balloon))
+    + w_edge grad g . grad phi`` with the normalised region force
+    ``F = clip((rho(Y - c_in) - rho(Y - c_out)) / norm, -1, 1)``: gradient
+    descent on the Chan-Vese + length + geodesic energy for a level set
+    that is negative inside.
+    """
+    out = np.empty(rows.shape[0])
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        j = cols[k]
+        kappa, pr, pc, grad = curvature_at(phi, i, j)
+        force = mu * kappa
+        if w_region > 0.0:
+            y = image[i, j]
+            f = (rho(y - c_in, potential, scale) - rho(y - c_out, potential, scale)) / norm
+            force += w_region * min(1.0, max(-1.0, f))
+        advect = 0.0
+        if w_edge > 0.0:
+            force += w_edge * g[i, j] * (kappa - balloon)
+            advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
+        out[k] = force * grad + advect
+    return out
+
+
+@njit(cache=True)
+def apply_update(phi, rows, cols, speed, dt, clamp):
+    """phi[band] += dt * speed, clamped to [-clamp, clamp] (in place)."""
+    for k in range(rows.shape[0]):
+        v = phi[rows[k], cols[k]] + dt * speed[k]
+        phi[rows[k], cols[k]] = min(clamp, max(-clamp, v))
+
+
+@njit(cache=True)
+def region_energy(image, phi, c_in, c_out, potential, scale, band):
+    """Sum of rho(Y - c_in) inside and rho(Y - c_out) outside, over pixels with |phi| < band."""
+    total = 0.0
+    m, n = phi.shape
+    for i in range(m):
+        for j in range(n):
+            p = phi[i, j]
+            if p < band and p > -band:
+                y = image[i, j]
+                if p < 0.0:
+                    total += rho(y - c_in, potential, scale)
+                else:
+                    total += rho(y - c_out, potential, scale)
+    return total

@@ -1,0 +1,83 @@
+"""Signed distance functions: from masks, from polygons, and reinitialisation."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from . import kernels
+from .contour import extract_contours
+
+
+def sdf_from_mask(mask):
+    """Signed Euclidean distance of a mask (negative inside), zero level between pixel centres.
+
+    Parameters
+    ----------
+    mask : (M, N) array_like of bool
+
+    Returns
+    -------
+    (M, N) float64 ndarray
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
+    if not mask.any():
+        return np.full(mask.shape, float(np.hypot(*mask.shape)))
+    if mask.all():
+        return np.full(mask.shape, -float(np.hypot(*mask.shape)))
+    outside = ndimage.distance_transform_edt(~mask)
+    inside = ndimage.distance_transform_edt(mask)
+    return np.where(mask, -(inside - 0.5), outside - 0.5)
+
+
+def _pack_polygons(polygons):
+    polys = [np.asarray(p, dtype=np.float64) for p in polygons]
+    for p in polys:
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+            raise ValueError(f"each polygon must be (P, 2) with P >= 3, got shape {p.shape}")
+    starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
+    return np.ascontiguousarray(np.vstack(polys)), starts
+
+
+def sdf_from_polygons(polygons, shape):
+    """Signed distance to closed polygons on a full grid (even-odd inside rule).
+
+    Parameters
+    ----------
+    polygons : list of (P, 2) ndarray
+        Row/column vertices, last vertex not repeated.
+    shape : (int, int)
+
+    Returns
+    -------
+    (M, N) float64 ndarray, negative inside.
+    """
+    if len(polygons) == 0:
+        raise ValueError("need at least one polygon")
+    points, starts = _pack_polygons(polygons)
+    return kernels.polygon_sdf_dense(points, starts, int(shape[0]), int(shape[1]))
+
+
+def contour_segments(phi):
+    """(S, 4) array of the zero-level segments (r0, c0, r1, c1) of ``phi``."""
+    pieces = [np.hstack([c[:-1], c[1:]]) for c in extract_contours(phi) if len(c) >= 2]
+    if not pieces:
+        return np.empty((0, 4))
+    return np.ascontiguousarray(np.vstack(pieces))
+
+
+def reinitialise(phi, width):
+    """Signed distance to the zero level of ``phi``, exact within ``width`` pixels, clamped beyond.
+
+    The zero level is found by marching squares on ``phi`` itself, so the
+    sign of ``phi`` is the correct side of it everywhere; only distances
+    are recomputed.  Cost grows with the contour length, not the image area.
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    segments = contour_segments(phi)
+    if len(segments) == 0:
+        return np.where(phi < 0, -float(width), float(width))
+    dist = kernels.band_distance(segments, phi.shape[0], phi.shape[1], float(width))
+    return np.where(phi < 0, -dist, dist)

@@ -1,0 +1,79 @@
+"""Rebuild the sample data shipped in sample_data/ (run once; the outputs are committed).
+
+    python sample_data/make_sample_data.py /path/to/ch2.nii.gz
+
+``ch2.nii.gz`` is the Colin27 T1 template of Debian's ``mricron-data``
+package (/usr/share/mricron/templates/ch2.nii.gz; ``apt-get download
+mricron-data && dpkg-deb -x mricron-data_*.deb x``).  The synthetic folder
+needs nothing.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import SimpleITK as sitk
+from scipy import ndimage
+from skimage import io
+
+HERE = Path(__file__).resolve().parent
+SLAB = (91, 103)  # axial slices (first index of SimpleITK's (z, y, x) array) around the lateral ventricles
+WINDOW = (slice(75, 150), slice(50, 130))  # rows, columns that hold the lateral ventricles
+CSF_BELOW = 60  # T1 intensity: CSF ~30, white matter ~110
+
+
+def reference_masks(slab: np.ndarray) -> np.ndarray:
+    """Ventricle masks by thresholding CSF in a window, each slice's components kept by overlap with the last."""
+    refs = []
+    prev = None
+    for s in slab:
+        win = np.zeros(s.shape, bool)
+        win[WINDOW] = True
+        lab, n = ndimage.label(ndimage.binary_opening(s < CSF_BELOW) & win)
+        sizes = np.bincount(lab.ravel())
+        if prev is None:
+            ids = [i for i in range(1, n + 1) if sizes[i] > 100]
+        else:
+            ids = [i for i in range(1, n + 1) if (prev & (lab == i)).sum() > 20]
+        m = ndimage.binary_fill_holes(np.isin(lab, ids))
+        refs.append(m)
+        prev = m
+    return np.stack(refs)
+
+
+def colin27(ch2: Path):
+    img = sitk.ReadImage(str(ch2))
+    slab = img[:, :, SLAB[0]:SLAB[1]]  # SimpleITK indexes (x, y, z); keeps the geometry of the slab
+    sitk.WriteImage(slab, str(HERE / "colin27_ventricles.nii.gz"), useCompression=True)
+    arr = sitk.GetArrayFromImage(slab).astype(float)
+    refs = reference_masks(arr)
+    io.imsave(HERE / "colin27_ventricles_init.png", (refs[0] * 255).astype(np.uint8), check_contrast=False)
+    ref_img = sitk.GetImageFromArray(refs.astype(np.uint8))
+    ref_img.CopyInformation(slab)
+    sitk.WriteImage(ref_img, str(HERE / "colin27_ventricles_reference.nii.gz"), useCompression=True)
+
+
+def synthetic(n_frames=10, size=64, seed=7):
+    """A bright blob that moves and changes shape on a noisy background, with truth masks."""
+    rng = np.random.default_rng(seed)
+    out = HERE / "synthetic"
+    (out / "frames").mkdir(parents=True, exist_ok=True)
+    (out / "truth").mkdir(parents=True, exist_ok=True)
+    rr, cc = np.mgrid[:size, :size]
+    for t in range(n_frames):
+        r0, c0 = 30 + 0.8 * t, 26 + 1.2 * t
+        a, b = 12 + 0.5 * t, 10 - 0.3 * t
+        ang = np.arctan2(rr - r0, cc - c0)
+        radius = 1.0 + 0.12 * np.cos(3 * ang + 0.2 * t)
+        truth = ((rr - r0) / a) ** 2 + ((cc - c0) / b) ** 2 <= radius**2
+        frame = 0.25 + 0.5 * truth + rng.normal(0, 0.08, truth.shape)
+        io.imsave(out / "frames" / f"{t}.png", (np.clip(frame, 0, 1) * 255).astype(np.uint8), check_contrast=False)
+        io.imsave(out / "truth" / f"{t}.png", (truth * 255).astype(np.uint8), check_contrast=False)
+
+
+if __name__ == "__main__":
+    synthetic()
+    if len(sys.argv) > 1:
+        colin27(Path(sys.argv[1]))
