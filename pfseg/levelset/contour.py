@@ -30,7 +30,8 @@ def mask_polygons(mask, min_points=3):
     """Closed outlines of a mask (outer boundaries and holes), as row/column polygons.
 
     The mask is padded by one pixel so that regions touching the image
-    border still give closed polygons; the last vertex is not repeated.
+    border still give closed polygons (running along the pixel edge, at
+    -0.5 or size - 0.5); the last vertex is not repeated.
     """
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
@@ -40,7 +41,7 @@ def mask_polygons(mask, min_points=3):
     for c in measure.find_contours(padded, 0.5):
         c = c[:-1] - 1.0 if np.allclose(c[0], c[-1]) else c - 1.0
         if len(c) >= min_points:
-            polys.append(np.clip(c, [0, 0], [mask.shape[0] - 1, mask.shape[1] - 1]))
+            polys.append(c)
     return polys
 
 

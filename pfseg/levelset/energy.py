@@ -70,8 +70,8 @@ def edge_map(image, sigma, lam):
 def region_means(image, phi, flow: Flow):
     """(c_in, c_out) under the flow's statistics mode.
 
-    ``band``: medians inside/outside within ``stats_band`` pixels of the
-    zero level; ``window``: medians inside/outside within the contour's
+    Means (the Chan-Vese minimisers for a fixed contour).  ``band``: inside/
+    outside within ``stats_band`` pixels of the zero level; ``window``: inside/outside within the contour's
     bounding box grown by ``stats_band`` plus half its size; ``global``: means over the frame;
     ``fixed``: ``flow.fixed_means``.
     """
@@ -80,7 +80,6 @@ def region_means(image, phi, flow: Flow):
     inside = phi < 0
     if flow.stats == "global":
         sel_in, sel_out = inside, ~inside
-        reduce = np.mean
     else:
         if flow.stats == "band":
             near = np.abs(phi) < flow.stats_band
@@ -92,9 +91,8 @@ def region_means(image, phi, flow: Flow):
                 m = int(np.ceil(flow.stats_band + 0.5 * max(np.ptp(rows), np.ptp(cols))))
                 near[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
         sel_in, sel_out = inside & near, ~inside & near
-        reduce = np.median
-    c_in = float(reduce(image[sel_in])) if sel_in.any() else float(image.mean())
-    c_out = float(reduce(image[sel_out])) if sel_out.any() else float(image.mean())
+    c_in = float(image[sel_in].mean()) if sel_in.any() else float(image.mean())
+    c_out = float(image[sel_out].mean()) if sel_out.any() else float(image.mean())
     return c_in, c_out
 
 

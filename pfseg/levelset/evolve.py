@@ -28,7 +28,7 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     iterations : int
         Number of steps.
     band_width : float
-        Half width of the evolved band in pixels; values beyond are clamped.
+        Half width of the evolved band in pixels.
     dt : float
         Time step; speeds are at most about one pixel per unit time.
     reinit_every : int
@@ -39,7 +39,8 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     Returns
     -------
     (M, N) float64 ndarray
-        The evolved level set, a signed distance within ``band_width``.
+        The evolved level set, a signed distance within ``max(band_width, flow.stats_band + 1)``
+        of its zero level and clamped beyond.
     """
     image = np.ascontiguousarray(image, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
@@ -56,7 +57,9 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     # The curvature term is a diffusion: keep dt * weight under the explicit-scheme limit.
     diffusion = flow.mu + flow.w_edge
     dt = min(dt, 0.25 / diffusion) if diffusion > 0 else dt
-    phi = np.ascontiguousarray(reinitialise(phi, band_width))
+    # phi must be a true distance out to the statistics band too, or |phi| < stats_band covers the frame
+    reach = max(band_width, flow.stats_band + 1.0)
+    phi = np.ascontiguousarray(reinitialise(phi, reach))
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)
@@ -67,7 +70,7 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         for _ in range(min(reinit_every, iterations - done)):
             speed = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm,
                                        flow.w_region, flow.w_edge, flow.mu, flow.balloon)
-            kernels.apply_update(phi, rows, cols, speed, dt, band_width)
+            kernels.apply_update(phi, rows, cols, speed, dt, reach)
             done += 1
-        phi = np.ascontiguousarray(reinitialise(phi, band_width))
+        phi = np.ascontiguousarray(reinitialise(phi, reach))
     return phi

@@ -1,0 +1,31 @@
+# Quick start: `make demo` (install + track the sample MRI), `make test` (install test extras + run the suite).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
+
+.PHONY: demo test install bench-speed clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(PIP) -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(PIP) -e '.[test,video]'
+	touch $@ $(VENV)/.installed
+
+install: $(VENV)/.installed
+
+demo: $(VENV)/.installed
+	$(BIN)/pfseg track sample_data/colin27_ventricles.nii.gz \
+	    --init sample_data/colin27_ventricles_init.png -c configs/mri.yaml -o out/demo --overwrite --quiet
+	@echo "demo outputs in out/demo/: overview.png (look first), masks/, mask.nii.gz, contours.json, report.json"
+
+test: $(VENV)/.installed-test
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,80 @@
+"""Plain-NumPy references of the numba kernels, written for clarity, not speed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rho(s, kind, scale):
+    s = np.asarray(s, dtype=float)
+    if kind == "squared":
+        return s**2
+    if kind == "lorentzian":
+        return np.log1p(s**2 / (2 * scale**2))
+    if kind == "leclerc":
+        return 1 - np.exp(-(s**2) / scale**2)
+    return np.minimum(s**2, scale**2)
+
+
+def segment_distances(points, a, b):
+    """(P,) distances from points (P, 2) to segment a-b."""
+    ab = b - a
+    t = np.clip(((points - a) @ ab) / max(ab @ ab, 1e-300), 0, 1) if ab @ ab > 0 else np.zeros(len(points))
+    proj = a + t[:, None] * ab
+    return np.linalg.norm(points - proj, axis=1)
+
+
+def polygon_sdf(polygons, shape):
+    grid = np.stack(np.mgrid[: shape[0], : shape[1]], -1).reshape(-1, 2).astype(float)
+    best = np.full(len(grid), np.inf)
+    inside = np.zeros(len(grid), bool)
+    for poly in polygons:
+        poly = np.asarray(poly, float)
+        for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+            best = np.minimum(best, segment_distances(grid, a, b))
+            crosses = (a[0] > grid[:, 0]) != (b[0] > grid[:, 0])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                col = a[1] + (grid[:, 0] - a[0]) * (b[1] - a[1]) / (b[0] - a[0])
+            inside ^= crosses & (grid[:, 1] < col)
+    return np.where(inside, -best, best).reshape(shape)
+
+
+def band_distance(segments, shape, width):
+    grid = np.stack(np.mgrid[: shape[0], : shape[1]], -1).reshape(-1, 2).astype(float)
+    best = np.full(len(grid), float(width))
+    for r0, c0, r1, c1 in segments:
+        best = np.minimum(best, segment_distances(grid, np.array([r0, c0]), np.array([r1, c1])))
+    return best.reshape(shape)
+
+
+def _shift(a, dr, dc):
+    """a[i + dr, j + dc] with the border replicated."""
+    m, n = a.shape
+    r = np.clip(np.arange(m) + dr, 0, m - 1)
+    c = np.clip(np.arange(n) + dc, 0, n - 1)
+    return a[np.ix_(r, c)]
+
+
+def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_edge, mu, balloon):
+    """Dense d phi / dt of the same scheme as kernels.band_speed."""
+    pr = 0.5 * (_shift(phi, 1, 0) - _shift(phi, -1, 0))
+    pc = 0.5 * (_shift(phi, 0, 1) - _shift(phi, 0, -1))
+    prr = _shift(phi, 1, 0) - 2 * phi + _shift(phi, -1, 0)
+    pcc = _shift(phi, 0, 1) - 2 * phi + _shift(phi, 0, -1)
+    prc = 0.25 * (_shift(phi, 1, 1) - _shift(phi, 1, -1) - _shift(phi, -1, 1) + _shift(phi, -1, -1))
+    g2 = pr**2 + pc**2
+    kappa = np.clip((prr * pc**2 - 2 * pr * pc * prc + pcc * pr**2) / (g2 + 1e-10) ** 1.5, -1, 1)
+    force = mu * kappa
+    if w_region > 0:
+        force = force + w_region * np.clip((rho(image - c_in, kind, scale) - rho(image - c_out, kind, scale)) / norm, -1, 1)
+    advect = 0.0
+    if w_edge > 0:
+        force = force + w_edge * g * (kappa - balloon)
+        advect = w_edge * (g_r * pr + g_c * pc)
+    return force * np.sqrt(g2) + advect
+
+
+def region_energy(image, phi, c_in, c_out, kind, scale, band):
+    near = np.abs(phi) < band
+    inside = phi < 0
+    return float(rho(image - c_in, kind, scale)[near & inside].sum() + rho(image - c_out, kind, scale)[near & ~inside].sum())

@@ -1,0 +1,102 @@
+"""Every numba kernel against its plain-NumPy reference."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pfseg.levelset import kernels, sdf_from_polygons
+from pfseg.levelset.energy import edge_map
+from pfseg.levelset.sdf import contour_segments, sdf_from_mask
+
+from . import reference as ref
+from ..helpers import disk
+
+POTENTIALS = list(kernels.POTENTIAL_CODES)
+
+
+@pytest.mark.parametrize("kind", POTENTIALS)
+def test_rho_matches_reference(kind):
+    s = np.linspace(-1.5, 1.5, 61)
+    got = np.array([kernels.rho(v, kernels.POTENTIAL_CODES[kind], 0.3) for v in s])
+    np.testing.assert_allclose(got, ref.rho(s, kind, 0.3), rtol=1e-12, atol=1e-14)
+
+
+def star_polygon(n, r0, c0, radius, wobble, phase):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    rad = radius * (1 + wobble * np.cos(3 * t + phase))
+    return np.column_stack([r0 + rad * np.sin(t), c0 + rad * np.cos(t)])
+
+
+@settings(max_examples=15, deadline=None)
+@given(n=st.integers(3, 30), r0=st.floats(5, 20), c0=st.floats(5, 25), radius=st.floats(2, 10),
+       wobble=st.floats(0, 0.5), phase=st.floats(0, 6.28))
+def test_polygon_sdf_dense_matches_reference(n, r0, c0, radius, wobble, phase):
+    poly = star_polygon(n, r0, c0, radius, wobble, phase)
+    got = sdf_from_polygons([poly], (24, 30))
+    want = ref.polygon_sdf([poly], (24, 30))
+    np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_polygon_sdf_hole_by_even_odd_rule():
+    outer = star_polygon(40, 15, 15, 10, 0, 0)
+    inner = star_polygon(30, 15, 15, 4, 0, 0)
+    got = sdf_from_polygons([outer, inner], (30, 30))
+    np.testing.assert_allclose(got, ref.polygon_sdf([outer, inner], (30, 30)), atol=1e-9)
+    assert got[15, 15] > 0 and got[15, 8] < 0
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10**6), width=st.floats(1.5, 6))
+def test_band_distance_matches_reference(seed, width):
+    rng = np.random.default_rng(seed)
+    segs = np.column_stack([rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1)),
+                            rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1))])
+    got = kernels.band_distance(np.ascontiguousarray(segs), 20, 25, width)
+    np.testing.assert_allclose(got, ref.band_distance(segs, (20, 25), width), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", POTENTIALS)
+@pytest.mark.parametrize("weights", [(1.0, 0.0, 0.2, 0.0), (0.0, 1.0, 0.0, 0.3), (0.6, 0.4, 0.1, -0.2)])
+def test_band_speed_matches_dense_reference(kind, weights):
+    rng = np.random.default_rng(1)
+    shape = (26, 31)
+    image = np.clip(0.2 + 0.6 * disk(shape, 12, 14, 7) + rng.normal(0, 0.1, shape), 0, 1)
+    phi = sdf_from_mask(disk(shape, 13, 15, 5)) + rng.normal(0, 0.05, shape)
+    g, g_r, g_c = edge_map(image, 1.0, 0.1)
+    w_region, w_edge, mu, balloon = weights
+    rows, cols = (a.astype(np.int64) for a in np.nonzero(np.abs(phi) < 100))
+    code = kernels.POTENTIAL_CODES[kind]
+    got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
+                             w_region, w_edge, mu, balloon)
+    want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon)
+    np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
+
+
+def test_apply_update_clamps_and_touches_only_the_band():
+    phi = np.zeros((5, 6))
+    rows = np.array([0, 2, 4], dtype=np.int64)
+    cols = np.array([1, 3, 5], dtype=np.int64)
+    kernels.apply_update(phi, rows, cols, np.array([1.0, -50.0, 50.0]), 0.5, 3.0)
+    want = np.zeros((5, 6))
+    want[0, 1], want[2, 3], want[4, 5] = 0.5, -3.0, 3.0
+    np.testing.assert_array_equal(phi, want)
+
+
+@pytest.mark.parametrize("kind", POTENTIALS)
+def test_region_energy_matches_reference(kind):
+    rng = np.random.default_rng(2)
+    image = rng.uniform(0, 1, (20, 22))
+    phi = sdf_from_mask(disk((20, 22), 10, 11, 6))
+    got = kernels.region_energy(image, phi, 0.7, 0.3, kernels.POTENTIAL_CODES[kind], 0.2, 3.0)
+    assert got == pytest.approx(ref.region_energy(image, phi, 0.7, 0.3, kind, 0.2, 3.0), rel=1e-12)
+
+
+def test_contour_segments_lie_on_the_zero_level():
+    phi = sdf_from_mask(disk((30, 30), 15, 14, 8))
+    segs = contour_segments(phi)
+    from scipy import ndimage
+
+    for pts in (segs[:, :2], segs[:, 2:]):
+        vals = ndimage.map_coordinates(phi, pts.T, order=1)
+        assert np.abs(vals).max() < 1e-9
