@@ -135,6 +135,10 @@ def config_show(config_path, overrides, schema):
     click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
 
 
+def one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
 def _wants_debug(argv) -> bool:
     return "--debug" in argv
 
@@ -152,12 +156,12 @@ def main(argv=None):
         sys.exit(130)
     except click.UsageError as exc:
         hint = f" (see pfseg {exc.ctx.command_path.split(' ', 1)[1]} --help)" if exc.ctx and " " in exc.ctx.command_path else " (see pfseg --help)"
-        click.echo(f"error: {exc.format_message()}{hint}", err=True)
+        click.echo(f"error: {one_line(exc.format_message())}{hint}", err=True)
         sys.exit(2)
     except PfsegError as exc:
         if debug:
             traceback.print_exc()
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {one_line(exc)}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
         click.echo("error: interrupted; no output was written", err=True)
@@ -165,7 +169,7 @@ def main(argv=None):
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
         if debug:
             traceback.print_exc()
-        click.echo(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for a traceback)", err=True)
+        click.echo(f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with --debug for a traceback)", err=True)
         sys.exit(1)
     sys.exit(0)
 

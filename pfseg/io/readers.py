@@ -20,6 +20,18 @@ VOLUME_EXTS = (".nii.gz", ".nii", ".mha", ".mhd", ".nrrd", ".nhdr")
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv")
 AXES = {"z": 0, "y": 1, "x": 2}
 
+# ITK prints warnings straight to stderr (e.g. "No Series were found" for every non-DICOM folder);
+# pfseg reports problems itself, as one error line.
+sitk.ProcessObject.SetGlobalWarningDisplay(False)
+
+
+def short_reason(exc: Exception) -> str:
+    """The informative part of a library's exception, on one line."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    useful = [line for line in lines if "ERROR" in line or "rror:" in line] or lines or [type(exc).__name__]
+    text = useful[-1].replace("sitk::ERROR:", "").strip()
+    return text[:200]
+
 
 @dataclass(frozen=True)
 class Geometry:
@@ -134,8 +146,7 @@ def read_image_2d(path: Path) -> np.ndarray:
         else:
             arr = iio.imread(path)
     except Exception as exc:  # any decoder failure means the file is unreadable
-        raise PfsegError(f"cannot read image {str(path)!r} ({type(exc).__name__}: {exc}); "
-                         "replace or remove the file") from None
+        raise PfsegError(f"cannot read image {str(path)!r} ({short_reason(exc)}); replace or remove the file") from None
     arr = np.asarray(arr)
     if arr.ndim == 3 and arr.shape[0] == 1:
         arr = arr[0]
@@ -197,7 +208,7 @@ def read_multipage_tiff(path: Path):
     try:
         arr = np.asarray(tifffile.imread(path))
     except Exception as exc:
-        raise PfsegError(f"cannot read TIFF {str(path)!r} ({type(exc).__name__}: {exc})") from None
+        raise PfsegError(f"cannot read TIFF {str(path)!r} ({short_reason(exc)})") from None
     if arr.ndim == 2:
         arr = arr[None]
     elif arr.ndim == 3 and arr.shape[-1] in (3, 4) and arr.shape[0] > 4:
@@ -213,9 +224,7 @@ def read_sitk_image(path: Path) -> sitk.Image:
     try:
         return sitk.ReadImage(str(path))
     except RuntimeError as exc:
-        first = str(exc).strip().splitlines()
-        hint = next((line.strip() for line in first if "rror" in line or "annot" in line), "unreadable file")
-        raise PfsegError(f"cannot read volume {str(path)!r}: {hint[:200]}") from None
+        raise PfsegError(f"cannot read volume {str(path)!r} ({short_reason(exc)})") from None
 
 
 def volume_frames(img: sitk.Image, axis: str, what: str):
@@ -251,8 +260,7 @@ def read_dicom(folder: Path, files, series: str, axis: str):
     try:
         img = reader.Execute()
     except RuntimeError as exc:
-        raise PfsegError(f"cannot read DICOM series {series} in {str(folder)!r}: "
-                         f"{str(exc).strip().splitlines()[-1][:200]}") from None
+        raise PfsegError(f"cannot read DICOM series {series} in {str(folder)!r} ({short_reason(exc)})") from None
     if img.GetDimension() == 2:
         img = sitk.JoinSeries(img)
     return volume_frames(img, axis, f"DICOM series {series}")
@@ -267,7 +275,7 @@ def read_video(path: Path):
     try:
         arrays = [to_grey(f, str(path)) for f in iio.imiter(path, plugin="FFMPEG")]
     except Exception as exc:
-        raise PfsegError(f"cannot read video {str(path)!r} ({type(exc).__name__}: {exc})") from None
+        raise PfsegError(f"cannot read video {str(path)!r} ({short_reason(exc)})") from None
     if not arrays:
         raise PfsegError(f"video {str(path)!r} has no frames")
     return np.stack(arrays), [f"frame {i}" for i in range(len(arrays))]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,9 +73,12 @@ def flow_from_config(config: Config, fixed_means=None) -> Flow:
 
 def run_schedule(tracker, frames: np.ndarray, keys: dict, progress=None) -> TrackResult:
     """Drive a tracker over every frame: ``start`` at key frames, ``step`` from the source frame's state."""
+    order = schedule(len(frames), keys)
+    # how many frames still start from each frame's state; a state is dropped once unused
+    pending = Counter(source for _, source in order if source is not None)
     states = {}
     results = {}
-    for target, source in schedule(len(frames), keys):
+    for target, source in order:
         t0 = time.perf_counter()
         if source is None:
             state, result = tracker.start(target, frames[target], keys[target])
@@ -82,11 +86,13 @@ def run_schedule(tracker, frames: np.ndarray, keys: dict, progress=None) -> Trac
             state, result = tracker.step(target, frames[target], states[source])
         result.seconds = time.perf_counter() - t0
         result.source = source
-        states[target] = state
         results[target] = result
-        # a state is needed only by its neighbour in the run; drop the rest to bound memory
-        for old in [k for k in states if abs(k - target) > 1]:
-            del states[old]
+        if pending[target]:
+            states[target] = state
+        if source is not None:
+            pending[source] -= 1
+            if not pending[source]:
+                del states[source]
         if progress is not None:
             progress(1)
     return TrackResult(frames=[results[t] for t in range(len(frames))])

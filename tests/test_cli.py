@@ -1,0 +1,300 @@
+"""End to end through the command line: every input kind, every kind of bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import SimpleITK as sitk
+import tifffile
+from skimage import io as skio
+
+from pfseg.cli import main
+
+from .helpers import dice, moving_disk_sequence, to_uint8, write_dicom_series, write_png_folder, write_volume
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+
+
+def run(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+def read_masks(out: Path):
+    files = sorted((out / "masks").glob("*.png"))
+    return np.stack([skio.imread(f) > 0 for f in files]), [f.name for f in files]
+
+
+def check_outputs(out: Path, n_frames):
+    masks, names = read_masks(out)
+    assert names == [f"{t:04d}.png" for t in range(n_frames)]
+    assert set(np.unique(skio.imread(out / "masks" / names[0]))) <= {0, 255}
+    report = json.loads((out / "report.json").read_text())
+    contours = json.loads((out / "contours.json").read_text())
+    assert report["schema_version"] == 1 and len(report["frames"]) == n_frames
+    assert [f["area_px"] for f in report["frames"]] == [int(m.sum()) for m in masks]
+    assert len(contours["frames"]) == n_frames and contours["frames"][0]["polygons"]
+    assert (out / "overview.png").stat().st_size > 1000
+    assert not list(out.parent.glob(f".{out.name}.partial-*"))
+    return masks, report, contours
+
+
+@pytest.fixture
+def disk_seq():
+    return moving_disk_sequence(n_frames=6, shape=(40, 48), noise=0.05)
+
+
+def test_png_folder(tmp_path, capsys, disk_seq):
+    frames, truth = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    code, out, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
+    assert code == 0, err
+    assert "outputs in" in out
+    masks, report, contours = check_outputs(tmp_path / "out", 6)
+    assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > 0.9
+    assert report["seed"] == 0 and report["config"]["tracker"]["method"] == "single"
+    assert "physical" not in contours["frames"][0]["polygons"][0]
+    assert not (tmp_path / "out" / "mask.mha").exists()
+
+
+@pytest.mark.parametrize("ext", [".nii.gz", ".mha"])
+def test_volume_keeps_geometry(tmp_path, capsys, disk_seq, ext):
+    frames, truth = disk_seq
+    direction = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0)
+    img = write_volume(tmp_path / f"v{ext}", (frames * 1000).astype(np.float32), direction=direction)
+    skio.imsave(tmp_path / "init.png", (truth[0] * 255).astype(np.uint8), check_contrast=False)
+    code, _, err = run(["track", tmp_path / f"v{ext}", "--init", tmp_path / "init.png", "-o", tmp_path / "out"], capsys)
+    assert code == 0, err
+    masks, report, contours = check_outputs(tmp_path / "out", 6)
+    vol = sitk.ReadImage(str(tmp_path / "out" / f"mask{ext}"))
+    assert vol.GetSize() == img.GetSize()
+    np.testing.assert_allclose(vol.GetSpacing(), img.GetSpacing(), rtol=1e-6)
+    np.testing.assert_allclose(vol.GetOrigin(), img.GetOrigin(), atol=1e-5)
+    np.testing.assert_allclose(vol.GetDirection(), direction, atol=1e-6)
+    assert np.array_equal(sitk.GetArrayFromImage(vol) > 0, masks)
+    # physical points of a contour lie in the plane of their slice
+    pts = np.array(contours["frames"][3]["polygons"][0]["physical"])
+    want = img.TransformContinuousIndexToPhysicalPoint((0.0, 0.0, 3.0))
+    np.testing.assert_allclose(pts[:, 1], want[1], atol=1e-4)  # the slice axis maps to world y here
+    assert report["frames"][0]["area_mm2"] == pytest.approx(masks[0].sum() * 0.8 * 0.9)
+
+
+def test_multipage_tiff(tmp_path, capsys, disk_seq):
+    frames, truth = disk_seq
+    tifffile.imwrite(tmp_path / "s.tif", to_uint8(frames))
+    code, _, err = run(["track", tmp_path / "s.tif", "--init", "box:9,8,23,22", "-o", tmp_path / "out"], capsys)
+    assert code == 0, err
+    masks, _, _ = check_outputs(tmp_path / "out", 6)
+    assert dice(masks[-1], truth[-1]) > 0.9
+
+
+def test_dicom_series_with_shuffled_names(tmp_path, capsys, disk_seq):
+    frames, truth = disk_seq
+    img = write_dicom_series(tmp_path / "dcm", (frames * 1000).astype(np.int16))
+    skio.imsave(tmp_path / "init.png", (truth[0] * 255).astype(np.uint8), check_contrast=False)
+    code, _, err = run(["track", tmp_path / "dcm", "--init", tmp_path / "init.png", "-o", tmp_path / "out"], capsys)
+    assert code == 0, err
+    masks, report, _ = check_outputs(tmp_path / "out", 6)
+    assert min(dice(m, t) for m, t in zip(masks, truth)) > 0.9  # slices in position order
+    vol = sitk.ReadImage(str(tmp_path / "out" / "mask.mha"))
+    assert vol.GetSize() == img.GetSize()
+    np.testing.assert_allclose(vol.GetSpacing(), img.GetSpacing(), atol=1e-4)
+    np.testing.assert_allclose(vol.GetOrigin(), img.GetOrigin(), atol=1e-4)
+    assert report["input"]["kind"] == "dicom"
+
+
+def test_label_volume_key_slice_in_the_middle(tmp_path, capsys):
+    frames, truth = moving_disk_sequence(n_frames=9, shape=(40, 48), noise=0.05)
+    write_volume(tmp_path / "v.nii.gz", (frames * 100).astype(np.float32))
+    labels = np.zeros(truth.shape, np.uint8)
+    labels[4] = truth[4]
+    write_volume(tmp_path / "labels.nii.gz", labels)
+    code, _, err = run(["track", tmp_path / "v.nii.gz", "--init", tmp_path / "labels.nii.gz", "-o", tmp_path / "o"],
+                       capsys)
+    assert code == 0, err
+    masks, report, _ = check_outputs(tmp_path / "o", 9)
+    assert report["init"]["key_frames"] == [4]
+    assert [f["source"] for f in report["frames"]] == [1, 2, 3, 4, None, 4, 5, 6, 7]
+    assert min(dice(m, t) for m, t in zip(masks, truth)) > 0.9
+
+
+def test_video(tmp_path, capsys):
+    iio = pytest.importorskip("imageio.v3")
+    pytest.importorskip("imageio_ffmpeg")
+    frames, truth = moving_disk_sequence(n_frames=6, shape=(48, 64), noise=0.02)
+    iio.imwrite(tmp_path / "c.mp4", np.repeat(to_uint8(frames)[..., None], 3, -1), plugin="FFMPEG", fps=5,
+                codec="libx264", macro_block_size=16)
+    code, _, err = run(["track", tmp_path / "c.mp4", "--init", "auto", "-o", tmp_path / "o", "-c",
+                        SAMPLE.parent / "configs" / "video.yaml"], capsys)
+    assert code == 0, err
+    masks, _, _ = check_outputs(tmp_path / "o", 6)
+    assert dice(masks[-1], truth[-1]) > 0.85
+
+
+def test_sample_mri_reaches_reference(tmp_path, capsys):
+    code, _, err = run(["track", SAMPLE / "colin27_ventricles.nii.gz", "--init", SAMPLE / "colin27_ventricles_init.png",
+                        "-c", SAMPLE.parent / "configs" / "mri.yaml", "-o", tmp_path / "o", "-q"], capsys)
+    assert code == 0, err
+    ref = sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / "colin27_ventricles_reference.nii.gz"))) > 0
+    masks, _, _ = check_outputs(tmp_path / "o", len(ref))
+    scores = [dice(m, r) for m, r in zip(masks, ref)]
+    assert np.mean(scores[1:]) > 0.9 and min(scores[:-1]) > 0.9
+
+
+def test_synthetic_sample_folder(tmp_path, capsys):
+    code, _, err = run(["track", SAMPLE / "synthetic" / "frames", "--init", SAMPLE / "synthetic" / "truth" / "0.png",
+                        "-o", tmp_path / "o"], capsys)
+    assert code == 0, err
+    masks, _, _ = check_outputs(tmp_path / "o", 10)
+    truth = np.stack([skio.imread(SAMPLE / "synthetic" / "truth" / f"{t}.png") > 0 for t in range(10)])
+    assert min(dice(m, t) for m, t in zip(masks, truth)) > 0.9
+
+
+def test_overwrite_and_refusal(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    args = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
+    assert run(args, capsys)[0] == 0
+    code, _, err = run(args, capsys)
+    assert code == 2 and err.startswith("error: output folder") and "--overwrite" in err
+    assert run(args + ["--overwrite", "--set", "levelset.iterations=5"], capsys)[0] == 0
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["config"]["levelset"]["iterations"] == 5
+
+
+def test_same_seed_same_output(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    for name in ("a", "b"):
+        assert run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / name, "--seed", 5, "-q"],
+                   capsys)[0] == 0
+    assert np.array_equal(read_masks(tmp_path / "a")[0], read_masks(tmp_path / "b")[0])
+
+
+# --- bad input: exit 2, one error line, no report ------------------------------------------
+
+def _bad_inputs(tmp_path):
+    frames, truth = moving_disk_sequence(n_frames=3)
+    good = write_png_folder(tmp_path / "good", frames)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    corrupt = write_png_folder(tmp_path / "corrupt", frames)
+    (corrupt / "1.png").write_bytes(b"garbage")
+    sizes = write_png_folder(tmp_path / "sizes", frames)
+    skio.imsave(sizes / "9.png", np.zeros((5, 7), np.uint8), check_contrast=False)
+    skio.imsave(tmp_path / "small_mask.png", np.full((5, 5), 255, np.uint8), check_contrast=False)
+    skio.imsave(tmp_path / "empty_mask.png", np.zeros((40, 48), np.uint8), check_contrast=False)
+    (tmp_path / "broken.yaml").write_text("levelset: [1, 2\n")
+    (tmp_path / "unknown.yaml").write_text("levelset:\n  iteratons: 3\n")
+    (tmp_path / "type.yaml").write_text("levelset:\n  iterations: lots\n")
+    (tmp_path / "range.yaml").write_text("levelset:\n  dt: 5\n")
+    nan = np.ones((3, 8, 8), np.float32)
+    nan[1, 2, 2] = np.nan
+    write_volume(tmp_path / "nan.mha", nan)
+    write_volume(tmp_path / "nan.nrrd", nan)
+    c = "circle:16,15,7"
+    return {
+        "missing path": ([tmp_path / "nope", "--init", c], "does not exist"),
+        "empty folder": ([empty, "--init", c], "holds no images"),
+        "corrupt image": ([corrupt, "--init", c], "cannot read image"),
+        "frame sizes": ([sizes, "--init", c], "frames differ in size"),
+        "init wrong size": ([good, "--init", tmp_path / "small_mask.png"], "mask is 5x5"),
+        "init empty": ([good, "--init", tmp_path / "empty_mask.png"], "mask is empty"),
+        "init outside": ([good, "--init", "circle:500,500,3"], "centre outside"),
+        "box outside": ([good, "--init", "box:100,100,120,120"], "lies outside"),
+        "unknown init": ([good, "--init", "polygon:1,2,3"], "unknown kind 'polygon'"),
+        "broken yaml": ([good, "--init", c, "-c", tmp_path / "broken.yaml"], "not valid YAML"),
+        "missing yaml": ([good, "--init", c, "-c", tmp_path / "none.yaml"], "does not exist"),
+        "unknown key": ([good, "--init", c, "-c", tmp_path / "unknown.yaml"], "levelset.iteratons: unknown key"),
+        "wrong type": ([good, "--init", c, "-c", tmp_path / "type.yaml"], "levelset.iterations: expected an integer"),
+        "out of range": ([good, "--init", c, "-c", tmp_path / "range.yaml"], "levelset.dt: must be <= 1.0"),
+        "bad --set": ([good, "--init", c, "--set", "iterations=3"], "expected section.key=value"),
+        "bad --set value": ([good, "--init", c, "--set", "energy.potential=cauchy"], "choose one of"),
+        "nan mha": ([tmp_path / "nan.mha", "--init", "circle:4,4,2"], "NaN/Inf"),
+        "nan nrrd": ([tmp_path / "nan.nrrd", "--init", "circle:4,4,2"], "NaN/Inf"),
+        "bad window": ([good, "--init", c, "--window", "5"], "input.window: expected a pair"),
+        "bad method": ([good, "--init", c, "--method", "magic"], "Invalid value for '--method'"),
+        "no init": ([good], "Missing option '--init'"),
+        "unknown option": ([good, "--init", c, "--colour"], "No such option '--colour'"),
+    }
+
+
+
+
+@pytest.mark.parametrize("case", ["missing path", "empty folder", "corrupt image", "frame sizes", "init wrong size",
+                                  "init empty", "init outside", "box outside", "unknown init", "broken yaml",
+                                  "missing yaml", "unknown key", "wrong type", "out of range", "bad --set",
+                                  "bad --set value", "nan mha", "nan nrrd", "bad window", "bad method", "no init",
+                                  "unknown option"])
+def test_bad_input_exits_2_with_one_error_line(tmp_path, capsys, case):
+    args, message = _bad_inputs(tmp_path)[case]
+    out_dir = tmp_path / "out"
+    code, _, err = run(["track", *args, "-o", out_dir], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], err
+    assert "Traceback" not in err
+    assert not (out_dir / "report.json").exists()
+    assert not list(tmp_path.glob(".out.partial-*"))
+
+
+def test_interrupt_leaves_no_output(tmp_path, capsys, monkeypatch, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    import pfseg.pipeline
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pfseg.pipeline, "write_overview", interrupted)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
+    assert code == 130 and err.strip() == "error: interrupted; no output was written"
+    assert not (tmp_path / "out").exists()
+    assert not list(tmp_path.glob(".out.partial-*"))
+
+
+def test_internal_error_exit_1(tmp_path, capsys, monkeypatch, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    import pfseg.pipeline
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(pfseg.pipeline, "run_schedule", broken)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
+    assert code == 1 and "internal error: RuntimeError: boom" in err and "Traceback" not in err
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "--debug"],
+                       capsys)
+    assert code == 1 and "Traceback" in err
+
+
+def test_help_explains_options_with_examples(capsys):
+    code, out, _ = run(["--help"], capsys)
+    assert code == 0 and "Example" in out and "track" in out
+    code, out, _ = run(["track", "--help"], capsys)
+    for option in ("--init", "--axis", "--series", "--window", "--seed", "--overwrite", "--set", "-c", "--quiet"):
+        assert option in out
+    assert "circle:X,Y,R" in out and "Examples" in out
+
+
+def test_config_show(capsys, tmp_path):
+    code, out, _ = run(["config", "show", "--set", "levelset.iterations=9"], capsys)
+    assert code == 0 and "iterations: 9" in out
+    code, out, _ = run(["config", "show", "--schema"], capsys)
+    assert code == 0 and "potential" in out and "truncated" in out
+    code, _, err = run(["config", "show", "--set", "levelset.nope=1"], capsys)
+    assert code == 2 and err.startswith("error: levelset.nope: unknown key")
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    exe = Path(sys.executable).with_name("pfseg")
+    proc = subprocess.run([str(exe), "track", str(tmp_path / "missing"), "--init", "auto", "-o", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [f"error: input {str(tmp_path / 'missing')!r} does not exist"]
