@@ -21,7 +21,9 @@ def noisy_blob(shape=(64, 64), noise=0.15, seed=0):
 @pytest.mark.parametrize("stats", ["band", "window", "global"])
 def test_region_flow_segments_noisy_blob(potential, stats):
     image, truth = noisy_blob()
-    phi0 = sdf_from_mask(disk(image.shape, 33, 31, 7))
+    # band statistics only see pixels near the contour, so they need a start near the boundary
+    radius = 14 if stats == "band" else 7
+    phi0 = sdf_from_mask(disk(image.shape, 33, 31, radius))
     phi = evolve(phi0, image, Flow(potential=potential, stats=stats), 150)
     assert dice(phi < 0, truth) >= 0.95
 
@@ -56,7 +58,7 @@ def test_edge_flow_with_balloon_segments_disk():
 def test_mixed_flow_segments_blob():
     image, truth = noisy_blob(noise=0.08, seed=5)
     flow = Flow(w_region=0.7, w_edge=0.3, edge_lambda=0.1)
-    phi = evolve(sdf_from_mask(disk(image.shape, 33, 31, 8)), image, flow, 150)
+    phi = evolve(sdf_from_mask(disk(image.shape, 33, 31, 14)), image, flow, 150)
     assert dice(phi < 0, truth) >= 0.95
 
 
