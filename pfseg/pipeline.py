@@ -11,10 +11,9 @@ import numpy as np
 
 from . import __version__
 from .config import Config, config_to_dict
-from .errors import PfsegError
 from .init import initial_masks
 from .io.overview import write_overview
-from .io.readers import read_sequence
+from .io.readers import AXES, read_sequence
 from .io.writers import (REPORT_SCHEMA_VERSION, atomic_output_dir, check_output_dir, contours_document,
                          write_json, write_mask_volume, write_masks)
 from .tracking import TRACKERS, run_schedule
@@ -24,7 +23,7 @@ def frame_report(result, geometry) -> dict:
     entry = {"index": result.index, "key": result.is_key, "source": result.source, "area_px": result.area,
              "energy": round(result.energy, 6), "seconds": round(result.seconds, 5)}
     if geometry.is_volume:
-        other = [a for a in range(3) if a != {"z": 0, "y": 1, "x": 2}[geometry.axis]]
+        other = [a for a in range(3) if a != AXES[geometry.axis]]
         # (z, y, x) array axes map to ITK spacing (x, y, z) reversed
         sp = geometry.spacing[::-1]
         entry["area_mm2"] = round(result.area * sp[other[0]] * sp[other[1]], 4)
