@@ -1,0 +1,7 @@
+"""Sequential Monte Carlo core: weights, resampling, particle history. Knows nothing of images."""
+
+from .history import FrameParticles, ParticleHistory, pack_polygons
+from .resampling import RESAMPLING, resample_if_needed
+from .weights import Weights
+
+__all__ = ["RESAMPLING", "FrameParticles", "ParticleHistory", "Weights", "pack_polygons", "resample_if_needed"]
