@@ -22,10 +22,25 @@ levelset:
   dt: 0.4
   reinit_every: 5
 tracker:
-  method: single
+  method: deform_pfmt     # deform_pfmt | affine_pfmt | condensation | single
+  n_particles: 64
+  K: 8                    # deform_pfmt: normal-deformation basis points on the contour
+  interpolation: spline   # spline | fourier
+  ar_coef: 0.7            # A = ar_coef * I in v_t = A v_(t-1) + n_t
+  translation_noise: 1.5  # pixels per frame
+  deform_noise: 0.04      # fraction of the object's equivalent radius
+  affine_noise: 0.03      # affine_pfmt / condensation: linear part per frame
+  mt_iterations: 6        # mode-tracking level-set steps
+  residual_var: 2.0       # Delta_r, pixels^2
+  obs_scale: 0.5          # sigma_obs^2 / key contour length
+  ess_threshold: 0.5
+  resampling: systematic  # systematic | stratified | residual | multinomial
+  estimate: mean          # mean | map
+  workers: 0              # 0 = all cores
 init:
   auto_iterations: 200
   min_area: 4
 output:
   overview_frames: 12
   contour_points: 0       # 0 = one contour point per pixel of perimeter
+  probability: false      # write probability/NNNN.png

@@ -59,7 +59,23 @@ class LevelSetConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    method: str = _choice("single", ("single",), "tracking method")
+    method: str = _choice("deform_pfmt", ("deform_pfmt", "affine_pfmt", "condensation", "single"),
+                          "tracking method: particle filter with mode tracking on a deformation or affine basis, "
+                          "Condensation (affine, no mode tracking) or a single per-frame level set")
+    n_particles: int = _num(64, 1, 4096, "number of particles")
+    K: int = _num(8, 3, 256, "deform_pfmt: number of normal-deformation basis points on the contour")
+    interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points")
+    ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
+    translation_noise: float = _num(1.5, 0.0, 100.0, "std of the translation velocity noise, pixels per frame")
+    deform_noise: float = _num(0.04, 0.0, 1.0, "std of the normal-deformation noise, as a fraction of the object's equivalent radius")
+    affine_noise: float = _num(0.03, 0.0, 1.0, "affine_pfmt/condensation: std of the linear affine parameters per frame")
+    mt_iterations: int = _num(6, 0, 1000, "mode-tracking level-set steps per particle and frame")
+    residual_var: float = _num(2.0, 0.0, 1000.0, "Delta_r: expected mean-square residual displacement in pixels^2", lo_open=True)
+    obs_scale: float = _num(0.5, 0.0, 1000.0, "sigma_obs^2 as a multiple of the key contour length (larger = flatter weights)", lo_open=True)
+    ess_threshold: float = _num(0.5, 0.0, 1.0, "resample when ESS < ess_threshold * n_particles")
+    resampling: str = _choice("systematic", ("systematic", "stratified", "residual", "multinomial"), "resampling scheme")
+    estimate: str = _choice("mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle")
+    workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
 
 
 @dataclass(frozen=True)
@@ -72,6 +88,7 @@ class InitConfig:
 class OutputConfig:
     overview_frames: int = _num(12, 1, 64, "frames shown in overview.png")
     contour_points: int = _num(0, 0, 100000, "resample each contour to this many points (0 = one point per pixel of perimeter)")
+    probability: bool = field(default=False, metadata={"doc": "write probability/NNNN.png (0-255) per frame"})
 
 
 @dataclass(frozen=True)

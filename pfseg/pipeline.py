@@ -16,7 +16,7 @@ from .io.overview import write_overview
 from .io.readers import AXES, read_sequence
 from .io.writers import (REPORT_SCHEMA_VERSION, atomic_output_dir, check_output_dir, contours_document,
                          write_json, write_mask_volume, write_masks)
-from .tracking import TRACKERS, run_schedule
+from .tracking import TRACKERS, assess, run_schedule
 
 
 def frame_report(result, geometry) -> dict:
@@ -70,12 +70,16 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     rng = np.random.default_rng(seed)
     tracker = TRACKERS[config.tracker.method](config, rng)
     t2 = time.perf_counter()
-    if progress_factory is None:
-        result = run_schedule(tracker, sequence.frames, keys)
-    else:
-        with progress_factory(len(sequence)) as bar:
-            result = run_schedule(tracker, sequence.frames, keys, progress=bar.update)
+    try:
+        if progress_factory is None:
+            result = run_schedule(tracker, sequence.frames, keys)
+        else:
+            with progress_factory(len(sequence)) as bar:
+                result = run_schedule(tracker, sequence.frames, keys, progress=bar.update)
+    finally:
+        getattr(tracker, "close", lambda: None)()
     timings["track"] = time.perf_counter() - t2
+    assess(result.frames, getattr(tracker, "n", 1))
 
     masks = result.masks
     if not masks.any(axis=(1, 2)).all():
@@ -101,6 +105,11 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     }
     with atomic_output_dir(out, overwrite) as tmp:
         write_masks(tmp, masks)
+        if config.output.probability:
+            write_masks(tmp, [r.probability for r in result.frames], folder_name="probability", binary=False)
+        history = getattr(tracker, "history", None)
+        if history is not None:
+            history.save(tmp / "particles.npz")
         volume_name = write_mask_volume(tmp, masks, sequence.geometry)
         write_json(tmp / "contours.json", contours_document(masks, sequence.geometry, config.output.contour_points))
         write_overview(tmp / "overview.png", sequence.frames, masks, keys=set(keys),
@@ -109,7 +118,10 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
         timings["write"] = time.perf_counter() - t3
         timings["total"] = time.perf_counter() - t0
         report["outputs"] = {"masks": "masks/", "mask_volume": volume_name, "contours": "contours.json",
-                             "overview": "overview.png"}
+                             "overview": "overview.png",
+                             "probability": "probability/" if config.output.probability else None,
+                             "particles": "particles.npz" if history is not None else None}
+        report["suspect_frames"] = [r.index for r in result.frames if r.extra.get("suspect")]
         report["timings"] = {k: round(v, 4) for k, v in timings.items()}
         write_json(tmp / "report.json", report)
     return report

@@ -57,7 +57,9 @@ def test_png_folder(tmp_path, capsys, disk_seq):
     assert "outputs in" in out
     masks, report, contours = check_outputs(tmp_path / "out", 6)
     assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > 0.9
-    assert report["seed"] == 0 and report["config"]["tracker"]["method"] == "single"
+    assert report["seed"] == 0 and report["config"]["tracker"]["method"] == "deform_pfmt"
+    assert {"ess", "modes", "confidence", "suspect"} <= set(report["frames"][3])
+    assert (tmp_path / "out" / "particles.npz").exists()
     assert "physical" not in contours["frames"][0]["polygons"][0]
     assert not (tmp_path / "out" / "mask.mha").exists()
 

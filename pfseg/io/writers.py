@@ -56,13 +56,14 @@ def atomic_output_dir(out: Path, overwrite: bool):
         raise
 
 
-def write_masks(folder: Path, masks: np.ndarray):
+def write_masks(folder: Path, masks, folder_name="masks", binary=True):
+    """``folder/<folder_name>/NNNN.png``: 0/255 masks, or 0-255 maps with ``binary=False``."""
     from skimage import io as skio
 
-    (folder / "masks").mkdir()
+    (folder / folder_name).mkdir()
     for t, m in enumerate(masks):
-        skio.imsave(folder / "masks" / f"{t:04d}.png", (np.asarray(m, bool) * 255).astype(np.uint8),
-                    check_contrast=False)
+        img = (np.asarray(m, bool) * 255).astype(np.uint8) if binary else np.asarray(m, np.uint8)
+        skio.imsave(folder / folder_name / f"{t:04d}.png", img, check_contrast=False)
 
 
 def write_mask_volume(folder: Path, masks: np.ndarray, geometry: Geometry) -> str | None:

@@ -19,6 +19,9 @@ from .contour import extract_contours
 
 STATS_MODES = ("band", "window", "fixed", "global")
 MIN_CONTRAST = 0.02
+# sigma/tau never fall below this many noise standard deviations, so that at low contrast the
+# robust potentials still count the object's own noisy pixels as inliers
+NOISE_FACTOR = 2.0
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,7 @@ class Flow:
     stats: str = "band"
     stats_band: float = 6.0
     fixed_means: tuple | None = None
+    fixed_spread: float = 0.0
     edge_sigma: float = 1.5
     edge_lambda: float = 0.05
     balloon: float = 0.0
@@ -67,16 +71,20 @@ def edge_map(image, sigma, lam):
     return g, np.ascontiguousarray(g_r), np.ascontiguousarray(g_c)
 
 
-def region_means(image, phi, flow: Flow):
-    """(c_in, c_out) under the flow's statistics mode.
+def region_stats(image, phi, flow: Flow):
+    """(c_in, c_out, spread) under the flow's statistics mode.
 
     Means (the Chan-Vese minimisers for a fixed contour).  ``band``: inside/
-    outside within ``stats_band`` pixels of the zero level; ``window``: inside/outside within the contour's
-    bounding box grown by ``stats_band`` plus half its size; ``global``: means over the frame;
-    ``fixed``: ``flow.fixed_means``.
+    outside within ``stats_band`` pixels of the zero level; ``window``:
+    inside/outside within the contour's bounding box grown by
+    ``stats_band`` plus half its size; ``global``: over the frame;
+    ``fixed``: ``flow.fixed_means`` and ``flow.fixed_spread``.  ``spread``
+    is the pooled robust (MAD) standard deviation of the pixels about their
+    region's mean: the noise level.
     """
     if flow.stats == "fixed":
-        return tuple(float(v) for v in flow.fixed_means)
+        c_in, c_out = (float(v) for v in flow.fixed_means)
+        return c_in, c_out, float(flow.fixed_spread)
     inside = phi < 0
     if flow.stats == "global":
         sel_in, sel_out = inside, ~inside
@@ -91,15 +99,32 @@ def region_means(image, phi, flow: Flow):
                 m = int(np.ceil(flow.stats_band + 0.5 * max(np.ptp(rows), np.ptp(cols))))
                 near[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
         sel_in, sel_out = inside & near, ~inside & near
-    c_in = float(image[sel_in].mean()) if sel_in.any() else float(image.mean())
-    c_out = float(image[sel_out].mean()) if sel_out.any() else float(image.mean())
-    return c_in, c_out
+    return means_and_spread(image, sel_in, sel_out)
 
 
-def potential_scale(flow: Flow, c_in, c_out):
-    """sigma/tau of the potential and the normaliser of the region force."""
+def means_and_spread(image, sel_in, sel_out):
+    """Means of two pixel sets and their pooled robust standard deviation."""
+    fallback = float(image.mean())
+    c_in = float(image[sel_in].mean()) if sel_in.any() else fallback
+    c_out = float(image[sel_out].mean()) if sel_out.any() else fallback
+    residuals = np.concatenate([image[sel_in] - c_in, image[sel_out] - c_out])
+    spread = 1.4826 * float(np.median(np.abs(residuals - np.median(residuals)))) if len(residuals) else 0.0
+    return c_in, c_out, spread
+
+
+def region_means(image, phi, flow: Flow):
+    """(c_in, c_out) of :func:`region_stats`."""
+    return region_stats(image, phi, flow)[:2]
+
+
+def potential_scale(flow: Flow, c_in, c_out, spread=0.0):
+    """sigma/tau of the potential and the normaliser of the region force.
+
+    sigma/tau is ``potential_scale * |c_in - c_out|``, but at least
+    ``NOISE_FACTOR * spread``.
+    """
     contrast = max(abs(c_in - c_out), MIN_CONTRAST)
-    scale = flow.potential_scale * contrast
+    scale = max(flow.potential_scale * contrast, NOISE_FACTOR * spread)
     norm = float(kernels.rho(contrast, kernels.POTENTIAL_CODES[flow.potential], scale))
     return scale, max(norm, 1e-12)
 
@@ -118,13 +143,16 @@ def contour_length_and_edge(phi, g=None):
     return length, edge
 
 
-def energy(image, phi, flow: Flow, band=None, means=None, edges=None):
+def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=None):
     """Total energy E(Y, C) of the zero level of ``phi`` on ``image``.
 
     ``E = w_region * sum_band rho / norm + mu * length + w_edge * integral g ds``,
     the region sum taken over pixels within ``band`` (default
     ``flow.stats_band``) of the contour so that it is local like the
-    statistics.
+    statistics, or over the fixed ``window`` (r0, r1, c0, c1) when given:
+    compare different contours on one window, since a band sum grows with
+    the contour's length.  ``means`` is an optional (c_in, c_out, spread)
+    to use instead of measuring them.
 
     Returns
     -------
@@ -135,12 +163,16 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None):
     if image.shape != phi.shape:
         raise ValueError(f"image and phi must have the same shape, got {image.shape} and {phi.shape}")
     band = flow.stats_band if band is None else band
-    c_in, c_out = region_means(image, phi, flow) if means is None else means
-    scale, norm = potential_scale(flow, c_in, c_out)
+    c_in, c_out, spread = region_stats(image, phi, flow) if means is None else means
+    scale, norm = potential_scale(flow, c_in, c_out, spread)
     region = 0.0
     if flow.w_region > 0:
         code = kernels.POTENTIAL_CODES[flow.potential]
-        region = kernels.region_energy(image, phi, c_in, c_out, code, scale, float(band)) / norm
+        if window is None:
+            region = kernels.region_energy(image, phi, c_in, c_out, code, scale, float(band)) / norm
+        else:
+            r0, r1, c0, c1 = (int(v) for v in window)
+            region = kernels.window_energy(image, phi, c_in, c_out, code, scale, r0, r1, c0, c1) / norm
     g = None
     if flow.w_edge > 0:
         g = edges[0] if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)[0]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernels
-from .energy import Flow, edge_map, potential_scale, region_means
+from .energy import Flow, edge_map, potential_scale, region_stats
 from .sdf import reinitialise
 
 
@@ -15,7 +15,8 @@ def band_indices(phi, width):
     return rows.astype(np.int64), cols.astype(np.int64)
 
 
-def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None):
+def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
+           anchor_weight=0.0, reinit_start=True):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
     Parameters
@@ -35,6 +36,12 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         Steps between reinitialisations (and band and statistics updates).
     edges : tuple of three (M, N) ndarrays, optional
         Precomputed :func:`edge_map` of ``image``.
+    anchor_weight : float
+        Weight of the pull ``anchor_weight * (phi - phi_start)`` towards the
+        starting level set (mode tracking's ``d^2(C, C_hat) / Delta_r``).
+    reinit_start : bool
+        Reinitialise ``phi`` first; pass False when it already is a signed
+        distance out to ``max(band_width, flow.stats_band + 1)``.
 
     Returns
     -------
@@ -59,17 +66,20 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     dt = min(dt, 0.25 / diffusion) if diffusion > 0 else dt
     # phi must be a true distance out to the statistics band too, or |phi| < stats_band covers the frame
     reach = max(band_width, flow.stats_band + 1.0)
-    phi = np.ascontiguousarray(reinitialise(phi, reach))
+    if reinit_start:
+        phi = reinitialise(phi, reach)
+    phi = np.array(phi, dtype=np.float64, order="C")  # a copy: the caller's array is never changed
+    anchor = phi.copy() if anchor_weight > 0 else np.zeros((1, 1))
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)
         if len(rows) == 0:
             break
-        c_in, c_out = region_means(image, phi, flow)
-        scale, norm = potential_scale(flow, c_in, c_out)
+        c_in, c_out, spread = region_stats(image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
         for _ in range(min(reinit_every, iterations - done)):
             speed = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm,
-                                       flow.w_region, flow.w_edge, flow.mu, flow.balloon)
+                                       flow.w_region, flow.w_edge, flow.mu, flow.balloon, anchor, anchor_weight)
             kernels.apply_update(phi, rows, cols, speed, dt, reach)
             done += 1
         phi = np.ascontiguousarray(reinitialise(phi, reach))

@@ -83,7 +83,7 @@ def polygon_sdf_dense(points, starts, shape_r, shape_c):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_distance(segments, shape_r, shape_c, width):
     """Unsigned distance to line segments, exact within ``width``, ``width`` beyond.
 
@@ -128,16 +128,17 @@ def curvature_at(phi, i, j):
     return min(1.0, max(-1.0, kappa)), pr, pc, math.sqrt(g2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
-               w_region, w_edge, mu, balloon):
+               w_region, w_edge, mu, balloon, anchor, anchor_weight):
     """Level-set velocity ``d phi / dt`` at the band pixels ``(rows[k], cols[k])``.
 
     ``phi_t = |grad phi| (w_region F + mu kappa + w_edge g (kappa - balloon))
-    + w_edge grad g . grad phi`` with the normalised region force
-    ``F = clip((rho(Y - c_in) - rho(Y - c_out)) / norm, -1, 1)``: gradient
-    descent on the Chan-Vese + length + geodesic energy for a level set
-    that is negative inside.
+    + w_edge grad g . grad phi - anchor_weight (phi - anchor)`` with the
+    normalised region force ``F = clip((rho(Y - c_in) - rho(Y - c_out)) / norm, -1, 1)``:
+    gradient descent on the Chan-Vese + length + geodesic energy for a level
+    set that is negative inside, plus the pull ``d^2(C, C_hat) / Delta_r``
+    towards an anchor level set (the sampled contour of mode tracking).
     """
     out = np.empty(rows.shape[0])
     for k in range(rows.shape[0]):
@@ -154,10 +155,12 @@ def band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
             force += w_edge * g[i, j] * (kappa - balloon)
             advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
         out[k] = force * grad + advect
+        if anchor_weight > 0.0:
+            out[k] -= anchor_weight * (phi[i, j] - anchor[i, j])
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def apply_update(phi, rows, cols, speed, dt, clamp):
     """phi[band] += dt * speed, clamped to [-clamp, clamp] (in place)."""
     for k in range(rows.shape[0]):
@@ -165,7 +168,7 @@ def apply_update(phi, rows, cols, speed, dt, clamp):
         phi[rows[k], cols[k]] = min(clamp, max(-clamp, v))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def region_energy(image, phi, c_in, c_out, potential, scale, band):
     """Sum of rho(Y - c_in) inside and rho(Y - c_out) outside, over pixels with |phi| < band."""
     total = 0.0
@@ -180,3 +183,85 @@ def region_energy(image, phi, c_in, c_out, potential, scale, band):
                 else:
                     total += rho(y - c_out, potential, scale)
     return total
+
+
+@njit(cache=True, nogil=True)
+def window_energy(image, phi, c_in, c_out, potential, scale, r0, r1, c0, c1):
+    """Sum of rho(Y - c_in) inside and rho(Y - c_out) outside over rows r0:r1, columns c0:c1.
+
+    Unlike :func:`region_energy` the pixel set does not depend on the
+    contour, so energies of different contours on the same window compare
+    fairly (a band sum favours shorter contours: fewer pixels).
+    """
+    total = 0.0
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            y = image[i, j]
+            if phi[i, j] < 0.0:
+                total += rho(y - c_in, potential, scale)
+            else:
+                total += rho(y - c_out, potential, scale)
+    return total
+
+
+@njit(cache=True, nogil=True)
+def band_distance_values(segments, values, shape_r, shape_c, width):
+    """Like :func:`band_distance`, and the value at the nearest point of the segments.
+
+    ``values`` (S, 2) are the values at each segment's two ends, interpolated
+    linearly along it; pixels farther than ``width`` get distance ``width``
+    and value 0.  Extends a quantity defined on the contour (a normal
+    displacement) to the band around it, by closest point.
+    """
+    dist = np.full((shape_r, shape_c), width)
+    val = np.zeros((shape_r, shape_c))
+    w = int(math.ceil(width))
+    for s in range(segments.shape[0]):
+        ar = segments[s, 0]
+        ac = segments[s, 1]
+        br = segments[s, 2]
+        bc = segments[s, 3]
+        dr = br - ar
+        dc = bc - ac
+        length2 = dr * dr + dc * dc
+        r_lo = max(0, int(math.floor(min(ar, br))) - w)
+        r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
+        c_lo = max(0, int(math.floor(min(ac, bc))) - w)
+        c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+        for i in range(r_lo, r_hi + 1):
+            for j in range(c_lo, c_hi + 1):
+                t = 0.0
+                if length2 > 0.0:
+                    t = min(1.0, max(0.0, ((i - ar) * dr + (j - ac) * dc) / length2))
+                er = i - (ar + t * dr)
+                ec = j - (ac + t * dc)
+                d = math.sqrt(er * er + ec * ec)
+                if d < dist[i, j]:
+                    dist[i, j] = d
+                    val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
+    return dist, val
+
+
+@njit(cache=True, nogil=True)
+def warp_affine(phi, m00, m01, m10, m11, off_r, off_c, clamp):
+    """``out[x] = phi(M x + off)`` by bilinear interpolation, clamped to [-clamp, clamp].
+
+    ``M = [[m00, m01], [m10, m11]]`` maps output (row, column) to input
+    coordinates; samples outside the grid take the nearest border value.
+    """
+    m, n = phi.shape
+    out = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            r = m00 * i + m01 * j + off_r
+            c = m10 * i + m11 * j + off_c
+            r = min(max(r, 0.0), m - 1.0)
+            c = min(max(c, 0.0), n - 1.0)
+            r0 = min(int(r), m - 2) if m > 1 else 0
+            c0 = min(int(c), n - 2) if n > 1 else 0
+            fr = r - r0
+            fc = c - c0
+            v = ((1 - fr) * (1 - fc) * phi[r0, c0] + (1 - fr) * fc * phi[r0, c0 + 1]
+                 + fr * (1 - fc) * phi[r0 + 1, c0] + fr * fc * phi[r0 + 1, c0 + 1])
+            out[i, j] = min(clamp, max(-clamp, v))
+    return out

@@ -23,6 +23,7 @@ class FrameResult:
     source: int | None
     seconds: float
     extra: dict = field(default_factory=dict)
+    probability: np.ndarray | None = None  # (M, N) uint8, 0-255: the weighted share of particles covering a pixel
 
     @property
     def area(self) -> int:

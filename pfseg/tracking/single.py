@@ -7,17 +7,23 @@ from dataclasses import replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import edge_map, energy, evolve, sdf_from_mask
+from ..levelset import edge_map, energy, evolve, means_and_spread, sdf_from_mask
 from .base import FrameResult, flow_from_config
 
 
-def key_means(image, mask, band):
-    """Inside/outside medians of a key frame, outside taken within ``band`` pixels of the region."""
+def key_stats(image, mask, band):
+    """Means and noise of a key frame: inside the region, and outside within ``band`` pixels of it."""
     phi = sdf_from_mask(mask)
     outside = (phi > 0) & (phi < band)
-    c_in = float(np.median(image[mask]))
-    c_out = float(np.median(image[outside])) if outside.any() else float(np.median(image[~mask]))
-    return c_in, c_out
+    if not outside.any():
+        outside = ~np.asarray(mask, bool)
+    return means_and_spread(image, np.asarray(mask, bool), outside)
+
+
+def fixed_flow(flow, image, mask, band):
+    """The flow with region statistics fixed from a key frame."""
+    c_in, c_out, spread = key_stats(image, mask, band)
+    return replace(flow, fixed_means=(c_in, c_out), fixed_spread=spread)
 
 
 class SingleTracker:
@@ -36,16 +42,20 @@ class SingleTracker:
 
     def _result(self, index, image, phi, flow, is_key, edges):
         e = energy(image, phi, flow, edges=edges)
-        return FrameResult(index=index, mask=phi < 0, energy=e["total"], is_key=is_key, source=None, seconds=0.0,
-                           extra={"c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"]})
+        mask = phi < 0
+        return FrameResult(index=index, mask=mask, energy=e["total"], is_key=is_key, source=None, seconds=0.0,
+                           extra={"ess": 1.0, "modes": 1, "c_in": e["c_in"], "c_out": e["c_out"],
+                                  "length": e["length"], "region_per_length": e["region"] / max(e["length"], 1.0)},
+                           probability=(mask * 255).astype(np.uint8))
 
     def start(self, index, image, mask):
         flow = self.flow
         if flow.stats == "fixed":
-            flow = replace(flow, fixed_means=key_means(image, mask, self.config.energy.stats_band))
+            flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
         phi = sdf_from_mask(mask)
         result = self._result(index, image, phi, flow, True, self._edges(image))
         result.mask = np.asarray(mask, dtype=bool).copy()
+        result.probability = (result.mask * 255).astype(np.uint8)
         return (phi, flow), result
 
     def step(self, index, image, state):

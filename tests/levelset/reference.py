@@ -55,7 +55,8 @@ def _shift(a, dr, dc):
     return a[np.ix_(r, c)]
 
 
-def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_edge, mu, balloon):
+def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_edge, mu, balloon,
+          anchor=None, anchor_weight=0.0):
     """Dense d phi / dt of the same scheme as kernels.band_speed."""
     pr = 0.5 * (_shift(phi, 1, 0) - _shift(phi, -1, 0))
     pc = 0.5 * (_shift(phi, 0, 1) - _shift(phi, 0, -1))
@@ -71,10 +72,44 @@ def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_e
     if w_edge > 0:
         force = force + w_edge * g * (kappa - balloon)
         advect = w_edge * (g_r * pr + g_c * pc)
-    return force * np.sqrt(g2) + advect
+    out = force * np.sqrt(g2) + advect
+    if anchor_weight > 0:
+        out = out - anchor_weight * (phi - anchor)
+    return out
 
 
 def region_energy(image, phi, c_in, c_out, kind, scale, band):
     near = np.abs(phi) < band
     inside = phi < 0
     return float(rho(image - c_in, kind, scale)[near & inside].sum() + rho(image - c_out, kind, scale)[near & ~inside].sum())
+
+
+def band_distance_values(segments, values, shape, width):
+    grid = np.stack(np.mgrid[: shape[0], : shape[1]], -1).reshape(-1, 2).astype(float)
+    best = np.full(len(grid), float(width))
+    val = np.zeros(len(grid))
+    for (r0, c0, r1, c1), (v0, v1) in zip(segments, values):
+        a, b = np.array([r0, c0]), np.array([r1, c1])
+        ab = b - a
+        t = np.clip(((grid - a) @ ab) / (ab @ ab), 0, 1) if ab @ ab > 0 else np.zeros(len(grid))
+        d = np.linalg.norm(grid - (a + t[:, None] * ab), axis=1)
+        closer = d < best
+        best[closer] = d[closer]
+        val[closer] = ((1 - t) * v0 + t * v1)[closer]
+    return best.reshape(shape), val.reshape(shape)
+
+
+def warp_affine(phi, matrix, offset, clamp):
+    from scipy import ndimage
+
+    m, n = phi.shape
+    rr, cc = np.mgrid[:m, :n].astype(float)
+    r = np.clip(matrix[0][0] * rr + matrix[0][1] * cc + offset[0], 0, m - 1)
+    c = np.clip(matrix[1][0] * rr + matrix[1][1] * cc + offset[1], 0, n - 1)
+    return np.clip(ndimage.map_coordinates(phi, [r, c], order=1, mode="nearest"), -clamp, clamp)
+
+
+def window_energy(image, phi, c_in, c_out, kind, scale, window):
+    r0, r1, c0, c1 = window
+    img, p = image[r0:r1, c0:c1], phi[r0:r1, c0:c1]
+    return float(np.where(p < 0, rho(img - c_in, kind, scale), rho(img - c_out, kind, scale)).sum())

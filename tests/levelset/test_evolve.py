@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pfseg.levelset import Flow, edge_map, energy, evolve, sdf_from_mask, sdf_from_polygons
-from pfseg.levelset.energy import potential_scale, region_means
+from pfseg.levelset.energy import potential_scale, region_stats
 from pfseg.levelset import kernels
 
 from . import reference as ref
@@ -80,8 +80,8 @@ def dense_reference_evolve(phi, image, flow, iterations, dt, reinit_every):
     phi = sdf_from_mask(phi < 0)
     done = 0
     while done < iterations:
-        c_in, c_out = region_means(image, phi, flow)
-        scale, norm = potential_scale(flow, c_in, c_out)
+        c_in, c_out, spread = region_stats(image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
         for _ in range(min(reinit_every, iterations - done)):
             v = ref.speed(phi, image, np.zeros_like(phi), 0, 0, c_in, c_out, flow.potential, scale, norm,
                           flow.w_region, 0.0, flow.mu, 0.0)

@@ -67,9 +67,10 @@ def test_band_speed_matches_dense_reference(kind, weights):
     w_region, w_edge, mu, balloon = weights
     rows, cols = (a.astype(np.int64) for a in np.nonzero(np.abs(phi) < 100))
     code = kernels.POTENTIAL_CODES[kind]
+    anchor = phi + rng.normal(0, 0.5, shape)
     got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
-                             w_region, w_edge, mu, balloon)
-    want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon)
+                             w_region, w_edge, mu, balloon, anchor, 0.3)
+    want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon, anchor, 0.3)
     np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
 
 
@@ -100,3 +101,32 @@ def test_contour_segments_lie_on_the_zero_level():
     for pts in (segs[:, :2], segs[:, 2:]):
         vals = ndimage.map_coordinates(phi, pts.T, order=1)
         assert np.abs(vals).max() < 1e-9
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 10**6), width=st.floats(1.5, 6))
+def test_band_distance_values_matches_reference(seed, width):
+    rng = np.random.default_rng(seed)
+    segs = np.ascontiguousarray(rng.uniform(0, 20, (5, 4)))
+    values = np.ascontiguousarray(rng.normal(size=(5, 2)))
+    dist, val = kernels.band_distance_values(segs, values, 20, 22, width)
+    want_d, want_v = ref.band_distance_values(segs, values, (20, 22), width)
+    np.testing.assert_allclose(dist, want_d, atol=1e-9)
+    # both visit the segments in the same order and keep the first of equal distances
+    np.testing.assert_allclose(val, want_v, atol=1e-6)
+
+
+@pytest.mark.parametrize("matrix, offset", [(((1, 0), (0, 1)), (0.3, -1.7)), (((0.9, 0.2), (-0.1, 1.1)), (2.0, -3.0))])
+def test_warp_affine_matches_reference(matrix, offset):
+    phi = sdf_from_mask(disk((30, 34), 15, 16, 8))
+    got = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], offset[0], offset[1], 6.0)
+    np.testing.assert_allclose(got, ref.warp_affine(phi, matrix, offset, 6.0), atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", POTENTIALS)
+def test_window_energy_matches_reference(kind):
+    rng = np.random.default_rng(4)
+    image = rng.uniform(0, 1, (20, 22))
+    phi = sdf_from_mask(disk((20, 22), 10, 11, 6))
+    got = kernels.window_energy(image, phi, 0.7, 0.3, kernels.POTENTIAL_CODES[kind], 0.2, 2, 17, 3, 20)
+    assert got == pytest.approx(ref.window_energy(image, phi, 0.7, 0.3, kind, 0.2, (2, 17, 3, 20)), rel=1e-12)

@@ -1,0 +1,98 @@
+"""Accuracy benchmark: every pfseg method and three scikit-image baselines on the challenge sequences.
+
+    python -m benchmarks.accuracy [--cases a_low_contrast_deform,...] [--methods deform_pfmt,...] [--seed 0]
+
+Prints, per case and method, mean and min Dice over the tracked frames (the
+first frame is the given outline and is excluded), the number of lost frames
+(Dice < 0.5) and the time per frame. pfseg runs with its defaults (no config
+file) except for the method.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pfseg.config import load_config
+from pfseg.tracking import TRACKERS, run_schedule
+
+from .baselines import BASELINES, run_baseline
+from .challenges import CHALLENGES, make
+
+
+def dice(a, b):
+    total = a.sum() + b.sum()
+    return 1.0 if total == 0 else 2.0 * np.logical_and(a, b).sum() / total
+
+
+def run_pfseg(method, frames, first_mask, seed, overrides=()):
+    config = load_config(overrides=[f"tracker.method={method}", *overrides])
+    tracker = TRACKERS[method](config, np.random.default_rng(seed))
+    try:
+        return run_schedule(tracker, frames, {0: first_mask}).masks
+    finally:
+        getattr(tracker, "close", lambda: None)()
+
+
+def score(masks, truth):
+    d = np.array([dice(m, t) for m, t in zip(masks[1:], truth[1:])])
+    return {"mean": float(d.mean()), "min": float(d.min()), "lost": int((d < 0.5).sum())}
+
+
+def evaluate(cases, methods, seed=0, overrides=()):
+    rows = []
+    for case in cases:
+        frames, truth = make(case, seed)
+        for method in methods:
+            t0 = time.perf_counter()
+            if method in BASELINES:
+                masks = run_baseline(BASELINES[method], frames, truth[0])
+            else:
+                masks = run_pfseg(method, frames, truth[0], seed, overrides)
+            per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
+            rows.append({"case": case, "method": method, **score(masks, truth), "s_per_frame": per_frame})
+            r = rows[-1]
+            print(f"{case:24s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:2d}  "
+                  f"{1000 * per_frame:7.1f} ms/frame", flush=True)
+    return rows
+
+
+def markdown_table(rows, methods):
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    lookup = {(r["case"], r["method"]): r for r in rows}
+    lines = ["| case | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    for case in cases:
+        cells = []
+        for m in methods:
+            r = lookup[(case, m)]
+            cells.append(f"{r['mean']:.3f} / {r['min']:.2f} / {r['lost']}")
+        lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    means = [np.mean([lookup[(c, m)]["mean"] for c in cases]) for m in methods]
+    lines.append("| **mean Dice** | " + " | ".join(f"**{v:.3f}**" for v in means) + " |")
+    times = [np.mean([lookup[(c, m)]["s_per_frame"] for c in cases]) * 1000 for m in methods]
+    lines.append("| ms per frame | " + " | ".join(f"{v:.0f}" for v in times) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cases", default=",".join(CHALLENGES))
+    parser.add_argument("--methods", default=",".join(list(TRACKERS) + list(BASELINES)))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--markdown", type=Path, default=None, help="also write the table to this file")
+    args = parser.parse_args(argv)
+    methods = args.methods.split(",")
+    rows = evaluate(args.cases.split(","), methods, args.seed, args.overrides)
+    table = markdown_table(rows, methods)
+    print("\nmean Dice / min Dice / lost frames (Dice < 0.5), frames 1..19 of each case\n")
+    print(table)
+    if args.markdown:
+        args.markdown.write_text(table + "\n")
+
+
+if __name__ == "__main__":
+    main()

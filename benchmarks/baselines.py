@@ -1,0 +1,41 @@
+"""What a user would script with scikit-image, each frame started from the previous frame's result."""
+
+from __future__ import annotations
+
+import numpy as np
+from skimage.segmentation import inverse_gaussian_gradient, morphological_chan_vese, morphological_geodesic_active_contour
+
+NUM_ITER = 50
+WINDOW_MARGIN = 12
+
+
+def mcv_whole_frame(frame, prev):
+    return morphological_chan_vese(frame, NUM_ITER, init_level_set=prev, smoothing=1).astype(bool)
+
+
+def mgac(frame, prev):
+    gimage = inverse_gaussian_gradient(frame, alpha=100, sigma=2)
+    return morphological_geodesic_active_contour(gimage, NUM_ITER, init_level_set=prev, smoothing=1,
+                                                 balloon=0, threshold="auto").astype(bool)
+
+
+def mcv_window(frame, prev):
+    rows, cols = np.nonzero(prev)
+    out = np.zeros_like(prev, dtype=bool)
+    if len(rows) == 0:
+        return out
+    r0, r1 = max(rows.min() - WINDOW_MARGIN, 0), min(rows.max() + WINDOW_MARGIN + 1, frame.shape[0])
+    c0, c1 = max(cols.min() - WINDOW_MARGIN, 0), min(cols.max() + WINDOW_MARGIN + 1, frame.shape[1])
+    out[r0:r1, c0:c1] = morphological_chan_vese(frame[r0:r1, c0:c1], NUM_ITER, init_level_set=prev[r0:r1, c0:c1],
+                                                smoothing=1).astype(bool)
+    return out
+
+
+BASELINES = {"skimage_mcv": mcv_whole_frame, "skimage_mgac": mgac, "skimage_mcv_window": mcv_window}
+
+
+def run_baseline(fn, frames, first_mask):
+    masks = [np.asarray(first_mask, bool)]
+    for frame in frames[1:]:
+        masks.append(fn(frame, masks[-1]))
+    return np.stack(masks)

@@ -1,0 +1,140 @@
+"""Effective bases of the deformation: what the particle filter samples.
+
+``DeformBasis``: translation (2) plus the normal displacement at K basis
+points spaced by arclength on the contour, interpolated periodically
+(cubic spline or band-limited Fourier) to every contour point.
+``AffineBasis``: the 6 affine parameters about the region's centroid.
+
+Each basis moves a level set by a state vector ``v`` (the per-frame change,
+the velocity of the Gauss-Markov dynamics) and returns a signed distance.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ..levelset import kernels, reinitialise
+from ..levelset.contour import extract_contours
+
+INTERPOLATIONS = ("spline", "fourier")
+
+
+def periodic_basis_matrix(s, K, kind="spline"):
+    """(P, K) matrix taking values at the knots k / K (k = 0..K-1) to values at ``s`` in [0, 1).
+
+    The interpolant is periodic with period 1: a periodic cubic spline or
+    the band-limited trigonometric interpolant (Dirichlet kernel).
+    """
+    s = np.asarray(s, dtype=float) % 1.0
+    if K < 3:
+        raise ValueError(f"K must be >= 3, got {K}")
+    if kind == "spline":
+        return _spline_matrix(K)(s)
+    if kind == "fourier":
+        x = s[:, None] - np.arange(K)[None, :] / K
+        m = np.arange(-(K // 2), K // 2 + 1)
+        weights = np.ones(len(m))
+        if K % 2 == 0:
+            weights[[0, -1]] = 0.5  # split the Nyquist term so the interpolant is real
+        return (weights * np.cos(2 * np.pi * x[..., None] * m)).sum(-1) / K
+    raise ValueError(f"kind must be one of {INTERPOLATIONS}, got {kind!r}")
+
+
+@lru_cache(maxsize=32)
+def _spline_matrix(K):
+    knots = np.arange(K + 1) / K
+    eye = np.vstack([np.eye(K), np.eye(K)[:1]])
+    return CubicSpline(knots, eye, bc_type="periodic")
+
+
+def contour_parametrisation(phi, reach):
+    """Zero-level segments of ``phi`` and the arclength parameter of their ends.
+
+    Components are closed (``phi`` is padded), ordered longest first, each
+    starting at its top-most point; the parameter runs over their
+    concatenated length, normalised to [0, 1).
+
+    Returns
+    -------
+    segments : (S, 4) ndarray of (r0, c0, r1, c1)
+    s : (S, 2) ndarray, parameter of each segment's two ends
+    """
+    padded = np.pad(phi, 1, constant_values=reach)
+    comps = [c - 1.0 for c in extract_contours(padded) if len(c) >= 3]
+    if not comps:
+        return np.empty((0, 4)), np.empty((0, 2))
+    comps.sort(key=lambda c: -np.hypot(*np.diff(c, axis=0).T).sum())
+    segments, params, start = [], [], 0.0
+    for c in comps:
+        closed = c[:-1] if np.allclose(c[0], c[-1]) else c
+        top = int(np.lexsort((closed[:, 1], closed[:, 0]))[0])
+        closed = np.roll(closed, -top, axis=0)
+        ring = np.vstack([closed, closed[:1]])
+        seg_len = np.hypot(*np.diff(ring, axis=0).T)
+        cum = start + np.concatenate([[0.0], np.cumsum(seg_len)])
+        segments.append(np.hstack([ring[:-1], ring[1:]]))
+        params.append(np.column_stack([cum[:-1], cum[1:]]))
+        start = cum[-1]
+    total = max(start, 1e-12)
+    return np.ascontiguousarray(np.vstack(segments)), np.vstack(params) / total
+
+
+class DeformBasis:
+    """Translation (rows, columns) and K normal displacements at arclength-spaced basis points."""
+
+    name = "deform"
+
+    def __init__(self, K=8, interpolation="spline"):
+        if K < 3:
+            raise ValueError(f"K must be >= 3, got {K}")
+        self.K = K
+        self.interpolation = interpolation
+        self.dim = 2 + K
+
+    def noise_std(self, translation_px, deform_px, affine_frac):
+        return np.r_[translation_px, translation_px, np.full(self.K, deform_px)]
+
+    def apply(self, phi, v, reach):
+        """Move the zero level of ``phi`` by the state ``v``; returns a signed distance out to ``reach``."""
+        v = np.asarray(v, dtype=float)
+        segments, s = contour_parametrisation(phi, reach)
+        if len(segments) == 0:
+            return phi.copy()
+        shape = phi.shape
+        if np.any(v[2:]):
+            B = periodic_basis_matrix(s.ravel(), self.K, self.interpolation)
+            ends = np.ascontiguousarray((B @ v[2:]).reshape(-1, 2))
+            dist, disp = kernels.band_distance_values(segments, ends, shape[0], shape[1], float(reach))
+            moved = np.where(phi < 0, -dist, dist) - disp
+        else:
+            moved = phi
+        if v[0] or v[1]:
+            moved = kernels.warp_affine(np.ascontiguousarray(moved, dtype=np.float64), 1.0, 0.0, 0.0, 1.0,
+                                        -v[0], -v[1], float(reach))
+        return reinitialise(moved, reach)
+
+
+class AffineBasis:
+    """x' = c + (I + [[a, b], [c, d]]) (x - c) + t about the region's centroid c; state (a, b, c, d, t_r, t_c)."""
+
+    name = "affine"
+    dim = 6
+
+    def noise_std(self, translation_px, deform_px, affine_frac):
+        return np.r_[np.full(4, affine_frac), translation_px, translation_px]
+
+    def apply(self, phi, v, reach):
+        v = np.asarray(v, dtype=float)
+        inside = np.argwhere(phi < 0)
+        if len(inside) == 0:
+            return phi.copy()
+        centre = inside.mean(axis=0)
+        M = np.eye(2) + v[:4].reshape(2, 2)
+        Minv = np.linalg.inv(M)
+        offset = centre - Minv @ (centre + v[4:6])
+        moved = kernels.warp_affine(np.ascontiguousarray(phi, dtype=np.float64), Minv[0, 0], Minv[0, 1], Minv[1, 0],
+                                    Minv[1, 1], offset[0], offset[1], float(reach))
+        return reinitialise(moved, reach)

@@ -1,0 +1,248 @@
+"""Particle filters on level-set contours: deform PF-MT, affine PF-MT and Condensation.
+
+One filter step (design.md section 4) reads as propose -> mode-track ->
+reweight -> estimate -> resample:
+
+1. propose: ``v_t = A v_{t-1} + n_t`` in the effective basis, applied to
+   each particle's contour;
+2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
+   d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
+3. reweight: ``w_t ∝ w_{t-1} exp(-E / sigma_obs^2) exp(-d^2 / Delta_r)``;
+4. estimate: the weighted-mean SDF thresholded at zero (or the MAP
+   particle), a probability map, ESS and the number of distinct modes;
+5. resample when ESS < ess_threshold * N.
+
+Energies are made comparable across particles by giving them all the same
+region means in a frame: from the key frame (``region_stats: fixed``) or
+measured around the propagated estimate.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..config import Config
+from ..levelset import edge_map, energy, evolve, extract_contours, region_stats, reinitialise, sdf_from_mask
+from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
+from .bases import AffineBasis, DeformBasis
+from .base import FrameResult, flow_from_config
+from .single import fixed_flow
+
+
+@dataclass
+class FilterState:
+    phis: list            # N signed distances (M, N) of the current particles
+    v: np.ndarray         # (N, d) effective-basis velocities
+    weights: Weights
+    ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
+    flow: object          # the key frame's flow (fixed means when configured)
+    estimate: np.ndarray  # (M, N) signed distance of the last estimate
+    scale: float          # sigma_obs^2: the energy scale of the likelihood
+    radius: float         # equivalent radius of the key region: the unit of deformation noise
+
+
+def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
+    """Number of groups of particles whose masks agree (Dice > dice_same), holding at least min_weight."""
+    order = np.argsort(-W)
+    reps, mass = [], []
+    areas = masks.reshape(len(masks), -1).sum(axis=1)
+    flat = masks.reshape(len(masks), -1)
+    for i in order:
+        for g, r in enumerate(reps):
+            inter = np.count_nonzero(flat[i] & flat[r])
+            if 2.0 * inter / max(areas[i] + areas[r], 1) > dice_same:
+                mass[g] += W[i]
+                break
+        else:
+            reps.append(i)
+            mass.append(W[i])
+    return int(sum(m >= min_weight for m in mass))
+
+
+def common_window(masks, margin):
+    """(r0, r1, c0, c1): the bounding box of every mask grown by ``margin``, clipped to the frame."""
+    any_mask = masks.any(axis=0)
+    shape = any_mask.shape
+    if not any_mask.any():
+        return 0, shape[0], 0, shape[1]
+    rows = np.flatnonzero(any_mask.any(axis=1))
+    cols = np.flatnonzero(any_mask.any(axis=0))
+    m = int(np.ceil(margin))
+    return (max(rows[0] - m, 0), min(rows[-1] + m + 1, shape[0]), max(cols[0] - m, 0), min(cols[-1] + m + 1, shape[1]))
+
+
+def particle_polygons(phi):
+    """Closed zero-level polygons of one particle (last vertex not repeated), for the history."""
+    return [c[:-1] for c in extract_contours(phi) if len(c) >= 4]
+
+
+class ParticleTracker:
+    """The shared particle-filter loop; subclasses choose the basis and whether to mode-track."""
+
+    name = "particle"
+    mode_tracking = True
+
+    def __init__(self, config: Config, rng: np.random.Generator):
+        self.config = config
+        self.rng = rng
+        tc = config.tracker
+        self.n = tc.n_particles
+        self.basis = self.make_basis()
+        self.base_flow = flow_from_config(config, fixed_means=(0.0, 1.0))
+        self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
+        workers = tc.workers or os.cpu_count() or 1
+        self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+        self.history = ParticleHistory()
+
+    def make_basis(self):
+        raise NotImplementedError
+
+    # --- helpers -------------------------------------------------------------------------
+
+    def _map(self, fn, items):
+        if self.pool is None:
+            return [fn(x) for x in items]
+        return list(self.pool.map(fn, items))
+
+    def _edges(self, image):
+        f = self.base_flow
+        return edge_map(image, f.edge_sigma, f.edge_lambda) if f.w_edge > 0 else None
+
+    def _frame_flow(self, image, state_flow, estimate):
+        """The flow of this frame: every particle shares the region means."""
+        if state_flow.stats == "fixed":
+            return state_flow
+        c_in, c_out, spread = region_stats(image, estimate, state_flow)
+        return replace(state_flow, stats="fixed", fixed_means=(c_in, c_out), fixed_spread=spread)
+
+    def _record(self, index, source, phis, v, weights, ancestors):
+        pts, off, parts = pack_polygons([particle_polygons(p) for p in phis])
+        self.history.add(FrameParticles(index=index, source=source, points=pts, offsets=off, parts=parts,
+                                        states=v.astype(np.float32), log_weights=weights.lw.copy(),
+                                        ancestors=ancestors.astype(np.int32)))
+
+    # --- the tracker interface -----------------------------------------------------------
+
+    def start(self, index, image, mask):
+        flow = self.base_flow
+        if flow.stats == "fixed":
+            flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
+        phi = reinitialise(sdf_from_mask(mask), self.reach)
+        e = energy(image, phi, flow, edges=self._edges(image))
+        length = max(e["length"], 1.0)
+        scale = self.config.tracker.obs_scale * length
+        phis = [phi] * self.n  # shared until moved: every move returns a new array
+        v = np.zeros((self.n, self.basis.dim))
+        weights = Weights.uniform(self.n)
+        ancestors = np.full(self.n, -1)
+        state = FilterState(phis, v, weights, np.arange(self.n), flow, phi, scale, float(np.sqrt(mask.sum() / np.pi)))
+        self._record(index, None, phis, v, weights, ancestors)
+        result = FrameResult(index=index, mask=np.asarray(mask, bool).copy(), energy=e["total"], is_key=True,
+                             source=None, seconds=0.0,
+                             extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
+                                    "c_out": e["c_out"], "length": e["length"], "region_per_length": e["region"] / length})
+        result.probability = (result.mask * 255).astype(np.uint8)
+        return state, result
+
+    def _propose(self, state):
+        tc = self.config.tracker
+        std = self.basis.noise_std(tc.translation_noise, tc.deform_noise * state.radius, tc.affine_noise)
+        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
+        return tc.ar_coef * state.v + noise
+
+    def step(self, index, image, state: FilterState):
+        tc, ls = self.config.tracker, self.config.levelset
+        edges = self._edges(image)
+        flow = self._frame_flow(image, state.flow, state.estimate)
+
+        # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
+        v = self._propose(state)
+        sampled = self._map(lambda i: self.basis.apply(state.phis[i], v[i], self.reach), range(self.n))
+
+        # 2. mode-track
+        anchor_weight = 1.0 / (tc.residual_var * self.reach)
+        if self.mode_tracking and tc.mt_iterations > 0:
+            def track_mode(i):
+                return evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
+                              reinit_every=ls.reinit_every, edges=edges, anchor_weight=anchor_weight,
+                              reinit_start=False)
+            phis = self._map(track_mode, range(self.n))
+        else:
+            phis = sampled
+
+        # 3. reweight, every particle's region energy on one window that holds them all
+        stack = np.stack(phis)
+        masks = stack < 0
+        window = common_window(masks, self.reach)
+
+        def cost(i):
+            e = energy(image, phis[i], flow, edges=edges, window=window)
+            near = np.abs(sampled[i]) < ls.band_width
+            d2 = float(np.mean((phis[i][near] - sampled[i][near]) ** 2)) if near.any() else 0.0
+            return e["total"], d2
+
+        costs = np.array(self._map(cost, range(self.n)))
+        delta = -costs[:, 0] / state.scale
+        if self.mode_tracking:
+            delta -= costs[:, 1] / tc.residual_var
+        weights = state.weights.add(delta - delta.max())
+        W = weights.W
+
+        # 4. estimate
+        if tc.estimate == "map":
+            est_phi = phis[int(np.argmax(W))]
+        else:
+            est_phi = np.tensordot(W, stack, axes=1)
+        est_mask = est_phi < 0
+        e = energy(image, est_phi, flow, edges=edges)
+        probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
+        ess = weights.ESS
+        self._record(index, None, phis, v, weights, state.ancestors)
+
+        # 5. resample
+        ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
+        new_state = FilterState([phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
+                                reinitialise(est_phi, self.reach), state.scale, state.radius)
+        length = max(e["length"], 1.0)
+        result = FrameResult(index=index, mask=est_mask, energy=e["total"], is_key=False, source=None, seconds=0.0,
+                             extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,
+                                    "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
+                                    "region_per_length": e["region"] / length})
+        result.probability = probability
+        return new_state, result
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+class DeformPFMT(ParticleTracker):
+    """Translation + K arclength-spaced normal deformations sampled; the residual mode-tracked."""
+
+    name = "deform_pfmt"
+
+    def make_basis(self):
+        return DeformBasis(self.config.tracker.K, self.config.tracker.interpolation)
+
+
+class AffinePFMT(ParticleTracker):
+    """The 6 affine parameters sampled; all non-affine deformation mode-tracked."""
+
+    name = "affine_pfmt"
+
+    def make_basis(self):
+        return AffineBasis()
+
+
+class Condensation(ParticleTracker):
+    """Affine sampling weighted by the likelihood alone, no mode tracking (the sources' baseline)."""
+
+    name = "condensation"
+    mode_tracking = False
+
+    def make_basis(self):
+        return AffineBasis()
