@@ -5,7 +5,8 @@
 Prints, per case and method, mean and min Dice over the tracked frames (the
 first frame is the given outline and is excluded), the number of lost frames
 (Dice < 0.5) and the time per frame. pfseg runs with its defaults (no config
-file) except for the method.
+file) except for the method. ``make bench`` runs it and writes the table to
+benchmarks/accuracy.md.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pfseg.config import load_config
 from pfseg.tracking import TRACKERS, run_schedule
 
 from .baselines import BASELINES, run_baseline
-from .challenges import CHALLENGES, make
+from .challenges import CASES, make
 
 
 def dice(a, b):
@@ -70,8 +71,10 @@ def markdown_table(rows, methods):
             r = lookup[(case, m)]
             cells.append(f"{r['mean']:.3f} / {r['min']:.2f} / {r['lost']}")
         lines.append(f"| {case} | " + " | ".join(cells) + " |")
-    means = [np.mean([lookup[(c, m)]["mean"] for c in cases]) for m in methods]
-    lines.append("| **mean Dice** | " + " | ".join(f"**{v:.3f}**" for v in means) + " |")
+    synthetic = [c for c in cases if not c.startswith("mri_")]
+    if synthetic:
+        means = [np.mean([lookup[(c, m)]["mean"] for c in synthetic]) for m in methods]
+        lines.append("| **mean Dice, synthetic (a)-(f)** | " + " | ".join(f"**{v:.3f}**" for v in means) + " |")
     times = [np.mean([lookup[(c, m)]["s_per_frame"] for c in cases]) * 1000 for m in methods]
     lines.append("| ms per frame | " + " | ".join(f"{v:.0f}" for v in times) + " |")
     return "\n".join(lines)
@@ -79,7 +82,7 @@ def markdown_table(rows, methods):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--cases", default=",".join(CHALLENGES))
+    parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--methods", default=",".join(list(TRACKERS) + list(BASELINES)))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
@@ -88,7 +91,7 @@ def main(argv=None):
     methods = args.methods.split(",")
     rows = evaluate(args.cases.split(","), methods, args.seed, args.overrides)
     table = markdown_table(rows, methods)
-    print("\nmean Dice / min Dice / lost frames (Dice < 0.5), frames 1..19 of each case\n")
+    print("\nmean Dice / min Dice / lost frames (Dice < 0.5) over every frame but the first (the given outline)\n")
     print(table)
     if args.markdown:
         args.markdown.write_text(table + "\n")

@@ -8,9 +8,12 @@
 (f) affine / viewpoint change (rotation, anisotropic scaling) in low contrast.
 
 Frames are float in [0, 1]; the truth is the whole object, occluded parts included.
+Two real MRI cases from sample_data/ follow them (``REAL``).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
@@ -135,6 +138,29 @@ CHALLENGES = {
 }
 
 
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+
+
+def _real(volume, truth):
+    """A sample volume read as pfseg reads it (robust percentiles), with its truth masks."""
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import read_sequence
+
+    frames = read_sequence(SAMPLE / volume).frames.astype(np.float64)
+    return frames, sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / truth))) > 0
+
+
+REAL = {
+    # reference masks made semi-automatically by thresholding (sample_data/README.md)
+    "mri_ventricles": lambda rng: _real("colin27_ventricles.nii.gz", "colin27_ventricles_reference.nii.gz"),
+    # the AAL atlas label, drawn by anatomists on the same brain: truth not made from these intensities
+    "mri_putamen": lambda rng: _real("colin27_putamen.nii.gz", "colin27_putamen_truth.nii.gz"),
+}
+
+CASES = {**CHALLENGES, **REAL}
+
+
 def make(name, seed=0):
-    """Frames (T, M, N) in [0, 1] and truth masks (T, M, N) of one challenge."""
-    return CHALLENGES[name](np.random.default_rng(seed))
+    """Frames (T, M, N) in [0, 1] and truth masks (T, M, N) of one case."""
+    return CASES[name](np.random.default_rng(seed))

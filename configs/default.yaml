@@ -8,8 +8,8 @@ input:
 energy:
   kind: region            # region | edge | mixed
   potential: truncated    # squared | lorentzian | leclerc | truncated
-  potential_scale: 0.5    # sigma/tau as a fraction of the contrast |c_in - c_out|
-  region_stats: band      # band | window | fixed | global
+  potential_scale: 0.35   # sigma/tau as a fraction of the contrast |c_in - c_out|
+  region_stats: fixed     # fixed (from the key frame) | band | window | global
   stats_band: 6.0
   mu: 0.2                 # length weight
   edge_weight: 0.5        # share of the edge term when kind is mixed
@@ -27,12 +27,13 @@ tracker:
   K: 8                    # deform_pfmt: normal-deformation basis points on the contour
   interpolation: spline   # spline | fourier
   ar_coef: 0.7            # A = ar_coef * I in v_t = A v_(t-1) + n_t
-  translation_noise: 1.5  # pixels per frame
-  deform_noise: 0.04      # fraction of the object's equivalent radius
+  translation_noise: 1.0  # pixels per frame
+  deform_noise: 0.03      # fraction of the object's equivalent radius
   affine_noise: 0.03      # affine_pfmt / condensation: linear part per frame
-  mt_iterations: 6        # mode-tracking level-set steps
+  mt_iterations: 12       # mode-tracking level-set steps
   residual_var: 2.0       # Delta_r, pixels^2
   obs_scale: 0.5          # sigma_obs^2 / key contour length
+  shape_weight: 0.6       # shape memory: key shape at the particle's pose (0 = off)
   ess_threshold: 0.5
   resampling: systematic  # systematic | stratified | residual | multinomial
   estimate: mean          # mean | map

@@ -1,9 +1,10 @@
 """Rebuild the sample data shipped in sample_data/ (run once; the outputs are committed).
 
-    python sample_data/make_sample_data.py /path/to/ch2.nii.gz
+    python sample_data/make_sample_data.py /path/to/ch2.nii.gz /path/to/aal.nii.gz
 
-``ch2.nii.gz`` is the Colin27 T1 template of Debian's ``mricron-data``
-package (/usr/share/mricron/templates/ch2.nii.gz; ``apt-get download
+``ch2.nii.gz`` is the Colin27 T1 template and ``aal.nii.gz`` the AAL atlas
+on it, both in Debian's ``mricron-data`` package
+(/usr/share/mricron/templates/; ``apt-get download
 mricron-data && dpkg-deb -x mricron-data_*.deb x``).  The synthetic folder
 needs nothing.
 """
@@ -55,6 +56,31 @@ def colin27(ch2: Path):
     sitk.WriteImage(ref_img, str(HERE / "colin27_ventricles_reference.nii.gz"), useCompression=True)
 
 
+PUTAMEN_SLAB = (64, 86)  # axial slices holding the left putamen
+PUTAMEN_LABEL = 73  # Putamen_L in aal.nii.txt
+PUTAMEN_WINDOW = ((28, 108), (86, 166))  # x (columns) and y (rows) ranges in ITK index order, around x 55-82, y 104-147
+
+
+def colin27_putamen(ch2: Path, aal: Path):
+    """A cropped slab through the left putamen with the AAL atlas label as truth.
+
+    The AAL atlas was drawn by anatomists on this same single-subject brain
+    (the MNI single subject, Colin27), so the truth does not come from the
+    intensities pfseg segments.
+    """
+    img = sitk.ReadImage(str(ch2))
+    labels = sitk.ReadImage(str(aal))
+    (x0, x1), (y0, y1) = PUTAMEN_WINDOW
+    z0, z1 = PUTAMEN_SLAB
+    slab = img[x0:x1, y0:y1, z0:z1]
+    truth = sitk.Cast(labels[x0:x1, y0:y1, z0:z1] == PUTAMEN_LABEL, sitk.sitkUInt8)
+    truth.CopyInformation(slab)
+    sitk.WriteImage(slab, str(HERE / "colin27_putamen.nii.gz"), useCompression=True)
+    sitk.WriteImage(truth, str(HERE / "colin27_putamen_truth.nii.gz"), useCompression=True)
+    first = sitk.GetArrayFromImage(truth)[0]
+    io.imsave(HERE / "colin27_putamen_init.png", (first * 255).astype(np.uint8), check_contrast=False)
+
+
 def synthetic(n_frames=10, size=64, seed=7):
     """A bright blob that moves and changes shape on a noisy background, with truth masks."""
     rng = np.random.default_rng(seed)
@@ -77,3 +103,5 @@ if __name__ == "__main__":
     synthetic()
     if len(sys.argv) > 1:
         colin27(Path(sys.argv[1]))
+    if len(sys.argv) > 2:
+        colin27_putamen(Path(sys.argv[1]), Path(sys.argv[2]))

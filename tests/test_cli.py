@@ -169,6 +169,24 @@ def test_overwrite_and_refusal(tmp_path, capsys, disk_seq):
     assert report["config"]["levelset"]["iterations"] == 5
 
 
+@pytest.mark.parametrize("method", ["deform_pfmt", "affine_pfmt", "condensation", "single"])
+def test_every_method_and_probability_maps(tmp_path, capsys, disk_seq, method):
+    frames, truth = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q",
+                        "--method", method, "--set", "output.probability=true", "--set", "tracker.n_particles=12"],
+                       capsys)
+    assert code == 0, err
+    masks, report, _ = check_outputs(tmp_path / "out", 6)
+    probs = sorted((tmp_path / "out" / "probability").glob("*.png"))
+    assert [p.name for p in probs] == [f"{t:04d}.png" for t in range(6)]
+    prob = skio.imread(probs[3])
+    assert prob.dtype == np.uint8 and prob.max() == 255
+    assert report["method"] == method and report["outputs"]["probability"] == "probability/"
+    assert (tmp_path / "out" / "particles.npz").exists() == (method != "single")
+    assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > (0.6 if method == "condensation" else 0.9)
+
+
 def test_same_seed_same_output(tmp_path, capsys, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)

@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from . import kernels
-from .contour import extract_contours
+from .sdf import contour_segments
 
 STATS_MODES = ("band", "window", "fixed", "global")
 MIN_CONTRAST = 0.02
@@ -131,16 +131,15 @@ def potential_scale(flow: Flow, c_in, c_out, spread=0.0):
 
 def contour_length_and_edge(phi, g=None):
     """Length of the zero level of ``phi`` and, with ``g``, the integral of g along it."""
-    length = 0.0
+    segments = contour_segments(phi)
+    if len(segments) == 0:
+        return 0.0, 0.0
+    seg = np.hypot(segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
     edge = 0.0
-    for c in extract_contours(phi):
-        seg = np.hypot(*np.diff(c, axis=0).T)
-        length += float(seg.sum())
-        if g is not None and len(c) > 1:
-            mid = 0.5 * (c[1:] + c[:-1])
-            gv = ndimage.map_coordinates(g, mid.T, order=1, mode="nearest")
-            edge += float(np.dot(gv, seg))
-    return length, edge
+    if g is not None:
+        mid = 0.5 * (segments[:, :2] + segments[:, 2:])
+        edge = float(np.dot(ndimage.map_coordinates(g, mid.T, order=1, mode="nearest"), seg))
+    return float(seg.sum()), edge
 
 
 def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=None):

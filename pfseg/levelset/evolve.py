@@ -16,7 +16,7 @@ def band_indices(phi, width):
 
 
 def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
-           anchor_weight=0.0, reinit_start=True):
+           anchor=None, anchor_weight=0.0, reinit_start=True):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
     Parameters
@@ -36,9 +36,11 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         Steps between reinitialisations (and band and statistics updates).
     edges : tuple of three (M, N) ndarrays, optional
         Precomputed :func:`edge_map` of ``image``.
+    anchor : (M, N) ndarray, optional
+        Level set to pull towards (default: the starting level set).
     anchor_weight : float
-        Weight of the pull ``anchor_weight * (phi - phi_start)`` towards the
-        starting level set (mode tracking's ``d^2(C, C_hat) / Delta_r``).
+        Weight of the pull ``anchor_weight * (phi - anchor)`` (mode
+        tracking's ``d^2(C, C_hat) / Delta_r``).
     reinit_start : bool
         Reinitialise ``phi`` first; pass False when it already is a signed
         distance out to ``max(band_width, flow.stats_band + 1)``.
@@ -69,7 +71,14 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     if reinit_start:
         phi = reinitialise(phi, reach)
     phi = np.array(phi, dtype=np.float64, order="C")  # a copy: the caller's array is never changed
-    anchor = phi.copy() if anchor_weight > 0 else np.zeros((1, 1))
+    if anchor_weight <= 0:
+        anchor = np.zeros((1, 1))
+    elif anchor is None:
+        anchor = phi.copy()
+    else:
+        anchor = np.ascontiguousarray(anchor, dtype=np.float64)
+        if anchor.shape != phi.shape:
+            raise ValueError(f"anchor must have the shape of phi {phi.shape}, got {anchor.shape}")
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)

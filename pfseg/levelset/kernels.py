@@ -265,3 +265,69 @@ def warp_affine(phi, m00, m01, m10, m11, off_r, off_c, clamp):
                  + fr * (1 - fc) * phi[r0 + 1, c0] + fr * fc * phi[r0 + 1, c0 + 1])
             out[i, j] = min(clamp, max(-clamp, v))
     return out
+
+
+@njit(cache=True, nogil=True)
+def _edge_point(a, b, level):
+    return (level - a) / (b - a)
+
+
+@njit(cache=True, nogil=True)
+def _cell_segments(phi, i, j, level, out, k):
+    """Write the marching-squares segments of cell (i, j) into out[k:], return the new k."""
+    ul = phi[i, j]
+    ur = phi[i, j + 1]
+    ll = phi[i + 1, j]
+    lr = phi[i + 1, j + 1]
+    case = (ul >= level) * 1 + (ur >= level) * 2 + (lr >= level) * 4 + (ll >= level) * 8
+    if case == 0 or case == 15:
+        return k
+    top_r, top_c = float(i), j + _edge_point(ul, ur, level) if (ul >= level) != (ur >= level) else 0.0
+    bot_r, bot_c = i + 1.0, j + _edge_point(ll, lr, level) if (ll >= level) != (lr >= level) else 0.0
+    lef_r, lef_c = i + _edge_point(ul, ll, level) if (ul >= level) != (ll >= level) else 0.0, float(j)
+    rig_r, rig_c = i + _edge_point(ur, lr, level) if (ur >= level) != (lr >= level) else 0.0, j + 1.0
+    if case == 1 or case == 14:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, lef_r, lef_c
+    elif case == 2 or case == 13:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, rig_r, rig_c
+    elif case == 3 or case == 12:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, rig_r, rig_c
+    elif case == 4 or case == 11:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = rig_r, rig_c, bot_r, bot_c
+    elif case == 6 or case == 9:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, bot_r, bot_c
+    elif case == 7 or case == 8:
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, bot_r, bot_c
+    else:  # saddles 5 and 10: the centre value decides which corners connect
+        centre_high = 0.25 * (ul + ur + ll + lr) >= level
+        if (case == 5) == centre_high:
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, rig_r, rig_c
+            k += 1
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, bot_r, bot_c
+        else:
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, lef_r, lef_c
+            k += 1
+            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = rig_r, rig_c, bot_r, bot_c
+    return k + 1
+
+
+@njit(cache=True, nogil=True)
+def zero_segments(phi, level):
+    """Marching-squares segments (S, 4) of (r0, c0, r1, c1) of the ``level`` set, unassembled.
+
+    Enough for distances and lengths, and several times faster than
+    assembling the segments into contours.
+    """
+    m, n = phi.shape
+    count = 0
+    for i in range(m - 1):
+        for j in range(n - 1):
+            a = phi[i, j] >= level
+            if a != (phi[i, j + 1] >= level) or a != (phi[i + 1, j] >= level) or a != (phi[i + 1, j + 1] >= level):
+                count += 2
+    out = np.empty((count, 4))
+    k = 0
+    for i in range(m - 1):
+        for j in range(n - 1):
+            k = _cell_segments(phi, i, j, level, out, k)
+    return out[:k]

@@ -6,7 +6,6 @@ import numpy as np
 from scipy import ndimage
 
 from . import kernels
-from .contour import extract_contours
 
 
 def sdf_from_mask(mask):
@@ -60,12 +59,12 @@ def sdf_from_polygons(polygons, shape):
     return kernels.polygon_sdf_dense(points, starts, int(shape[0]), int(shape[1]))
 
 
-def contour_segments(phi):
-    """(S, 4) array of the zero-level segments (r0, c0, r1, c1) of ``phi``."""
-    pieces = [np.hstack([c[:-1], c[1:]]) for c in extract_contours(phi) if len(c) >= 2]
-    if not pieces:
-        return np.empty((0, 4))
-    return np.ascontiguousarray(np.vstack(pieces))
+def contour_segments(phi, level=0.0):
+    """(S, 4) array of the zero-level segments (r0, c0, r1, c1) of ``phi`` (marching squares)."""
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    if phi.ndim != 2:
+        raise ValueError(f"phi must be 2-D, got shape {phi.shape}")
+    return kernels.zero_segments(phi, float(level))
 
 
 def reinitialise(phi, width):
@@ -81,3 +80,27 @@ def reinitialise(phi, width):
         return np.where(phi < 0, -float(width), float(width))
     dist = kernels.band_distance(segments, phi.shape[0], phi.shape[1], float(width))
     return np.where(phi < 0, -dist, dist)
+
+
+def drop_specks(phi, min_area, width):
+    """Remove inside components and holes smaller than ``min_area`` pixels, then reinitialise.
+
+    Noise makes a band evolution grow one-pixel islands and pinholes; they
+    cheat the energy and multiply the contours.  Returns ``phi`` itself
+    when there is nothing to remove.
+    """
+    inside = phi < 0
+    changed = False
+    for region, flip_to in ((inside, False), (~inside, True)):
+        labels, n = ndimage.label(region)
+        if n <= 1:
+            continue
+        sizes = np.bincount(labels.ravel())
+        small = np.flatnonzero(sizes < min_area)
+        small = small[small > 0]
+        if len(small):
+            inside[np.isin(labels, small)] = flip_to
+            changed = True
+    if not changed:
+        return phi
+    return reinitialise(np.where(inside, -np.abs(phi) - 0.5, np.abs(phi) + 0.5), width)

@@ -86,6 +86,7 @@ class DeformBasis:
     """Translation (rows, columns) and K normal displacements at arclength-spaced basis points."""
 
     name = "deform"
+    translation = slice(0, 2)
 
     def __init__(self, K=8, interpolation="spline"):
         if K < 3:
@@ -122,6 +123,7 @@ class AffineBasis:
 
     name = "affine"
     dim = 6
+    translation = slice(4, 6)
 
     def noise_std(self, translation_px, deform_px, affine_frac):
         return np.r_[np.full(4, affine_frac), translation_px, translation_px]

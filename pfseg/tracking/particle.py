@@ -26,15 +26,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import edge_map, energy, evolve, extract_contours, region_stats, reinitialise, sdf_from_mask
+from ..levelset import (drop_specks, edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
+                        sdf_from_mask)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, flow_from_config
+from .shape import ShapeMemory
 from .single import fixed_flow
 
 
 @dataclass
 class FilterState:
+    index: int            # the frame these particles belong to
     phis: list            # N signed distances (M, N) of the current particles
     v: np.ndarray         # (N, d) effective-basis velocities
     weights: Weights
@@ -43,6 +46,10 @@ class FilterState:
     estimate: np.ndarray  # (M, N) signed distance of the last estimate
     scale: float          # sigma_obs^2: the energy scale of the likelihood
     radius: float         # equivalent radius of the key region: the unit of deformation noise
+    shape: ShapeMemory    # the key frame's shape, carried to each particle's pose
+    rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
+    centres: np.ndarray   # (N, 2) centroid of each particle's region
+    speck_area: float     # islands and holes smaller than this are noise
 
 
 def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
@@ -73,6 +80,17 @@ def common_window(masks, margin):
     cols = np.flatnonzero(any_mask.any(axis=0))
     m = int(np.ceil(margin))
     return (max(rows[0] - m, 0), min(rows[-1] + m + 1, shape[0]), max(cols[0] - m, 0), min(cols[-1] + m + 1, shape[1]))
+
+
+def mean_square_gap(phi, other, band):
+    """d^2 between two contours: the mean of (phi - other)^2 over the band |other| < band, in pixels^2."""
+    near = np.abs(other) < band
+    return float(np.mean((phi[near] - other[near]) ** 2)) if near.any() else 0.0
+
+
+def centroid(mask):
+    pts = np.argwhere(mask)
+    return pts.mean(axis=0) if len(pts) else None
 
 
 def particle_polygons(phi):
@@ -139,7 +157,9 @@ class ParticleTracker:
         v = np.zeros((self.n, self.basis.dim))
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
-        state = FilterState(phis, v, weights, np.arange(self.n), flow, phi, scale, float(np.sqrt(mask.sum() / np.pi)))
+        shape = ShapeMemory(phi, mask, self.reach)
+        state = FilterState(index, phis, v, weights, np.arange(self.n), flow, phi, scale, float(np.sqrt(mask.sum() / np.pi)),
+                            shape, np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), max(3.0, 0.005 * mask.sum()))
         self._record(index, None, phis, v, weights, ancestors)
         result = FrameResult(index=index, mask=np.asarray(mask, bool).copy(), energy=e["total"], is_key=True,
                              source=None, seconds=0.0,
@@ -163,16 +183,30 @@ class ParticleTracker:
         v = self._propose(state)
         sampled = self._map(lambda i: self.basis.apply(state.phis[i], v[i], self.reach), range(self.n))
 
-        # 2. mode-track
-        anchor_weight = 1.0 / (tc.residual_var * self.reach)
+        # 2. mode-track towards the data, the sampled contour and the key shape at the particle's pose
+        use_shape = tc.shape_weight > 0
+        if use_shape:
+            carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i]), range(self.n))
+            shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
+            rotations = np.array([c[1] for c in carried])
+        else:
+            shape_phis, rotations = sampled, state.rotations
+        pull = 1.0 / (tc.residual_var * self.reach)
         if self.mode_tracking and tc.mt_iterations > 0:
             def track_mode(i):
-                return evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
-                              reinit_every=ls.reinit_every, edges=edges, anchor_weight=anchor_weight,
-                              reinit_start=False)
+                # two quadratic pulls make one, towards their weighted mean
+                anchor = (sampled[i] + tc.shape_weight * shape_phis[i]) / (1.0 + tc.shape_weight)
+                moved = evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
+                               reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
+                               anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False)
+                return drop_specks(moved, state.speck_area, self.reach)
             phis = self._map(track_mode, range(self.n))
         else:
             phis = sampled
+        # the state's translation is the motion the particle really made, mode tracking included
+        centres = np.array([c if c is not None else p for c, p in
+                            zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
+        v[:, self.basis.translation] = centres - state.centres
 
         # 3. reweight, every particle's region energy on one window that holds them all
         stack = np.stack(phis)
@@ -181,14 +215,15 @@ class ParticleTracker:
 
         def cost(i):
             e = energy(image, phis[i], flow, edges=edges, window=window)
-            near = np.abs(sampled[i]) < ls.band_width
-            d2 = float(np.mean((phis[i][near] - sampled[i][near]) ** 2)) if near.any() else 0.0
-            return e["total"], d2
+            return e["total"], mean_square_gap(phis[i], sampled[i], ls.band_width), \
+                mean_square_gap(phis[i], shape_phis[i], ls.band_width)
 
         costs = np.array(self._map(cost, range(self.n)))
         delta = -costs[:, 0] / state.scale
         if self.mode_tracking:
             delta -= costs[:, 1] / tc.residual_var
+        if use_shape:
+            delta -= tc.shape_weight * costs[:, 2] / tc.residual_var
         weights = state.weights.add(delta - delta.max())
         W = weights.W
 
@@ -201,12 +236,13 @@ class ParticleTracker:
         e = energy(image, est_phi, flow, edges=edges)
         probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
         ess = weights.ESS
-        self._record(index, None, phis, v, weights, state.ancestors)
+        self._record(index, state.index, phis, v, weights, state.ancestors)
 
         # 5. resample
         ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-        new_state = FilterState([phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
-                                reinitialise(est_phi, self.reach), state.scale, state.radius)
+        new_state = FilterState(index, [phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
+                                reinitialise(est_phi, self.reach), state.scale, state.radius, state.shape,
+                                rotations[ancestors], centres[ancestors], state.speck_area)
         length = max(e["length"], 1.0)
         result = FrameResult(index=index, mask=est_mask, energy=e["total"], is_key=False, source=None, seconds=0.0,
                              extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,

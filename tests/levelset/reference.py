@@ -113,3 +113,33 @@ def window_energy(image, phi, c_in, c_out, kind, scale, window):
     r0, r1, c0, c1 = window
     img, p = image[r0:r1, c0:c1], phi[r0:r1, c0:c1]
     return float(np.where(p < 0, rho(img - c_in, kind, scale), rho(img - c_out, kind, scale)).sum())
+
+
+def zero_segments(phi, level):
+    """Marching squares cell by cell; saddles pair the corners the centre value agrees with."""
+    out = []
+    m, n = phi.shape
+    for i in range(m - 1):
+        for j in range(n - 1):
+            corners = {"ul": (i, j), "ur": (i, j + 1), "lr": (i + 1, j + 1), "ll": (i + 1, j)}
+            high = {k: phi[p] >= level for k, p in corners.items()}
+
+            def cross(a, b):
+                pa, pb = np.array(corners[a], float), np.array(corners[b], float)
+                t = (level - phi[corners[a]]) / (phi[corners[b]] - phi[corners[a]])
+                return tuple(pa + t * (pb - pa))
+
+            edges = {"top": ("ul", "ur"), "right": ("ur", "lr"), "bottom": ("ll", "lr"), "left": ("ul", "ll")}
+            crossed = [e for e, (a, b) in edges.items() if high[a] != high[b]]
+            if len(crossed) == 2:
+                out.append(cross(*edges[crossed[0]]) + cross(*edges[crossed[1]]))
+            elif len(crossed) == 4:
+                centre_high = np.mean([phi[p] for p in corners.values()]) >= level
+                # when the centre agrees with ul, ul's diagonal pair is joined: cut off ur and ll
+                if centre_high == high["ul"]:
+                    pairs = (("top", "right"), ("left", "bottom"))
+                else:
+                    pairs = (("top", "left"), ("right", "bottom"))
+                for a, b in pairs:
+                    out.append(cross(*edges[a]) + cross(*edges[b]))
+    return np.array(out).reshape(-1, 4)

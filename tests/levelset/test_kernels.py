@@ -93,6 +93,29 @@ def test_region_energy_matches_reference(kind):
     assert got == pytest.approx(ref.region_energy(image, phi, 0.7, 0.3, kind, 0.2, 3.0), rel=1e-12)
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10**6))
+def test_zero_segments_match_marching_squares_of_scikit_image(seed):
+    from skimage import measure
+
+    rng = np.random.default_rng(seed)
+    phi = ndi_smooth(rng.normal(size=(18, 21)))
+    segs = kernels.zero_segments(phi, 0.0)
+    want = ref.zero_segments(phi, 0.0)
+    canon = lambda a: sorted(tuple(np.round(sorted([tuple(r[:2]), tuple(r[2:])]), 9).ravel()) for r in a)
+    assert canon(segs) == canon(want)
+    # and the same crossing points as scikit-image's marching squares (saddles may pair them otherwise)
+    ends = np.round(np.vstack([segs[:, :2], segs[:, 2:]]), 9)
+    points = np.round(np.vstack(measure.find_contours(phi, 0.0) or [np.empty((0, 2))]), 9)
+    assert {tuple(p) for p in ends} == {tuple(p) for p in points}
+
+
+def ndi_smooth(a):
+    from scipy import ndimage
+
+    return ndimage.gaussian_filter(a, 1.5)
+
+
 def test_contour_segments_lie_on_the_zero_level():
     phi = sdf_from_mask(disk((30, 30), 15, 14, 8))
     segs = contour_segments(phi)

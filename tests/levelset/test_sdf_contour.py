@@ -69,3 +69,15 @@ def test_resample_closed_equal_arclength():
 def test_resample_closed_validates(bad):
     with pytest.raises(ValueError, match="points must be"):
         resample_closed(bad, 10)
+
+
+def test_drop_specks_removes_islands_and_pinholes_only():
+    from pfseg.levelset import drop_specks
+
+    m = disk((40, 40), 20, 20, 10)
+    m[20, 20] = False  # a pinhole
+    m[3, 3] = True  # an island
+    phi = drop_specks(sdf_from_mask(m), 4, 5.0)
+    assert np.array_equal(phi < 0, disk((40, 40), 20, 20, 10))
+    clean = sdf_from_mask(disk((40, 40), 20, 20, 10))
+    assert drop_specks(clean, 4, 5.0) is clean

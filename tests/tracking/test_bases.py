@@ -1,0 +1,101 @@
+import numpy as np
+import pytest
+
+from pfseg.levelset import sdf_from_mask
+from pfseg.tracking.bases import AffineBasis, DeformBasis, contour_parametrisation, periodic_basis_matrix
+from pfseg.tracking.shape import ShapeMemory
+
+from ..helpers import dice, disk
+
+
+@pytest.mark.parametrize("kind", ["spline", "fourier"])
+@pytest.mark.parametrize("K", [3, 8, 9])
+def test_interpolation_is_periodic_and_interpolates_knots(kind, K):
+    knots = np.arange(K) / K
+    np.testing.assert_allclose(periodic_basis_matrix(knots, K, kind), np.eye(K), atol=1e-12)
+    s = np.linspace(0, 1, 37)
+    np.testing.assert_allclose(periodic_basis_matrix(s, K, kind), periodic_basis_matrix(s + 1.0, K, kind), atol=1e-12)
+    np.testing.assert_allclose(periodic_basis_matrix(s, K, kind).sum(axis=1), 1.0, atol=1e-12)  # constants reproduced
+    # continuity across the wrap-around point
+    eps = 1e-6
+    B = periodic_basis_matrix(np.array([1 - eps, 0.0]), K, kind)
+    np.testing.assert_allclose(B[0], B[1], atol=1e-4)
+
+
+def test_fourier_reproduces_band_limited_signal():
+    K = 9
+    f = lambda s: 1 + 0.5 * np.cos(2 * np.pi * s) - 0.3 * np.sin(4 * np.pi * s)
+    s = np.linspace(0, 1, 50, endpoint=False)
+    got = periodic_basis_matrix(s, K, "fourier") @ f(np.arange(K) / K)
+    np.testing.assert_allclose(got, f(s), atol=1e-12)
+
+
+def test_basis_validates():
+    with pytest.raises(ValueError, match="K must be >= 3"):
+        periodic_basis_matrix(np.zeros(3), 2)
+    with pytest.raises(ValueError, match="kind"):
+        periodic_basis_matrix(np.zeros(3), 5, "wavelet")
+
+
+@pytest.fixture
+def blob():
+    mask = disk((64, 70), 32, 34, 15) | disk((64, 70), 26, 44, 8)
+    return mask, sdf_from_mask(mask)
+
+
+@pytest.mark.parametrize("basis", [DeformBasis(8), DeformBasis(6, "fourier"), AffineBasis()])
+def test_identity_state_leaves_contour_unchanged(basis, blob):
+    mask, phi = blob
+    out = basis.apply(phi, np.zeros(basis.dim), 7.0)
+    assert np.array_equal(out < 0, mask)
+
+
+def test_deform_translation_moves_the_region(blob):
+    mask, phi = blob
+    out = DeformBasis(8).apply(phi, np.r_[3.0, -2.0, np.zeros(8)], 7.0)
+    assert dice(out < 0, np.roll(np.roll(mask, 3, axis=0), -2, axis=1)) > 0.98
+
+
+def test_deform_uniform_normal_displacement_grows_disk():
+    mask = disk((60, 60), 30, 30, 12)
+    out = DeformBasis(8).apply(sdf_from_mask(mask), np.r_[0.0, 0.0, np.full(8, 3.0)], 7.0)
+    assert dice(out < 0, disk((60, 60), 30, 30, 15)) > 0.97
+
+
+def test_deform_local_bump_only_moves_near_its_basis_point():
+    mask = disk((60, 60), 30, 30, 12)
+    v = np.zeros(10)
+    v[2] = 4.0  # the first basis point: the top-most contour point
+    out = DeformBasis(8).apply(sdf_from_mask(mask), v, 7.0) < 0
+    grown = out & ~mask
+    rows, cols = np.nonzero(grown)
+    assert grown.sum() > 10 and rows.mean() < 24  # the bump is at the top of the disk
+    assert (mask & ~out).sum() <= 0.2 * grown.sum()  # a cubic spline rings a little below zero elsewhere
+
+
+def test_affine_scaling_about_centroid():
+    mask = disk((80, 80), 40, 40, 10)
+    out = AffineBasis().apply(sdf_from_mask(mask), np.r_[0.2, 0, 0, 0.2, 0, 0], 7.0) < 0
+    assert dice(out, disk((80, 80), 40, 40, 12)) > 0.97
+
+
+def test_contour_parametrisation_covers_unit_interval(blob):
+    _, phi = blob
+    segments, s = contour_parametrisation(phi, 7.0)
+    assert s.min() == pytest.approx(0.0) and s.max() == pytest.approx(1.0)
+    lengths = np.hypot(segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
+    np.testing.assert_allclose(np.diff(s, axis=1).ravel() * lengths.sum(), lengths, rtol=1e-9)
+
+
+def test_shape_memory_follows_affine_pose():
+    key = np.zeros((90, 90), bool)
+    key[35:55, 25:65] = True  # a 20 x 40 bar
+    memory = ShapeMemory(sdf_from_mask(key), key, 7.0)
+    moved = np.zeros_like(key)
+    moved[25:65, 35:55] = True  # the same bar turned a quarter turn
+    carried, rotation = memory.carried(moved, previous_rotation=1.4)
+    assert abs(abs(rotation) - np.pi / 2) < 0.05
+    assert dice(carried < 0, moved) > 0.95
+    shifted = np.roll(key, 7, axis=1)
+    carried, rotation = memory.carried(shifted)
+    assert abs(rotation) < 0.05 and dice(carried < 0, shifted) > 0.97

@@ -1,0 +1,99 @@
+import numpy as np
+import pytest
+
+from pfseg.config import load_config
+from pfseg.tracking import TRACKERS, assess, run_schedule
+from pfseg.tracking.particle import distinct_modes
+
+from ..helpers import dice, moving_disk_sequence
+
+PF_METHODS = ["deform_pfmt", "affine_pfmt", "condensation"]
+
+
+def track(method, frames, truth, seed=0, extra=()):
+    config = load_config(overrides=[f"tracker.method={method}", "tracker.n_particles=16", *extra])
+    tracker = TRACKERS[method](config, np.random.default_rng(seed))
+    try:
+        return tracker, run_schedule(tracker, frames, {0: truth[0]})
+    finally:
+        tracker.close()
+
+
+@pytest.fixture(scope="module")
+def sequence():
+    return moving_disk_sequence(n_frames=6, shape=(40, 48), noise=0.05)
+
+
+@pytest.mark.parametrize("method", PF_METHODS)
+def test_each_method_tracks_a_tiny_sequence(method, sequence):
+    frames, truth = sequence
+    tracker, result = track(method, frames, truth)
+    scores = [dice(m, t) for m, t in zip(result.masks, truth)]
+    assert min(scores) > (0.9 if method != "condensation" else 0.75), scores
+    extra = result.frames[3].extra
+    assert 1.0 <= extra["ess"] <= 16 and extra["modes"] >= 1
+    assert result.frames[3].probability.dtype == np.uint8 and result.frames[3].probability.max() == 255
+
+
+@pytest.mark.parametrize("method", PF_METHODS)
+def test_same_seed_same_masks_other_seed_other_particles(method, sequence):
+    frames, truth = sequence
+    t1, a = track(method, frames, truth, seed=3)
+    t2, b = track(method, frames, truth, seed=3)
+    assert np.array_equal(a.masks, b.masks)
+    np.testing.assert_array_equal(t1.history.frames[4].states, t2.history.frames[4].states)
+    t3, _ = track(method, frames, truth, seed=4)
+    assert not np.array_equal(t1.history.frames[4].states, t3.history.frames[4].states)
+
+
+def test_parallel_and_serial_mode_tracking_agree(sequence):
+    frames, truth = sequence
+    _, a = track("deform_pfmt", frames, truth, extra=["tracker.workers=1"])
+    _, b = track("deform_pfmt", frames, truth, extra=["tracker.workers=2"])
+    assert np.array_equal(a.masks, b.masks)
+
+
+def test_history_holds_what_the_smoother_needs(sequence):
+    frames, truth = sequence
+    tracker, _ = track("deform_pfmt", frames, truth)
+    h = tracker.history
+    assert sorted(h.frames) == list(range(6))
+    f = h.frames[2]
+    assert f.states.shape == (16, 10) and f.log_weights.shape == (16,) and f.ancestors.shape == (16,)
+    assert f.source == 1 and h.frames[0].source is None and (h.frames[0].ancestors == -1).all()
+    assert (0 <= f.ancestors).all() and (f.ancestors < 16).all()
+    polys = f.polygons(0)
+    assert len(polys) == 1 and len(polys[0]) > 20
+
+
+def test_middle_key_frame_runs_both_ways(sequence):
+    frames, truth = sequence
+    config = load_config(overrides=["tracker.n_particles=8"])
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    result = run_schedule(tracker, frames, {3: truth[3]})
+    tracker.close()
+    assert [f.source for f in result.frames] == [1, 2, 3, None, 3, 4]
+    assert min(dice(m, t) for m, t in zip(result.masks, truth)) > 0.9
+    assert tracker.history.frames[1].source == 2
+
+
+def test_distinct_modes_counts_groups():
+    a = np.zeros((10, 10), bool)
+    a[2:6, 2:6] = True
+    b = np.zeros((10, 10), bool)
+    b[5:9, 5:9] = True
+    masks = np.stack([a, a, b, a])
+    assert distinct_modes(masks, np.array([0.3, 0.3, 0.3, 0.1])) == 2
+    assert distinct_modes(masks, np.array([0.5, 0.49, 0.01, 0.0])) == 1
+
+
+def test_quality_flags_drift(sequence):
+    frames, truth = sequence
+    _, result = track("deform_pfmt", frames, truth)
+    assess(result.frames, 16)
+    assert all(not f.extra["suspect"] for f in result.frames)
+    assert all(0.5 <= f.extra["confidence"] <= 1 for f in result.frames)
+    result.frames[4].mask = np.zeros_like(result.frames[4].mask)
+    assess(result.frames, 16)
+    assert result.frames[4].extra["suspect"] and "region lost" in result.frames[4].extra["suspect_reasons"]
+    assert result.frames[4].extra["confidence"] == 0.0
