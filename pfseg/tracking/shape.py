@@ -85,9 +85,13 @@ class ShapeMemory:
         if pose is None:
             return None, previous_rotation
         A, centre, rotation = pose
+        return self.at_pose(A, centre), rotation
+
+    def at_pose(self, A, centre):
+        """The key shape's level set mapped by x -> A (x - c_key) + centre."""
         Ainv = np.linalg.inv(A)
         offset = self.centre - Ainv @ centre
         # distances scale with the map; sqrt(det A) keeps them close to pixels
         moved = kernels.warp_affine(self.phi, Ainv[0, 0], Ainv[0, 1], Ainv[1, 0], Ainv[1, 1], offset[0], offset[1],
                                     self.reach)
-        return moved * np.sqrt(abs(np.linalg.det(A))), rotation
+        return moved * np.sqrt(abs(np.linalg.det(A)))
