@@ -30,8 +30,8 @@ tracker:
   translation_noise: 1.0  # pixels per frame
   deform_noise: 0.03      # fraction of the object's equivalent radius
   affine_noise: 0.03      # affine_pfmt / condensation: linear part per frame
-  mt_iterations: 12       # mode-tracking level-set steps
-  residual_var: 2.0       # Delta_r, pixels^2
+  mt_iterations: 20       # mode-tracking level-set steps
+  residual_var: 16.0      # Delta_r of mode tracking: larger = freer to follow the data
   obs_scale: 0.5          # sigma_obs^2 / key contour length
   shape_weight: 0.6       # shape memory: key shape at the particle's pose (0 = off)
   ess_threshold: 0.5

@@ -7,7 +7,9 @@ reweight -> estimate -> resample:
    each particle's contour;
 2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
    d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
-3. reweight: ``w_t ∝ w_{t-1} exp(-E / sigma_obs^2) exp(-d^2 / Delta_r)``;
+3. reweight: ``w_t ∝ w_{t-1} exp(-(E + d^2(C, C_hat) + lambda d^2(C, T C_key)) / sigma_obs^2)``,
+   the d^2 terms measured as areas of symmetric difference (mode tracking
+   uses their smooth SDF form, weighted by 1 / Delta_r);
 4. estimate: the weighted-mean SDF thresholded at zero (or the MAP
    particle), a probability map, ESS and the number of distinct modes;
 5. resample when ESS < ess_threshold * N.
@@ -82,10 +84,9 @@ def common_window(masks, margin):
     return (max(rows[0] - m, 0), min(rows[-1] + m + 1, shape[0]), max(cols[0] - m, 0), min(cols[-1] + m + 1, shape[1]))
 
 
-def mean_square_gap(phi, other, band):
-    """d^2 between two contours: the mean of (phi - other)^2 over the band |other| < band, in pixels^2."""
-    near = np.abs(other) < band
-    return float(np.mean((phi[near] - other[near]) ** 2)) if near.any() else 0.0
+def symmetric_difference(phi, other):
+    """d^2 between two contours: the area in pixels of the symmetric difference of their regions."""
+    return float(np.count_nonzero((phi < 0) != (other < 0)))
 
 
 def centroid(mask):
@@ -213,17 +214,18 @@ class ParticleTracker:
         masks = stack < 0
         window = common_window(masks, self.reach)
 
+        # d^2 terms as areas of symmetric difference, in the pixel units of the region energy: a
+        # local leak or cut then costs what it gains (a band-averaged SDF gap would dilute it)
         def cost(i):
             e = energy(image, phis[i], flow, edges=edges, window=window)
-            return e["total"], mean_square_gap(phis[i], sampled[i], ls.band_width), \
-                mean_square_gap(phis[i], shape_phis[i], ls.band_width)
+            return e["total"], symmetric_difference(phis[i], sampled[i]), symmetric_difference(phis[i], shape_phis[i])
 
         costs = np.array(self._map(cost, range(self.n)))
         delta = -costs[:, 0] / state.scale
         if self.mode_tracking:
-            delta -= costs[:, 1] / tc.residual_var
+            delta -= costs[:, 1] / state.scale
         if use_shape:
-            delta -= tc.shape_weight * costs[:, 2] / tc.residual_var
+            delta -= tc.shape_weight * costs[:, 2] / state.scale
         weights = state.weights.add(delta - delta.max())
         W = weights.W
 
