@@ -84,6 +84,16 @@ def polygon_sdf_dense(points, starts, shape_r, shape_c):
 
 
 @njit(cache=True, nogil=True)
+def _segment_box(ar, ac, br, bc, w, shape_r, shape_c):
+    """Pixel rows and columns (inclusive) within ``w`` of a segment's bounding box, clipped to the grid."""
+    r_lo = max(0, int(math.floor(min(ar, br))) - w)
+    r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
+    c_lo = max(0, int(math.floor(min(ac, bc))) - w)
+    c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+    return r_lo, r_hi, c_lo, c_hi
+
+
+@njit(cache=True, nogil=True)
 def band_distance(segments, shape_r, shape_c, width):
     """Unsigned distance to line segments, exact within ``width``, ``width`` beyond.
 
@@ -98,10 +108,7 @@ def band_distance(segments, shape_r, shape_c, width):
         ac = segments[s, 1]
         br = segments[s, 2]
         bc = segments[s, 3]
-        r_lo = max(0, int(math.floor(min(ar, br))) - w)
-        r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
-        c_lo = max(0, int(math.floor(min(ac, bc))) - w)
-        c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+        r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
         for i in range(r_lo, r_hi + 1):
             for j in range(c_lo, c_hi + 1):
                 d = _segment_distance(i, j, ar, ac, br, bc)
@@ -224,10 +231,7 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
         dr = br - ar
         dc = bc - ac
         length2 = dr * dr + dc * dc
-        r_lo = max(0, int(math.floor(min(ar, br))) - w)
-        r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
-        c_lo = max(0, int(math.floor(min(ac, bc))) - w)
-        c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+        r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
         for i in range(r_lo, r_hi + 1):
             for j in range(c_lo, c_hi + 1):
                 t = 0.0
