@@ -87,11 +87,12 @@ def drop_specks(phi, min_area, width):
 
     Noise makes a band evolution grow one-pixel islands and pinholes; they
     cheat the energy and multiply the contours.  Returns ``phi`` itself
-    when there is nothing to remove.
+    when there is nothing to remove; elsewhere only the removed pixels
+    change sign, so the rest of the zero level stays where it was.
     """
     inside = phi < 0
-    changed = False
-    for region, flip_to in ((inside, False), (~inside, True)):
+    flip = np.zeros(phi.shape, dtype=bool)
+    for region in (inside, ~inside):
         labels, n = ndimage.label(region)
         if n <= 1:
             continue
@@ -99,8 +100,9 @@ def drop_specks(phi, min_area, width):
         small = np.flatnonzero(sizes < min_area)
         small = small[small > 0]
         if len(small):
-            inside[np.isin(labels, small)] = flip_to
-            changed = True
-    if not changed:
+            flip |= np.isin(labels, small)
+    if not flip.any():
         return phi
-    return reinitialise(np.where(inside, -np.abs(phi) - 0.5, np.abs(phi) + 0.5), width)
+    moved = phi.copy()
+    moved[flip] = np.where(inside[flip], 0.5, -0.5)  # just across the zero level, on the other side
+    return reinitialise(moved, width)
