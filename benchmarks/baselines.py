@@ -31,7 +31,13 @@ def mcv_window(frame, prev):
     return out
 
 
-BASELINES = {"skimage_mcv": mcv_whole_frame, "skimage_mgac": mgac, "skimage_mcv_window": mcv_window}
+def keep_first(frame, prev):
+    """No segmentation at all: the outline of the first frame, kept. How much a case asks of the image."""
+    return prev.copy()
+
+
+BASELINES = {"skimage_mcv": mcv_whole_frame, "skimage_mgac": mgac, "skimage_mcv_window": mcv_window,
+             "keep_first_mask": keep_first}
 
 
 def run_baseline(fn, frames, first_mask):
