@@ -33,8 +33,9 @@ def rho(s, kind, scale):
     return min(s2, scale * scale)
 
 
-@njit(cache=True)
-def _segment_distance(pr, pc, ar, ac, br, bc):
+@njit(cache=True, nogil=True)
+def _closest_on_segment(pr, pc, ar, ac, br, bc):
+    """Distance from (pr, pc) to segment a-b and the parameter t in [0, 1] of the closest point."""
     dr = br - ar
     dc = bc - ac
     length2 = dr * dr + dc * dc
@@ -44,7 +45,12 @@ def _segment_distance(pr, pc, ar, ac, br, bc):
         t = min(1.0, max(0.0, t))
     er = pr - (ar + t * dr)
     ec = pc - (ac + t * dc)
-    return math.sqrt(er * er + ec * ec)
+    return math.sqrt(er * er + ec * ec), t
+
+
+@njit(cache=True, nogil=True)
+def _segment_distance(pr, pc, ar, ac, br, bc):
+    return _closest_on_segment(pr, pc, ar, ac, br, bc)[0]
 
 
 @njit(cache=True)
@@ -228,18 +234,10 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
         ac = segments[s, 1]
         br = segments[s, 2]
         bc = segments[s, 3]
-        dr = br - ar
-        dc = bc - ac
-        length2 = dr * dr + dc * dc
         r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
         for i in range(r_lo, r_hi + 1):
             for j in range(c_lo, c_hi + 1):
-                t = 0.0
-                if length2 > 0.0:
-                    t = min(1.0, max(0.0, ((i - ar) * dr + (j - ac) * dc) / length2))
-                er = i - (ar + t * dr)
-                ec = j - (ac + t * dc)
-                d = math.sqrt(er * er + ec * ec)
+                d, t = _closest_on_segment(i, j, ar, ac, br, bc)
                 if d < dist[i, j]:
                     dist[i, j] = d
                     val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
