@@ -86,10 +86,9 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
             break
         c_in, c_out, spread = region_stats(image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
-        for _ in range(min(reinit_every, iterations - done)):
-            speed = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm,
-                                       flow.w_region, flow.w_edge, flow.mu, flow.balloon, anchor, anchor_weight)
-            kernels.apply_update(phi, rows, cols, speed, dt, reach)
-            done += 1
+        steps = min(reinit_every, iterations - done)
+        kernels.band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm, flow.w_region,
+                           flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt, reach, steps)
+        done += steps
         phi = np.ascontiguousarray(reinitialise(phi, reach))
     return phi

@@ -182,6 +182,20 @@ def apply_update(phi, rows, cols, speed, dt, clamp):
 
 
 @njit(cache=True, nogil=True)
+def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
+               w_region, w_edge, mu, balloon, anchor, anchor_weight, dt, clamp, n_steps):
+    """``n_steps`` explicit steps of :func:`band_speed` + :func:`apply_update` on one band, in place.
+
+    One call instead of 2 * n_steps from Python: no interpreter work and no
+    GIL between steps, so particles evolved in threads really run side by side.
+    """
+    for _ in range(n_steps):
+        speed = band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
+                           w_region, w_edge, mu, balloon, anchor, anchor_weight)
+        apply_update(phi, rows, cols, speed, dt, clamp)
+
+
+@njit(cache=True, nogil=True)
 def region_energy(image, phi, c_in, c_out, potential, scale, band):
     """Sum of rho(Y - c_in) inside and rho(Y - c_out) outside, over pixels with |phi| < band."""
     total = 0.0

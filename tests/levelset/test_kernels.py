@@ -153,3 +153,21 @@ def test_window_energy_matches_reference(kind):
     phi = sdf_from_mask(disk((20, 22), 10, 11, 6))
     got = kernels.window_energy(image, phi, 0.7, 0.3, kernels.POTENTIAL_CODES[kind], 0.2, 2, 17, 3, 20)
     assert got == pytest.approx(ref.window_energy(image, phi, 0.7, 0.3, kind, 0.2, (2, 17, 3, 20)), rel=1e-12)
+
+
+def test_band_steps_equals_step_by_step_updates():
+    rng = np.random.default_rng(8)
+    shape = (30, 32)
+    image = np.clip(0.2 + 0.6 * disk(shape, 14, 15, 8) + rng.normal(0, 0.1, shape), 0, 1)
+    phi = sdf_from_mask(disk(shape, 15, 16, 6))
+    rows, cols = (a.astype(np.int64) for a in np.nonzero(np.abs(phi) < 4))
+    g = g_r = g_c = np.zeros((1, 1))
+    anchor = phi.copy()
+    args = (0.8, 0.2, kernels.POTENTIAL_CODES["truncated"], 0.25, 0.36, 1.0, 0.0, 0.2, 0.0, anchor, 0.05)
+    by_steps = phi.copy()
+    for _ in range(7):
+        speed = kernels.band_speed(by_steps, image, g, g_r, g_c, rows, cols, *args)
+        kernels.apply_update(by_steps, rows, cols, speed, 0.4, 5.0)
+    at_once = phi.copy()
+    kernels.band_steps(at_once, image, g, g_r, g_c, rows, cols, *args, 0.4, 5.0, 7)
+    np.testing.assert_array_equal(at_once, by_steps)
