@@ -112,6 +112,11 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
                    f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)")
         for w in report["warnings"]:
             click.echo(f"warning: {w}", err=True)
+        suspect = report["suspect_frames"]
+        if suspect:
+            shown = ", ".join(str(t) for t in suspect[:20]) + (", ..." if len(suspect) > 20 else "")
+            click.echo(f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {shown} "
+                       "(report.json: suspect_reasons)", err=True)
 
 
 @cli.group()

@@ -1,6 +1,7 @@
 """End to end through the command line: every input kind, every kind of bad input."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -155,6 +156,18 @@ def test_synthetic_sample_folder(tmp_path, capsys):
     masks, _, _ = check_outputs(tmp_path / "o", 10)
     truth = np.stack([skio.imread(SAMPLE / "synthetic" / "truth" / f"{t}.png") > 0 for t in range(10)])
     assert min(dice(m, t) for m, t in zip(masks, truth)) > 0.9
+
+
+def test_suspect_frames_are_named_on_stderr(tmp_path, capsys):
+    frames, truth = moving_disk_sequence(n_frames=5, shape=(40, 48), noise=0.05)
+    frames[3] = 0.2  # the object vanishes from one frame
+    write_png_folder(tmp_path / "in", frames)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,8", "-o", tmp_path / "out",
+                        "--set", "tracker.n_particles=12"], capsys)
+    assert code == 0
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert 3 in report["suspect_frames"] and report["frames"][3]["suspect_reasons"]
+    assert re.search(r"flagged suspect, check them in overview\.png: [\d, ]*\b3\b", err), err
 
 
 def test_overwrite_and_refusal(tmp_path, capsys, disk_seq):
