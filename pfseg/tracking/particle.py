@@ -175,8 +175,56 @@ class ParticleTracker:
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
         return tc.ar_coef * state.v + noise
 
-    def step(self, index, image, state: FilterState):
+    def _carry_shape(self, state, sampled):
+        """The key shape at each sampled particle's pose, and the poses' rotations."""
+        if self.config.tracker.shape_weight <= 0:
+            return sampled, state.rotations
+        carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i]), range(self.n))
+        shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
+        return shape_phis, np.array([c[1] for c in carried])
+
+    def _mode_track(self, image, flow, edges, sampled, shape_phis, speck_area):
+        """A few level-set steps per particle towards the data, its sampled contour and the carried key shape."""
         tc, ls = self.config.tracker, self.config.levelset
+        if not self.mode_tracking or tc.mt_iterations == 0:
+            return sampled
+        pull = 1.0 / (tc.residual_var * self.reach)
+
+        def track_mode(i):
+            # two quadratic pulls make one, towards their weighted mean
+            anchor = (sampled[i] + tc.shape_weight * shape_phis[i]) / (1.0 + tc.shape_weight)
+            moved = evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
+                           reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
+                           anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False)
+            return drop_specks(moved, speck_area, self.reach)
+
+        return self._map(track_mode, range(self.n))
+
+    def _log_likelihoods(self, image, flow, edges, phis, sampled, shape_phis, masks, scale):
+        """log of exp(-(E + d^2(C, C_hat) + lambda d^2(C, T C_key)) / sigma_obs^2) for every particle.
+
+        Every region energy is summed over one window that holds all
+        particles; the d^2 terms are areas of symmetric difference, in the
+        pixel units of the region energy, so a local leak or cut costs what
+        it gains (a band-averaged SDF gap would dilute it).
+        """
+        tc = self.config.tracker
+        window = common_window(masks, self.reach)
+
+        def cost(i):
+            e = energy(image, phis[i], flow, edges=edges, window=window)
+            return e["total"], symmetric_difference(phis[i], sampled[i]), symmetric_difference(phis[i], shape_phis[i])
+
+        costs = np.array(self._map(cost, range(self.n)))
+        total = costs[:, 0].copy()
+        if self.mode_tracking:
+            total += costs[:, 1]
+        if tc.shape_weight > 0:
+            total += tc.shape_weight * costs[:, 2]
+        return -total / scale
+
+    def step(self, index, image, state: FilterState):
+        tc = self.config.tracker
         edges = self._edges(image)
         flow = self._frame_flow(image, state.flow, state.estimate)
 
@@ -184,57 +232,23 @@ class ParticleTracker:
         v = self._propose(state)
         sampled = self._map(lambda i: self.basis.apply(state.phis[i], v[i], self.reach), range(self.n))
 
-        # 2. mode-track towards the data, the sampled contour and the key shape at the particle's pose
-        use_shape = tc.shape_weight > 0
-        if use_shape:
-            carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i]), range(self.n))
-            shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
-            rotations = np.array([c[1] for c in carried])
-        else:
-            shape_phis, rotations = sampled, state.rotations
-        pull = 1.0 / (tc.residual_var * self.reach)
-        if self.mode_tracking and tc.mt_iterations > 0:
-            def track_mode(i):
-                # two quadratic pulls make one, towards their weighted mean
-                anchor = (sampled[i] + tc.shape_weight * shape_phis[i]) / (1.0 + tc.shape_weight)
-                moved = evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
-                               reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
-                               anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False)
-                return drop_specks(moved, state.speck_area, self.reach)
-            phis = self._map(track_mode, range(self.n))
-        else:
-            phis = sampled
+        # 2. mode-track
+        shape_phis, rotations = self._carry_shape(state, sampled)
+        phis = self._mode_track(image, flow, edges, sampled, shape_phis, state.speck_area)
         # the state's translation is the motion the particle really made, mode tracking included
         centres = np.array([c if c is not None else p for c, p in
                             zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
         v[:, self.basis.translation] = centres - state.centres
 
-        # 3. reweight, every particle's region energy on one window that holds them all
+        # 3. reweight
         stack = np.stack(phis)
         masks = stack < 0
-        window = common_window(masks, self.reach)
-
-        # d^2 terms as areas of symmetric difference, in the pixel units of the region energy: a
-        # local leak or cut then costs what it gains (a band-averaged SDF gap would dilute it)
-        def cost(i):
-            e = energy(image, phis[i], flow, edges=edges, window=window)
-            return e["total"], symmetric_difference(phis[i], sampled[i]), symmetric_difference(phis[i], shape_phis[i])
-
-        costs = np.array(self._map(cost, range(self.n)))
-        delta = -costs[:, 0] / state.scale
-        if self.mode_tracking:
-            delta -= costs[:, 1] / state.scale
-        if use_shape:
-            delta -= tc.shape_weight * costs[:, 2] / state.scale
+        delta = self._log_likelihoods(image, flow, edges, phis, sampled, shape_phis, masks, state.scale)
         weights = state.weights.add(delta - delta.max())
         W = weights.W
 
         # 4. estimate
-        if tc.estimate == "map":
-            est_phi = phis[int(np.argmax(W))]
-        else:
-            est_phi = np.tensordot(W, stack, axes=1)
-        est_mask = est_phi < 0
+        est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else np.tensordot(W, stack, axes=1)
         e = energy(image, est_phi, flow, edges=edges)
         probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
         ess = weights.ESS
@@ -245,12 +259,11 @@ class ParticleTracker:
         new_state = FilterState(index, [phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
                                 reinitialise(est_phi, self.reach), state.scale, state.radius, state.shape,
                                 rotations[ancestors], centres[ancestors], state.speck_area)
-        length = max(e["length"], 1.0)
-        result = FrameResult(index=index, mask=est_mask, energy=e["total"], is_key=False, source=None, seconds=0.0,
+        result = FrameResult(index=index, mask=est_phi < 0, energy=e["total"], is_key=False, source=None,
+                             seconds=0.0, probability=probability,
                              extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
-                                    "region_per_length": e["region"] / length})
-        result.probability = probability
+                                    "region_per_length": e["region"] / max(e["length"], 1.0)})
         return new_state, result
 
     def close(self):
