@@ -15,7 +15,7 @@ from scipy import ndimage
 from skimage.filters import threshold_isodata
 
 from .errors import PfsegError
-from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, _lower_ext, read_image_2d, read_sitk_image
+from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_image_2d, read_sitk_image
 from .levelset import Flow, evolve, sdf_from_mask
 
 INIT_KINDS = ("mask image", "label volume", "circle:X,Y,R", "box:X0,Y0,X1,Y1", "auto")
@@ -171,7 +171,7 @@ def initial_masks(spec: str, sequence: Sequence, point: str | None = None, auto_
     if path.exists():
         if path.is_dir():
             raise PfsegError(f"--init {spec!r} is a folder; give a mask image, a label volume, circle:, box: or auto")
-        ext = _lower_ext(path)
+        ext = file_ext(path)
         if ext in VOLUME_EXTS:
             return _label_volume(path, sequence, min_area)
         if ext in IMAGE_EXTS:

@@ -112,7 +112,8 @@ def natural_key(name: str):
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
 
 
-def _lower_ext(path: Path) -> str:
+def file_ext(path: Path) -> str:
+    """Lower-case extension, compound ones (``.nii.gz``) included."""
     name = path.name.lower()
     for ext in VOLUME_EXTS + IMAGE_EXTS + VIDEO_EXTS:
         if name.endswith(ext):
@@ -141,7 +142,7 @@ def read_image_2d(path: Path) -> np.ndarray:
     import tifffile
 
     try:
-        if _lower_ext(path) in (".tif", ".tiff"):
+        if file_ext(path) in (".tif", ".tiff"):
             arr = tifffile.imread(path)
         else:
             arr = iio.imread(path)
@@ -193,7 +194,7 @@ def _stack_frames(arrays, names, what):
 
 
 def read_image_folder(folder: Path):
-    files = sorted((p for p in folder.iterdir() if p.is_file() and _lower_ext(p) in IMAGE_EXTS),
+    files = sorted((p for p in folder.iterdir() if p.is_file() and file_ext(p) in IMAGE_EXTS),
                    key=lambda p: natural_key(p.name))
     if not files:
         raise PfsegError(f"folder {str(folder)!r} holds no images ({', '.join(IMAGE_EXTS)}) and no DICOM series")
@@ -317,7 +318,7 @@ def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99
             frames, names = read_image_folder(path)
             kind = "folder"
     else:
-        ext = _lower_ext(path)
+        ext = file_ext(path)
         if ext in (".tif", ".tiff"):
             frames, names = read_multipage_tiff(path)
             kind = "tiff"

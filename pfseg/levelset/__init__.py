@@ -4,7 +4,7 @@ Knows nothing of configs, files or random generators.
 """
 
 from .contour import closed_length, extract_contours, mask_polygons, polygon_area, resample_closed
-from .energy import STATS_MODES, Flow, edge_map, energy, means_and_spread, region_means, region_stats
+from .energy import STATS_MODES, Flow, edge_map, energy, means_and_spread, region_stats
 from .evolve import evolve
 from .kernels import POTENTIAL_CODES
 from .sdf import drop_specks, reinitialise, sdf_from_mask, sdf_from_polygons
@@ -13,6 +13,6 @@ POTENTIALS = tuple(POTENTIAL_CODES)
 
 __all__ = [
     "Flow", "drop_specks", "POTENTIALS", "STATS_MODES", "closed_length", "edge_map", "energy", "evolve",
-    "extract_contours", "mask_polygons", "polygon_area", "means_and_spread", "region_means", "region_stats", "reinitialise",
+    "extract_contours", "mask_polygons", "polygon_area", "means_and_spread", "region_stats", "reinitialise",
     "resample_closed", "sdf_from_mask", "sdf_from_polygons",
 ]

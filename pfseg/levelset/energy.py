@@ -112,11 +112,6 @@ def means_and_spread(image, sel_in, sel_out):
     return c_in, c_out, spread
 
 
-def region_means(image, phi, flow: Flow):
-    """(c_in, c_out) of :func:`region_stats`."""
-    return region_stats(image, phi, flow)[:2]
-
-
 def potential_scale(flow: Flow, c_in, c_out, spread=0.0):
     """sigma/tau of the potential and the normaliser of the region force.
 

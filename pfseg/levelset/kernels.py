@@ -48,11 +48,6 @@ def _closest_on_segment(pr, pc, ar, ac, br, bc):
     return math.sqrt(er * er + ec * ec), t
 
 
-@njit(cache=True, nogil=True)
-def _segment_distance(pr, pc, ar, ac, br, bc):
-    return _closest_on_segment(pr, pc, ar, ac, br, bc)[0]
-
-
 @njit(cache=True)
 def polygon_sdf_dense(points, starts, shape_r, shape_c):
     """Signed distance to a set of closed polygons on a full grid.
@@ -77,7 +72,7 @@ def polygon_sdf_dense(points, starts, shape_r, shape_c):
                     ac = points[a + k, 1]
                     br = points[a + (k + 1) % n, 0]
                     bc = points[a + (k + 1) % n, 1]
-                    d = _segment_distance(i, j, ar, ac, br, bc)
+                    d = _closest_on_segment(i, j, ar, ac, br, bc)[0]
                     if d < best:
                         best = d
                     # crossing number along +column from (i, j)
@@ -107,20 +102,7 @@ def band_distance(segments, shape_r, shape_c, width):
     the pixels of its bounding box grown by ``width``, so the cost scales
     with contour length times band area, not with the image area.
     """
-    out = np.full((shape_r, shape_c), width)
-    w = int(math.ceil(width))
-    for s in range(segments.shape[0]):
-        ar = segments[s, 0]
-        ac = segments[s, 1]
-        br = segments[s, 2]
-        bc = segments[s, 3]
-        r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
-        for i in range(r_lo, r_hi + 1):
-            for j in range(c_lo, c_hi + 1):
-                d = _segment_distance(i, j, ar, ac, br, bc)
-                if d < out[i, j]:
-                    out[i, j] = d
-    return out
+    return band_distance_values(segments, np.zeros((segments.shape[0], 2)), shape_r, shape_c, width)[0]
 
 
 @njit(cache=True)
@@ -233,7 +215,7 @@ def window_energy(image, phi, c_in, c_out, potential, scale, r0, r1, c0, c1):
 
 @njit(cache=True, nogil=True)
 def band_distance_values(segments, values, shape_r, shape_c, width):
-    """Like :func:`band_distance`, and the value at the nearest point of the segments.
+    """Unsigned distance to segments (as :func:`band_distance`) and the value at the nearest point.
 
     ``values`` (S, 2) are the values at each segment's two ends, interpolated
     linearly along it; pixels farther than ``width`` get distance ``width``

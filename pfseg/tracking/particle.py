@@ -47,11 +47,9 @@ class FilterState:
     flow: object          # the key frame's flow (fixed means when configured)
     estimate: np.ndarray  # (M, N) signed distance of the last estimate
     scale: float          # sigma_obs^2: the energy scale of the likelihood
-    radius: float         # equivalent radius of the key region: the unit of deformation noise
     shape: ShapeMemory    # the key frame's shape, carried to each particle's pose
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
     centres: np.ndarray   # (N, 2) centroid of each particle's region
-    speck_area: float     # islands and holes smaller than this are noise
 
 
 def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
@@ -111,6 +109,7 @@ class ParticleTracker:
         tc = config.tracker
         self.n = tc.n_particles
         self.basis = self.make_basis()
+        # placeholder means: start() fixes them from each key frame
         self.base_flow = flow_from_config(config, fixed_means=(0.0, 1.0))
         self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
         workers = tc.workers or os.cpu_count() or 1
@@ -159,19 +158,21 @@ class ParticleTracker:
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
-        state = FilterState(index, phis, v, weights, np.arange(self.n), flow, phi, scale, float(np.sqrt(mask.sum() / np.pi)),
-                            shape, np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), max(3.0, 0.005 * mask.sum()))
+        state = FilterState(index, phis, v, weights, np.arange(self.n), flow, phi, scale, shape, np.zeros(self.n),
+                            np.tile(shape.centre, (self.n, 1)))
         self._record(index, None, phis, v, weights, ancestors)
-        result = FrameResult(index=index, mask=np.asarray(mask, bool).copy(), energy=e["total"], is_key=True,
-                             source=None, seconds=0.0,
+        key_mask = np.asarray(mask, bool).copy()
+        result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
                              extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
-                                    "c_out": e["c_out"], "length": e["length"], "region_per_length": e["region"] / length})
-        result.probability = (result.mask * 255).astype(np.uint8)
+                                    "c_out": e["c_out"], "length": e["length"],
+                                    "region_per_length": e["region"] / length},
+                             probability=(key_mask * 255).astype(np.uint8))
         return state, result
 
     def _propose(self, state):
         tc = self.config.tracker
-        std = self.basis.noise_std(tc.translation_noise, tc.deform_noise * state.radius, tc.affine_noise)
+        radius = np.sqrt(state.shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
+        std = self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
         return tc.ar_coef * state.v + noise
 
@@ -234,7 +235,8 @@ class ParticleTracker:
 
         # 2. mode-track
         shape_phis, rotations = self._carry_shape(state, sampled)
-        phis = self._mode_track(image, flow, edges, sampled, shape_phis, state.speck_area)
+        # islands and holes below 0.5 % of the key region are noise
+        phis = self._mode_track(image, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
         # the state's translation is the motion the particle really made, mode tracking included
         centres = np.array([c if c is not None else p for c, p in
                             zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
@@ -257,8 +259,8 @@ class ParticleTracker:
         # 5. resample
         ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
         new_state = FilterState(index, [phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
-                                reinitialise(est_phi, self.reach), state.scale, state.radius, state.shape,
-                                rotations[ancestors], centres[ancestors], state.speck_area)
+                                reinitialise(est_phi, self.reach), state.scale, state.shape, rotations[ancestors],
+                                centres[ancestors])
         result = FrameResult(index=index, mask=est_phi < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=probability,
                              extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,

@@ -34,6 +34,7 @@ class SingleTracker:
     def __init__(self, config: Config, rng: np.random.Generator):
         self.config = config
         self.rng = rng  # unused: the single tracker draws nothing, kept for the common interface
+        # placeholder means: start() fixes them from each key frame
         self.flow = flow_from_config(config, fixed_means=(0.0, 1.0))
 
     def _edges(self, image):
