@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from skimage import measure
+
+from . import kernels
 
 
 def extract_contours(phi, level=0.0):
@@ -18,12 +19,15 @@ def extract_contours(phi, level=0.0):
     -------
     list of (P, 2) ndarray
         Row/column vertices in pixel coordinates.  Closed curves repeat their
-        first vertex at the end (marching squares' convention).
+        first vertex at the end; every curve has the region below ``level``
+        on its left, as scikit-image's ``find_contours`` (which this
+        matches, several times faster: :func:`kernels.zero_contours`).
     """
-    phi = np.asarray(phi, dtype=float)
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
     if phi.ndim != 2:
         raise ValueError(f"phi must be 2-D, got shape {phi.shape}")
-    return measure.find_contours(phi, level)
+    points, starts, _ = kernels.zero_contours(phi, float(level))
+    return [points[a:b] for a, b in zip(starts[:-1], starts[1:])]
 
 
 def mask_polygons(mask, min_points=3):
@@ -36,6 +40,8 @@ def mask_polygons(mask, min_points=3):
     mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2:
         raise ValueError(f"mask must be 2-D, got shape {mask.shape}")
+    from skimage import measure  # its saddle rule (diagonal pixels apart) suits masks
+
     padded = np.pad(mask.astype(float), 1)
     polys = []
     for c in measure.find_contours(padded, 0.5):

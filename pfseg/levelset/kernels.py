@@ -220,9 +220,11 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
     ``values`` (S, 2) are the values at each segment's two ends, interpolated
     linearly along it; pixels farther than ``width`` get distance ``width``
     and value 0.  Extends a quantity defined on the contour (a normal
-    displacement) to the band around it, by closest point.
+    displacement) to the band around it, by closest point.  Squared
+    distances are compared and one square root taken per pixel at the end
+    (the same minimum: the root is monotonic and correctly rounded).
     """
-    dist = np.full((shape_r, shape_c), width)
+    dist = np.full((shape_r, shape_c), width * width)
     val = np.zeros((shape_r, shape_c))
     w = int(math.ceil(width))
     for s in range(segments.shape[0]):
@@ -230,27 +232,45 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
         ac = segments[s, 1]
         br = segments[s, 2]
         bc = segments[s, 3]
+        dr = br - ar
+        dc = bc - ac
+        length2 = dr * dr + dc * dc
+        inv = 1.0 / length2 if length2 > 0.0 else 0.0
         r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
+        seg_r0 = min(ar, br)
+        seg_r1 = max(ar, br)
+        seg_c0 = min(ac, bc)
+        seg_c1 = max(ac, bc)
         for i in range(r_lo, r_hi + 1):
-            for j in range(c_lo, c_hi + 1):
-                d, t = _closest_on_segment(i, j, ar, ac, br, bc)
-                if d < dist[i, j]:
-                    dist[i, j] = d
+            # only the columns of this row within ``width`` of the segment's bounding box
+            off = max(0.0, seg_r0 - i, i - seg_r1)
+            if off >= width:
+                continue
+            half = math.sqrt(width * width - off * off)
+            j_lo = max(c_lo, int(math.floor(seg_c0 - half)))
+            j_hi = min(c_hi, int(math.ceil(seg_c1 + half)))
+            for j in range(j_lo, j_hi + 1):
+                t = min(1.0, max(0.0, ((i - ar) * dr + (j - ac) * dc) * inv))
+                er = i - (ar + t * dr)
+                ec = j - (ac + t * dc)
+                d2 = er * er + ec * ec
+                if d2 < dist[i, j]:
+                    dist[i, j] = d2
                     val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
-    return dist, val
+    return np.sqrt(dist), val
 
 
 @njit(cache=True, nogil=True)
-def warp_affine(phi, m00, m01, m10, m11, off_r, off_c, clamp):
-    """``out[x] = phi(M x + off)`` by bilinear interpolation, clamped to [-clamp, clamp].
+def warp_affine(phi, m00, m01, m10, m11, off_r, off_c, clamp, out_r, out_c):
+    """``out[x] = phi(M x + off)`` on an (out_r, out_c) grid, bilinear, clamped to [-clamp, clamp].
 
     ``M = [[m00, m01], [m10, m11]]`` maps output (row, column) to input
-    coordinates; samples outside the grid take the nearest border value.
+    coordinates; samples outside the input grid take the nearest border value.
     """
     m, n = phi.shape
-    out = np.empty((m, n))
-    for i in range(m):
-        for j in range(n):
+    out = np.empty((out_r, out_c))
+    for i in range(out_r):
+        for j in range(out_c):
             r = m00 * i + m01 * j + off_r
             c = m10 * i + m11 * j + off_c
             r = min(max(r, 0.0), m - 1.0)
@@ -310,22 +330,212 @@ def _cell_segments(phi, i, j, level, out, k):
 
 
 @njit(cache=True, nogil=True)
+def _crosses(phi, i, j, level):
+    a = phi[i, j] >= level
+    return a != (phi[i, j + 1] >= level) or a != (phi[i + 1, j] >= level) or a != (phi[i + 1, j + 1] >= level)
+
+
+@njit(cache=True, nogil=True)
 def zero_segments(phi, level):
     """Marching-squares segments (S, 4) of (r0, c0, r1, c1) of the ``level`` set, unassembled.
 
     Enough for distances and lengths, and several times faster than
-    assembling the segments into contours.
+    assembling the segments into contours.  The grid is scanned once to
+    list the cells the level crosses; only those are cut into segments.
     """
     m, n = phi.shape
+    cells = np.empty(max(m - 1, 0) * max(n - 1, 0), dtype=np.int64)
     count = 0
     for i in range(m - 1):
         for j in range(n - 1):
-            a = phi[i, j] >= level
-            if a != (phi[i, j + 1] >= level) or a != (phi[i + 1, j] >= level) or a != (phi[i + 1, j + 1] >= level):
-                count += 2
-    out = np.empty((count, 4))
+            if _crosses(phi, i, j, level):
+                cells[count] = i * n + j
+                count += 1
+    out = np.empty((2 * count, 4))
     k = 0
+    for c in range(count):
+        k = _cell_segments(phi, cells[c] // n, cells[c] % n, level, out, k)
+    return out[:k]
+
+
+# Edges of cell (i, j): 0 top, 1 right, 2 bottom, 3 left.  The segment types of a cell as
+# (edge, edge, reference corner row offset, column offset): the corner lies strictly on one
+# side of the segment and tells which side is inside.
+_SEG_TYPES = np.array([[0, 3, 0, 0],   # top-left, cuts off ul
+                       [0, 1, 0, 1],   # top-right, cuts off ur
+                       [3, 1, 0, 0],   # left-right, ul above it
+                       [1, 2, 1, 1],   # right-bottom, cuts off lr
+                       [0, 2, 0, 0],   # top-bottom, ul left of it
+                       [3, 2, 1, 0]])  # left-bottom, cuts off ll
+
+
+@njit(cache=True, nogil=True)
+def _cell_types(case, centre_high):
+    """The one or two segment types (indices into _SEG_TYPES, -1 for none) of a marching-squares case."""
+    if case == 1 or case == 14:
+        return 0, -1
+    if case == 2 or case == 13:
+        return 1, -1
+    if case == 3 or case == 12:
+        return 2, -1
+    if case == 4 or case == 11:
+        return 3, -1
+    if case == 6 or case == 9:
+        return 4, -1
+    if case == 7 or case == 8:
+        return 5, -1
+    if (case == 5) == centre_high:
+        return 1, 5
+    return 0, 3
+
+
+@njit(cache=True, nogil=True)
+def _edge_crossing(phi, i, j, e, level):
+    """(row, column) where the level crosses edge ``e`` of cell (i, j), as :func:`_cell_segments` computes it."""
+    if e == 0:
+        return float(i), j + _edge_point(phi[i, j], phi[i, j + 1], level)
+    if e == 1:
+        return i + _edge_point(phi[i, j + 1], phi[i + 1, j + 1], level), j + 1.0
+    if e == 2:
+        return i + 1.0, j + _edge_point(phi[i + 1, j], phi[i + 1, j + 1], level)
+    return i + _edge_point(phi[i, j], phi[i + 1, j], level), float(j)
+
+
+@njit(cache=True, nogil=True)
+def _edge_id(i, j, e, m, n):
+    """A number for each grid edge, the same from both cells that share it."""
+    if e == 0:
+        return i * (n - 1) + j
+    if e == 2:
+        return (i + 1) * (n - 1) + j
+    if e == 3:
+        return m * (n - 1) + i * n + j
+    return m * (n - 1) + i * n + j + 1
+
+
+@njit(cache=True, nogil=True)
+def _other(slot0, slot1, edge, seg):
+    return slot1[edge] if slot0[edge] == seg else slot0[edge]
+
+
+@njit(cache=True, nogil=True)
+def zero_contours(phi, level):
+    """Marching-squares segments of the ``level`` set chained into polylines.
+
+    Returns ``points`` (P, 2) of row/column vertices of all polylines
+    concatenated, ``starts`` (C + 1,) the offset of each, and ``closed`` (C,).
+    Closed polylines repeat their first vertex at the end; open ones end on
+    the grid border.  Every polyline is oriented with the region below
+    ``level`` on its left (in row/column coordinates), like scikit-image's
+    ``find_contours`` with its defaults; saddles pair corners as
+    :func:`zero_segments` does.
+    """
+    m, n = phi.shape
+    cells = np.empty(max(m - 1, 0) * max(n - 1, 0), dtype=np.int64)
+    count = 0
     for i in range(m - 1):
         for j in range(n - 1):
-            k = _cell_segments(phi, i, j, level, out, k)
-    return out[:k]
+            if _crosses(phi, i, j, level):
+                cells[count] = i * n + j
+                count += 1
+    seg_cell = np.empty(2 * count, dtype=np.int64)
+    seg_type = np.empty(2 * count, dtype=np.int64)
+    seg_edge = np.empty((2 * count, 2), dtype=np.int64)
+    n_edges = m * (n - 1) + (m - 1) * n
+    slot0 = np.full(n_edges, -1, dtype=np.int64)
+    slot1 = np.full(n_edges, -1, dtype=np.int64)
+    S = 0
+    for c in range(count):
+        i = cells[c] // n
+        j = cells[c] % n
+        ul = phi[i, j]
+        ur = phi[i, j + 1]
+        ll = phi[i + 1, j]
+        lr = phi[i + 1, j + 1]
+        case = (ul >= level) * 1 + (ur >= level) * 2 + (lr >= level) * 4 + (ll >= level) * 8
+        t1, t2 = _cell_types(case, 0.25 * (ul + ur + ll + lr) >= level)
+        for t in (t1, t2):
+            if t < 0:
+                continue
+            seg_cell[S] = cells[c]
+            seg_type[S] = t
+            for k in range(2):
+                e = _edge_id(i, j, _SEG_TYPES[t, k], m, n)
+                seg_edge[S, k] = e
+                if slot0[e] == -1:
+                    slot0[e] = S
+                else:
+                    slot1[e] = S
+            S += 1
+    visited = np.zeros(S, dtype=np.bool_)
+    points = np.empty((2 * S, 2))
+    starts = np.empty(S + 1, dtype=np.int64)
+    closed = np.empty(S, dtype=np.bool_)
+    P = 0
+    C = 0
+    for s0 in range(S):
+        if visited[s0]:
+            continue
+        # walk back through end 0 to the free end of an open chain, or round to s0
+        s = s0
+        k_out = 0
+        is_closed = False
+        while True:
+            nxt = _other(slot0, slot1, seg_edge[s, k_out], s)
+            if nxt == -1:
+                break
+            if nxt == s0:
+                is_closed = True
+                break
+            k_out = 1 if seg_edge[nxt, 0] == seg_edge[s, k_out] else 0
+            s = nxt
+        if is_closed:
+            s, k_in = s0, 0
+        else:
+            s, k_in = s, k_out
+        begin = P
+        best_len = -1.0
+        best_cross = 0.0
+        while True:
+            visited[s] = True
+            i = seg_cell[s] // n
+            j = seg_cell[s] % n
+            t = seg_type[s]
+            ar, ac = _edge_crossing(phi, i, j, _SEG_TYPES[t, k_in], level)
+            br, bc = _edge_crossing(phi, i, j, _SEG_TYPES[t, 1 - k_in], level)
+            if P == begin:
+                points[P, 0] = ar
+                points[P, 1] = ac
+                P += 1
+            points[P, 0] = br
+            points[P, 1] = bc
+            P += 1
+            seg_len = (br - ar) ** 2 + (bc - ac) ** 2
+            if seg_len > best_len:
+                xr = i + _SEG_TYPES[t, 2]
+                xc = j + _SEG_TYPES[t, 3]
+                cross = (br - ar) * (xc - ac) - (bc - ac) * (xr - ar)
+                # positive when the region below the level lies on the left
+                best_cross = cross if phi[xr, xc] < level else -cross
+                best_len = seg_len
+            e = seg_edge[s, 1 - k_in]
+            nxt = _other(slot0, slot1, e, s)
+            if nxt == -1 or visited[nxt]:
+                break
+            k_in = 0 if seg_edge[nxt, 0] == e else 1
+            s = nxt
+        if best_cross < 0.0:
+            lo = begin
+            hi = P - 1
+            while lo < hi:
+                for d in range(2):
+                    tmp = points[lo, d]
+                    points[lo, d] = points[hi, d]
+                    points[hi, d] = tmp
+                lo += 1
+                hi -= 1
+        starts[C] = begin
+        closed[C] = is_closed
+        C += 1
+    starts[C] = P
+    return points[:P], starts[:C + 1], closed[:C]

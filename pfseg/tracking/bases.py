@@ -98,6 +98,16 @@ class DeformBasis:
     def noise_std(self, translation_px, deform_px, affine_frac):
         return np.r_[translation_px, translation_px, np.full(self.K, deform_px)]
 
+    def max_displacement(self, v, extent):
+        """A bound on how far the states ``v`` (N, dim) move any contour point, in pixels.
+
+        The interpolants overshoot their knot values a little (a periodic
+        cubic spline by well under 2x, the Dirichlet kernel by about log K).
+        """
+        v = np.atleast_2d(v)
+        overshoot = 2.0 if self.interpolation == "spline" else 1.0 + np.log(self.K)
+        return float(np.max(np.hypot(v[:, 0], v[:, 1]) + overshoot * np.abs(v[:, 2:]).max(axis=1)))
+
     def apply(self, phi, v, reach):
         """Move the zero level of ``phi`` by the state ``v``; returns a signed distance out to ``reach``."""
         v = np.asarray(v, dtype=float)
@@ -114,7 +124,7 @@ class DeformBasis:
             moved = phi
         if v[0] or v[1]:
             moved = kernels.warp_affine(np.ascontiguousarray(moved, dtype=np.float64), 1.0, 0.0, 0.0, 1.0,
-                                        -v[0], -v[1], float(reach))
+                                        -v[0], -v[1], float(reach), *shape)
         return reinitialise(moved, reach)
 
 
@@ -128,6 +138,12 @@ class AffineBasis:
     def noise_std(self, translation_px, deform_px, affine_frac):
         return np.r_[np.full(4, affine_frac), translation_px, translation_px]
 
+    def max_displacement(self, v, extent):
+        """A bound on how far the states ``v`` (N, 6) move a contour point within ``extent`` pixels of the centre."""
+        v = np.atleast_2d(v)
+        linear = np.linalg.norm(v[:, :4].reshape(-1, 2, 2), ord=2, axis=(1, 2))
+        return float(np.max(np.hypot(v[:, 4], v[:, 5]) + linear * extent))
+
     def apply(self, phi, v, reach):
         v = np.asarray(v, dtype=float)
         inside = np.argwhere(phi < 0)
@@ -138,5 +154,5 @@ class AffineBasis:
         Minv = np.linalg.inv(M)
         offset = centre - Minv @ (centre + v[4:6])
         moved = kernels.warp_affine(np.ascontiguousarray(phi, dtype=np.float64), Minv[0, 0], Minv[0, 1], Minv[1, 0],
-                                    Minv[1, 1], offset[0], offset[1], float(reach))
+                                    Minv[1, 1], offset[0], offset[1], float(reach), *phi.shape)
         return reinitialise(moved, reach)

@@ -35,21 +35,23 @@ from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, flow_from_config
 from .shape import ShapeMemory
 from .single import fixed_flow
+from .window import Window
 
 
 @dataclass
 class FilterState:
     index: int            # the frame these particles belong to
-    phis: list            # N signed distances (M, N) of the current particles
+    phis: list            # N signed distances of the current particles, on ``window``
+    window: Window        # the part of the frame the particles' level sets cover
     v: np.ndarray         # (N, d) effective-basis velocities
     weights: Weights
     ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
     flow: object          # the key frame's flow (fixed means when configured)
-    estimate: np.ndarray  # (M, N) signed distance of the last estimate
+    estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
     scale: float          # sigma_obs^2: the energy scale of the likelihood
     shape: ShapeMemory    # the key frame's shape, carried to each particle's pose
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
-    centres: np.ndarray   # (N, 2) centroid of each particle's region
+    centres: np.ndarray   # (N, 2) centroid of each particle's region, in frame coordinates
 
 
 def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
@@ -92,9 +94,9 @@ def centroid(mask):
     return pts.mean(axis=0) if len(pts) else None
 
 
-def particle_polygons(phi):
-    """Closed zero-level polygons of one particle (last vertex not repeated), for the history."""
-    return [c[:-1] for c in extract_contours(phi) if len(c) >= 4]
+def particle_polygons(phi, origin):
+    """Closed zero-level polygons of one particle (last vertex not repeated), in frame coordinates."""
+    return [c[:-1] + origin for c in extract_contours(phi) if len(c) >= 4]
 
 
 class ParticleTracker:
@@ -137,8 +139,8 @@ class ParticleTracker:
         c_in, c_out, spread = region_stats(image, estimate, state_flow)
         return replace(state_flow, stats="fixed", fixed_means=(c_in, c_out), fixed_spread=spread)
 
-    def _record(self, index, source, phis, v, weights, ancestors):
-        pts, off, parts = pack_polygons([particle_polygons(p) for p in phis])
+    def _record(self, index, source, phis, window, v, weights, ancestors):
+        pts, off, parts = pack_polygons(self._map(lambda p: particle_polygons(p, window.origin), phis))
         self.history.add(FrameParticles(index=index, source=source, points=pts, offsets=off, parts=parts,
                                         states=v.astype(np.float32), log_weights=weights.lw.copy(),
                                         ancestors=ancestors.astype(np.int32)))
@@ -158,9 +160,10 @@ class ParticleTracker:
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
-        state = FilterState(index, phis, v, weights, np.arange(self.n), flow, phi, scale, shape, np.zeros(self.n),
-                            np.tile(shape.centre, (self.n, 1)))
-        self._record(index, None, phis, v, weights, ancestors)
+        window = Window.full(phi.shape)
+        state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
+                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)))
+        self._record(index, None, phis, window, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
                              extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
@@ -176,11 +179,23 @@ class ParticleTracker:
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
         return tc.ar_coef * state.v + noise
 
-    def _carry_shape(self, state, sampled):
+    def _window(self, state, v, frame_shape):
+        """The window of this step: the particles' regions grown by how far one step can move a contour."""
+        tc, ls = self.config.tracker, self.config.levelset
+        masks = np.stack(state.phis) < 0
+        pts = np.argwhere(masks.any(axis=0))
+        extent = 0.5 * float(np.hypot(*np.ptp(pts, axis=0))) if len(pts) else 0.0  # half the regions' diagonal
+        moved = self.basis.max_displacement(v, extent)
+        if self.mode_tracking:
+            moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
+        return state.window.around(masks, self.reach + moved + 2.0, frame_shape)
+
+    def _carry_shape(self, state, sampled, window):
         """The key shape at each sampled particle's pose, and the poses' rotations."""
         if self.config.tracker.shape_weight <= 0:
             return sampled, state.rotations
-        carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i]), range(self.n))
+        carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i], window),
+                            range(self.n))
         shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
         return shape_phis, np.array([c[1] for c in carried])
 
@@ -226,43 +241,49 @@ class ParticleTracker:
 
     def step(self, index, image, state: FilterState):
         tc = self.config.tracker
-        edges = self._edges(image)
+        full_edges = self._edges(image)
         flow = self._frame_flow(image, state.flow, state.estimate)
 
         # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
         v = self._propose(state)
-        sampled = self._map(lambda i: self.basis.apply(state.phis[i], v[i], self.reach), range(self.n))
+        window = self._window(state, v, image.shape)
+        rows, cols = window.slices
+        frame = np.ascontiguousarray(image[rows, cols])
+        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
+        previous = [window.take(p, state.window, self.reach) for p in state.phis]
+        sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
 
         # 2. mode-track
-        shape_phis, rotations = self._carry_shape(state, sampled)
+        shape_phis, rotations = self._carry_shape(state, sampled, window)
         # islands and holes below 0.5 % of the key region are noise
-        phis = self._mode_track(image, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
+        phis = self._mode_track(frame, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
         # the state's translation is the motion the particle really made, mode tracking included
-        centres = np.array([c if c is not None else p for c, p in
+        centres = np.array([c + window.origin if c is not None else p for c, p in
                             zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
         v[:, self.basis.translation] = centres - state.centres
 
         # 3. reweight
         stack = np.stack(phis)
         masks = stack < 0
-        delta = self._log_likelihoods(image, flow, edges, phis, sampled, shape_phis, masks, state.scale)
+        delta = self._log_likelihoods(frame, flow, edges, phis, sampled, shape_phis, masks, state.scale)
         weights = state.weights.add(delta - delta.max())
         W = weights.W
 
         # 4. estimate
         est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else np.tensordot(W, stack, axes=1)
-        e = energy(image, est_phi, flow, edges=edges)
+        e = energy(frame, est_phi, flow, edges=edges)
         probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
         ess = weights.ESS
-        self._record(index, state.index, phis, v, weights, state.ancestors)
+        self._record(index, state.index, phis, window, v, weights, state.ancestors)
+        estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
 
         # 5. resample
         ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-        new_state = FilterState(index, [phis[a] for a in ancestors], v[ancestors], weights, ancestors, state.flow,
-                                reinitialise(est_phi, self.reach), state.scale, state.shape, rotations[ancestors],
+        new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights, ancestors,
+                                state.flow, estimate, state.scale, state.shape, rotations[ancestors],
                                 centres[ancestors])
-        result = FrameResult(index=index, mask=est_phi < 0, energy=e["total"], is_key=False, source=None,
-                             seconds=0.0, probability=probability,
+        result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
+                             seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / max(e["length"], 1.0)})

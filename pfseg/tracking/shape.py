@@ -79,19 +79,26 @@ class ShapeMemory:
             A = np.sqrt(area / self.area) * _rotation(rotation)
         return A, centre, rotation
 
-    def carried(self, mask, previous_rotation=0.0):
-        """The key shape's level set at the pose of ``mask``, and the rotation used; (None, rotation) if empty."""
+    def carried(self, mask, previous_rotation=0.0, window=None):
+        """The key shape's level set at the pose of ``mask``, and the rotation used; (None, rotation) if empty.
+
+        ``mask`` and the result are on ``window`` (a :class:`~pfseg.tracking.window.Window`
+        of the key frame's grid; default the whole grid).
+        """
         pose = self.pose(mask, previous_rotation)
         if pose is None:
             return None, previous_rotation
         A, centre, rotation = pose
-        return self.at_pose(A, centre), rotation
+        origin = np.zeros(2) if window is None else window.origin
+        return self.at_pose(A, centre + origin, origin, mask.shape), rotation
 
-    def at_pose(self, A, centre):
-        """The key shape's level set mapped by x -> A (x - c_key) + centre."""
+    def at_pose(self, A, centre, origin=(0.0, 0.0), shape=None):
+        """The key shape's level set mapped by x -> A (x - c_key) + centre, on the grid of ``shape`` at ``origin``."""
         Ainv = np.linalg.inv(A)
-        offset = self.centre - Ainv @ centre
+        shape = self.phi.shape if shape is None else shape
+        # out[x] = key(Ainv (x + origin - centre) + c_key)
+        offset = self.centre + Ainv @ (np.asarray(origin, float) - centre)
         # distances scale with the map; sqrt(det A) keeps them close to pixels
         moved = kernels.warp_affine(self.phi, Ainv[0, 0], Ainv[0, 1], Ainv[1, 0], Ainv[1, 1], offset[0], offset[1],
-                                    self.reach)
+                                    self.reach, int(shape[0]), int(shape[1]))
         return moved * np.sqrt(abs(np.linalg.det(A)))

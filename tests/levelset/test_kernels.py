@@ -142,8 +142,16 @@ def test_band_distance_values_matches_reference(seed, width):
 @pytest.mark.parametrize("matrix, offset", [(((1, 0), (0, 1)), (0.3, -1.7)), (((0.9, 0.2), (-0.1, 1.1)), (2.0, -3.0))])
 def test_warp_affine_matches_reference(matrix, offset):
     phi = sdf_from_mask(disk((30, 34), 15, 16, 8))
-    got = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], offset[0], offset[1], 6.0)
-    np.testing.assert_allclose(got, ref.warp_affine(phi, matrix, offset, 6.0), atol=1e-9)
+    got = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], offset[0], offset[1], 6.0,
+                              30, 34)
+    want = ref.warp_affine(phi, matrix, offset, 6.0)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    # on a window of the grid: the window's origin folds into the offset
+    origin = np.array([5.0, 7.0])
+    off = np.asarray(matrix, float) @ origin + offset
+    window = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], off[0], off[1], 6.0,
+                                 10, 12)
+    np.testing.assert_allclose(window, want[5:15, 7:19], atol=1e-9)
 
 
 @pytest.mark.parametrize("kind", POTENTIALS)

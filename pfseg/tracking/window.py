@@ -1,0 +1,68 @@
+"""The window of a frame the particles work in.
+
+Every particle's level set lives on one rectangle around the object: the
+union of the particles' regions grown by how far a contour can move in one
+step, plus the reach of the signed distance.  Outside it every level set
+is "outside, far" (+reach), so nothing is lost by not storing it, and the
+cost of a step follows the object's size rather than the frame's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Window:
+    """Rows ``r0:r1`` and columns ``c0:c1`` of a frame."""
+
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+    @classmethod
+    def full(cls, shape):
+        return cls(0, int(shape[0]), 0, int(shape[1]))
+
+    @property
+    def slices(self):
+        return slice(self.r0, self.r1), slice(self.c0, self.c1)
+
+    @property
+    def origin(self):
+        """(row, column) of the window's first pixel in the frame."""
+        return np.array([self.r0, self.c0], dtype=float)
+
+    @property
+    def shape(self):
+        return self.r1 - self.r0, self.c1 - self.c0
+
+    def around(self, masks, margin, frame_shape):
+        """The window holding every mask (given on this window) grown by ``margin``, clipped to the frame."""
+        any_mask = np.asarray(masks).any(axis=0)
+        if not any_mask.any():
+            return self
+        rows = np.flatnonzero(any_mask.any(axis=1))
+        cols = np.flatnonzero(any_mask.any(axis=0))
+        m = int(np.ceil(margin))
+        return Window(max(self.r0 + rows[0] - m, 0), min(self.r0 + rows[-1] + m + 1, int(frame_shape[0])),
+                      max(self.c0 + cols[0] - m, 0), min(self.c0 + cols[-1] + m + 1, int(frame_shape[1])))
+
+    def take(self, array, source, fill):
+        """``array`` given on window ``source``, read on this window; pixels ``source`` lacks get ``fill``."""
+        if source == self:
+            return array
+        out = np.full(self.shape, fill, dtype=array.dtype)
+        r0, r1 = max(self.r0, source.r0), min(self.r1, source.r1)
+        c0, c1 = max(self.c0, source.c0), min(self.c1, source.c1)
+        if r0 < r1 and c0 < c1:
+            out[r0 - self.r0:r1 - self.r0, c0 - self.c0:c1 - self.c0] = \
+                array[r0 - source.r0:r1 - source.r0, c0 - source.c0:c1 - source.c0]
+        return out
+
+    def paste(self, array, frame_shape, fill):
+        """``array`` given on this window, on the whole frame; the rest is ``fill``."""
+        return Window.full(frame_shape).take(array, self, fill)
