@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench clean
+.PHONY: demo test install bench bench-speed clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ test: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.accuracy --markdown benchmarks/accuracy.md
+
+bench-speed: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.speed --memory --markdown benchmarks/speed.md
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

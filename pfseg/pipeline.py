@@ -16,7 +16,7 @@ from .io.overview import write_overview
 from .io.readers import AXES, read_sequence
 from .io.writers import (REPORT_SCHEMA_VERSION, atomic_output_dir, check_output_dir, contours_document,
                          write_json, write_mask_volume, write_masks)
-from .tracking import TRACKERS, assess, run_schedule
+from .tracking import TRACKERS, assess, run_schedule, warm_up
 
 
 def frame_report(result, geometry) -> dict:
@@ -67,8 +67,11 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
                          min_area=config.init.min_area)
     timings["init"] = time.perf_counter() - t1
 
+    tracker_cls = TRACKERS[config.tracker.method]
+    # numba compiles on a first run (later runs load its cache): timed apart from tracking
+    timings["compile"] = warm_up(tracker_cls, config)
     rng = np.random.default_rng(seed)
-    tracker = TRACKERS[config.tracker.method](config, rng)
+    tracker = tracker_cls(config, rng)
     t2 = time.perf_counter()
     try:
         if progress_factory is None:
@@ -79,6 +82,9 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     finally:
         getattr(tracker, "close", lambda: None)()
     timings["track"] = time.perf_counter() - t2
+    timer = getattr(tracker, "timer", None)
+    if timer is not None:
+        timings["track_phases"] = {k: round(v, 4) for k, v in timer.seconds.items()}
     assess(result.frames, getattr(tracker, "n", 1))
 
     masks = result.masks
@@ -122,6 +128,6 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
                              "probability": "probability/" if config.output.probability else None,
                              "particles": "particles.npz" if history is not None else None}
         report["suspect_frames"] = [r.index for r in result.frames if r.extra.get("suspect")]
-        report["timings"] = {k: round(v, 4) for k, v in timings.items()}
+        report["timings"] = {k: round(v, 4) if isinstance(v, float) else v for k, v in timings.items()}
         write_json(tmp / "report.json", report)
     return report

@@ -197,6 +197,12 @@ def test_every_method_and_probability_maps(tmp_path, capsys, disk_seq, method):
     assert prob.dtype == np.uint8 and prob.max() == 255
     assert report["method"] == method and report["outputs"]["probability"] == "probability/"
     assert (tmp_path / "out" / "particles.npz").exists() == (method != "single")
+    # compile time (numba's first run, or loading its cache) is reported apart from tracking
+    timings = report["timings"]
+    assert timings["compile"] >= 0 and timings["track"] > 0
+    if method != "single":
+        assert set(timings["track_phases"]) >= {"propose", "mode_track", "weight", "estimate", "resample"}
+        assert sum(timings["track_phases"].values()) <= timings["track"] + 1e-3
     assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > (0.6 if method == "condensation" else 0.9)
 
 

@@ -1,10 +1,10 @@
 """Trackers behind one interface: ``start(index, image, mask)`` and ``step(index, image, state)``."""
 
-from .base import FrameResult, TrackResult, flow_from_config, run_schedule, schedule
+from .base import FrameResult, TrackResult, flow_from_config, run_schedule, schedule, warm_up
 from .particle import AffinePFMT, Condensation, DeformPFMT
 from .quality import assess
 from .single import SingleTracker
 
 TRACKERS = {cls.name: cls for cls in (DeformPFMT, AffinePFMT, Condensation, SingleTracker)}
 
-__all__ = ["TRACKERS", "FrameResult", "TrackResult", "assess", "flow_from_config", "run_schedule", "schedule"]
+__all__ = ["TRACKERS", "FrameResult", "TrackResult", "assess", "flow_from_config", "run_schedule", "schedule", "warm_up"]

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from collections import Counter
+from collections import Counter, defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +38,21 @@ class TrackResult:
     @property
     def masks(self) -> np.ndarray:
         return np.stack([f.mask for f in self.frames])
+
+
+class PhaseTimer:
+    """Seconds spent in each named phase of a tracker's steps, summed over frames."""
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+
+    @contextmanager
+    def __call__(self, phase):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[phase] += time.perf_counter() - t0
 
 
 def schedule(n_frames: int, keys) -> list:
@@ -97,3 +113,27 @@ def run_schedule(tracker, frames: np.ndarray, keys: dict, progress=None) -> Trac
         if progress is not None:
             progress(1)
     return TrackResult(frames=[results[t] for t in range(len(frames))])
+
+
+def warm_up(tracker_cls, config: Config) -> float:
+    """Run ``tracker_cls`` on a tiny two-frame sequence; returns the seconds it took.
+
+    The first run of pfseg compiles every numba kernel (later runs load
+    them from numba's cache): paying that here, with the argument types of
+    the real run, keeps compile time out of the tracking time and lets the
+    report show it separately.  Its random draws come from a generator of
+    its own, so the user's seeded draws are untouched.
+    """
+    from dataclasses import replace
+
+    t0 = time.perf_counter()
+    small = replace(config, tracker=replace(config.tracker, n_particles=2, workers=1))
+    rr, cc = np.mgrid[:40, :40]
+    disk = (rr - 20) ** 2 + (cc - 19) ** 2 < 64
+    frames = np.stack([0.3 + 0.4 * disk, 0.3 + 0.4 * np.roll(disk, 1, axis=1)])
+    tracker = tracker_cls(small, np.random.default_rng(0))
+    try:
+        run_schedule(tracker, frames, {0: disk})
+    finally:
+        getattr(tracker, "close", lambda: None)()
+    return time.perf_counter() - t0

@@ -32,7 +32,7 @@ from ..levelset import (drop_specks, edge_map, energy, evolve, extract_contours,
                         sdf_from_mask)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from .bases import AffineBasis, DeformBasis
-from .base import FrameResult, flow_from_config
+from .base import FrameResult, PhaseTimer, flow_from_config
 from .shape import ShapeMemory
 from .single import fixed_flow
 from .window import Window
@@ -117,6 +117,7 @@ class ParticleTracker:
         workers = tc.workers or os.cpu_count() or 1
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
         self.history = ParticleHistory()
+        self.timer = PhaseTimer()
 
     def make_basis(self):
         raise NotImplementedError
@@ -155,12 +156,13 @@ class ParticleTracker:
         e = energy(image, phi, flow, edges=self._edges(image))
         length = max(e["length"], 1.0)
         scale = self.config.tracker.obs_scale * length
-        phis = [phi] * self.n  # shared until moved: every move returns a new array
+        # every level set is +reach beyond reach of the region: keep only the window around it
+        window = Window.full(phi.shape).around(np.asarray(mask, bool)[None], self.reach + 1.0, phi.shape)
+        phis = [phi[window.slices]] * self.n  # shared until moved: every move returns a new array
         v = np.zeros((self.n, self.basis.dim))
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
-        window = Window.full(phi.shape)
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)))
         self._record(index, None, phis, window, v, weights, ancestors)
@@ -241,52 +243,61 @@ class ParticleTracker:
 
     def step(self, index, image, state: FilterState):
         tc = self.config.tracker
-        full_edges = self._edges(image)
-        flow = self._frame_flow(image, state.flow, state.estimate)
+        timer = self.timer
+        with timer("propose"):
+            full_edges = self._edges(image)
+            flow = self._frame_flow(image, state.flow, state.estimate)
+            # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
+            v = self._propose(state)
+            window = self._window(state, v, image.shape)
+            rows, cols = window.slices
+            frame = np.ascontiguousarray(image[rows, cols])
+            edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
+            previous = [window.take(p, state.window, self.reach) for p in state.phis]
+            sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
 
-        # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
-        v = self._propose(state)
-        window = self._window(state, v, image.shape)
-        rows, cols = window.slices
-        frame = np.ascontiguousarray(image[rows, cols])
-        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
-        previous = [window.take(p, state.window, self.reach) for p in state.phis]
-        sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
+        with timer("mode_track"):
+            # 2. mode-track
+            shape_phis, rotations = self._carry_shape(state, sampled, window)
+            # islands and holes below 0.5 % of the key region are noise
+            phis = self._mode_track(frame, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
+            # the state's translation is the motion the particle really made, mode tracking included
+            centres = np.array([c + window.origin if c is not None else p for c, p in
+                                zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
+            v[:, self.basis.translation] = centres - state.centres
 
-        # 2. mode-track
-        shape_phis, rotations = self._carry_shape(state, sampled, window)
-        # islands and holes below 0.5 % of the key region are noise
-        phis = self._mode_track(frame, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
-        # the state's translation is the motion the particle really made, mode tracking included
-        centres = np.array([c + window.origin if c is not None else p for c, p in
-                            zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
-        v[:, self.basis.translation] = centres - state.centres
+        with timer("weight"):
+            # 3. reweight
+            stack = np.stack(phis)
+            masks = stack < 0
+            delta = self._log_likelihoods(frame, flow, edges, phis, sampled, shape_phis, masks, state.scale)
+            weights = state.weights.add(delta - delta.max())
+            W = weights.W
 
-        # 3. reweight
-        stack = np.stack(phis)
-        masks = stack < 0
-        delta = self._log_likelihoods(frame, flow, edges, phis, sampled, shape_phis, masks, state.scale)
-        weights = state.weights.add(delta - delta.max())
-        W = weights.W
+        with timer("estimate"):
+            # 4. estimate
+            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else np.tensordot(W, stack, axes=1)
+            e = energy(frame, est_phi, flow, edges=edges)
+            probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
+            ess = weights.ESS
+            estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
+            modes = distinct_modes(masks, W)
 
-        # 4. estimate
-        est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else np.tensordot(W, stack, axes=1)
-        e = energy(frame, est_phi, flow, edges=edges)
-        probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
-        ess = weights.ESS
-        self._record(index, state.index, phis, window, v, weights, state.ancestors)
-        estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
+        with timer("history"):
+            self._record(index, state.index, phis, window, v, weights, state.ancestors)
 
-        # 5. resample
-        ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-        new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights, ancestors,
-                                state.flow, estimate, state.scale, state.shape, rotations[ancestors],
-                                centres[ancestors])
+        with timer("resample"):
+            # 5. resample
+            ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
+            new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights, ancestors,
+                                    state.flow, estimate, state.scale, state.shape, rotations[ancestors],
+                                    centres[ancestors])
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
-                             extra={"ess": round(ess, 3), "modes": distinct_modes(masks, W), "resampled": resampled,
+                             extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
-                                    "region_per_length": e["region"] / max(e["length"], 1.0)})
+                                    "region_per_length": e["region"] / max(e["length"], 1.0),
+                                    "window_px": int(frame.size)})
         return new_state, result
 
     def close(self):

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from pfseg.levelset import kernels, sdf_from_polygons
@@ -179,3 +179,48 @@ def test_band_steps_equals_step_by_step_updates():
     at_once = phi.copy()
     kernels.band_steps(at_once, image, g, g_r, g_c, rows, cols, *args, 0.4, 5.0, 7)
     np.testing.assert_array_equal(at_once, by_steps)
+
+
+def _has_saddle(phi, level=0.0):
+    high = phi >= level
+    ul, ur, ll, lr = high[:-1, :-1], high[:-1, 1:], high[1:, :-1], high[1:, 1:]
+    return bool(((ul == lr) & (ur == ll) & (ul != ur)).any())
+
+
+def _canonical(contour):
+    """A polyline as a tuple of rounded vertices; closed ones from their smallest vertex (the same cycle)."""
+    pts = [tuple(p) for p in np.round(contour, 9)]
+    if len(pts) > 1 and pts[0] == pts[-1]:
+        ring = pts[:-1]
+        k = ring.index(min(ring))
+        pts = ring[k:] + ring[:k]
+    return tuple(pts)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6))
+def test_zero_contours_match_scikit_image(seed):
+    """Same polylines, same orientation (region below the level on the left) as find_contours."""
+    from skimage import measure
+
+    rng = np.random.default_rng(seed)
+    phi = ndi_smooth(rng.normal(size=(22, 27)))
+    assume(not _has_saddle(phi))  # the two saddle rules may pair corners differently; elsewhere they agree
+    points, starts, closed = kernels.zero_contours(phi, 0.0)
+    got = sorted(_canonical(points[a:b]) for a, b in zip(starts[:-1], starts[1:]))
+    want = sorted(_canonical(c) for c in measure.find_contours(phi, 0.0))
+    assert got == want
+    assert list(closed) == [np.allclose(points[a], points[b - 1]) for a, b in zip(starts[:-1], starts[1:])]
+
+
+def test_zero_contours_of_a_ring_are_two_closed_curves_of_opposite_orientation():
+    rr, cc = np.mgrid[:40, :50]
+    r2 = (rr - 20) ** 2 + (cc - 22) ** 2
+    phi = sdf_from_mask((r2 < 100) & (r2 >= 16))
+    points, starts, closed = kernels.zero_contours(phi, 0.0)
+    assert closed.all() and len(starts) == 3
+    areas = []
+    for a, b in zip(starts[:-1], starts[1:]):
+        p = points[a:b]
+        areas.append(0.5 * np.sum(p[:-1, 0] * p[1:, 1] - p[1:, 0] * p[:-1, 1]))
+    assert np.sign(max(areas, key=abs)) != np.sign(min(areas, key=abs))

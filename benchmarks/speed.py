@@ -1,0 +1,213 @@
+"""Speed benchmark: deform_pfmt per frame against scikit-image and SimpleITK level sets, in one run.
+
+    python -m benchmarks.speed [--frames 6] [--memory] [--markdown F]
+
+On low-contrast deforming-blob sequences of 256x256 and 512x512 pixels (the
+same object in both, and the object scaled with the frame), prints the time
+per frame of ``deform_pfmt`` with 64 particles and default settings, split
+into its phases, next to scikit-image's ``chan_vese`` (100 iterations),
+``morphological_chan_vese`` (100 iterations) and SimpleITK's dense
+Chan-Vese and sparse-field geodesic active contour (100 iterations each)
+on the same frame, as ratios.  Also the cost against the number of
+particles, and with ``--memory`` the peak resident memory of ``pfseg track``
+on a 200-frame 512x512 sequence.  ``make bench-speed`` runs it and writes
+the tables to benchmarks/speed.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pfseg.config import load_config
+from pfseg.tracking import TRACKERS, run_schedule, warm_up
+
+from .challenges import star
+
+ITERATIONS = 100
+
+
+def blob_sequence(size, radius, n_frames, seed=0):
+    """Case (a) of the accuracy benchmark at another size: a low-contrast blob that deforms and drifts."""
+    rng = np.random.default_rng(seed)
+    frames, truth = [], []
+    for t in range(n_frames):
+        harm = [(2, 0.22 * np.sin(0.45 * t), 0.3 * t), (3, 0.15 * np.sin(0.6 * t + 1.0), 0.5 - 0.2 * t)]
+        c = size / 2
+        m = star((size, size), c + 0.05 * radius * np.sin(0.2 * t) * 6, c - 0.2 * radius + 0.03 * radius * t,
+                 radius, harm)
+        truth.append(m)
+        frames.append(np.clip(np.where(m, 0.52, 0.40) + rng.normal(0, 0.08, m.shape), 0, 1))
+    return np.stack(frames), np.stack(truth)
+
+
+def seconds(fn, repeat=1):
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def time_pfseg(frames, truth, n_particles=64):
+    config = load_config(overrides=[f"tracker.n_particles={n_particles}"])
+    warm_up(TRACKERS["deform_pfmt"], config)
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        t0 = time.perf_counter()
+        result = run_schedule(tracker, frames, {0: truth[0]})
+        per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
+    finally:
+        tracker.close()
+    phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
+    dice = np.mean([2 * (m & t).sum() / (m.sum() + t.sum()) for m, t in zip(result.masks[1:], truth[1:])])
+    return per_frame, phases, float(dice)
+
+
+def time_io(frames, masks):
+    """Seconds per frame to read a PNG folder of the frames and write the masks as pfseg does."""
+    from skimage import io as skio
+
+    from pfseg.io.readers import read_sequence
+    from pfseg.io.writers import write_masks
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "frames"
+        folder.mkdir()
+        for t, f in enumerate(frames):
+            skio.imsave(folder / f"{t}.png", (f * 255).astype(np.uint8), check_contrast=False)
+        read = seconds(lambda: read_sequence(folder))
+        out = Path(tmp) / "out"
+        out.mkdir()
+        write = seconds(lambda: write_masks(out, masks))
+    return (read + write) / len(frames)
+
+
+def time_skimage(frame, init_mask):
+    from skimage.segmentation import chan_vese, morphological_chan_vese
+
+    init_ls = np.where(init_mask, 1.0, -1.0)
+    cv = seconds(lambda: chan_vese(frame, mu=0.2, max_num_iter=ITERATIONS, tol=0.0, init_level_set=init_ls))
+    mcv = seconds(lambda: morphological_chan_vese(frame, ITERATIONS, init_level_set=init_mask.astype(np.int8)))
+    return {"skimage chan_vese": cv, "skimage morphological_chan_vese": mcv}
+
+
+def time_simpleitk(frame, init_mask):
+    import SimpleITK as sitk
+
+    from pfseg.levelset import sdf_from_mask
+
+    image = sitk.GetImageFromArray(frame.astype(np.float32))
+    phi = sitk.GetImageFromArray(sdf_from_mask(init_mask).astype(np.float32))
+
+    def dense_cv():
+        f = sitk.ScalarChanAndVeseDenseLevelSetImageFilter()
+        f.SetNumberOfIterations(ITERATIONS)
+        f.SetMaximumRMSError(0.0)
+        f.SetCurvatureWeight(0.2)
+        f.Execute(phi, image)
+
+    speed = sitk.Cast(sitk.BoundedReciprocal(sitk.GradientMagnitudeRecursiveGaussian(image, 1.5)), sitk.sitkFloat32)
+
+    def sparse_gac():
+        f = sitk.GeodesicActiveContourLevelSetImageFilter()
+        f.SetNumberOfIterations(ITERATIONS)
+        f.SetMaximumRMSError(0.0)
+        f.SetPropagationScaling(1.0)
+        f.SetCurvatureScaling(0.5)
+        f.SetAdvectionScaling(1.0)
+        f.Execute(phi, speed)
+
+    return {"SimpleITK dense Chan-Vese": seconds(dense_cv), "SimpleITK sparse-field GAC": seconds(sparse_gac)}
+
+
+def peak_memory_mb(n_frames=200, size=512, radius=80):
+    """Peak resident memory of ``pfseg track`` (a separate process) on an n_frames x size^2 volume."""
+    import SimpleITK as sitk
+
+    frames, truth = blob_sequence(size, radius, n_frames)
+    with tempfile.TemporaryDirectory() as tmp:
+        vol = Path(tmp) / "seq.nii.gz"
+        sitk.WriteImage(sitk.GetImageFromArray((frames * 1000).astype(np.int16)), str(vol))
+        init = Path(tmp) / "init.png"
+        from skimage import io as skio
+
+        skio.imsave(init, (truth[0] * 255).astype(np.uint8), check_contrast=False)
+        code = ("import resource, sys\nfrom pfseg.cli import main\ntry:\n    main(sys.argv[1:])\n"
+                "except SystemExit as e:\n    assert not e.code, e.code\n"
+                "print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+        t0 = time.perf_counter()
+        run = subprocess.run([sys.executable, "-c", code, "track", str(vol), "--init", str(init), "-o",
+                              str(Path(tmp) / "out"), "-q"], capture_output=True, text=True)
+        elapsed = time.perf_counter() - t0
+    peak = [line for line in run.stdout.splitlines() if line.startswith("PEAK_KB")]
+    if run.returncode != 0 or not peak:
+        raise RuntimeError(f"pfseg track failed: {run.stderr.strip()}")
+    return int(peak[0].split()[1]) / 1024, elapsed
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=6, help="frames per sequence (the first is the outline)")
+    parser.add_argument("--memory", action="store_true", help="also measure peak memory on 200 frames of 512x512")
+    parser.add_argument("--markdown", type=Path, default=None, help="also write the tables to this file")
+    args = parser.parse_args(argv)
+    print(f"{os.cpu_count()} cores; times are per frame, the best of one run each", flush=True)
+
+    lines = ["| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
+             "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    phase_lines = ["| frame | object radius | " + " | ".join(["propose", "mode_track", "weight", "estimate",
+                                                           "history", "resample", "I/O"]) + " |",
+                   "|---|---|" + "---|" * 7]
+    per = {}
+    for size, radius in ((256, 40), (512, 40), (512, 80)):
+        frames, truth = blob_sequence(size, radius, args.frames)
+        pf, phases, dice = time_pfseg(frames, truth)
+        io_s = time_io(frames, truth)
+        others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
+        per[(size, radius)] = pf
+        cells = [f"{1000 * pf:.0f} ms", f"{dice:.3f}"]
+        for name, t in others.items():
+            cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
+        lines.append(f"| {size}x{size} | {radius} | " + " | ".join(cells) + " |")
+        phase_lines.append(f"| {size}x{size} | {radius} | " + " | ".join(
+            f"{1000 * phases.get(k, 0.0):.1f}" for k in ("propose", "mode_track", "weight", "estimate", "history",
+                                                         "resample")) + f" | {1000 * io_s:.1f} |")
+        print(lines[-1], flush=True)
+
+    frames, truth = blob_sequence(256, 40, args.frames)
+    count_lines = ["| particles | ms per frame (256x256) | per particle |", "|---|---|---|"]
+    for n in (16, 32, 64, 128):
+        pf, _, _ = time_pfseg(frames, truth, n)
+        count_lines.append(f"| {n} | {1000 * pf:.0f} | {1000 * pf / n:.2f} |")
+        print(count_lines[-1], flush=True)
+
+    scaling = [f"512x512 / 256x256, same object (radius 40): {per[(512, 40)] / per[(256, 40)]:.2f}x "
+               f"(a dense-grid method: 4x)",
+               f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[(512, 80)] / per[(256, 40)]:.2f}x "
+               f"(contour twice as long; a dense-grid method: 4x)"]
+    memory = []
+    if args.memory:
+        peak, elapsed = peak_memory_mb()
+        memory = [f"peak resident memory, `pfseg track` on 200 frames of 512x512 with 64 particles: {peak:.0f} MB "
+                  f"({elapsed:.0f} s in all)"]
+    text = "\n".join(["Time per frame (ratio = deform_pfmt / the other tool on one frame):", "", *lines, "",
+                      "deform_pfmt phases, ms per frame (I/O: reading the PNG frame and writing its mask):", "",
+                      *phase_lines, "", "Cost against the number of particles:", "", *count_lines, "",
+                      *[f"- {s}" for s in scaling + memory]])
+    print("\n" + text)
+    if args.markdown:
+        args.markdown.write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

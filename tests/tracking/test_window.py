@@ -1,0 +1,31 @@
+import numpy as np
+
+from pfseg.tracking.window import Window
+
+
+def test_around_grows_the_union_of_masks_and_clips_to_the_frame():
+    w = Window(10, 40, 20, 60)
+    masks = np.zeros((2, 30, 40), bool)
+    masks[0, 5:8, 3:6] = True
+    masks[1, 20:22, 30:35] = True
+    got = w.around(masks, 4, (45, 100))
+    assert got == Window(10 + 5 - 4, min(10 + 21 + 5, 45), 20 + 3 - 4, 20 + 34 + 5)
+    assert w.around(masks, 50, (45, 100)) == Window(0, 45, 0, 100)
+    assert w.around(np.zeros((1, 30, 40), bool), 3, (45, 100)) == w  # nothing to hold: unchanged
+
+
+def test_take_and_paste_move_values_between_windows():
+    frame = np.arange(12 * 15, dtype=float).reshape(12, 15)
+    a, b = Window(2, 9, 3, 11), Window(5, 12, 0, 8)
+    on_a = frame[a.slices]
+    on_b = b.take(on_a, a, -1.0)
+    assert on_b.shape == b.shape
+    overlap = np.zeros((12, 15), bool)
+    overlap[a.slices] = True
+    inside_b = overlap[b.slices]
+    np.testing.assert_array_equal(on_b[inside_b], frame[b.slices][inside_b])
+    assert (on_b[~inside_b] == -1.0).all()
+    pasted = a.paste(on_a, frame.shape, 0.0)
+    np.testing.assert_array_equal(pasted[a.slices], on_a)
+    assert pasted.sum() == on_a.sum()
+    assert a.take(on_a, a, 0.0) is on_a
