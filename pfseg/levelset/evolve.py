@@ -11,8 +11,7 @@ from .sdf import reinitialise
 
 def band_indices(phi, width):
     """Row and column indices (int64) of the pixels with |phi| < width."""
-    rows, cols = np.nonzero(np.abs(phi) < width)
-    return rows.astype(np.int64), cols.astype(np.int64)
+    return kernels.band_of(np.ascontiguousarray(phi, dtype=np.float64), float(width))
 
 
 def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
@@ -79,6 +78,13 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         anchor = np.ascontiguousarray(anchor, dtype=np.float64)
         if anchor.shape != phi.shape:
             raise ValueError(f"anchor must have the shape of phi {phi.shape}, got {anchor.shape}")
+    if flow.stats == "fixed":
+        # the means never change: the whole evolution is one compiled call, free of the GIL
+        c_in, c_out, spread = region_stats(image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
+        return kernels.evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, code, scale, norm, flow.w_region,
+                                    flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt,
+                                    float(band_width), float(reach), int(iterations), int(reinit_every))
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)

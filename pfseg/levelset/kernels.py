@@ -560,3 +560,68 @@ def zero_contours(phi, level):
         C += 1
     starts[C] = P
     return points[:P], starts[:C + 1], closed[:C]
+
+
+@njit(cache=True, nogil=True)
+def signed_distance(phi, width):
+    """Signed distance to the zero level of ``phi`` (marching squares on ``phi``), exact within ``width``.
+
+    The sign is ``phi``'s own, so the zero level stays where it was; beyond
+    ``width`` the result is clamped to +-width.
+    """
+    m, n = phi.shape
+    segments = zero_segments(phi, 0.0)
+    if segments.shape[0] == 0:
+        out = np.full((m, n), width)
+    else:
+        out = band_distance(segments, m, n, width)
+    for i in range(m):
+        for j in range(n):
+            if phi[i, j] < 0.0:
+                out[i, j] = -out[i, j]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def band_of(phi, width):
+    """Row and column indices (int64) of the pixels with |phi| < width, in raster order."""
+    m, n = phi.shape
+    count = 0
+    for i in range(m):
+        for j in range(n):
+            if abs(phi[i, j]) < width:
+                count += 1
+    rows = np.empty(count, dtype=np.int64)
+    cols = np.empty(count, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        for j in range(n):
+            if abs(phi[i, j]) < width:
+                rows[k] = i
+                cols[k] = j
+                k += 1
+    return rows, cols
+
+
+@njit(cache=True, nogil=True)
+def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon,
+                 anchor, anchor_weight, dt, band_width, reach, iterations, reinit_every):
+    """A whole narrow-band evolution with fixed region means, in one call (no GIL, no interpreter).
+
+    ``reinit_every`` steps of :func:`band_steps` on the band |phi| < band_width,
+    then :func:`signed_distance` out to ``reach`` and a new band, until
+    ``iterations`` steps are done.  ``phi`` must be a signed distance out to
+    ``reach`` already; it is not modified (a new array is returned).
+    """
+    phi = phi.copy()
+    done = 0
+    while done < iterations:
+        rows, cols = band_of(phi, band_width)
+        if rows.shape[0] == 0:
+            break
+        steps = min(reinit_every, iterations - done)
+        band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge,
+                   mu, balloon, anchor, anchor_weight, dt, reach, steps)
+        done += steps
+        phi = signed_distance(phi, reach)
+    return phi

@@ -74,12 +74,10 @@ def reinitialise(phi, width):
     sign of ``phi`` is the correct side of it everywhere; only distances
     are recomputed.  Cost grows with the contour length, not the image area.
     """
-    phi = np.asarray(phi, dtype=np.float64)
-    segments = contour_segments(phi)
-    if len(segments) == 0:
-        return np.where(phi < 0, -float(width), float(width))
-    dist = kernels.band_distance(segments, phi.shape[0], phi.shape[1], float(width))
-    return np.where(phi < 0, -dist, dist)
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    if phi.ndim != 2:
+        raise ValueError(f"phi must be 2-D, got shape {phi.shape}")
+    return kernels.signed_distance(phi, float(width))
 
 
 def drop_specks(phi, min_area, width):
