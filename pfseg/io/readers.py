@@ -162,6 +162,9 @@ def _check_finite(frames: np.ndarray, what: str):
                          "fill or mask them before tracking")
 
 
+PERCENTILE_SAMPLES = 1 << 22
+
+
 def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
     """Map intensities to [0, 1]: a fixed window, or robust percentiles over the whole sequence.
 
@@ -173,12 +176,18 @@ def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
     if window is not None:
         lo, hi = float(window[0]), float(window[1])
     else:
-        lo, hi = (float(v) for v in np.percentile(frames, percentiles))
+        flat = frames.reshape(-1)
+        # percentiles of a long sequence from an even subsample: a copy of every voxel would double the memory
+        step = max(1, flat.size // PERCENTILE_SAMPLES)
+        lo, hi = (float(v) for v in np.percentile(flat[::step], percentiles))
         if hi <= lo:
             lo, hi = float(frames.min()), float(frames.max())
     if hi <= lo:
         hi = lo + 1.0  # a constant sequence: any scale keeps it constant
-    out = np.clip((frames - lo) / (hi - lo), 0.0, 1.0).astype(np.float32)
+    out = frames if frames.dtype == np.float32 else frames.astype(np.float32)
+    out -= np.float32(lo)  # in place: one float32 copy of the sequence at most
+    out /= np.float32(hi - lo)
+    np.clip(out, 0.0, 1.0, out=out)
     return out, (lo, hi)
 
 
@@ -190,7 +199,7 @@ def _stack_frames(arrays, names, what):
         raise PfsegError(f"{what}: frames differ in size ({names[0]} is {first[0]}x{first[1]}, "
                          f"{odd} is {arrays[names.index(odd)].shape[0]}x{arrays[names.index(odd)].shape[1]}); "
                          "all frames must have the same rows x columns")
-    return np.stack(arrays).astype(np.float64)
+    return np.stack(arrays).astype(np.float32)
 
 
 def read_image_folder(folder: Path):
@@ -218,7 +227,7 @@ def read_multipage_tiff(path: Path):
         arr = np.stack([to_grey(a, str(path)) for a in arr])
     if arr.ndim != 3:
         raise PfsegError(f"TIFF {str(path)!r}: expected pages of 2-D images, got an array of shape {arr.shape}")
-    return arr.astype(np.float64), [f"page {i}" for i in range(arr.shape[0])]
+    return arr.astype(np.float32), [f"page {i}" for i in range(arr.shape[0])]
 
 
 def read_sitk_image(path: Path) -> sitk.Image:
@@ -233,7 +242,7 @@ def volume_frames(img: sitk.Image, axis: str, what: str):
     if img.GetDimension() != 3 or img.GetNumberOfComponentsPerPixel() != 1:
         raise PfsegError(f"{what}: expected a 3-D scalar volume, got {img.GetDimension()}-D with "
                          f"{img.GetNumberOfComponentsPerPixel()} component(s) per voxel")
-    arr = sitk.GetArrayFromImage(img).astype(np.float64)
+    arr = sitk.GetArrayViewFromImage(img).astype(np.float32)  # float32 holds 16-bit scanner values exactly
     frames = np.moveaxis(arr, AXES[axis], 0)
     geometry = dict(size=tuple(int(s) for s in img.GetSize()), spacing=tuple(img.GetSpacing()),
                     origin=tuple(img.GetOrigin()), direction=tuple(img.GetDirection()))

@@ -251,7 +251,7 @@ class ParticleTracker:
             v = self._propose(state)
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
-            frame = np.ascontiguousarray(image[rows, cols])
+            frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             previous = [window.take(p, state.window, self.reach) for p in state.phis]
             sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))

@@ -148,3 +148,34 @@ def test_flow_validates():
 
 def test_potential_codes_cover_potentials():
     assert set(kernels.POTENTIAL_CODES) == {"squared", "lorentzian", "leclerc", "truncated"}
+
+
+def test_fixed_means_evolution_in_one_call_equals_the_step_by_step_loop():
+    """evolve() runs fixed-means flows as one compiled call; it must do exactly what the loop does."""
+    from pfseg.levelset import reinitialise
+
+    image, truth = noisy_blob(seed=3)
+    flow = Flow(stats="fixed", fixed_means=(0.7, 0.3), fixed_spread=0.1, potential="truncated", mu=0.2)
+    start = reinitialise(sdf_from_mask(disk(image.shape, 30, 30, 10)), 7.0)
+    anchor = reinitialise(sdf_from_mask(disk(image.shape, 31, 30, 11)), 7.0)
+    got = evolve(start, image, flow, 23, band_width=4.0, dt=0.4, reinit_every=5, anchor=anchor, anchor_weight=0.02,
+                 reinit_start=False)
+    scale, norm = potential_scale(flow, 0.7, 0.3, 0.1)
+    phi, done, empty = start.copy(), 0, np.zeros((1, 1))
+    while done < 23:
+        rows, cols = np.nonzero(np.abs(phi) < 4.0)
+        steps = min(5, 23 - done)
+        kernels.band_steps(phi, image, empty, empty, empty, rows.astype(np.int64), cols.astype(np.int64), 0.7, 0.3,
+                           kernels.TRUNCATED, scale, norm, 1.0, 0.0, 0.2, 0.0, anchor, 0.02, 0.4, 7.0, steps)
+        done += steps
+        phi = reinitialise(phi, 7.0)
+    np.testing.assert_array_equal(got, phi)
+    assert dice(got < 0, truth) > dice(start < 0, truth) + 0.05  # and it moved towards the blob
+
+
+def test_band_of_matches_nonzero():
+    phi = sdf_from_mask(disk((30, 33), 15, 16, 8))
+    rows, cols = kernels.band_of(phi, 3.0)
+    want_r, want_c = np.nonzero(np.abs(phi) < 3.0)
+    np.testing.assert_array_equal(rows, want_r)
+    np.testing.assert_array_equal(cols, want_c)
