@@ -168,6 +168,9 @@ PERCENTILE_SAMPLES = 1 << 22
 def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
     """Map intensities to [0, 1]: a fixed window, or robust percentiles over the whole sequence.
 
+    A float32 ``frames`` is normalised in place (the readers hand over arrays
+    of their own), anything else is converted once.
+
     Returns
     -------
     frames : (T, M, N) float32 ndarray

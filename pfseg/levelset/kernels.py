@@ -258,19 +258,8 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
         length2 = dr * dr + dc * dc
         inv = 1.0 / length2 if length2 > 0.0 else 0.0
         r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
-        seg_r0 = min(ar, br)
-        seg_r1 = max(ar, br)
-        seg_c0 = min(ac, bc)
-        seg_c1 = max(ac, bc)
         for i in range(r_lo, r_hi + 1):
-            # only the columns of this row within ``width`` of the segment's bounding box
-            off = max(0.0, seg_r0 - i, i - seg_r1)
-            if off >= width:
-                continue
-            half = math.sqrt(width * width - off * off)
-            j_lo = max(c_lo, int(math.floor(seg_c0 - half)))
-            j_hi = min(c_hi, int(math.ceil(seg_c1 + half)))
-            for j in range(j_lo, j_hi + 1):
+            for j in range(c_lo, c_hi + 1):
                 t = min(1.0, max(0.0, ((i - ar) * dr + (j - ac) * dc) * inv))
                 er = i - (ar + t * dr)
                 ec = j - (ac + t * dc)
@@ -312,71 +301,9 @@ def _edge_point(a, b, level):
 
 
 @njit(cache=True, nogil=True)
-def _cell_segments(phi, i, j, level, out, k):
-    """Write the marching-squares segments of cell (i, j) into out[k:], return the new k."""
-    ul = phi[i, j]
-    ur = phi[i, j + 1]
-    ll = phi[i + 1, j]
-    lr = phi[i + 1, j + 1]
-    case = (ul >= level) * 1 + (ur >= level) * 2 + (lr >= level) * 4 + (ll >= level) * 8
-    if case == 0 or case == 15:
-        return k
-    top_r, top_c = float(i), j + _edge_point(ul, ur, level) if (ul >= level) != (ur >= level) else 0.0
-    bot_r, bot_c = i + 1.0, j + _edge_point(ll, lr, level) if (ll >= level) != (lr >= level) else 0.0
-    lef_r, lef_c = i + _edge_point(ul, ll, level) if (ul >= level) != (ll >= level) else 0.0, float(j)
-    rig_r, rig_c = i + _edge_point(ur, lr, level) if (ur >= level) != (lr >= level) else 0.0, j + 1.0
-    if case == 1 or case == 14:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, lef_r, lef_c
-    elif case == 2 or case == 13:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, rig_r, rig_c
-    elif case == 3 or case == 12:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, rig_r, rig_c
-    elif case == 4 or case == 11:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = rig_r, rig_c, bot_r, bot_c
-    elif case == 6 or case == 9:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, bot_r, bot_c
-    elif case == 7 or case == 8:
-        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, bot_r, bot_c
-    else:  # saddles 5 and 10: the centre value decides which corners connect
-        centre_high = 0.25 * (ul + ur + ll + lr) >= level
-        if (case == 5) == centre_high:
-            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, rig_r, rig_c
-            k += 1
-            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = lef_r, lef_c, bot_r, bot_c
-        else:
-            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = top_r, top_c, lef_r, lef_c
-            k += 1
-            out[k, 0], out[k, 1], out[k, 2], out[k, 3] = rig_r, rig_c, bot_r, bot_c
-    return k + 1
-
-
-@njit(cache=True, nogil=True)
 def _crosses(phi, i, j, level):
     a = phi[i, j] >= level
     return a != (phi[i, j + 1] >= level) or a != (phi[i + 1, j] >= level) or a != (phi[i + 1, j + 1] >= level)
-
-
-@njit(cache=True, nogil=True)
-def zero_segments(phi, level):
-    """Marching-squares segments (S, 4) of (r0, c0, r1, c1) of the ``level`` set, unassembled.
-
-    Enough for distances and lengths, and several times faster than
-    assembling the segments into contours.  The grid is scanned once to
-    list the cells the level crosses; only those are cut into segments.
-    """
-    m, n = phi.shape
-    cells = np.empty(max(m - 1, 0) * max(n - 1, 0), dtype=np.int64)
-    count = 0
-    for i in range(m - 1):
-        for j in range(n - 1):
-            if _crosses(phi, i, j, level):
-                cells[count] = i * n + j
-                count += 1
-    out = np.empty((2 * count, 4))
-    k = 0
-    for c in range(count):
-        k = _cell_segments(phi, cells[c] // n, cells[c] % n, level, out, k)
-    return out[:k]
 
 
 # Edges of cell (i, j): 0 top, 1 right, 2 bottom, 3 left.  The segment types of a cell as
@@ -412,7 +339,7 @@ def _cell_types(case, centre_high):
 
 @njit(cache=True, nogil=True)
 def _edge_crossing(phi, i, j, e, level):
-    """(row, column) where the level crosses edge ``e`` of cell (i, j), as :func:`_cell_segments` computes it."""
+    """(row, column) where the level crosses edge ``e`` of cell (i, j), by linear interpolation along it."""
     if e == 0:
         return float(i), j + _edge_point(phi[i, j], phi[i, j + 1], level)
     if e == 1:
@@ -420,6 +347,64 @@ def _edge_crossing(phi, i, j, e, level):
     if e == 2:
         return i + 1.0, j + _edge_point(phi[i + 1, j], phi[i + 1, j + 1], level)
     return i + _edge_point(phi[i, j], phi[i + 1, j], level), float(j)
+
+
+@njit(cache=True, nogil=True)
+def _cell_case(phi, i, j, level):
+    """Marching-squares case of cell (i, j) (corner bits ul 1, ur 2, lr 4, ll 8 set where >= level)
+    and whether its centre (the mean of the corners) is >= level, which decides saddles."""
+    ul = phi[i, j]
+    ur = phi[i, j + 1]
+    ll = phi[i + 1, j]
+    lr = phi[i + 1, j + 1]
+    case = (ul >= level) * 1 + (ur >= level) * 2 + (lr >= level) * 4 + (ll >= level) * 8
+    return case, 0.25 * (ul + ur + ll + lr) >= level
+
+
+@njit(cache=True, nogil=True)
+def _cell_segments(phi, i, j, level, out, k):
+    """Write the marching-squares segments of cell (i, j) into out[k:], return the new k."""
+    case, centre_high = _cell_case(phi, i, j, level)
+    t1, t2 = _cell_types(case, centre_high)
+    for t in (t1, t2):
+        if t < 0:
+            continue
+        out[k, 0], out[k, 1] = _edge_crossing(phi, i, j, _SEG_TYPES[t, 0], level)
+        out[k, 2], out[k, 3] = _edge_crossing(phi, i, j, _SEG_TYPES[t, 1], level)
+        k += 1
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _crossing_cells(phi, level):
+    """Flat indices ``i * N + j`` of the cells (i, j) the ``level`` set crosses, in raster order."""
+    m, n = phi.shape
+    cells = np.empty(max(m - 1, 0) * max(n - 1, 0), dtype=np.int64)
+    count = 0
+    for i in range(m - 1):
+        for j in range(n - 1):
+            if _crosses(phi, i, j, level):
+                cells[count] = i * n + j
+                count += 1
+    return cells[:count]
+
+
+@njit(cache=True, nogil=True)
+def zero_segments(phi, level):
+    """Marching-squares segments (S, 4) of (r0, c0, r1, c1) of the ``level`` set, unassembled.
+
+    Enough for distances and lengths, and several times faster than
+    assembling the segments into contours.  The grid is scanned once to
+    list the cells the level crosses; only those are cut into segments.
+    """
+    m, n = phi.shape
+    cells = _crossing_cells(phi, level)
+    count = cells.shape[0]
+    out = np.empty((2 * count, 4))
+    k = 0
+    for c in range(count):
+        k = _cell_segments(phi, cells[c] // n, cells[c] % n, level, out, k)
+    return out[:k]
 
 
 @njit(cache=True, nogil=True)
@@ -452,13 +437,8 @@ def zero_contours(phi, level):
     :func:`zero_segments` does.
     """
     m, n = phi.shape
-    cells = np.empty(max(m - 1, 0) * max(n - 1, 0), dtype=np.int64)
-    count = 0
-    for i in range(m - 1):
-        for j in range(n - 1):
-            if _crosses(phi, i, j, level):
-                cells[count] = i * n + j
-                count += 1
+    cells = _crossing_cells(phi, level)
+    count = cells.shape[0]
     seg_cell = np.empty(2 * count, dtype=np.int64)
     seg_type = np.empty(2 * count, dtype=np.int64)
     seg_edge = np.empty((2 * count, 2), dtype=np.int64)
@@ -469,12 +449,7 @@ def zero_contours(phi, level):
     for c in range(count):
         i = cells[c] // n
         j = cells[c] % n
-        ul = phi[i, j]
-        ur = phi[i, j + 1]
-        ll = phi[i + 1, j]
-        lr = phi[i + 1, j + 1]
-        case = (ul >= level) * 1 + (ur >= level) * 2 + (lr >= level) * 4 + (ll >= level) * 8
-        t1, t2 = _cell_types(case, 0.25 * (ul + ur + ll + lr) >= level)
+        t1, t2 = _cell_types(*_cell_case(phi, i, j, level))
         for t in (t1, t2):
             if t < 0:
                 continue

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections import Counter, defaultdict
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -124,8 +124,6 @@ def warm_up(tracker_cls, config: Config) -> float:
     report show it separately.  Its random draws come from a generator of
     its own, so the user's seeded draws are untouched.
     """
-    from dataclasses import replace
-
     t0 = time.perf_counter()
     small = replace(config, tracker=replace(config.tracker, n_particles=2, workers=1))
     rr, cc = np.mgrid[:40, :40]

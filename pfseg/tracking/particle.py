@@ -72,18 +72,6 @@ def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
     return int(sum(m >= min_weight for m in mass))
 
 
-def common_window(masks, margin):
-    """(r0, r1, c0, c1): the bounding box of every mask grown by ``margin``, clipped to the frame."""
-    any_mask = masks.any(axis=0)
-    shape = any_mask.shape
-    if not any_mask.any():
-        return 0, shape[0], 0, shape[1]
-    rows = np.flatnonzero(any_mask.any(axis=1))
-    cols = np.flatnonzero(any_mask.any(axis=0))
-    m = int(np.ceil(margin))
-    return (max(rows[0] - m, 0), min(rows[-1] + m + 1, shape[0]), max(cols[0] - m, 0), min(cols[-1] + m + 1, shape[1]))
-
-
 def symmetric_difference(phi, other):
     """d^2 between two contours: the area in pixels of the symmetric difference of their regions."""
     return float(np.count_nonzero((phi < 0) != (other < 0)))
@@ -227,7 +215,9 @@ class ParticleTracker:
         it gains (a band-averaged SDF gap would dilute it).
         """
         tc = self.config.tracker
-        window = common_window(masks, self.reach)
+        shape = masks.shape[1:]
+        w = Window.full(shape).around(masks, self.reach, shape)
+        window = (w.r0, w.r1, w.c0, w.c1)
 
         def cost(i):
             e = energy(image, phis[i], flow, edges=edges, window=window)
