@@ -15,7 +15,6 @@ import numpy as np
 from scipy import ndimage
 
 from . import kernels
-from .sdf import contour_segments
 
 STATS_MODES = ("band", "window", "fixed", "global")
 MIN_CONTRAST = 0.02
@@ -126,15 +125,12 @@ def potential_scale(flow: Flow, c_in, c_out, spread=0.0):
 
 def contour_length_and_edge(phi, g=None):
     """Length of the zero level of ``phi`` and, with ``g``, the integral of g along it."""
-    segments = contour_segments(phi)
-    if len(segments) == 0:
-        return 0.0, 0.0
-    seg = np.hypot(segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
-    edge = 0.0
-    if g is not None:
-        mid = 0.5 * (segments[:, :2] + segments[:, 2:])
-        edge = float(np.dot(ndimage.map_coordinates(g, mid.T, order=1, mode="nearest"), seg))
-    return float(seg.sum()), edge
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    if g is None:
+        length, _ = kernels.length_and_edge(phi, np.zeros((1, 1)), False)
+        return float(length), 0.0
+    length, edge = kernels.length_and_edge(phi, np.ascontiguousarray(g, dtype=np.float64), True)
+    return float(length), float(edge)
 
 
 def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=None):

@@ -126,7 +126,7 @@ def band_distance(segments, shape_r, shape_c, width):
     return np.sqrt(d2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, inline="always")
 def curvature_at(phi, i, j):
     """Mean curvature div(grad phi / |grad phi|) at (i, j), central differences, clipped to [-1, 1]."""
     m, n = phi.shape
@@ -140,8 +140,11 @@ def curvature_at(phi, i, j):
     pcc = phi[i, jp] - 2.0 * phi[i, j] + phi[i, jm]
     prc = 0.25 * (phi[ip, jp] - phi[ip, jm] - phi[im, jp] + phi[im, jm])
     g2 = pr * pr + pc * pc
-    kappa = (prr * pc * pc - 2.0 * pr * pc * prc + pcc * pr * pr) / (g2 + 1e-10) ** 1.5
-    return min(1.0, max(-1.0, kappa)), pr, pc, math.sqrt(g2)
+    grad = math.sqrt(g2)
+    g2e = g2 + 1e-10
+    # g2e * sqrt(g2e) rather than g2e ** 1.5: a libm pow call per pixel cost half the step
+    kappa = (prr * pc * pc - 2.0 * pr * pc * prc + pcc * pr * pr) / (g2e * math.sqrt(g2e))
+    return min(1.0, max(-1.0, kappa)), pr, pc, grad
 
 
 @njit(cache=True, nogil=True)
@@ -600,3 +603,226 @@ def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w
         done += steps
         phi = signed_distance(phi, reach)
     return phi
+
+
+# --- per-particle work of the particle filter, free of the GIL -----------------------------
+
+
+@njit(cache=True, nogil=True)
+def arclength_segments(phi, pad):
+    """Zero-level segments of ``phi`` padded by ``pad``, and the arclength parameter of their ends.
+
+    Components are closed (``phi`` is padded with the positive value
+    ``pad``), ordered longest first, each starting at its top-most
+    (then left-most) vertex; the parameter runs over their concatenated
+    length, normalised to [0, 1).  Components of fewer than 3 vertices
+    are left out.
+
+    Returns
+    -------
+    segments : (S, 4) ndarray of (r0, c0, r1, c1), in ``phi``'s coordinates
+    params : (S, 2) ndarray, parameter of each segment's two ends
+    """
+    m, n = phi.shape
+    padded = np.full((m + 2, n + 2), pad)
+    padded[1:m + 1, 1:n + 1] = phi
+    points, starts, _ = zero_contours(padded, 0.0)
+    C = starts.shape[0] - 1
+    lengths = np.zeros(C)
+    for c in range(C):
+        for p in range(starts[c], starts[c + 1] - 1):
+            lengths[c] += math.hypot(points[p + 1, 0] - points[p, 0], points[p + 1, 1] - points[p, 1])
+    order = np.argsort(-lengths, kind="mergesort")  # stable: ties keep raster order
+    segments = np.empty((points.shape[0], 4))
+    params = np.empty((points.shape[0], 2))
+    S = 0
+    total = 0.0
+    for oc in range(C):
+        c = order[oc]
+        a, b = starts[c], starts[c + 1]
+        if b - a < 3:
+            continue
+        if abs(points[a, 0] - points[b - 1, 0]) < 1e-8 and abs(points[a, 1] - points[b - 1, 1]) < 1e-8:
+            b -= 1  # the closing vertex repeats the first
+        top = a
+        for p in range(a + 1, b):
+            if points[p, 0] < points[top, 0] or (points[p, 0] == points[top, 0] and points[p, 1] < points[top, 1]):
+                top = p
+        count = b - a
+        for k in range(count):
+            p = a + (top - a + k) % count
+            q = a + (top - a + k + 1) % count
+            segments[S, 0] = points[p, 0] - 1.0
+            segments[S, 1] = points[p, 1] - 1.0
+            segments[S, 2] = points[q, 0] - 1.0
+            segments[S, 3] = points[q, 1] - 1.0
+            step = math.hypot(points[q, 0] - points[p, 0], points[q, 1] - points[p, 1])
+            params[S, 0] = total
+            total += step
+            params[S, 1] = total
+            S += 1
+    total = max(total, 1e-12)
+    for s in range(S):
+        params[s, 0] /= total
+        params[s, 1] /= total
+    return segments[:S], params[:S]
+
+
+@njit(cache=True, nogil=True)
+def periodic_spline_values(s, y, second):
+    """Periodic cubic spline through ``y[k]`` at ``k / K``, with second derivatives ``second``, at ``s``."""
+    K = y.shape[0]
+    h = 1.0 / K
+    out = np.empty(s.shape[0])
+    for p in range(s.shape[0]):
+        x = (s[p] % 1.0) * K
+        k = min(int(math.floor(x)), K - 1)
+        t = x - k
+        k1 = (k + 1) % K
+        u = 1.0 - t
+        out[p] = u * y[k] + t * y[k1] + h * h / 6.0 * ((u * u * u - u) * second[k] + (t * t * t - t) * second[k1])
+    return out
+
+
+@njit(cache=True, nogil=True)
+def trigonometric_values(s, freq, a, b):
+    """``sum_m a[m] cos(2 pi freq[m] s) + b[m] sin(2 pi freq[m] s)`` at each ``s``."""
+    out = np.zeros(s.shape[0])
+    for p in range(s.shape[0]):
+        for m in range(freq.shape[0]):
+            angle = 2.0 * math.pi * freq[m] * s[p]
+            out[p] += a[m] * math.cos(angle) + b[m] * math.sin(angle)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def moved_level_set(phi, segments, values, width):
+    """``sign(phi) * dist - disp``: the zero level moved along its normal by ``values`` (outwards positive).
+
+    ``dist`` and ``disp`` are :func:`band_distance_values` of the zero-level
+    ``segments`` with ``values`` at their ends.
+    """
+    dist, disp = band_distance_values(segments, values, phi.shape[0], phi.shape[1], width)
+    m, n = phi.shape
+    for i in range(m):
+        for j in range(n):
+            d = -dist[i, j] if phi[i, j] < 0.0 else dist[i, j]
+            dist[i, j] = d - disp[i, j]
+    return dist
+
+
+@njit(cache=True, nogil=True)
+def _label_side(inside, side, labels, stack):
+    """4-connected components of the pixels with ``inside == side``; labels from 1; returns their sizes."""
+    m, n = inside.shape
+    sizes = np.zeros(m * n + 1, dtype=np.int64)
+    count = 0
+    for i0 in range(m):
+        for j0 in range(n):
+            if inside[i0, j0] != side or labels[i0, j0] != 0:
+                continue
+            count += 1
+            labels[i0, j0] = count
+            stack[0] = i0 * n + j0
+            top = 1
+            while top > 0:
+                top -= 1
+                i = stack[top] // n
+                j = stack[top] % n
+                sizes[count] += 1
+                for d in range(4):
+                    a = i + (d == 0) - (d == 1)
+                    b = j + (d == 2) - (d == 3)
+                    if 0 <= a < m and 0 <= b < n and inside[a, b] == side and labels[a, b] == 0:
+                        labels[a, b] = count
+                        stack[top] = a * n + b
+                        top += 1
+    return sizes[:count + 1]
+
+
+@njit(cache=True, nogil=True)
+def speck_pixels(phi, min_area):
+    """Pixels of the inside components and holes smaller than ``min_area`` (4-connected).
+
+    A side (inside or outside) that is one component keeps it whatever
+    its size.  Returns a boolean mask and the number of pixels in it.
+    """
+    m, n = phi.shape
+    inside = np.empty((m, n), dtype=np.bool_)
+    for i in range(m):
+        for j in range(n):
+            inside[i, j] = phi[i, j] < 0.0
+    flip = np.zeros((m, n), dtype=np.bool_)
+    stack = np.empty(m * n, dtype=np.int64)
+    total = 0
+    for side in (True, False):
+        labels = np.zeros((m, n), dtype=np.int64)
+        sizes = _label_side(inside, side, labels, stack)
+        if sizes.shape[0] <= 2:
+            continue
+        for i in range(m):
+            for j in range(n):
+                lab = labels[i, j]
+                if lab > 0 and sizes[lab] < min_area:
+                    flip[i, j] = True
+                    total += 1
+    return flip, total
+
+
+@njit(cache=True, nogil=True)
+def region_moments(phi):
+    """Pixel count, sums of rows and columns, and of their products over ``phi < 0``: (n, sr, sc, srr, src, scc)."""
+    m, n = phi.shape
+    count = 0.0
+    sr = sc = srr = src = scc = 0.0
+    for i in range(m):
+        for j in range(n):
+            if phi[i, j] < 0.0:
+                count += 1.0
+                sr += i
+                sc += j
+                srr += i * i
+                src += i * j
+                scc += j * j
+    return count, sr, sc, srr, src, scc
+
+
+@njit(cache=True, nogil=True)
+def sign_differences(a, b):
+    """Number of pixels where exactly one of ``a``, ``b`` is negative: the area of the symmetric difference."""
+    m, n = a.shape
+    count = 0
+    for i in range(m):
+        for j in range(n):
+            count += (a[i, j] < 0.0) != (b[i, j] < 0.0)
+    return count
+
+
+@njit(cache=True, nogil=True)
+def length_and_edge(phi, g, with_edge):
+    """Length of the zero level of ``phi`` and, when ``with_edge``, the integral of ``g`` along it.
+
+    ``g`` is sampled bilinearly at each segment's midpoint (nearest border
+    value outside the grid).
+    """
+    segments = zero_segments(phi, 0.0)
+    length = 0.0
+    edge = 0.0
+    m, n = g.shape
+    for s in range(segments.shape[0]):
+        ar, ac, br, bc = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+        seg = math.hypot(br - ar, bc - ac)
+        length += seg
+        if with_edge:
+            r = min(max(0.5 * (ar + br), 0.0), m - 1.0)
+            c = min(max(0.5 * (ac + bc), 0.0), n - 1.0)
+            r0 = min(int(r), m - 2) if m > 1 else 0
+            c0 = min(int(c), n - 2) if n > 1 else 0
+            fr = r - r0
+            fc = c - c0
+            r1 = min(r0 + 1, m - 1)
+            c1 = min(c0 + 1, n - 1)
+            value = ((1 - fr) * (1 - fc) * g[r0, c0] + (1 - fr) * fc * g[r0, c1]
+                     + fr * (1 - fc) * g[r1, c0] + fr * fc * g[r1, c1])
+            edge += value * seg
+    return length, edge

@@ -88,19 +88,9 @@ def drop_specks(phi, min_area, width):
     when there is nothing to remove; elsewhere only the removed pixels
     change sign, so the rest of the zero level stays where it was.
     """
-    inside = phi < 0
-    flip = np.zeros(phi.shape, dtype=bool)
-    for region in (inside, ~inside):
-        labels, n = ndimage.label(region)
-        if n <= 1:
-            continue
-        sizes = np.bincount(labels.ravel())
-        small = np.flatnonzero(sizes < min_area)
-        small = small[small > 0]
-        if len(small):
-            flip |= np.isin(labels, small)
-    if not flip.any():
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    flip, count = kernels.speck_pixels(phi, float(min_area))
+    if count == 0:
         return phi
-    moved = phi.copy()
-    moved[flip] = np.where(inside[flip], 0.5, -0.5)  # just across the zero level, on the other side
+    moved = np.where(flip, np.where(phi < 0, 0.5, -0.5), phi)  # just across the zero level, on the other side
     return reinitialise(moved, width)

@@ -62,24 +62,46 @@ def contour_parametrisation(phi, reach):
     segments : (S, 4) ndarray of (r0, c0, r1, c1)
     s : (S, 2) ndarray, parameter of each segment's two ends
     """
-    padded = np.pad(phi, 1, constant_values=reach)
-    comps = [c - 1.0 for c in extract_contours(padded) if len(c) >= 3]
-    if not comps:
-        return np.empty((0, 4)), np.empty((0, 2))
-    comps.sort(key=lambda c: -np.hypot(*np.diff(c, axis=0).T).sum())
-    segments, params, start = [], [], 0.0
-    for c in comps:
-        closed = c[:-1] if np.allclose(c[0], c[-1]) else c
-        top = int(np.lexsort((closed[:, 1], closed[:, 0]))[0])
-        closed = np.roll(closed, -top, axis=0)
-        ring = np.vstack([closed, closed[:1]])
-        seg_len = np.hypot(*np.diff(ring, axis=0).T)
-        cum = start + np.concatenate([[0.0], np.cumsum(seg_len)])
-        segments.append(np.hstack([ring[:-1], ring[1:]]))
-        params.append(np.column_stack([cum[:-1], cum[1:]]))
-        start = cum[-1]
-    total = max(start, 1e-12)
-    return np.ascontiguousarray(np.vstack(segments)), np.vstack(params) / total
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    if phi.ndim != 2:
+        raise ValueError(f"phi must be 2-D, got shape {phi.shape}")
+    return kernels.arclength_segments(phi, float(reach))
+
+
+@lru_cache(maxsize=32)
+def _periodic_second_derivatives(K):
+    """(K, K) matrix taking knot values to the second derivatives of their periodic cubic spline."""
+    h = 1.0 / K
+    A = np.zeros((K, K))
+    D = np.zeros((K, K))
+    for k in range(K):
+        A[k, [k - 1, k, (k + 1) % K]] += [h / 6, 2 * h / 3, h / 6]
+        D[k, [k - 1, k, (k + 1) % K]] += [1 / h, -2 / h, 1 / h]
+    return np.linalg.solve(A, D)
+
+
+def periodic_values(s, knots, kind="spline"):
+    """The periodic interpolant of ``knots`` (K,) at k / K, at the parameters ``s`` (P,).
+
+    Equal to ``periodic_basis_matrix(s, K, kind) @ knots``, without forming the matrix.
+    """
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    y = np.ascontiguousarray(knots, dtype=np.float64)
+    K = len(y)
+    if K < 3:
+        raise ValueError(f"K must be >= 3, got {K}")
+    if kind == "spline":
+        return kernels.periodic_spline_values(s, y, _periodic_second_derivatives(K) @ y)
+    if kind == "fourier":
+        m = np.arange(-(K // 2), K // 2 + 1, dtype=np.float64)
+        weights = np.ones(len(m))
+        if K % 2 == 0:
+            weights[[0, -1]] = 0.5
+        angle = 2 * np.pi * np.outer(m, np.arange(K)) / K
+        a = weights * (np.cos(angle) @ y) / K
+        b = weights * (np.sin(angle) @ y) / K
+        return kernels.trigonometric_values(s, m, a, b)
+    raise ValueError(f"kind must be one of {INTERPOLATIONS}, got {kind!r}")
 
 
 class DeformBasis:
@@ -116,10 +138,8 @@ class DeformBasis:
             return phi.copy()
         shape = phi.shape
         if np.any(v[2:]):
-            B = periodic_basis_matrix(s.ravel(), self.K, self.interpolation)
-            ends = np.ascontiguousarray((B @ v[2:]).reshape(-1, 2))
-            dist, disp = kernels.band_distance_values(segments, ends, shape[0], shape[1], float(reach))
-            moved = np.where(phi < 0, -dist, dist) - disp
+            ends = periodic_values(s.ravel(), v[2:], self.interpolation).reshape(-1, 2)
+            moved = kernels.moved_level_set(np.ascontiguousarray(phi, dtype=np.float64), segments, ends, float(reach))
         else:
             moved = phi
         if v[0] or v[1]:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..config import Config
+from ..levelset import kernels
 from ..levelset import (drop_specks, edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
                         sdf_from_mask)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
@@ -74,12 +75,14 @@ def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
 
 def symmetric_difference(phi, other):
     """d^2 between two contours: the area in pixels of the symmetric difference of their regions."""
-    return float(np.count_nonzero((phi < 0) != (other < 0)))
+    return float(kernels.sign_differences(np.ascontiguousarray(phi, dtype=np.float64),
+                                          np.ascontiguousarray(other, dtype=np.float64)))
 
 
-def centroid(mask):
-    pts = np.argwhere(mask)
-    return pts.mean(axis=0) if len(pts) else None
+def centroid(phi):
+    """(row, column) centroid of the region ``phi < 0``; None when it is empty."""
+    n, sr, sc, _, _, _ = kernels.region_moments(np.ascontiguousarray(phi, dtype=np.float64))
+    return np.array([sr, sc]) / n if n else None
 
 
 def particle_polygons(phi, origin):
@@ -184,7 +187,7 @@ class ParticleTracker:
         """The key shape at each sampled particle's pose, and the poses' rotations."""
         if self.config.tracker.shape_weight <= 0:
             return sampled, state.rotations
-        carried = self._map(lambda i: state.shape.carried(sampled[i] < 0, state.rotations[i], window),
+        carried = self._map(lambda i: state.shape.carried(sampled[i], state.rotations[i], window),
                             range(self.n))
         shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
         return shape_phis, np.array([c[1] for c in carried])
@@ -243,8 +246,8 @@ class ParticleTracker:
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
-            previous = [window.take(p, state.window, self.reach) for p in state.phis]
-            sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
+            sampled = self._map(lambda i: self.basis.apply(window.take(state.phis[i], state.window, self.reach), v[i],
+                                                           self.reach), range(self.n))
 
         with timer("mode_track"):
             # 2. mode-track
@@ -253,7 +256,7 @@ class ParticleTracker:
             phis = self._mode_track(frame, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
             # the state's translation is the motion the particle really made, mode tracking included
             centres = np.array([c + window.origin if c is not None else p for c, p in
-                                zip(self._map(lambda i: centroid(phis[i] < 0), range(self.n)), state.centres)])
+                                zip(self._map(lambda i: centroid(phis[i]), range(self.n)), state.centres)])
             v[:, self.basis.translation] = centres - state.centres
 
         with timer("weight"):

@@ -20,14 +20,26 @@ from ..levelset import kernels
 MIN_ANISOTROPY = 1.15
 
 
-def moments(mask):
-    """Area, centroid (2,) and covariance (2, 2) of a mask; None when empty."""
-    pts = np.argwhere(mask)
-    if len(pts) < 3:
+def as_level_set(region):
+    """A float64 array negative on the region: a level set as it is, a boolean mask as -1/+1."""
+    region = np.asarray(region)
+    if region.dtype == bool:
+        return np.where(region, -1.0, 1.0)
+    return np.ascontiguousarray(region, dtype=np.float64)
+
+
+def moments(region):
+    """Area, centroid (2,) and covariance (2, 2) of a region (a mask, or a level set's negative part).
+
+    None when the region has fewer than 3 pixels.
+    """
+    n, sr, sc, srr, src, scc = kernels.region_moments(as_level_set(region))
+    if n < 3:
         return None
-    centre = pts.mean(axis=0)
-    cov = np.cov((pts - centre).T) + np.eye(2) / 12.0  # + pixel extent, so thin regions stay invertible
-    return len(pts), centre, cov
+    centre = np.array([sr, sc]) / n
+    second = np.array([[srr, src], [src, scc]]) - n * np.outer(centre, centre)
+    cov = second / (n - 1) + np.eye(2) / 12.0  # + pixel extent, so thin regions stay invertible
+    return int(n), centre, cov
 
 
 def _axes(cov):
@@ -58,9 +70,12 @@ class ShapeMemory:
         self.vals, self.vecs = _axes(cov)
         self.oriented = self.vals[0] > MIN_ANISOTROPY**2 * self.vals[1]
 
-    def pose(self, mask, previous_rotation=0.0):
-        """(A, offset, rotation): x_current = A (x_key - c_key) + c_current; None for an empty mask."""
-        m = moments(mask)
+    def pose(self, region, previous_rotation=0.0):
+        """(A, centre, rotation): x_current = A (x_key - c_key) + centre; None for an empty region.
+
+        ``region`` is a mask or a level set (negative inside).
+        """
+        m = moments(region)
         if m is None:
             return None
         area, centre, cov = m
@@ -79,18 +94,18 @@ class ShapeMemory:
             A = np.sqrt(area / self.area) * _rotation(rotation)
         return A, centre, rotation
 
-    def carried(self, mask, previous_rotation=0.0, window=None):
-        """The key shape's level set at the pose of ``mask``, and the rotation used; (None, rotation) if empty.
+    def carried(self, region, previous_rotation=0.0, window=None):
+        """The key shape's level set at the pose of ``region``, and the rotation used; (None, rotation) if empty.
 
-        ``mask`` and the result are on ``window`` (a :class:`~pfseg.tracking.window.Window`
-        of the key frame's grid; default the whole grid).
+        ``region`` (a mask or a level set) and the result are on ``window`` (a
+        :class:`~pfseg.tracking.window.Window` of the key frame's grid; default the whole grid).
         """
-        pose = self.pose(mask, previous_rotation)
+        pose = self.pose(region, previous_rotation)
         if pose is None:
             return None, previous_rotation
         A, centre, rotation = pose
         origin = np.zeros(2) if window is None else window.origin
-        return self.at_pose(A, centre + origin, origin, mask.shape), rotation
+        return self.at_pose(A, centre + origin, origin, np.shape(region)), rotation
 
     def at_pose(self, A, centre, origin=(0.0, 0.0), shape=None):
         """The key shape's level set mapped by x -> A (x - c_key) + centre, on the grid of ``shape`` at ``origin``."""

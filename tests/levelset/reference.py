@@ -143,3 +143,50 @@ def zero_segments(phi, level):
                 for a, b in pairs:
                     out.append(cross(*edges[a]) + cross(*edges[b]))
     return np.array(out).reshape(-1, 4)
+
+
+def contour_parametrisation(phi, reach):
+    """Components of the padded zero level, longest first, from their top-most vertex, and arclength params."""
+    from skimage import measure
+
+    padded = np.pad(phi, 1, constant_values=reach)
+    comps = [c - 1.0 for c in measure.find_contours(padded, 0.0) if len(c) >= 3]
+    comps.sort(key=lambda c: -np.hypot(*np.diff(c, axis=0).T).sum())
+    segments, params, start = [], [], 0.0
+    for c in comps:
+        closed = c[:-1] if np.allclose(c[0], c[-1]) else c
+        top = int(np.lexsort((closed[:, 1], closed[:, 0]))[0])
+        ring = np.vstack([np.roll(closed, -top, axis=0), np.roll(closed, -top, axis=0)[:1]])
+        seg_len = np.hypot(*np.diff(ring, axis=0).T)
+        cum = start + np.concatenate([[0.0], np.cumsum(seg_len)])
+        segments.append(np.hstack([ring[:-1], ring[1:]]))
+        params.append(np.column_stack([cum[:-1], cum[1:]]))
+        start = cum[-1]
+    if not segments:
+        return np.empty((0, 4)), np.empty((0, 2))
+    return np.vstack(segments), np.vstack(params) / max(start, 1e-12)
+
+
+def speck_pixels(phi, min_area):
+    """Pixels of the inside components and holes below min_area (scipy's 4-connected labels)."""
+    from scipy import ndimage
+
+    inside = phi < 0
+    flip = np.zeros(phi.shape, dtype=bool)
+    for region in (inside, ~inside):
+        labels, n = ndimage.label(region)
+        if n <= 1:
+            continue
+        sizes = np.bincount(labels.ravel())
+        small = np.flatnonzero(sizes < min_area)
+        flip |= np.isin(labels, small[small > 0])
+    return flip
+
+
+def length_and_edge(phi, g):
+    from scipy import ndimage
+
+    segs = zero_segments(phi, 0.0)
+    seg = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    mid = 0.5 * (segs[:, :2] + segs[:, 2:])
+    return seg.sum(), float(np.dot(ndimage.map_coordinates(g, mid.T, order=1, mode="nearest"), seg))

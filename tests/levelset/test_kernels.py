@@ -224,3 +224,43 @@ def test_zero_contours_of_a_ring_are_two_closed_curves_of_opposite_orientation()
         p = points[a:b]
         areas.append(0.5 * np.sum(p[:-1, 0] * p[1:, 1] - p[1:, 0] * p[:-1, 1]))
     assert np.sign(max(areas, key=abs)) != np.sign(min(areas, key=abs))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10**6), min_area=st.integers(1, 12))
+def test_speck_pixels_match_scipy_labels(seed, min_area):
+    rng = np.random.default_rng(seed)
+    phi = ndi_smooth(rng.normal(size=(23, 19))) * 10
+    flip, count = kernels.speck_pixels(np.ascontiguousarray(phi), float(min_area))
+    want = ref.speck_pixels(phi, min_area)
+    np.testing.assert_array_equal(flip, want)
+    assert count == want.sum()
+
+
+def test_region_moments_and_sign_differences():
+    rng = np.random.default_rng(4)
+    phi = rng.normal(size=(17, 13))
+    n, sr, sc, srr, src, scc = kernels.region_moments(phi)
+    r, c = np.nonzero(phi < 0)
+    assert (n, sr, sc, srr, src, scc) == (len(r), r.sum(), c.sum(), (r * r).sum(), (r * c).sum(), (c * c).sum())
+    other = rng.normal(size=(17, 13))
+    assert kernels.sign_differences(phi, other) == np.count_nonzero((phi < 0) != (other < 0))
+
+
+def test_length_and_edge_match_reference():
+    rng = np.random.default_rng(5)
+    phi = sdf_from_mask(disk((30, 34), 15, 16, 9)) + rng.normal(0, 0.2, (30, 34))
+    g = rng.uniform(0, 1, (30, 34))
+    length, edge = kernels.length_and_edge(phi, g, True)
+    want_length, want_edge = ref.length_and_edge(phi, g)
+    assert length == pytest.approx(want_length, rel=1e-12) and edge == pytest.approx(want_edge, rel=1e-9)
+    assert kernels.length_and_edge(phi, np.zeros((1, 1)), False) == (pytest.approx(want_length, rel=1e-12), 0.0)
+
+
+def test_moved_level_set_is_signed_distance_minus_displacement():
+    phi = sdf_from_mask(disk((30, 30), 15, 15, 8))
+    segs = contour_segments(phi)
+    values = np.full((len(segs), 2), 1.5)
+    moved = kernels.moved_level_set(phi, segs, values, 5.0)
+    dist, disp = ref.band_distance_values(segs, values, phi.shape, 5.0)
+    np.testing.assert_allclose(moved, np.where(phi < 0, -dist, dist) - disp, atol=1e-9)

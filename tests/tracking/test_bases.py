@@ -99,3 +99,29 @@ def test_shape_memory_follows_affine_pose():
     shifted = np.roll(key, 7, axis=1)
     carried, rotation = memory.carried(shifted)
     assert abs(rotation) < 0.05 and dice(carried < 0, shifted) > 0.97
+
+
+@pytest.mark.parametrize("kind", ["spline", "fourier"])
+@pytest.mark.parametrize("K", [3, 8, 9])
+def test_periodic_values_equal_the_basis_matrix(kind, K):
+    from pfseg.tracking.bases import periodic_values
+
+    rng = np.random.default_rng(K)
+    knots = rng.normal(size=K)
+    s = rng.uniform(0, 1, 200)
+    np.testing.assert_allclose(periodic_values(s, knots, kind), periodic_basis_matrix(s, K, kind) @ knots,
+                               atol=1e-12)
+
+
+def test_contour_parametrisation_matches_reference_with_several_components():
+    from ..levelset import reference as ref
+
+    mask = disk((60, 70), 25, 25, 12) | disk((60, 70), 30, 55, 7) | disk((60, 70), 2, 40, 5)  # one on the border
+    mask[25, 25] = False  # a pinhole: a tiny component
+    phi = sdf_from_mask(mask)
+    segments, s = contour_parametrisation(phi, 7.0)
+    want_segments, want_s = ref.contour_parametrisation(phi, 7.0)
+    np.testing.assert_allclose(segments, want_segments, atol=1e-12)
+    np.testing.assert_allclose(s, want_s, atol=1e-12)
+    empty_segments, empty_s = contour_parametrisation(np.ones((5, 5)), 7.0)
+    assert empty_segments.shape == (0, 4) and empty_s.shape == (0, 2)
