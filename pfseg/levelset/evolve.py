@@ -6,7 +6,7 @@ import numpy as np
 
 from . import kernels
 from .energy import Flow, edge_map, potential_scale, region_stats
-from .sdf import reinitialise
+from .sdf import drop_specks, reinitialise
 
 
 def band_indices(phi, width):
@@ -15,7 +15,7 @@ def band_indices(phi, width):
 
 
 def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
-           anchor=None, anchor_weight=0.0, reinit_start=True):
+           anchor=None, anchor_weight=0.0, reinit_start=True, speck_area=0.0):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
     Parameters
@@ -43,6 +43,9 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     reinit_start : bool
         Reinitialise ``phi`` first; pass False when it already is a signed
         distance out to ``max(band_width, flow.stats_band + 1)``.
+    speck_area : float
+        Inside components and holes smaller than this many pixels are
+        dropped at the end (noise grows them; see :func:`drop_specks`).
 
     Returns
     -------
@@ -84,7 +87,8 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         return kernels.evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, code, scale, norm, flow.w_region,
                                     flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt,
-                                    float(band_width), float(reach), int(iterations), int(reinit_every))
+                                    float(band_width), float(reach), int(iterations), int(reinit_every),
+                                    float(speck_area))
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)
@@ -97,4 +101,4 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
                            flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt, reach, steps)
         done += steps
         phi = np.ascontiguousarray(reinitialise(phi, reach))
-    return phi
+    return drop_specks(phi, speck_area, reach) if speck_area > 0 else phi

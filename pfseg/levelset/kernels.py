@@ -199,6 +199,39 @@ def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
         speed = band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
                            w_region, w_edge, mu, balloon, anchor, anchor_weight)
         apply_update(phi, rows, cols, speed, dt, clamp)
+        fill_isolated(phi, rows, cols)
+
+
+@njit(cache=True, nogil=True)
+def fill_isolated(phi, rows, cols):
+    """Give band pixels whose sign no 4-neighbour shares the mean of their neighbours (in place).
+
+    Noise flips single pixels of a band evolution; the clipped curvature
+    cannot undo a one-pixel island, which then multiplies the contour's
+    segments (and the cost of every reinitialisation) until the specks are
+    dropped at the end.  Returns the number of pixels changed.
+    """
+    m, n = phi.shape
+    found = np.empty(rows.shape[0], dtype=np.int64)
+    count = 0
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        j = cols[k]
+        if i == 0 or j == 0 or i == m - 1 or j == n - 1:
+            continue
+        neg = phi[i, j] < 0.0
+        if ((phi[i - 1, j] < 0.0) != neg and (phi[i + 1, j] < 0.0) != neg
+                and (phi[i, j - 1] < 0.0) != neg and (phi[i, j + 1] < 0.0) != neg):
+            found[count] = k
+            count += 1
+    values = np.empty(count)
+    for q in range(count):
+        i = rows[found[q]]
+        j = cols[found[q]]
+        values[q] = 0.25 * (phi[i - 1, j] + phi[i + 1, j] + phi[i, j - 1] + phi[i, j + 1])
+    for q in range(count):
+        phi[rows[found[q]], cols[found[q]]] = values[q]
+    return count
 
 
 @njit(cache=True, nogil=True)
@@ -582,16 +615,34 @@ def band_of(phi, width):
 
 
 @njit(cache=True, nogil=True)
+def flip_specks(phi, min_area):
+    """Move the pixels of :func:`speck_pixels` just across the zero level (in place); returns their number."""
+    flip, count = speck_pixels(phi, min_area)
+    if count:
+        m, n = phi.shape
+        for i in range(m):
+            for j in range(n):
+                if flip[i, j]:
+                    phi[i, j] = 0.5 if phi[i, j] < 0.0 else -0.5
+    return count
+
+
+@njit(cache=True, nogil=True)
 def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon,
-                 anchor, anchor_weight, dt, band_width, reach, iterations, reinit_every):
+                 anchor, anchor_weight, dt, band_width, reach, iterations, reinit_every, speck_area):
     """A whole narrow-band evolution with fixed region means, in one call (no GIL, no interpreter).
 
     ``reinit_every`` steps of :func:`band_steps` on the band |phi| < band_width,
-    then :func:`signed_distance` out to ``reach`` and a new band, until
-    ``iterations`` steps are done.  ``phi`` must be a signed distance out to
-    ``reach`` already; it is not modified (a new array is returned).
+    then :func:`signed_distance` and a new band, until ``iterations`` steps
+    are done; components and holes below ``speck_area`` pixels are dropped
+    (:func:`flip_specks`) before the last reinitialisation.  ``phi`` must be
+    a signed distance out to ``reach`` already; it is not modified (a new
+    array is returned, a signed distance out to ``reach``).
     """
     phi = phi.copy()
+    # between steps the band and its neighbours (up to a diagonal step beyond) need exact distances, no more:
+    # the same evolution as reinitialising out to reach, on a smaller box per segment
+    inner = min(reach, band_width + 1.5)
     done = 0
     while done < iterations:
         rows, cols = band_of(phi, band_width)
@@ -601,8 +652,12 @@ def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w
         band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge,
                    mu, balloon, anchor, anchor_weight, dt, reach, steps)
         done += steps
-        phi = signed_distance(phi, reach)
-    return phi
+        if done < iterations:
+            phi = signed_distance(phi, inner)
+    specks = flip_specks(phi, speck_area) if speck_area > 0.0 else 0
+    if done == 0 and specks == 0:
+        return phi
+    return signed_distance(phi, reach)
 
 
 # --- per-particle work of the particle filter, free of the GIL -----------------------------
@@ -696,6 +751,56 @@ def trigonometric_values(s, freq, a, b):
 
 
 @njit(cache=True, nogil=True)
+def interpolant_values(s, spline, y, second, freq, a, b):
+    """:func:`periodic_spline_values` when ``spline``, else :func:`trigonometric_values`."""
+    if spline:
+        return periodic_spline_values(s, y, second)
+    return trigonometric_values(s, freq, a, b)
+
+
+@njit(cache=True, nogil=True)
+def deform_move(phi, reach, t_r, t_c, deform, spline, y, second, freq, a, b):
+    """The zero level of ``phi`` moved along its normal by a periodic interpolant of arclength, then translated.
+
+    One call for all of :class:`~pfseg.tracking.bases.DeformBasis`'s move:
+    :func:`arclength_segments`, the interpolant (:func:`interpolant_values`)
+    at every segment end when ``deform``, :func:`moved_level_set`, a
+    translation by (t_r, t_c) (:func:`warp_affine`) and
+    :func:`signed_distance` out to ``reach``.  A level set without a zero
+    level comes back as a copy.
+    """
+    segments, params = arclength_segments(phi, reach)
+    if segments.shape[0] == 0:
+        return phi.copy()
+    m, n = phi.shape
+    moved = phi
+    if deform:
+        ends = interpolant_values(params.ravel(), spline, y, second, freq, a, b).reshape((-1, 2))
+        moved = moved_level_set(phi, segments, ends, reach)
+    if t_r != 0.0 or t_c != 0.0:
+        moved = warp_affine(moved, 1.0, 0.0, 0.0, 1.0, -t_r, -t_c, reach, m, n)
+    return signed_distance(moved, reach)
+
+
+@njit(cache=True, nogil=True)
+def affine_move(phi, m00, m01, m10, m11, t_r, t_c, reach):
+    """The region ``phi < 0`` mapped by x -> c + M (x - c) + t about its centroid c, as a signed distance.
+
+    ``[[m00, m01], [m10, m11]]`` is the inverse of M.  An empty region comes back as a copy.
+    """
+    count, sr, sc, _, _, _ = region_moments(phi)
+    if count == 0:
+        return phi.copy()
+    cr = sr / count
+    cc = sc / count
+    # out[x] = phi(Minv (x - c - t) + c)
+    off_r = cr - (m00 * (cr + t_r) + m01 * (cc + t_c))
+    off_c = cc - (m10 * (cr + t_r) + m11 * (cc + t_c))
+    moved = warp_affine(phi, m00, m01, m10, m11, off_r, off_c, reach, phi.shape[0], phi.shape[1])
+    return signed_distance(moved, reach)
+
+
+@njit(cache=True, nogil=True)
 def moved_level_set(phi, segments, values, width):
     """``sign(phi) * dist - disp``: the zero level moved along its normal by ``values`` (outwards positive).
 
@@ -711,33 +816,12 @@ def moved_level_set(phi, segments, values, width):
     return dist
 
 
-@njit(cache=True, nogil=True)
-def _label_side(inside, side, labels, stack):
-    """4-connected components of the pixels with ``inside == side``; labels from 1; returns their sizes."""
-    m, n = inside.shape
-    sizes = np.zeros(m * n + 1, dtype=np.int64)
-    count = 0
-    for i0 in range(m):
-        for j0 in range(n):
-            if inside[i0, j0] != side or labels[i0, j0] != 0:
-                continue
-            count += 1
-            labels[i0, j0] = count
-            stack[0] = i0 * n + j0
-            top = 1
-            while top > 0:
-                top -= 1
-                i = stack[top] // n
-                j = stack[top] % n
-                sizes[count] += 1
-                for d in range(4):
-                    a = i + (d == 0) - (d == 1)
-                    b = j + (d == 2) - (d == 3)
-                    if 0 <= a < m and 0 <= b < n and inside[a, b] == side and labels[a, b] == 0:
-                        labels[a, b] = count
-                        stack[top] = a * n + b
-                        top += 1
-    return sizes[:count + 1]
+@njit(cache=True, nogil=True, inline="always")
+def _find(parent, p):
+    while parent[p] != p:
+        parent[p] = parent[parent[p]]  # path halving
+        p = parent[p]
+    return p
 
 
 @njit(cache=True, nogil=True)
@@ -745,27 +829,39 @@ def speck_pixels(phi, min_area):
     """Pixels of the inside components and holes smaller than ``min_area`` (4-connected).
 
     A side (inside or outside) that is one component keeps it whatever
-    its size.  Returns a boolean mask and the number of pixels in it.
+    its size.  One raster pass of union-find labels both sides at once.
+    Returns a boolean mask and the number of pixels in it.
     """
     m, n = phi.shape
-    inside = np.empty((m, n), dtype=np.bool_)
+    parent = np.empty(m * n, dtype=np.int32)
     for i in range(m):
         for j in range(n):
-            inside[i, j] = phi[i, j] < 0.0
+            p = i * n + j
+            parent[p] = p
+            neg = phi[i, j] < 0.0
+            if j > 0 and (phi[i, j - 1] < 0.0) == neg:
+                parent[p] = _find(parent, p - 1)
+            if i > 0 and (phi[i - 1, j] < 0.0) == neg:
+                a = _find(parent, p)
+                b = _find(parent, p - n)
+                if a != b:
+                    parent[max(a, b)] = min(a, b)
+    sizes = np.zeros(m * n, dtype=np.int32)
+    for p in range(m * n):
+        parent[p] = _find(parent, p)
+        sizes[parent[p]] += 1
+    components = np.zeros(2, dtype=np.int64)  # per side: outside, inside
+    for p in range(m * n):
+        if parent[p] == p:
+            components[1 if phi[p // n, p % n] < 0.0 else 0] += 1
     flip = np.zeros((m, n), dtype=np.bool_)
-    stack = np.empty(m * n, dtype=np.int64)
     total = 0
-    for side in (True, False):
-        labels = np.zeros((m, n), dtype=np.int64)
-        sizes = _label_side(inside, side, labels, stack)
-        if sizes.shape[0] <= 2:
-            continue
-        for i in range(m):
-            for j in range(n):
-                lab = labels[i, j]
-                if lab > 0 and sizes[lab] < min_area:
-                    flip[i, j] = True
-                    total += 1
+    for i in range(m):
+        for j in range(n):
+            p = i * n + j
+            if sizes[parent[p]] < min_area and components[1 if phi[i, j] < 0.0 else 0] > 1:
+                flip[i, j] = True
+                total += 1
     return flip, total
 
 

@@ -16,8 +16,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ..levelset import kernels, reinitialise
-from ..levelset.contour import extract_contours
+from ..levelset import kernels
 
 INTERPOLATIONS = ("spline", "fourier")
 
@@ -80,28 +79,36 @@ def _periodic_second_derivatives(K):
     return np.linalg.solve(A, D)
 
 
-def periodic_values(s, knots, kind="spline"):
-    """The periodic interpolant of ``knots`` (K,) at k / K, at the parameters ``s`` (P,).
+def interpolant(knots, kind="spline"):
+    """The coefficients :func:`kernels.interpolant_values` needs for the periodic interpolant of ``knots``.
 
-    Equal to ``periodic_basis_matrix(s, K, kind) @ knots``, without forming the matrix.
+    Returns ``(spline, y, second, freq, a, b)``: the knot values and their
+    periodic-spline second derivatives, or the frequencies and cosine/sine
+    amplitudes of the band-limited trigonometric interpolant.
     """
-    s = np.ascontiguousarray(s, dtype=np.float64)
     y = np.ascontiguousarray(knots, dtype=np.float64)
     K = len(y)
     if K < 3:
         raise ValueError(f"K must be >= 3, got {K}")
     if kind == "spline":
-        return kernels.periodic_spline_values(s, y, _periodic_second_derivatives(K) @ y)
+        none = np.zeros(0)
+        return True, y, _periodic_second_derivatives(K) @ y, none, none, none
     if kind == "fourier":
         m = np.arange(-(K // 2), K // 2 + 1, dtype=np.float64)
         weights = np.ones(len(m))
         if K % 2 == 0:
-            weights[[0, -1]] = 0.5
+            weights[[0, -1]] = 0.5  # split the Nyquist term so the interpolant is real
         angle = 2 * np.pi * np.outer(m, np.arange(K)) / K
-        a = weights * (np.cos(angle) @ y) / K
-        b = weights * (np.sin(angle) @ y) / K
-        return kernels.trigonometric_values(s, m, a, b)
+        return False, y, y, m, weights * (np.cos(angle) @ y) / K, weights * (np.sin(angle) @ y) / K
     raise ValueError(f"kind must be one of {INTERPOLATIONS}, got {kind!r}")
+
+
+def periodic_values(s, knots, kind="spline"):
+    """The periodic interpolant of ``knots`` (K,) at k / K, at the parameters ``s`` (P,).
+
+    Equal to ``periodic_basis_matrix(s, K, kind) @ knots``, without forming the matrix.
+    """
+    return kernels.interpolant_values(np.ascontiguousarray(s, dtype=np.float64), *interpolant(knots, kind))
 
 
 class DeformBasis:
@@ -131,21 +138,15 @@ class DeformBasis:
         return float(np.max(np.hypot(v[:, 0], v[:, 1]) + overshoot * np.abs(v[:, 2:]).max(axis=1)))
 
     def apply(self, phi, v, reach):
-        """Move the zero level of ``phi`` by the state ``v``; returns a signed distance out to ``reach``."""
+        """Move the zero level of ``phi`` by the state ``v``; returns a signed distance out to ``reach``.
+
+        One compiled call (:func:`kernels.deform_move`), free of the GIL, so
+        particles moved in threads run side by side.
+        """
         v = np.asarray(v, dtype=float)
-        segments, s = contour_parametrisation(phi, reach)
-        if len(segments) == 0:
-            return phi.copy()
-        shape = phi.shape
-        if np.any(v[2:]):
-            ends = periodic_values(s.ravel(), v[2:], self.interpolation).reshape(-1, 2)
-            moved = kernels.moved_level_set(np.ascontiguousarray(phi, dtype=np.float64), segments, ends, float(reach))
-        else:
-            moved = phi
-        if v[0] or v[1]:
-            moved = kernels.warp_affine(np.ascontiguousarray(moved, dtype=np.float64), 1.0, 0.0, 0.0, 1.0,
-                                        -v[0], -v[1], float(reach), *shape)
-        return reinitialise(moved, reach)
+        phi = np.ascontiguousarray(phi, dtype=np.float64)
+        return kernels.deform_move(phi, float(reach), float(v[0]), float(v[1]), bool(np.any(v[2:])),
+                                   *interpolant(v[2:], self.interpolation))
 
 
 class AffineBasis:
@@ -165,14 +166,8 @@ class AffineBasis:
         return float(np.max(np.hypot(v[:, 4], v[:, 5]) + linear * extent))
 
     def apply(self, phi, v, reach):
+        """Map the region of ``phi`` by the state ``v`` about its centroid; returns a signed distance out to ``reach``."""
         v = np.asarray(v, dtype=float)
-        inside = np.argwhere(phi < 0)
-        if len(inside) == 0:
-            return phi.copy()
-        centre = inside.mean(axis=0)
-        M = np.eye(2) + v[:4].reshape(2, 2)
-        Minv = np.linalg.inv(M)
-        offset = centre - Minv @ (centre + v[4:6])
-        moved = kernels.warp_affine(np.ascontiguousarray(phi, dtype=np.float64), Minv[0, 0], Minv[0, 1], Minv[1, 0],
-                                    Minv[1, 1], offset[0], offset[1], float(reach), *phi.shape)
-        return reinitialise(moved, reach)
+        Minv = np.linalg.inv(np.eye(2) + v[:4].reshape(2, 2))
+        return kernels.affine_move(np.ascontiguousarray(phi, dtype=np.float64), Minv[0, 0], Minv[0, 1], Minv[1, 0],
+                                   Minv[1, 1], float(v[4]), float(v[5]), float(reach))

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import kernels
-from ..levelset import (drop_specks, edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
+from ..levelset import (edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
                         sdf_from_mask)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from .bases import AffineBasis, DeformBasis
@@ -202,10 +202,9 @@ class ParticleTracker:
         def track_mode(i):
             # two quadratic pulls make one, towards their weighted mean
             anchor = (sampled[i] + tc.shape_weight * shape_phis[i]) / (1.0 + tc.shape_weight)
-            moved = evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
-                           reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
-                           anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False)
-            return drop_specks(moved, speck_area, self.reach)
+            return evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
+                          reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
+                          anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area)
 
         return self._map(track_mode, range(self.n))
 
@@ -246,8 +245,9 @@ class ParticleTracker:
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
-            sampled = self._map(lambda i: self.basis.apply(window.take(state.phis[i], state.window, self.reach), v[i],
-                                                           self.reach), range(self.n))
+            # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
+            previous = [window.take(p, state.window, self.reach) for p in state.phis]
+            sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
 
         with timer("mode_track"):
             # 2. mode-track

@@ -125,3 +125,31 @@ def test_contour_parametrisation_matches_reference_with_several_components():
     np.testing.assert_allclose(s, want_s, atol=1e-12)
     empty_segments, empty_s = contour_parametrisation(np.ones((5, 5)), 7.0)
     assert empty_segments.shape == (0, 4) and empty_s.shape == (0, 2)
+
+
+def test_deform_move_equals_its_steps(blob):
+    """DeformBasis.apply is one compiled call; it must do what its steps do one by one."""
+    from pfseg.levelset import kernels, reinitialise
+    from pfseg.tracking.bases import periodic_values
+
+    _, phi = blob
+    v = np.r_[0.7, -1.2, np.linspace(-1.5, 1.0, 8)]
+    got = DeformBasis(8).apply(phi, v, 7.0)
+    segments, s = contour_parametrisation(phi, 7.0)
+    ends = periodic_values(s.ravel(), v[2:], "spline").reshape(-1, 2)
+    moved = kernels.moved_level_set(phi, segments, ends, 7.0)
+    moved = kernels.warp_affine(moved, 1.0, 0.0, 0.0, 1.0, -v[0], -v[1], 7.0, *phi.shape)
+    np.testing.assert_array_equal(got, reinitialise(moved, 7.0))
+
+
+def test_affine_move_matches_warp_about_the_centroid(blob):
+    from pfseg.levelset import kernels, reinitialise
+
+    _, phi = blob
+    v = np.r_[0.1, -0.05, 0.08, -0.1, 1.5, -2.0]
+    got = AffineBasis().apply(phi, v, 7.0)
+    centre = np.argwhere(phi < 0).mean(axis=0)
+    Minv = np.linalg.inv(np.eye(2) + v[:4].reshape(2, 2))
+    offset = centre - Minv @ (centre + v[4:])
+    want = kernels.warp_affine(phi, *Minv.ravel(), *offset, 7.0, *phi.shape)
+    np.testing.assert_allclose(got, reinitialise(want, 7.0), atol=1e-9)
