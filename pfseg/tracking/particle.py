@@ -131,8 +131,9 @@ class ParticleTracker:
         c_in, c_out, spread = region_stats(image, estimate, state_flow)
         return replace(state_flow, stats="fixed", fixed_means=(c_in, c_out), fixed_spread=spread)
 
-    def _record(self, index, source, phis, window, v, weights, ancestors):
-        pts, off, parts = pack_polygons(self._map(lambda p: particle_polygons(p, window.origin), phis))
+    def _record(self, index, source, polygons, v, weights, ancestors):
+        """Store a frame's particles: ``polygons`` holds each particle's list of polygons (frame coordinates)."""
+        pts, off, parts = pack_polygons(polygons)
         self.history.add(FrameParticles(index=index, source=source, points=pts, offsets=off, parts=parts,
                                         states=v.astype(np.float32), log_weights=weights.lw.copy(),
                                         ancestors=ancestors.astype(np.int32)))
@@ -156,7 +157,7 @@ class ParticleTracker:
         shape = ShapeMemory(phi, mask, self.reach)
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)))
-        self._record(index, None, phis, window, v, weights, ancestors)
+        self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
                              extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
@@ -183,55 +184,39 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return state.window.around(masks, self.reach + moved + 2.0, frame_shape)
 
-    def _carry_shape(self, state, sampled, window):
-        """The key shape at each sampled particle's pose, and the poses' rotations."""
-        if self.config.tracker.shape_weight <= 0:
-            return sampled, state.rotations
-        carried = self._map(lambda i: state.shape.carried(sampled[i], state.rotations[i], window),
-                            range(self.n))
-        shape_phis = [c[0] if c[0] is not None else sampled[i] for i, c in enumerate(carried)]
-        return shape_phis, np.array([c[1] for c in carried])
+    def _track_particle(self, i, frame, flow, edges, sampled, window, state, speck_area):
+        """Mode-track particle ``i`` from its sampled level set and measure its cost; runs in a worker thread.
 
-    def _mode_track(self, image, flow, edges, sampled, shape_phis, speck_area):
-        """A few level-set steps per particle towards the data, its sampled contour and the carried key shape."""
-        tc, ls = self.config.tracker, self.config.levelset
-        if not self.mode_tracking or tc.mt_iterations == 0:
-            return sampled
-        pull = 1.0 / (tc.residual_var * self.reach)
+        The key shape is carried to the sampled contour's pose; a few
+        narrow-band steps go towards the data, the sampled contour and the
+        carried shape (two quadratic pulls make one, towards their weighted
+        mean); then ``E + d^2(C, C_hat) + lambda d^2(C, T C_key)``, the d^2
+        terms as areas of symmetric difference, in the pixel units of the
+        region energy, so a local leak or cut costs what it gains (a
+        band-averaged SDF gap would dilute it).  The region energy is summed
+        over the whole window: every particle's, so they compare fairly (a
+        band sum favours shorter contours).
 
-        def track_mode(i):
-            # two quadratic pulls make one, towards their weighted mean
-            anchor = (sampled[i] + tc.shape_weight * shape_phis[i]) / (1.0 + tc.shape_weight)
-            return evolve(sampled[i], image, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
-                          reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
-                          anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area)
-
-        return self._map(track_mode, range(self.n))
-
-    def _log_likelihoods(self, image, flow, edges, phis, sampled, shape_phis, masks, scale):
-        """log of exp(-(E + d^2(C, C_hat) + lambda d^2(C, T C_key)) / sigma_obs^2) for every particle.
-
-        Every region energy is summed over one window that holds all
-        particles; the d^2 terms are areas of symmetric difference, in the
-        pixel units of the region energy, so a local leak or cut costs what
-        it gains (a band-averaged SDF gap would dilute it).
+        Returns (level set, rotation of the pose, centroid or None, cost, polygons).
         """
-        tc = self.config.tracker
-        shape = masks.shape[1:]
-        w = Window.full(shape).around(masks, self.reach, shape)
-        window = (w.r0, w.r1, w.c0, w.c1)
-
-        def cost(i):
-            e = energy(image, phis[i], flow, edges=edges, window=window)
-            return e["total"], symmetric_difference(phis[i], sampled[i]), symmetric_difference(phis[i], shape_phis[i])
-
-        costs = np.array(self._map(cost, range(self.n)))
-        total = costs[:, 0].copy()
-        if self.mode_tracking:
-            total += costs[:, 1]
+        tc, ls = self.config.tracker, self.config.levelset
+        rotation, shape_phi = state.rotations[i], sampled
         if tc.shape_weight > 0:
-            total += tc.shape_weight * costs[:, 2]
-        return -total / scale
+            carried, rotation = state.shape.carried(sampled, rotation, window)
+            shape_phi = sampled if carried is None else carried
+        phi = sampled
+        if self.mode_tracking and tc.mt_iterations > 0:
+            pull = 1.0 / (tc.residual_var * self.reach)
+            anchor = (sampled + tc.shape_weight * shape_phi) / (1.0 + tc.shape_weight)
+            phi = evolve(sampled, frame, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
+                         reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
+                         anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area)
+        cost = energy(frame, phi, flow, edges=edges, window=(0, frame.shape[0], 0, frame.shape[1]))["total"]
+        if self.mode_tracking:
+            cost += symmetric_difference(phi, sampled)
+        if tc.shape_weight > 0:
+            cost += tc.shape_weight * symmetric_difference(phi, shape_phi)
+        return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin)
 
     def step(self, index, image, state: FilterState):
         tc = self.config.tracker
@@ -250,22 +235,25 @@ class ParticleTracker:
             sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
 
         with timer("mode_track"):
-            # 2. mode-track
-            shape_phis, rotations = self._carry_shape(state, sampled, window)
+            # 2. mode-track, and each particle's cost (both in the worker threads)
             # islands and holes below 0.5 % of the key region are noise
-            phis = self._mode_track(frame, flow, edges, sampled, shape_phis, max(3.0, 0.005 * state.shape.area))
+            speck_area = max(3.0, 0.005 * state.shape.area)
+            tracked = self._map(lambda i: self._track_particle(i, frame, flow, edges, sampled[i], window, state,
+                                                               speck_area), range(self.n))
+            phis = [t[0] for t in tracked]
+            rotations = np.array([t[1] for t in tracked])
             # the state's translation is the motion the particle really made, mode tracking included
-            centres = np.array([c + window.origin if c is not None else p for c, p in
-                                zip(self._map(lambda i: centroid(phis[i]), range(self.n)), state.centres)])
+            centres = np.array([t[2] + window.origin if t[2] is not None else p
+                                for t, p in zip(tracked, state.centres)])
             v[:, self.basis.translation] = centres - state.centres
 
         with timer("weight"):
-            # 3. reweight
-            stack = np.stack(phis)
-            masks = stack < 0
-            delta = self._log_likelihoods(frame, flow, edges, phis, sampled, shape_phis, masks, state.scale)
+            # 3. reweight: log of exp(-cost / sigma_obs^2)
+            delta = -np.array([t[3] for t in tracked]) / state.scale
             weights = state.weights.add(delta - delta.max())
             W = weights.W
+            stack = np.stack(phis)
+            masks = stack < 0
 
         with timer("estimate"):
             # 4. estimate
@@ -277,7 +265,7 @@ class ParticleTracker:
             modes = distinct_modes(masks, W)
 
         with timer("history"):
-            self._record(index, state.index, phis, window, v, weights, state.ancestors)
+            self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors)
 
         with timer("resample"):
             # 5. resample
