@@ -922,3 +922,39 @@ def length_and_edge(phi, g, with_edge):
                      + fr * (1 - fc) * g[r1, c0] + fr * fc * g[r1, c1])
             edge += value * seg
     return length, edge
+
+
+@njit(cache=True, nogil=True)
+def region_box(phi):
+    """Bounding box (r0, r1, c0, c1), ends exclusive, of ``phi < 0``; (0, 0, 0, 0) when the region is empty."""
+    m, n = phi.shape
+    r0, r1, c0, c1 = m, -1, n, -1
+    for i in range(m):
+        for j in range(n):
+            if phi[i, j] < 0.0:
+                r0 = min(r0, i)
+                r1 = max(r1, i)
+                c0 = min(c0, j)
+                c1 = max(c1, j)
+    if r1 < 0:
+        return 0, 0, 0, 0
+    return r0, r1 + 1, c0, c1 + 1
+
+
+@njit(cache=True, nogil=True)
+def weighted_mean_probability(stack, W):
+    """Weighted mean of the level sets ``stack`` (P, M, N), the weight of ``stack < 0`` per pixel, and each region's area."""
+    P, m, n = stack.shape
+    mean = np.zeros((m, n))
+    prob = np.zeros((m, n))
+    areas = np.zeros(P, dtype=np.int64)
+    for p in range(P):
+        w = W[p]
+        for i in range(m):
+            for j in range(n):
+                v = stack[p, i, j]
+                mean[i, j] += w * v
+                if v < 0.0:
+                    prob[i, j] += w
+                    areas[p] += 1
+    return mean, prob, areas

@@ -53,18 +53,25 @@ class FilterState:
     shape: ShapeMemory    # the key frame's shape, carried to each particle's pose
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
     centres: np.ndarray   # (N, 2) centroid of each particle's region, in frame coordinates
+    boxes: np.ndarray     # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
 
 
-def distinct_modes(masks, W, dice_same=0.9, min_weight=0.02):
-    """Number of groups of particles whose masks agree (Dice > dice_same), holding at least min_weight."""
+def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
+    """Number of groups of particles whose regions agree (Dice > dice_same), holding at least min_weight.
+
+    ``regions`` is (N, M, N') level sets (negative inside) or masks; ``areas``
+    their pixel counts when already known.
+    """
+    regions = np.where(regions, -1.0, 1.0) if regions.dtype == bool else np.ascontiguousarray(regions, np.float64)
+    if areas is None:
+        areas = (regions < 0).reshape(len(regions), -1).sum(axis=1)
     order = np.argsort(-W)
     reps, mass = [], []
-    areas = masks.reshape(len(masks), -1).sum(axis=1)
-    flat = masks.reshape(len(masks), -1)
     for i in order:
         for g, r in enumerate(reps):
-            inter = np.count_nonzero(flat[i] & flat[r])
-            if 2.0 * inter / max(areas[i] + areas[r], 1) > dice_same:
+            total = areas[i] + areas[r]
+            # Dice = 2 |A & B| / (|A| + |B|) = 1 - |A ^ B| / (|A| + |B|)
+            if total - kernels.sign_differences(regions[i], regions[r]) > dice_same * max(total, 1):
                 mass[g] += W[i]
                 break
         else:
@@ -155,8 +162,9 @@ class ParticleTracker:
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
+        box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
-                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)))
+                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)))
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
@@ -176,13 +184,15 @@ class ParticleTracker:
     def _window(self, state, v, frame_shape):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
         tc, ls = self.config.tracker, self.config.levelset
-        masks = np.stack(state.phis) < 0
-        pts = np.argwhere(masks.any(axis=0))
-        extent = 0.5 * float(np.hypot(*np.ptp(pts, axis=0))) if len(pts) else 0.0  # half the regions' diagonal
+        boxes = state.boxes[state.boxes[:, 1] > state.boxes[:, 0]]  # particles whose region is not empty
+        if len(boxes) == 0:
+            return state.window
+        union = Window(int(boxes[:, 0].min()), int(boxes[:, 1].max()), int(boxes[:, 2].min()), int(boxes[:, 3].max()))
+        extent = 0.5 * float(np.hypot(union.r1 - 1 - union.r0, union.c1 - 1 - union.c0))  # half the regions' diagonal
         moved = self.basis.max_displacement(v, extent)
         if self.mode_tracking:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
-        return state.window.around(masks, self.reach + moved + 2.0, frame_shape)
+        return union.grown(self.reach + moved + 2.0, frame_shape)
 
     def _track_particle(self, i, frame, flow, edges, sampled, window, state, speck_area):
         """Mode-track particle ``i`` from its sampled level set and measure its cost; runs in a worker thread.
@@ -197,7 +207,8 @@ class ParticleTracker:
         over the whole window: every particle's, so they compare fairly (a
         band sum favours shorter contours).
 
-        Returns (level set, rotation of the pose, centroid or None, cost, polygons).
+        Returns (level set, rotation of the pose, centroid or None, cost, polygons, bounding box in the
+        frame).
         """
         tc, ls = self.config.tracker, self.config.levelset
         rotation, shape_phi = state.rotations[i], sampled
@@ -216,7 +227,9 @@ class ParticleTracker:
             cost += symmetric_difference(phi, sampled)
         if tc.shape_weight > 0:
             cost += tc.shape_weight * symmetric_difference(phi, shape_phi)
-        return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin)
+        r0, r1, c0, c1 = kernels.region_box(phi)
+        box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
+        return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
 
     def step(self, index, image, state: FilterState):
         tc = self.config.tracker
@@ -246,23 +259,24 @@ class ParticleTracker:
             centres = np.array([t[2] + window.origin if t[2] is not None else p
                                 for t, p in zip(tracked, state.centres)])
             v[:, self.basis.translation] = centres - state.centres
+            boxes = np.array([t[5] for t in tracked], dtype=np.int64)
 
         with timer("weight"):
             # 3. reweight: log of exp(-cost / sigma_obs^2)
             delta = -np.array([t[3] for t in tracked]) / state.scale
             weights = state.weights.add(delta - delta.max())
             W = weights.W
-            stack = np.stack(phis)
-            masks = stack < 0
 
         with timer("estimate"):
             # 4. estimate
-            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else np.tensordot(W, stack, axes=1)
+            stack = np.stack(phis)
+            mean, prob, areas = kernels.weighted_mean_probability(stack, W)
+            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else mean
             e = energy(frame, est_phi, flow, edges=edges)
-            probability = np.clip(np.round(np.tensordot(W, masks, axes=1) * 255), 0, 255).astype(np.uint8)
+            probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
             ess = weights.ESS
             estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
-            modes = distinct_modes(masks, W)
+            modes = distinct_modes(stack, W, areas=areas)
 
         with timer("history"):
             self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors)
@@ -272,7 +286,7 @@ class ParticleTracker:
             ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
             new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights, ancestors,
                                     state.flow, estimate, state.scale, state.shape, rotations[ancestors],
-                                    centres[ancestors])
+                                    centres[ancestors], boxes[ancestors])
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

@@ -47,9 +47,14 @@ class Window:
             return self
         rows = np.flatnonzero(any_mask.any(axis=1))
         cols = np.flatnonzero(any_mask.any(axis=0))
+        box = (self.r0 + rows[0], self.r0 + rows[-1] + 1, self.c0 + cols[0], self.c0 + cols[-1] + 1)
+        return Window(*box).grown(margin, frame_shape)
+
+    def grown(self, margin, frame_shape):
+        """This window grown by ``margin`` pixels on every side, clipped to the frame."""
         m = int(np.ceil(margin))
-        return Window(max(self.r0 + rows[0] - m, 0), min(self.r0 + rows[-1] + m + 1, int(frame_shape[0])),
-                      max(self.c0 + cols[0] - m, 0), min(self.c0 + cols[-1] + m + 1, int(frame_shape[1])))
+        return Window(max(self.r0 - m, 0), min(self.r1 + m, int(frame_shape[0])),
+                      max(self.c0 - m, 0), min(self.c1 + m, int(frame_shape[1])))
 
     def take(self, array, source, fill):
         """``array`` given on window ``source``, read on this window; pixels ``source`` lacks get ``fill``."""

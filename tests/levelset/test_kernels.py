@@ -264,3 +264,16 @@ def test_moved_level_set_is_signed_distance_minus_displacement():
     moved = kernels.moved_level_set(phi, segs, values, 5.0)
     dist, disp = ref.band_distance_values(segs, values, phi.shape, 5.0)
     np.testing.assert_allclose(moved, np.where(phi < 0, -dist, dist) - disp, atol=1e-9)
+
+
+def test_region_box_and_weighted_mean_probability():
+    rng = np.random.default_rng(6)
+    stack = rng.normal(size=(5, 12, 9)) + 1.0
+    W = rng.dirichlet(np.ones(5))
+    mean, prob, areas = kernels.weighted_mean_probability(stack, W)
+    np.testing.assert_allclose(mean, np.tensordot(W, stack, axes=1), atol=1e-12)
+    np.testing.assert_allclose(prob, np.tensordot(W, (stack < 0).astype(float), axes=1), atol=1e-12)
+    np.testing.assert_array_equal(areas, (stack < 0).sum(axis=(1, 2)))
+    r, c = np.nonzero(stack[0] < 0)
+    assert kernels.region_box(stack[0]) == (r.min(), r.max() + 1, c.min(), c.max() + 1)
+    assert kernels.region_box(np.ones((4, 4))) == (0, 0, 0, 0)

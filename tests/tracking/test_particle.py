@@ -85,6 +85,9 @@ def test_distinct_modes_counts_groups():
     masks = np.stack([a, a, b, a])
     assert distinct_modes(masks, np.array([0.3, 0.3, 0.3, 0.1])) == 2
     assert distinct_modes(masks, np.array([0.5, 0.49, 0.01, 0.0])) == 1
+    # level sets (negative inside) give the same groups
+    phis = np.where(masks, -1.0, 1.0)
+    assert distinct_modes(phis, np.array([0.3, 0.3, 0.3, 0.1]), areas=masks.sum(axis=(1, 2))) == 2
 
 
 def test_quality_flags_drift(sequence):

@@ -29,3 +29,8 @@ def test_take_and_paste_move_values_between_windows():
     np.testing.assert_array_equal(pasted[a.slices], on_a)
     assert pasted.sum() == on_a.sum()
     assert a.take(on_a, a, 0.0) is on_a
+
+
+def test_grown_clips_to_the_frame():
+    assert Window(5, 10, 20, 30).grown(3, (12, 100)) == Window(2, 12, 17, 33)
+    assert Window(5, 10, 20, 30).grown(2.2, (50, 50)) == Window(2, 13, 17, 33)
