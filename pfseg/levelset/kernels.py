@@ -193,13 +193,38 @@ def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
     """``n_steps`` explicit steps of :func:`band_speed` + :func:`apply_update` on one band, in place.
 
     One call instead of 2 * n_steps from Python: no interpreter work and no
-    GIL between steps, so particles evolved in threads really run side by side.
+    GIL between steps, so particles evolved in threads run side by side.
+    The region force of a band pixel depends on its intensity and the
+    means only, so it is computed once for all steps (the same arithmetic,
+    the same result as :func:`band_speed` step by step).
     """
+    B = rows.shape[0]
+    region = np.zeros(B)
+    if w_region > 0.0:
+        for k in range(B):
+            y = image[rows[k], cols[k]]
+            f = (rho(y - c_in, potential, scale) - rho(y - c_out, potential, scale)) / norm
+            region[k] = w_region * min(1.0, max(-1.0, f))
+    speed = np.empty(B)
+    found = np.empty(B, dtype=np.int64)
+    values = np.empty(B)
     for _ in range(n_steps):
-        speed = band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
-                           w_region, w_edge, mu, balloon, anchor, anchor_weight)
+        for k in range(B):
+            i = rows[k]
+            j = cols[k]
+            kappa, pr, pc, grad = curvature_at(phi, i, j)
+            force = mu * kappa
+            if w_region > 0.0:
+                force += region[k]
+            advect = 0.0
+            if w_edge > 0.0:
+                force += w_edge * g[i, j] * (kappa - balloon)
+                advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
+            speed[k] = force * grad + advect
+            if anchor_weight > 0.0:
+                speed[k] -= anchor_weight * (phi[i, j] - anchor[i, j])
         apply_update(phi, rows, cols, speed, dt, clamp)
-        fill_isolated(phi, rows, cols)
+        _fill_isolated(phi, rows, cols, found, values)
 
 
 @njit(cache=True, nogil=True)
@@ -211,8 +236,13 @@ def fill_isolated(phi, rows, cols):
     segments (and the cost of every reinitialisation) until the specks are
     dropped at the end.  Returns the number of pixels changed.
     """
+    return _fill_isolated(phi, rows, cols, np.empty(rows.shape[0], dtype=np.int64), np.empty(rows.shape[0]))
+
+
+@njit(cache=True, nogil=True)
+def _fill_isolated(phi, rows, cols, found, values):
+    """:func:`fill_isolated` with its work arrays (at least as long as the band) given."""
     m, n = phi.shape
-    found = np.empty(rows.shape[0], dtype=np.int64)
     count = 0
     for k in range(rows.shape[0]):
         i = rows[k]
@@ -224,7 +254,7 @@ def fill_isolated(phi, rows, cols):
                 and (phi[i, j - 1] < 0.0) != neg and (phi[i, j + 1] < 0.0) != neg):
             found[count] = k
             count += 1
-    values = np.empty(count)
+    # all means first, then all writes: the result does not depend on the band's order
     for q in range(count):
         i = rows[found[q]]
         j = cols[found[q]]
@@ -825,43 +855,87 @@ def _find(parent, p):
 
 
 @njit(cache=True, nogil=True)
+def _sign_runs(phi):
+    """Runs of equal sign (``phi < 0`` or not) along each row: (row, first column, end column, negative)."""
+    m, n = phi.shape
+    count = 0
+    for i in range(m):
+        count += 1
+        for j in range(1, n):
+            count += (phi[i, j] < 0.0) != (phi[i, j - 1] < 0.0)
+    runs = np.empty((count, 4), dtype=np.int64)
+    k = 0
+    for i in range(m):
+        start = 0
+        for j in range(1, n + 1):
+            if j == n or (phi[i, j] < 0.0) != (phi[i, j - 1] < 0.0):
+                runs[k, 0] = i
+                runs[k, 1] = start
+                runs[k, 2] = j
+                runs[k, 3] = phi[i, start] < 0.0
+                k += 1
+                start = j
+    return runs
+
+
+@njit(cache=True, nogil=True)
+def _run_components(runs):
+    """Union-find roots of the runs: same sign and overlapping columns in adjacent rows (4-connected)."""
+    R = runs.shape[0]
+    parent = np.arange(R)
+    prev = 0  # first run of the previous row
+    k = 0
+    while k < R:
+        row = runs[k, 0]
+        end = k
+        while end < R and runs[end, 0] == row:
+            end += 1
+        if k > 0 and runs[prev, 0] == row - 1:
+            p = prev
+            for q in range(k, end):
+                while p < k and runs[p, 2] <= runs[q, 1]:
+                    p += 1
+                r = p
+                while r < k and runs[r, 1] < runs[q, 2]:
+                    if runs[r, 3] == runs[q, 3]:
+                        a = _find(parent, r)
+                        b = _find(parent, q)
+                        if a != b:
+                            parent[max(a, b)] = min(a, b)
+                    r += 1
+        prev = k
+        k = end
+    for r in range(R):
+        parent[r] = _find(parent, r)
+    return parent
+
+
+@njit(cache=True, nogil=True)
 def speck_pixels(phi, min_area):
     """Pixels of the inside components and holes smaller than ``min_area`` (4-connected).
 
     A side (inside or outside) that is one component keeps it whatever
-    its size.  One raster pass of union-find labels both sides at once.
-    Returns a boolean mask and the number of pixels in it.
+    its size.  Components are built from runs of equal sign along the rows
+    (a handful per row), so the cost is one scan of the grid.  Returns a
+    boolean mask and the number of pixels in it.
     """
     m, n = phi.shape
-    parent = np.empty(m * n, dtype=np.int32)
-    for i in range(m):
-        for j in range(n):
-            p = i * n + j
-            parent[p] = p
-            neg = phi[i, j] < 0.0
-            if j > 0 and (phi[i, j - 1] < 0.0) == neg:
-                parent[p] = _find(parent, p - 1)
-            if i > 0 and (phi[i - 1, j] < 0.0) == neg:
-                a = _find(parent, p)
-                b = _find(parent, p - n)
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-    sizes = np.zeros(m * n, dtype=np.int32)
-    for p in range(m * n):
-        parent[p] = _find(parent, p)
-        sizes[parent[p]] += 1
+    runs = _sign_runs(phi)
+    root = _run_components(runs)
+    R = runs.shape[0]
+    sizes = np.zeros(R, dtype=np.int64)
     components = np.zeros(2, dtype=np.int64)  # per side: outside, inside
-    for p in range(m * n):
-        if parent[p] == p:
-            components[1 if phi[p // n, p % n] < 0.0 else 0] += 1
+    for r in range(R):
+        sizes[root[r]] += runs[r, 2] - runs[r, 1]
+        if root[r] == r:
+            components[runs[r, 3]] += 1
     flip = np.zeros((m, n), dtype=np.bool_)
     total = 0
-    for i in range(m):
-        for j in range(n):
-            p = i * n + j
-            if sizes[parent[p]] < min_area and components[1 if phi[i, j] < 0.0 else 0] > 1:
-                flip[i, j] = True
-                total += 1
+    for r in range(R):
+        if sizes[root[r]] < min_area and components[runs[r, 3]] > 1:
+            for j in range(runs[r, 1], runs[r, 2]):
+                flip[runs[r, 0], j] = True
+            total += runs[r, 2] - runs[r, 1]
     return flip, total
 
 

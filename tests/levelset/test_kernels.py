@@ -176,9 +176,33 @@ def test_band_steps_equals_step_by_step_updates():
     for _ in range(7):
         speed = kernels.band_speed(by_steps, image, g, g_r, g_c, rows, cols, *args)
         kernels.apply_update(by_steps, rows, cols, speed, 0.4, 5.0)
+        kernels.fill_isolated(by_steps, rows, cols)
     at_once = phi.copy()
     kernels.band_steps(at_once, image, g, g_r, g_c, rows, cols, *args, 0.4, 5.0, 7)
     np.testing.assert_array_equal(at_once, by_steps)
+    # and with the edge terms
+    g, g_r, g_c = edge_map(image, 1.0, 0.1)
+    args = (0.8, 0.2, kernels.POTENTIAL_CODES["lorentzian"], 0.25, 0.36, 0.7, 0.3, 0.2, 0.1, anchor, 0.05)
+    by_steps, at_once = phi.copy(), phi.copy()
+    for _ in range(7):
+        speed = kernels.band_speed(by_steps, image, g, g_r, g_c, rows, cols, *args)
+        kernels.apply_update(by_steps, rows, cols, speed, 0.4, 5.0)
+        kernels.fill_isolated(by_steps, rows, cols)
+    kernels.band_steps(at_once, image, g, g_r, g_c, rows, cols, *args, 0.4, 5.0, 7)
+    np.testing.assert_array_equal(at_once, by_steps)
+
+
+def test_fill_isolated_fills_one_pixel_islands_and_pinholes_only():
+    phi = np.ones((8, 9))
+    phi[2:5, 2:5] = -1.0  # a 3x3 region: no pixel of it is isolated
+    phi[6, 7] = -0.3  # a one-pixel island
+    phi[3, 3] = 0.2  # a pinhole in the region
+    rows, cols = (a.astype(np.int64) for a in np.nonzero(np.ones_like(phi)))
+    want = phi.copy()
+    want[6, 7] = 1.0
+    want[3, 3] = -1.0
+    assert kernels.fill_isolated(phi, rows, cols) == 2
+    np.testing.assert_array_equal(phi, want)
 
 
 def _has_saddle(phi, level=0.0):
@@ -226,11 +250,12 @@ def test_zero_contours_of_a_ring_are_two_closed_curves_of_opposite_orientation()
     assert np.sign(max(areas, key=abs)) != np.sign(min(areas, key=abs))
 
 
-@settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 10**6), min_area=st.integers(1, 12))
-def test_speck_pixels_match_scipy_labels(seed, min_area):
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10**6), min_area=st.integers(1, 12), smooth=st.booleans())
+def test_speck_pixels_match_scipy_labels(seed, min_area, smooth):
     rng = np.random.default_rng(seed)
-    phi = ndi_smooth(rng.normal(size=(23, 19))) * 10
+    phi = rng.normal(size=(23, 19)) + rng.normal(0, 0.5)  # white noise: many tiny components
+    phi = ndi_smooth(phi) * 10 if smooth else phi
     flip, count = kernels.speck_pixels(np.ascontiguousarray(phi), float(min_area))
     want = ref.speck_pixels(phi, min_area)
     np.testing.assert_array_equal(flip, want)
