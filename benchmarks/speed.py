@@ -32,6 +32,8 @@ from pfseg.tracking import TRACKERS, run_schedule, warm_up
 from .challenges import star
 
 ITERATIONS = 100
+# every time is the best of this many runs: the minimum is the least disturbed by whatever else the machine does
+REPEAT = 3
 
 
 def blob_sequence(size, radius, n_frames, seed=0):
@@ -48,7 +50,7 @@ def blob_sequence(size, radius, n_frames, seed=0):
     return np.stack(frames), np.stack(truth)
 
 
-def seconds(fn, repeat=1):
+def seconds(fn, repeat=REPEAT):
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -57,17 +59,23 @@ def seconds(fn, repeat=1):
     return best
 
 
-def time_pfseg(frames, truth, n_particles=64):
+def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT):
+    """Seconds per frame of deform_pfmt (the best of ``repeat`` runs), its phases in that run, and its Dice."""
     config = load_config(overrides=[f"tracker.n_particles={n_particles}"])
     warm_up(TRACKERS["deform_pfmt"], config)
-    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-    try:
-        t0 = time.perf_counter()
-        result = run_schedule(tracker, frames, {0: truth[0]})
-        per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
-    finally:
-        tracker.close()
-    phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
+    best = None
+    for _ in range(repeat):
+        tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+        try:
+            t0 = time.perf_counter()
+            result = run_schedule(tracker, frames, {0: truth[0]})
+            per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
+        finally:
+            tracker.close()
+        if best is None or per_frame < best[0]:
+            phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
+            best = per_frame, phases, result
+    per_frame, phases, result = best
     dice = np.mean([2 * (m & t).sum() / (m.sum() + t.sum()) for m, t in zip(result.masks[1:], truth[1:])])
     return per_frame, phases, float(dice)
 
@@ -160,7 +168,7 @@ def main(argv=None):
     parser.add_argument("--memory", action="store_true", help="also measure peak memory on 200 frames of 512x512")
     parser.add_argument("--markdown", type=Path, default=None, help="also write the tables to this file")
     args = parser.parse_args(argv)
-    print(f"{os.cpu_count()} cores; times are per frame, the best of one run each", flush=True)
+    print(f"{os.cpu_count()} cores; times are per frame, the best of {REPEAT} runs each", flush=True)
 
     lines = ["| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
              "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio |",
@@ -187,7 +195,7 @@ def main(argv=None):
     frames, truth = blob_sequence(256, 40, args.frames)
     count_lines = ["| particles | ms per frame (256x256) | per particle |", "|---|---|---|"]
     for n in (16, 32, 64, 128):
-        pf, _, _ = time_pfseg(frames, truth, n)
+        pf, _, _ = time_pfseg(frames, truth, n, repeat=2)
         count_lines.append(f"| {n} | {1000 * pf:.0f} | {1000 * pf / n:.2f} |")
         print(count_lines[-1], flush=True)
 

@@ -251,9 +251,16 @@ class ParticleTracker:
             # 2. mode-track, and each particle's cost (both in the worker threads)
             # islands and holes below 0.5 % of the key region are noise
             speck_area = max(3.0, 0.005 * state.shape.area)
-            tracked = self._map(lambda i: self._track_particle(i, frame, flow, edges, sampled[i], window, state,
-                                                               speck_area), range(self.n))
-            phis = [t[0] for t in tracked]
+            # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
+            stack = np.empty((self.n,) + frame.shape)
+
+            def track(i):
+                out = self._track_particle(i, frame, flow, edges, sampled[i], window, state, speck_area)
+                stack[i] = out[0]
+                return out
+
+            tracked = self._map(track, range(self.n))
+            phis = list(stack)
             rotations = np.array([t[1] for t in tracked])
             # the state's translation is the motion the particle really made, mode tracking included
             centres = np.array([t[2] + window.origin if t[2] is not None else p
@@ -269,7 +276,6 @@ class ParticleTracker:
 
         with timer("estimate"):
             # 4. estimate
-            stack = np.stack(phis)
             mean, prob, areas = kernels.weighted_mean_probability(stack, W)
             est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else mean
             e = energy(frame, est_phi, flow, edges=edges)
