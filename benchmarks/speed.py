@@ -93,9 +93,14 @@ def time_io(frames, masks):
         for t, f in enumerate(frames):
             skio.imsave(folder / f"{t}.png", (f * 255).astype(np.uint8), check_contrast=False)
         read = seconds(lambda: read_sequence(folder))
-        out = Path(tmp) / "out"
-        out.mkdir()
-        write = seconds(lambda: write_masks(out, masks))
+        outs = iter(Path(tmp) / f"out{k}" for k in range(REPEAT))
+
+        def write():
+            out = next(outs)  # write_masks wants a fresh folder each time
+            out.mkdir()
+            write_masks(out, masks)
+
+        write = seconds(write)
     return (read + write) / len(frames)
 
 
