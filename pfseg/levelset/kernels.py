@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 SQUARED, LORENTZIAN, LECLERC, TRUNCATED = 0, 1, 2, 3
 POTENTIAL_CODES = {"squared": SQUARED, "lorentzian": LORENTZIAN, "leclerc": LECLERC, "truncated": TRUNCATED}
@@ -753,30 +753,42 @@ def arclength_segments(phi, pad):
     return segments[:S], params[:S]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _spline_at(s, y, second):
+    K = y.shape[0]
+    h = 1.0 / K
+    x = (s % 1.0) * K
+    k = min(int(math.floor(x)), K - 1)
+    t = x - k
+    k1 = (k + 1) % K
+    u = 1.0 - t
+    return u * y[k] + t * y[k1] + h * h / 6.0 * ((u * u * u - u) * second[k] + (t * t * t - t) * second[k1])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _trigonometric_at(s, freq, a, b):
+    out = 0.0
+    for m in range(freq.shape[0]):
+        angle = 2.0 * math.pi * freq[m] * s
+        out += a[m] * math.cos(angle) + b[m] * math.sin(angle)
+    return out
+
+
 @njit(cache=True, nogil=True)
 def periodic_spline_values(s, y, second):
     """Periodic cubic spline through ``y[k]`` at ``k / K``, with second derivatives ``second``, at ``s``."""
-    K = y.shape[0]
-    h = 1.0 / K
     out = np.empty(s.shape[0])
     for p in range(s.shape[0]):
-        x = (s[p] % 1.0) * K
-        k = min(int(math.floor(x)), K - 1)
-        t = x - k
-        k1 = (k + 1) % K
-        u = 1.0 - t
-        out[p] = u * y[k] + t * y[k1] + h * h / 6.0 * ((u * u * u - u) * second[k] + (t * t * t - t) * second[k1])
+        out[p] = _spline_at(s[p], y, second)
     return out
 
 
 @njit(cache=True, nogil=True)
 def trigonometric_values(s, freq, a, b):
     """``sum_m a[m] cos(2 pi freq[m] s) + b[m] sin(2 pi freq[m] s)`` at each ``s``."""
-    out = np.zeros(s.shape[0])
+    out = np.empty(s.shape[0])
     for p in range(s.shape[0]):
-        for m in range(freq.shape[0]):
-            angle = 2.0 * math.pi * freq[m] * s[p]
-            out[p] += a[m] * math.cos(angle) + b[m] * math.sin(angle)
+        out[p] = _trigonometric_at(s[p], freq, a, b)
     return out
 
 
@@ -1032,3 +1044,113 @@ def weighted_mean_probability(stack, W):
                     prob[i, j] += w
                     areas[p] += 1
     return mean, prob, areas
+
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bilinear(img, r, c):
+    """``img`` at (r, c), bilinear, the nearest border value outside the grid."""
+    m, n = img.shape
+    r = min(max(r, 0.0), m - 1.0)
+    c = min(max(c, 0.0), n - 1.0)
+    r0 = min(int(r), m - 2) if m > 1 else 0
+    c0 = min(int(c), n - 2) if n > 1 else 0
+    r1 = min(r0 + 1, m - 1)
+    c1 = min(c0 + 1, n - 1)
+    fr = r - r0
+    fc = c - c0
+    return ((1 - fr) * (1 - fc) * img[r0, c0] + (1 - fr) * fc * img[r0, c1]
+            + fr * (1 - fc) * img[r1, c0] + fr * fc * img[r1, c1])
+
+
+@njit(cache=True, parallel=True)
+def predicted_residuals(points, normals, s, ds, following, offsets, centres, kind, translations, y, second,
+                        freq, a, b, linear, dist, origin_r, origin_c, areas):
+    """``d^2`` between every target contour j and every source contour i moved by j's state.
+
+    Source contours i (``offsets`` (N_i + 1,) into the concatenated
+    ``points``, outward ``normals``, arclength parameters ``s`` in [0, 1),
+    arclength weights ``ds``, ``following`` the index of each vertex's
+    successor in its polygon, region ``centres`` (N_i, 2)) are moved by the
+    state of target j: ``kind`` 0 the normal displacement of a periodic
+    spline (knots ``y[j]``, second derivatives ``second[j]``), 1 of a
+    trigonometric interpolant (``freq``, ``a[j]``, ``b[j]``), 2 the affine
+    map ``x -> c + linear[j] (x - c)`` about the source's centre; then
+    translated by ``translations[j]``.  ``d^2`` is the integral over the
+    moved contour of its distance to target j (``dist[j]``, an unsigned
+    distance map whose pixel (0, 0) is at (origin_r, origin_c)) plus the
+    difference of the two regions' areas (``areas[j]`` against the moved
+    polygons' shoelace area), both in pixels: together they approximate
+    the area of the symmetric difference.  Returns (N_i, N_j); each thread
+    writes its own column.
+    """
+    Ni = offsets.shape[0] - 1
+    Nj = translations.shape[0]
+    out = np.empty((Ni, Nj))
+    for j in prange(Nj):
+        moved = np.empty((points.shape[0], 2))
+        for i in range(Ni):
+            for p in range(offsets[i], offsets[i + 1]):
+                r = points[p, 0]
+                c = points[p, 1]
+                if kind == 2:
+                    dr = r - centres[i, 0]
+                    dc = c - centres[i, 1]
+                    r = centres[i, 0] + linear[j, 0, 0] * dr + linear[j, 0, 1] * dc
+                    c = centres[i, 1] + linear[j, 1, 0] * dr + linear[j, 1, 1] * dc
+                else:
+                    if kind == 0:
+                        d = _spline_at(s[p], y[j], second[j])
+                    else:
+                        d = _trigonometric_at(s[p], freq, a[j], b[j])
+                    r += d * normals[p, 0]
+                    c += d * normals[p, 1]
+                moved[p, 0] = r + translations[j, 0]
+                moved[p, 1] = c + translations[j, 1]
+            gap = 0.0
+            area = 0.0
+            for p in range(offsets[i], offsets[i + 1]):
+                q = following[p]
+                gap += ds[p] * _bilinear(dist[j], moved[p, 0] - origin_r, moved[p, 1] - origin_c)
+                area += 0.5 * (moved[p, 0] * moved[q, 1] - moved[q, 0] * moved[p, 1])
+            out[i, j] = gap + abs(areas[j] - area)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def fill_polygons(points, starts, shape_r, shape_c):
+    """Pixels whose centre lies inside closed polygons (even-odd rule: a polygon inside another is a hole).
+
+    ``points`` (P, 2) row/column vertices of all polygons concatenated,
+    ``starts`` (n_polygons + 1,) their offsets.  A scanline fill: for each
+    row, the crossings of its centre line with the edges, sorted, fill
+    between pairs.
+    """
+    inside = np.zeros((shape_r, shape_c), dtype=np.bool_)
+    P = points.shape[0]
+    crossings = np.empty(P)
+    for i in range(shape_r):
+        y = float(i)
+        count = 0
+        for p in range(starts.shape[0] - 1):
+            a, b = starts[p], starts[p + 1]
+            for k in range(a, b):
+                q = k + 1 if k + 1 < b else a
+                r0, c0 = points[k, 0], points[k, 1]
+                r1, c1 = points[q, 0], points[q, 1]
+                # half-open in rows, so a vertex on the line counts once
+                if (r0 <= y) != (r1 <= y):
+                    crossings[count] = c0 + (y - r0) * (c1 - c0) / (r1 - r0)
+                    count += 1
+        if count < 2:
+            continue
+        xs = np.sort(crossings[:count])
+        for k in range(0, count - 1, 2):
+            lo = max(int(math.ceil(xs[k])), 0)
+            hi = min(int(math.floor(xs[k + 1])), shape_c - 1)
+            # a centre exactly on the right crossing is outside, as on the left it is inside
+            if hi >= 0 and float(hi) == xs[k + 1]:
+                hi -= 1
+            for j in range(lo, hi + 1):
+                inside[i, j] = not inside[i, j]
+    return inside

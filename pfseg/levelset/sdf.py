@@ -59,6 +59,39 @@ def sdf_from_polygons(polygons, shape):
     return kernels.polygon_sdf_dense(points, starts, int(shape[0]), int(shape[1]))
 
 
+def band_sdf_from_polygons(polygons, shape, width, origin=(0.0, 0.0)):
+    """Signed distance to closed polygons, exact within ``width`` and clamped beyond, on a window.
+
+    Parameters
+    ----------
+    polygons : list of (P, 2) ndarray
+        Row/column vertices in frame coordinates, last vertex not repeated.
+    shape : (int, int)
+        Shape of the window, whose pixel (0, 0) is at ``origin`` of the frame.
+    width : float
+
+    Returns
+    -------
+    (M, N) float64 ndarray, negative inside (even-odd rule over the polygons: a polygon inside another is a hole).
+    Cost follows the polygons' length, not the window's area, except for one pass to fill the inside.
+    """
+    shape = (int(shape[0]), int(shape[1]))
+    polys = []
+    for p in polygons:
+        p = np.asarray(p, dtype=np.float64) - np.asarray(origin, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
+            raise ValueError(f"each polygon must be (P, 2) with P >= 3, got shape {p.shape}")
+        polys.append(p)
+    if not polys:
+        return np.full(shape, float(width))
+    points = np.ascontiguousarray(np.vstack(polys))
+    starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
+    inside = kernels.fill_polygons(points, starts, shape[0], shape[1])
+    segments = np.vstack([np.hstack([p, np.roll(p, -1, axis=0)]) for p in polys])
+    dist = kernels.band_distance(np.ascontiguousarray(segments), shape[0], shape[1], float(width))
+    return np.where(inside, -dist, dist)
+
+
 def contour_segments(phi, level=0.0):
     """(S, 4) array of the zero-level segments (r0, c0, r1, c1) of ``phi`` (marching squares)."""
     phi = np.ascontiguousarray(phi, dtype=np.float64)

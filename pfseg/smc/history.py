@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import json
+
 import numpy as np
 
 
@@ -52,9 +54,15 @@ def pack_polygons(per_particle):
 
 @dataclass
 class ParticleHistory:
-    """Every frame's particles, in frame order, and how to save and load them (npz)."""
+    """Every frame's particles, in frame order, and how to save and load them (npz).
+
+    ``model`` holds what a smoother needs to evaluate the transition density
+    of the particles (plain JSON values: the basis, the dynamics, per key
+    frame the noise scales); the history itself does not interpret it.
+    """
 
     frames: dict = field(default_factory=dict)
+    model: dict = field(default_factory=dict)
 
     def add(self, frame: FrameParticles):
         self.frames[frame.index] = frame
@@ -65,13 +73,16 @@ class ParticleHistory:
             for name in ("points", "offsets", "parts", "states", "log_weights", "ancestors"):
                 arrays[f"{t}/{name}"] = getattr(f, name)
             arrays[f"{t}/meta"] = np.array([f.index, -1 if f.source is None else f.source])
+        arrays["model"] = np.array(json.dumps(self.model))
         np.savez_compressed(path, **arrays)
 
     @classmethod
     def load(cls, path: Path) -> "ParticleHistory":
         history = cls()
         with np.load(path) as data:
-            frames = sorted({int(k.split("/")[0]) for k in data.files})
+            if "model" in data.files:
+                history.model = json.loads(str(data["model"]))
+            frames = sorted({int(k.split("/")[0]) for k in data.files if "/" in k})
             for t in frames:
                 index, source = (int(v) for v in data[f"{t}/meta"])
                 history.add(FrameParticles(index=index, source=None if source < 0 else source,

@@ -162,6 +162,7 @@ class ParticleTracker:
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
+        self._describe_model(index, shape, scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)))
@@ -174,11 +175,24 @@ class ParticleTracker:
                              probability=(key_mask * 255).astype(np.uint8))
         return state, result
 
+    def _noise_std(self, shape):
+        tc = self.config.tracker
+        radius = np.sqrt(shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
+        return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
+
+    def _describe_model(self, key, shape, scale):
+        """What the smoother needs to evaluate this run's transition density, in the history."""
+        tc = self.config.tracker
+        self.history.model.update({"basis": self.basis.name, "K": getattr(self.basis, "K", None),
+                                   "interpolation": getattr(self.basis, "interpolation", None),
+                                   "ar_coef": tc.ar_coef, "reach": self.reach,
+                                   "mode_tracking": self.mode_tracking})
+        self.history.model.setdefault("keys", {})[str(int(key))] = {
+            "noise_std": [float(x) for x in self._noise_std(shape)], "scale": float(scale)}
+
     def _propose(self, state):
         tc = self.config.tracker
-        radius = np.sqrt(state.shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
-        std = self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
-        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
+        noise = self.rng.normal(size=(self.n, self.basis.dim)) * self._noise_std(state.shape)
         return tc.ar_coef * state.v + noise
 
     def _window(self, state, v, frame_shape):

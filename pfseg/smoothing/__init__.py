@@ -1,0 +1,7 @@
+"""Offline smoothing: backward simulation over the stored particle history (design.md section 5)."""
+
+from .smoother import SmoothResult, chains, smooth_history, smoothed_estimate
+from .transition import FrameContours, prepared_contour, transition_matrix
+
+__all__ = ["FrameContours", "SmoothResult", "chains", "prepared_contour", "smooth_history", "smoothed_estimate",
+           "transition_matrix"]

@@ -1,0 +1,145 @@
+"""Offline smoothing of a particle track: backward simulation along every run of the schedule.
+
+A track is a set of runs, each a chain of frames from a key frame (the
+given outline) forwards or backwards.  Along each chain the forward
+particles, their filtering weights and the contour transition density
+(:mod:`.transition`) give R smoothed trajectories by backward simulation
+(:data:`pfseg.smc.BACKWARD`).  Per frame the smoothed estimate is the mean
+signed distance of the R drawn particles thresholded at zero, and the
+fraction of draws covering a pixel is its smoothed probability.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..levelset import band_sdf_from_polygons
+from ..smc import BACKWARD, ParticleHistory
+from .transition import FrameContours, log_bound, transition_matrix
+
+
+@dataclass
+class SmoothResult:
+    """Smoothed masks (T, M, N) bool, probabilities (T, M, N) uint8, and per frame what the draws held."""
+
+    masks: np.ndarray
+    probability: np.ndarray
+    frames: list
+
+
+def chains(history: ParticleHistory) -> list:
+    """The runs of a track: lists of frame indices, each from a key frame along its source links."""
+    children = {}
+    for f in history.frames.values():
+        if f.source is not None:
+            children.setdefault(f.source, []).append(f.index)
+    runs = []
+    for key in sorted(t for t, f in history.frames.items() if f.source is None):
+        for first in sorted(children.get(key, [])):
+            run = [key, first]
+            while len(children.get(run[-1], [])) == 1:
+                run.append(children[run[-1]][0])
+            runs.append(run)
+        if key not in children:
+            runs.append([key])
+    return runs
+
+
+class _ChainModel:
+    """``log_transition(t, j)`` along one chain: the frame pair's whole matrix, computed once per step."""
+
+    def __init__(self, contours, model, key):
+        self.contours, self.model, self.key = contours, model, key
+        self._step, self._matrix = None, None
+
+    def __call__(self, t, j):
+        if self._step != t:
+            self._step = t
+            self._matrix = transition_matrix(self.contours[t], self.contours[t + 1], self.model, self.key)
+        return self._matrix[:, j]
+
+
+def smoothed_estimate(polygons_of, draws, shape, reach):
+    """Mean signed distance of the drawn particles thresholded at zero, and the fraction of draws covering each pixel.
+
+    ``polygons_of(i)`` gives particle i's polygons (frame coordinates);
+    ``draws`` (R,) the drawn particle indices.  Work is done on the window
+    around the drawn contours.
+    """
+    ids, counts = np.unique(draws, return_counts=True)
+    polys = {int(i): polygons_of(int(i)) for i in ids}
+    points = [p for i in ids for p in polys[int(i)]]
+    mask = np.zeros(shape, dtype=bool)
+    probability = np.zeros(shape)
+    if not points:
+        return mask, probability.astype(np.uint8)
+    allpts = np.vstack(points)
+    lo = np.maximum(np.floor(allpts.min(axis=0) - reach - 1), 0).astype(int)
+    hi = np.minimum(np.ceil(allpts.max(axis=0) + reach + 2), shape).astype(int)
+    window = tuple(hi - lo)
+    mean = np.zeros(window)
+    prob = np.zeros(window)
+    for i, c in zip(ids, counts):
+        sdf = band_sdf_from_polygons(polys[int(i)], window, reach, origin=lo)
+        mean += c * sdf
+        prob += c * (sdf < 0)
+    R = counts.sum()
+    mask[lo[0]:hi[0], lo[1]:hi[1]] = mean / R < 0
+    probability[lo[0]:hi[0], lo[1]:hi[1]] = prob / R
+    return mask, np.clip(np.round(probability * 255), 0, 255).astype(np.uint8)
+
+
+def smooth_history(history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi",
+                   rng=None) -> SmoothResult:
+    """R smoothed trajectories along every run of a track, and the smoothed masks they give.
+
+    Parameters
+    ----------
+    history : ParticleHistory
+        What :class:`~pfseg.tracking.particle.ParticleTracker` stored, with its ``model``.
+    shape : (int, int)
+        Frame shape.
+    key_masks : dict
+        Key frame index -> the given outline (kept as it is: it is not estimated).
+    trajectories : int
+        R, the number of backward trajectories per run.
+    method : str
+        One of :data:`pfseg.smc.BACKWARD`.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    SmoothResult
+    """
+    if method not in BACKWARD:
+        raise ValueError(f"method must be one of {list(BACKWARD)}, got {method!r}")
+    if trajectories < 1:
+        raise ValueError(f"trajectories must be >= 1, got {trajectories}")
+    if not history.model.get("keys"):
+        raise ValueError("the particle history holds no transition model (written by an older pfseg?)")
+    rng = np.random.default_rng() if rng is None else rng
+    T = max(history.frames) + 1
+    masks = np.zeros((T, *shape), dtype=bool)
+    probability = np.zeros((T, *shape), dtype=np.uint8)
+    report = [None] * T
+    reach = float(history.model.get("reach", 7.0))
+    for run in chains(history):
+        key = run[0]
+        masks[key] = key_masks[key]
+        probability[key] = np.where(key_masks[key], 255, 0)
+        report[key] = {"index": key, "key": True, "distinct": 1}
+        if len(run) == 1:
+            continue
+        contours = [FrameContours(history.frames[t]) for t in run]
+        log_weights = [c.log_weights for c in contours]
+        ancestors = [None] + [np.asarray(history.frames[t].ancestors) for t in run[1:]]
+        paths = BACKWARD[method](log_weights, _ChainModel(contours, history.model, key), trajectories, rng,
+                                 log_bound=lambda t, key=key: log_bound(history.model, key), ancestors=ancestors)
+        for step, t in enumerate(run[1:], start=1):
+            draws = paths[step]
+            masks[t], probability[t] = smoothed_estimate(lambda i, c=contours[step]: c.polygons[i], draws, shape,
+                                                         reach)
+            report[t] = {"index": t, "key": False, "distinct": int(len(np.unique(draws)))}
+    return SmoothResult(masks=masks, probability=probability, frames=report)

@@ -1,0 +1,166 @@
+"""The contour transition density of design.md section 4, from the stored particle history.
+
+``p(X_{t+1} | X_t)`` for X = (contour C, effective-basis state v):
+
+    log p = log N(v_{t+1}; a v_t, diag(std^2)) - d^2(C_{t+1}, T_{v_{t+1}} C_t) / sigma_obs^2
+
+the Gauss-Markov velocity in the effective basis times the residual term:
+``T_v C_t`` is the source contour moved by the target's state (its normal
+displacement at arclength-spaced basis points, or its affine map, and its
+translation) and ``d^2`` the area between it and the target contour, in
+the pixel units the filter's weights use (``sigma_obs^2`` is the run's
+likelihood scale).  The area is approximated from the polygons (the
+integral of the distance to the target along the moved contour, plus the
+difference of the two areas), so the N x N matrix of a frame pair costs
+one compiled pass over N^2 contours of points, not N^2 level-set moves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..levelset import kernels
+from ..smc.history import FrameParticles
+from ..tracking.bases import interpolant
+
+# distances to a target contour beyond this many pixels all count the same: a contour that far off along
+# its length costs d^2 / sigma_obs^2 of order 10 or more, a weight of ~0 anyway
+DISTANCE_CAP = 6.0
+
+
+def prepared_contour(polygons):
+    """One particle's polygons ordered as :class:`~pfseg.tracking.bases.DeformBasis` parametrises them.
+
+    Components longest first, each from its top-most (then left-most)
+    vertex; the arclength parameter runs over their concatenated length,
+    normalised to [0, 1).  The polygons must have the region on their left
+    (as :func:`pfseg.levelset.extract_contours` gives them).
+
+    Returns
+    -------
+    points, normals : (P, 2) ndarrays (normals outward, unit length)
+    s, ds : (P,) arclength parameter and arclength weight of each vertex
+    following : (P,) index of each vertex's successor in its polygon
+    area : float, the region's area (shoelace)
+    centre : (2,) the region's centroid
+    """
+    comps = [np.asarray(p, dtype=float) for p in polygons if len(p) >= 3]
+    if not comps:
+        empty = np.empty((0, 2))
+        return empty, empty, np.empty(0), np.empty(0), np.empty(0, np.int64), 0.0, np.zeros(2)
+    lengths = [np.hypot(*(np.roll(c, -1, axis=0) - c).T).sum() for c in comps]
+    comps = [comps[k] for k in np.argsort(-np.asarray(lengths), kind="stable")]
+    pts, nrm, s, ds, nxt = [], [], [], [], []
+    start, count = 0.0, 0
+    for c in comps:
+        top = int(np.lexsort((c[:, 1], c[:, 0]))[0])
+        c = np.roll(c, -top, axis=0)
+        step = np.roll(c, -1, axis=0) - c
+        seg = np.hypot(*step.T)
+        # the outward normal of a polygon with the region on its left is the right of travel: (dc, -dr)
+        seg_n = np.stack([step[:, 1], -step[:, 0]], axis=1) / np.maximum(seg, 1e-12)[:, None]
+        vertex_n = seg_n + np.roll(seg_n, 1, axis=0)
+        vertex_n /= np.maximum(np.hypot(*vertex_n.T), 1e-12)[:, None]
+        cum = start + np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        pts.append(c)
+        nrm.append(vertex_n)
+        s.append(cum)
+        ds.append(0.5 * (seg + np.roll(seg, 1)))
+        nxt.append(count + (np.arange(len(c)) + 1) % len(c))
+        start += seg.sum()
+        count += len(c)
+    points = np.vstack(pts)
+    following = np.concatenate(nxt).astype(np.int64)
+    area_terms = points[:, 0] * points[following, 1] - points[following, 0] * points[:, 1]
+    area = 0.5 * area_terms.sum()
+    centre = points.mean(axis=0)
+    if abs(area) > 1e-9:  # the polygon centroid, holes included
+        cr = ((points[:, 0] + points[following, 0]) * area_terms).sum() / (6 * area)
+        cc = ((points[:, 1] + points[following, 1]) * area_terms).sum() / (6 * area)
+        centre = np.array([cr, cc])
+    return (np.ascontiguousarray(points), np.ascontiguousarray(np.vstack(nrm)),
+            np.concatenate(s) / max(start, 1e-12), np.concatenate(ds), following, float(area), centre)
+
+
+class FrameContours:
+    """Every particle of one stored frame, prepared once for the transition density."""
+
+    def __init__(self, frame: FrameParticles):
+        n = len(frame.offsets) - 1
+        prepared = [prepared_contour(frame.polygons(i)) for i in range(n)]
+        self.n = n
+        self.points = np.vstack([p[0] for p in prepared])
+        self.normals = np.vstack([p[1] for p in prepared])
+        self.s = np.concatenate([p[2] for p in prepared])
+        self.ds = np.concatenate([p[3] for p in prepared])
+        sizes = np.array([len(p[0]) for p in prepared])
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self.following = np.concatenate([p[4] + o for p, o in zip(prepared, self.offsets[:-1])]).astype(np.int64)
+        self.areas = np.array([p[5] for p in prepared])
+        self.centres = np.array([p[6] for p in prepared])
+        self.states = np.asarray(frame.states, dtype=float)
+        self.log_weights = np.asarray(frame.log_weights, dtype=float)
+        self.polygons = [frame.polygons(i) for i in range(n)]
+
+    def distance_maps(self, margin):
+        """Unsigned distance to each particle's contour, capped, on one window around all of them.
+
+        Returns (maps (N, H, W), origin (row, column)).
+        """
+        if len(self.points) == 0:
+            return np.full((self.n, 1, 1), DISTANCE_CAP), np.zeros(2)
+        lo = np.floor(self.points.min(axis=0) - margin)
+        hi = np.ceil(self.points.max(axis=0) + margin)
+        shape = (hi - lo + 1).astype(int)
+        maps = np.empty((self.n, *shape))
+        for i in range(self.n):
+            a, b = self.offsets[i], self.offsets[i + 1]
+            if a == b:
+                maps[i] = DISTANCE_CAP
+                continue
+            p = self.points[a:b] - lo
+            segments = np.ascontiguousarray(np.hstack([p, p[self.following[a:b] - a]]))
+            maps[i] = kernels.band_distance(segments, int(shape[0]), int(shape[1]), DISTANCE_CAP)
+        return maps, lo
+
+
+def transition_matrix(source: FrameContours, target: FrameContours, model: dict, key: int):
+    """(N_source, N_target) matrix of ``log p(x_target^j | x_source^i)`` for one step of a run from ``key``."""
+    run = model["keys"][str(int(key))]
+    std = np.asarray(run["noise_std"], dtype=float)
+    a = float(model["ar_coef"])
+    # the Gauss-Markov velocity term
+    diff = (target.states[None, :, :] - a * source.states[:, None, :]) / std
+    log_velocity = -0.5 * (diff**2).sum(axis=2) - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi)
+    # the residual term
+    maps, origin = target.distance_maps(DISTANCE_CAP + max(float(np.abs(target.states).max(initial=0.0)), 1.0))
+    Nj = target.n
+    if model["basis"] == "affine":
+        kind = 2
+        translations = np.ascontiguousarray(target.states[:, 4:6])
+        linear = np.eye(2)[None] + target.states[:, :4].reshape(-1, 2, 2)
+        y = second = a_coef = b_coef = np.zeros((Nj, 1))
+        freq = np.zeros(1)
+    else:
+        translations = np.ascontiguousarray(target.states[:, 0:2])
+        linear = np.zeros((Nj, 2, 2))
+        coefficients = [interpolant(v[2:], model["interpolation"]) for v in target.states]
+        kind = 0 if coefficients[0][0] else 1
+        y = np.array([c[1] for c in coefficients])
+        second = np.array([c[2] for c in coefficients])
+        freq = coefficients[0][3] if kind == 1 else np.zeros(1)
+        a_coef = np.array([c[4] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
+        b_coef = np.array([c[5] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
+    d2 = kernels.predicted_residuals(source.points, source.normals, source.s, source.ds, source.following,
+                                     source.offsets, np.ascontiguousarray(source.centres, dtype=float), kind,
+                                     translations, np.ascontiguousarray(y), np.ascontiguousarray(second),
+                                     np.ascontiguousarray(freq, dtype=float), np.ascontiguousarray(a_coef),
+                                     np.ascontiguousarray(b_coef), np.ascontiguousarray(linear), maps,
+                                     float(origin[0]), float(origin[1]), np.ascontiguousarray(target.areas))
+    return log_velocity - d2 / float(run["scale"])
+
+
+def log_bound(model: dict, key: int) -> float:
+    """An upper bound of every log transition density of a run: the Gaussian's peak (d^2 >= 0)."""
+    std = np.asarray(model["keys"][str(int(key))]["noise_std"], dtype=float)
+    return float(-np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
