@@ -17,6 +17,7 @@ import yaml
 from . import __version__
 from .config import SECTIONS, config_to_dict, describe_schema, load_config
 from .errors import PfsegError
+from .smc import BACKWARD
 from .tracking import TRACKERS
 
 
@@ -117,6 +118,47 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
             shown = ", ".join(str(t) for t in suspect[:20]) + (", ..." if len(suspect) > 20 else "")
             click.echo(f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {shown} "
                        "(report.json: suspect_reasons)", err=True)
+
+
+@cli.command()
+@click.argument("track_out", metavar="TRACK_OUT", type=click.Path())
+@click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
+@click.option("--trajectories", "-R", type=click.IntRange(1, 100000), default=None,
+              help="Smoothed trajectories per run (overrides smoother.trajectories, default 100).")
+@click.option("--method", type=click.Choice(list(BACKWARD)), default=None,
+              help="Backward sampler (overrides smoother.method, default ffbsi).")
+@click.option("--seed", type=click.IntRange(0), default=None, help="Seed of the smoother's draws (default 0).")
+@click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@run_options
+def smooth(track_out, out, trajectories, method, seed, overwrite, quiet, debug):
+    """Smooth a track offline: later frames correct earlier ones (outlier frames, hesitations between modes).
+
+    TRACK_OUT is a folder `pfseg track` wrote with a particle method; its
+    input frames must still be where they were tracked from.  OUT gets the
+    same layout as a track (masks/, mask volume, contours.json, overview.png,
+    report.json) plus probability/NNNN.png, and the report says per frame
+    how much smoothing changed the mask (dice_tracked_vs_smoothed).
+
+    \b
+    Example:
+      pfseg track t1.nii.gz --init labels.nii.gz -o out/track
+      pfseg smooth out/track -o out/smooth --trajectories 200
+    """
+    from .pipeline import smooth as run_smooth
+
+    report = run_smooth(track_out, out, trajectories=trajectories, seed=seed, method=method, overwrite=overwrite,
+                        command=shlex.join(["pfseg"] + sys.argv[1:]))
+    if not quiet:
+        changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < 0.95]
+        click.echo(f"smoothed {len(report['frames'])} frames ({report['smoother']['method']}, "
+                   f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
+                   f"mean Dice tracked vs smoothed {report['mean_dice_tracked_vs_smoothed']:.3f}; outputs in {out}/")
+        if changed:
+            shown = ", ".join(str(t) for t in changed[:20]) + (", ..." if len(changed) > 20 else "")
+            click.echo(f"note: smoothing changed {len(changed)} frame(s) by more than 5 % (Dice < 0.95): {shown}",
+                       err=True)
+        for w in report["warnings"]:
+            click.echo(f"warning: {w}", err=True)
 
 
 @cli.group()

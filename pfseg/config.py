@@ -93,6 +93,15 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
+class SmootherConfig:
+    method: str = _choice("ffbsi", ("ffbsi", "rejection", "mcmc"),
+                          "backward simulation: exact (ffbsi), by rejection with an exact fallback, or by a few "
+                          "Metropolis-Hastings moves from the filter's ancestor")
+    trajectories: int = _num(100, 1, 100000, "R, smoothed trajectories drawn per run")
+    seed: int = _num(0, 0, 2**63 - 1, "seed of the smoother's random draws (pfseg smooth --seed overrides it)")
+
+
+@dataclass(frozen=True)
 class Config:
     input: InputConfig = field(default_factory=InputConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
@@ -100,6 +109,7 @@ class Config:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     init: InitConfig = field(default_factory=InitConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
+    smoother: SmootherConfig = field(default_factory=SmootherConfig)
 
 
 SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(Config)}

@@ -11,6 +11,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, config_to_dict
+from .errors import PfsegError
 from .init import initial_masks
 from .io.overview import write_overview
 from .io.readers import AXES, read_sequence
@@ -29,6 +30,27 @@ def frame_report(result, geometry) -> dict:
         entry["area_mm2"] = round(result.area * sp[other[0]] * sp[other[1]], 4)
     entry.update({k: round(v, 6) if isinstance(v, float) else v for k, v in result.extra.items()})
     return entry
+
+
+def write_segmentation(folder: Path, masks, probability, sequence, keys, config: Config, title: str) -> dict:
+    """The outputs ``track`` and ``smooth`` share, written into ``folder``; returns the report's ``outputs``."""
+    write_masks(folder, masks)
+    if probability is not None:
+        write_masks(folder, probability, folder_name="probability", binary=False)
+    volume_name = write_mask_volume(folder, masks, sequence.geometry)
+    write_json(folder / "contours.json", contours_document(masks, sequence.geometry, config.output.contour_points))
+    write_overview(folder / "overview.png", sequence.frames, masks, keys=set(keys),
+                   n_show=config.output.overview_frames, title=title)
+    return {"masks": "masks/", "mask_volume": volume_name, "contours": "contours.json", "overview": "overview.png",
+            "probability": "probability/" if probability is not None else None}
+
+
+def lost_frames_note(masks):
+    """A warning naming the frames whose mask is empty, or None."""
+    if masks.any(axis=(1, 2)).all():
+        return None
+    lost = [int(t) for t in np.flatnonzero(~masks.any(axis=(1, 2)))]
+    return f"region lost (empty mask) in frames {lost}"
 
 
 def track(input_path, init: str, out, config: Config, seed: int = 0, point: str | None = None,
@@ -88,16 +110,13 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     assess(result.frames, getattr(tracker, "n", 1))
 
     masks = result.masks
-    if not masks.any(axis=(1, 2)).all():
-        lost = [int(t) for t in np.flatnonzero(~masks.any(axis=(1, 2)))]
-        lost_note = f"region lost (empty mask) in frames {lost}"
-    else:
-        lost_note = None
+    lost_note = lost_frames_note(masks)
 
     t3 = time.perf_counter()
     report = {
         "schema_version": REPORT_SCHEMA_VERSION,
         "pfseg_version": __version__,
+        "stage": "track",
         "command": command,
         "python": platform.python_version(),
         "platform": sys.platform,
@@ -110,24 +129,148 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
         "frames": [frame_report(r, sequence.geometry) for r in result.frames],
     }
     with atomic_output_dir(out, overwrite) as tmp:
-        write_masks(tmp, masks)
-        if config.output.probability:
-            write_masks(tmp, [r.probability for r in result.frames], folder_name="probability", binary=False)
+        probability = [r.probability for r in result.frames] if config.output.probability else None
+        report["outputs"] = write_segmentation(tmp, masks, probability, sequence, keys, config,
+                                               title=f"pfseg {tracker.name}: {Path(str(input_path)).name}")
         history = getattr(tracker, "history", None)
         if history is not None:
             history.save(tmp / "particles.npz")
-        volume_name = write_mask_volume(tmp, masks, sequence.geometry)
-        write_json(tmp / "contours.json", contours_document(masks, sequence.geometry, config.output.contour_points))
-        write_overview(tmp / "overview.png", sequence.frames, masks, keys=set(keys),
-                       n_show=config.output.overview_frames,
-                       title=f"pfseg {tracker.name}: {Path(str(input_path)).name}")
+        report["outputs"]["particles"] = "particles.npz" if history is not None else None
         timings["write"] = time.perf_counter() - t3
         timings["total"] = time.perf_counter() - t0
-        report["outputs"] = {"masks": "masks/", "mask_volume": volume_name, "contours": "contours.json",
-                             "overview": "overview.png",
-                             "probability": "probability/" if config.output.probability else None,
-                             "particles": "particles.npz" if history is not None else None}
         report["suspect_frames"] = [r.index for r in result.frames if r.extra.get("suspect")]
         report["timings"] = {k: round(v, 4) if isinstance(v, float) else v for k, v in timings.items()}
+        write_json(tmp / "report.json", report)
+    return report
+
+
+def _track_output(track_out: Path):
+    """The report and particle history of a ``pfseg track`` output folder, or a PfsegError saying what is wrong."""
+    import json
+
+    from .smc import ParticleHistory
+
+    report_path = track_out / "report.json"
+    if not track_out.is_dir() or not report_path.is_file():
+        raise PfsegError(f"{str(track_out)!r} is not a pfseg track output (no report.json); "
+                         "give the folder `pfseg track -o` wrote")
+    try:
+        report = json.loads(report_path.read_text())
+        particles = (report.get("outputs") or {}).get("particles")
+        method = report["method"]
+    except (ValueError, KeyError, AttributeError) as exc:
+        raise PfsegError(f"{str(report_path)!r} is not a pfseg track report ({exc})") from None
+    if report.get("stage", "track") != "track":
+        raise PfsegError(f"{str(track_out)!r} is a {report['stage']} output; smooth the track output it came from")
+    if not particles or not (track_out / particles).is_file():
+        raise PfsegError(f"{str(track_out)!r} holds no particle history: it was tracked with {method!r}; "
+                         "track with a particle method (deform_pfmt, affine_pfmt, condensation) to smooth")
+    try:
+        history = ParticleHistory.load(track_out / particles)
+    except (OSError, ValueError, KeyError) as exc:
+        raise PfsegError(f"cannot read {str(track_out / particles)!r}: {exc}") from None
+    if not history.model.get("keys"):
+        raise PfsegError(f"{str(track_out / particles)!r} holds no transition model (written by an older "
+                         "pfseg); track again to smooth")
+    return report, history
+
+
+def _tracked_masks(track_out: Path, n_frames: int, shape):
+    from skimage import io as skio
+
+    masks = np.zeros((n_frames, *shape), dtype=bool)
+    for t in range(n_frames):
+        path = track_out / "masks" / f"{t:04d}.png"
+        if not path.is_file():
+            raise PfsegError(f"{str(path)!r} is missing: the track output is incomplete; track again")
+        masks[t] = skio.imread(path) > 0
+    return masks
+
+
+def smooth(track_out, out, trajectories: int | None = None, seed: int | None = None, method: str | None = None,
+           overwrite: bool = False, command: str = "") -> dict:
+    """Smooth what ``pfseg track`` wrote to ``track_out`` and write the same output layout to ``out``.
+
+    The forward particles, weights and transition model come from
+    ``track_out/particles.npz``; the frames are read again from the input
+    the track recorded (for the overview and the mask volume's geometry).
+    ``trajectories``, ``seed`` and ``method`` override the ``smoother``
+    section of the track's resolved config.
+
+    Returns
+    -------
+    dict
+        The report also written to ``out/report.json``: per frame the
+        smoothed area, how many distinct particles the draws hold, and the
+        Dice between the tracked and the smoothed mask.
+    """
+    from .config import config_from_dict
+    from .smoothing import smooth_history
+
+    track_out, out = Path(track_out), Path(out)
+    check_output_dir(out, overwrite)
+    t0 = time.perf_counter()
+    report_in, history = _track_output(track_out)
+    data = config_to_dict(config_from_dict(report_in.get("config")))
+    data["smoother"].update({k: v for k, v in (("trajectories", trajectories), ("seed", seed), ("method", method))
+                             if v is not None})
+    config = config_from_dict(data)  # validates the overrides like any config
+    recorded = report_in.get("input") or {}
+    source = recorded.get("absolute_path") or recorded.get("path")
+    if not source or not Path(source).exists():
+        raise PfsegError(f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
+                         "put them back where they were tracked from")
+    inp = config.input
+    sequence = read_sequence(source, axis=inp.axis, series=inp.series, window=inp.window,
+                             percentiles=inp.percentiles)
+    if list(sequence.frames.shape[1:]) != list(recorded.get("frame_shape", sequence.frames.shape[1:])) \
+            or len(sequence) != recorded.get("n_frames", len(sequence)):
+        raise PfsegError(f"the input {source!r} changed since it was tracked ({len(sequence)} frames of "
+                         f"{list(sequence.frames.shape[1:])}, tracked {recorded.get('n_frames')} of "
+                         f"{recorded.get('frame_shape')}); track it again")
+    tracked = _tracked_masks(track_out, len(sequence), sequence.frames.shape[1:])
+    keys = [int(k) for k in (report_in.get("init") or {}).get("key_frames", [])]
+    timings = {"read": time.perf_counter() - t0}
+
+    t1 = time.perf_counter()
+    result = smooth_history(history, sequence.frames.shape[1:], {k: tracked[k] for k in keys},
+                            trajectories=config.smoother.trajectories, method=config.smoother.method,
+                            rng=np.random.default_rng(config.smoother.seed))
+    timings["smooth"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    frames = []
+    for t, info in enumerate(result.frames):
+        a, b = tracked[t], result.masks[t]
+        total = a.sum() + b.sum()
+        change = 1.0 if total == 0 else 2.0 * (a & b).sum() / total
+        frames.append({"index": t, "key": bool(info["key"]) if info else False, "area_px": int(b.sum()),
+                       "tracked_area_px": int(a.sum()), "dice_tracked_vs_smoothed": round(float(change), 6),
+                       "distinct_particles": info["distinct"] if info else 0})
+    report = {
+        "schema_version": REPORT_SCHEMA_VERSION,
+        "pfseg_version": __version__,
+        "stage": "smooth",
+        "command": command,
+        "python": platform.python_version(),
+        "platform": sys.platform,
+        "smoothed_from": str(track_out.resolve()),
+        "input": sequence.describe(),
+        "init": report_in.get("init"),
+        "config": config_to_dict(config),
+        "seed": config.smoother.seed,
+        "method": report_in["method"],
+        "smoother": {"method": config.smoother.method, "trajectories": config.smoother.trajectories},
+        "warnings": [w for w in [lost_frames_note(result.masks)] if w],
+        "frames": frames,
+        "mean_dice_tracked_vs_smoothed": round(float(np.mean([f["dice_tracked_vs_smoothed"] for f in frames])), 6),
+    }
+    with atomic_output_dir(out, overwrite) as tmp:
+        report["outputs"] = write_segmentation(tmp, result.masks, result.probability, sequence, keys, config,
+                                               title=f"pfseg smooth ({config.smoother.method}): "
+                                                     f"{Path(str(source)).name}")
+        timings["write"] = time.perf_counter() - t2
+        timings["total"] = time.perf_counter() - t0
+        report["timings"] = {k: round(v, 4) for k, v in timings.items()}
         write_json(tmp / "report.json", report)
     return report

@@ -337,3 +337,56 @@ def test_console_script_prints_no_traceback(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"error: input {str(tmp_path / 'missing')!r} does not exist"]
+
+
+def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, disk_seq):
+    frames, truth = disk_seq
+    write_volume(tmp_path / "in.nii.gz", frames)
+    code, _, err = run(["track", tmp_path / "in.nii.gz", "--init", "circle:16,15,7", "-o", tmp_path / "t",
+                        "--set", "tracker.n_particles=16", "-q"], capsys)
+    assert code == 0, err
+    code, out, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "--trajectories", "20", "--seed", "3"],
+                         capsys)
+    assert code == 0, err
+    assert "smoothed 6 frames" in out and "mean Dice tracked vs smoothed" in out
+    masks, report, _ = check_outputs(tmp_path / "s", 6)
+    assert (tmp_path / "s" / "mask.nii.gz").is_file() and len(list((tmp_path / "s" / "probability").glob("*.png"))) == 6
+    assert report["stage"] == "smooth" and report["smoother"] == {"method": "ffbsi", "trajectories": 20}
+    assert report["config"]["smoother"]["seed"] == 3
+    assert all(0.0 <= f["dice_tracked_vs_smoothed"] <= 1.0 for f in report["frames"])
+    assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > 0.9
+    # the same seed gives the same masks; every backward sampler runs
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s2", "-R", "20", "--seed", "3", "-q"], capsys)
+    assert code == 0 and np.array_equal(read_masks(tmp_path / "s2")[0], masks)
+    for method in ("rejection", "mcmc"):
+        code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / method, "-R", "10", "--method", method, "-q"],
+                           capsys)
+        assert code == 0, err
+
+
+def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    for name, method in (("t", "deform_pfmt"), ("single", "single")):
+        code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / name, "--method",
+                            method, "--set", "tracker.n_particles=8", "-q"], capsys)
+        assert code == 0, err
+    cases = [
+        (tmp_path / "nowhere", "is not a pfseg track output"),
+        (tmp_path / "single", "holds no particle history: it was tracked with 'single'"),
+    ]
+    for track_out, message in cases:
+        code, _, err = run(["smooth", track_out, "-o", tmp_path / "x"], capsys)
+        assert code == 2 and err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1, err
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "x", "--trajectories", "0"], capsys)
+    assert code == 2 and "--trajectories" in err
+    # a smooth output is not a track output
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "-R", "5", "-q"], capsys)
+    assert code == 0, err
+    code, _, err = run(["smooth", tmp_path / "s", "-o", tmp_path / "x"], capsys)
+    assert code == 2 and "is a smooth output" in err
+    # the input frames are gone
+    (tmp_path / "in").rename(tmp_path / "moved")
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "x"], capsys)
+    assert code == 2 and "input frames" in err and "are gone" in err
+    assert not (tmp_path / "x").exists()

@@ -101,7 +101,7 @@ class Sequence:
         return self.frames.shape[0]
 
     def describe(self) -> dict:
-        return {"path": self.path, "kind": self.kind, "n_frames": len(self),
+        return {"path": self.path, "absolute_path": str(Path(self.path).resolve()), "kind": self.kind, "n_frames": len(self),
                 "frame_shape": list(self.frames.shape[1:]), "geometry": self.geometry.to_dict(),
                 "intensity_range": [float(v) for v in self.intensity_range],
                 "names": self.names}
