@@ -4,7 +4,9 @@
 
 Prints, per case and method, mean and min Dice over the tracked frames (the
 first frame is the given outline and is excluded), the number of lost frames
-(Dice < 0.5) and the time per frame. pfseg runs with its defaults (no config
+(Dice < 0.5) and the time per frame.  ``METHOD+smooth`` is the track of METHOD
+smoothed offline (``pfseg smooth`` with its defaults), its time the
+smoothing's alone. pfseg runs with its defaults (no config
 file) except for the method. ``make bench`` runs it and writes the table to
 benchmarks/accuracy.md.
 """
@@ -18,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from pfseg.config import load_config
+from pfseg.smoothing import smooth_history
 from pfseg.tracking import TRACKERS, run_schedule
 
 from .baselines import BASELINES, run_baseline
@@ -29,13 +32,24 @@ def dice(a, b):
     return 1.0 if total == 0 else 2.0 * np.logical_and(a, b).sum() / total
 
 
+SMOOTHED = "+smooth"  # a method name with this suffix: the same track, smoothed offline
+
+
 def run_pfseg(method, frames, first_mask, seed, overrides=()):
+    """Tracked masks and the tracker (its particle history feeds the smoother)."""
     config = load_config(overrides=[f"tracker.method={method}", *overrides])
     tracker = TRACKERS[method](config, np.random.default_rng(seed))
     try:
-        return run_schedule(tracker, frames, {0: first_mask}).masks
+        return run_schedule(tracker, frames, {0: first_mask}).masks, tracker
     finally:
         getattr(tracker, "close", lambda: None)()
+
+
+def run_smoother(tracker, frames, first_mask, seed, overrides=()):
+    config = load_config(overrides=list(overrides))
+    sm = config.smoother
+    return smooth_history(tracker.history, frames.shape[1:], {0: first_mask}, sm.trajectories, sm.method,
+                          np.random.default_rng(seed)).masks
 
 
 def score(masks, truth):
@@ -47,12 +61,15 @@ def evaluate(cases, methods, seed=0, overrides=()):
     rows = []
     for case in cases:
         frames, truth = make(case, seed)
+        trackers = {}
         for method in methods:
             t0 = time.perf_counter()
             if method in BASELINES:
                 masks = run_baseline(BASELINES[method], frames, truth[0])
+            elif method.endswith(SMOOTHED):
+                masks = run_smoother(trackers[method[:-len(SMOOTHED)]], frames, truth[0], seed, overrides)
             else:
-                masks = run_pfseg(method, frames, truth[0], seed, overrides)
+                masks, trackers[method] = run_pfseg(method, frames, truth[0], seed, overrides)
             per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
             rows.append({"case": case, "method": method, **score(masks, truth), "s_per_frame": per_frame})
             r = rows[-1]
@@ -80,10 +97,16 @@ def markdown_table(rows, methods):
     return "\n".join(lines)
 
 
+# every particle method is followed by its own track smoothed offline
+DEFAULT_METHODS = [m for t in TRACKERS for m in ([t, t + SMOOTHED] if t != "single" else [t])] + list(BASELINES)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", default=",".join(CASES))
-    parser.add_argument("--methods", default=",".join(list(TRACKERS) + list(BASELINES)))
+    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                        help=f"pfseg methods, baselines, and METHOD{SMOOTHED} for a particle method's track smoothed "
+                             "(listed after the method)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--markdown", type=Path, default=None, help="also write the table to this file")

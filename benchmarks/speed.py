@@ -80,6 +80,26 @@ def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT):
     return per_frame, phases, float(dice)
 
 
+def time_smoothing(n_frames=100, size=256, radius=40, trajectories=100):
+    """Seconds to track an n_frames sequence with 64 particles, and to smooth that track with R trajectories."""
+    from pfseg.smoothing import smooth_history
+
+    frames, truth = blob_sequence(size, radius, n_frames + 1)
+    config = load_config()
+    warm_up(TRACKERS["deform_pfmt"], config)
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        t0 = time.perf_counter()
+        run_schedule(tracker, frames, {0: truth[0]})
+        track_s = time.perf_counter() - t0
+    finally:
+        tracker.close()
+    smooth_history(tracker.history, frames.shape[1:], {0: truth[0]}, 2, rng=np.random.default_rng(0))  # compile
+    t0 = time.perf_counter()
+    smooth_history(tracker.history, frames.shape[1:], {0: truth[0]}, trajectories, rng=np.random.default_rng(0))
+    return track_s, time.perf_counter() - t0
+
+
 def time_io(frames, masks):
     """Seconds per frame to read a PNG folder of the frames and write the masks as pfseg does."""
     from skimage import io as skio
@@ -208,6 +228,10 @@ def main(argv=None):
                f"(a dense-grid method: 4x)",
                f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[(512, 80)] / per[(256, 40)]:.2f}x "
                f"(contour twice as long; a dense-grid method: 4x)"]
+    track_s, smooth_s = time_smoothing()
+    smoothing = [f"smoothing a 100-frame 256x256 track of 64 particles with 100 trajectories: {smooth_s:.1f} s, "
+                 f"tracking it took {track_s:.1f} s ({smooth_s / track_s:.2f}x)"]
+    print(smoothing[0], flush=True)
     memory = []
     if args.memory:
         peak, elapsed = peak_memory_mb()
@@ -216,7 +240,7 @@ def main(argv=None):
     text = "\n".join(["Time per frame (ratio = deform_pfmt / the other tool on one frame):", "", *lines, "",
                       "deform_pfmt phases, ms per frame (I/O: reading the PNG frame and writing its mask):", "",
                       *phase_lines, "", "Cost against the number of particles:", "", *count_lines, "",
-                      *[f"- {s}" for s in scaling + memory]])
+                      *[f"- {s}" for s in scaling + smoothing + memory]])
     print("\n" + text)
     if args.markdown:
         args.markdown.write_text(text + "\n")
