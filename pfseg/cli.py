@@ -161,6 +161,53 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet, debug):
             click.echo(f"warning: {w}", err=True)
 
 
+@cli.command()
+@click.argument("source", metavar="SOURCE", type=click.Path())
+@click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
+@click.option("--residual", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05,
+              show_default=True, help="Share of the deformation's power allowed above f_min.")
+@click.option("--points", "-M", type=click.IntRange(8, 100000), default=None,
+              help="Points per contour (default: the median perimeter in pixels, at least 64).")
+@click.option("--signal", type=click.Choice(["normal", "complex"]), default="normal", show_default=True,
+              help="Deformation as its normal component (tangential slippage is not deformation) or as x + iy.")
+@click.option("--max-order", type=click.IntRange(1, 20), default=3, show_default=True,
+              help="Largest AR order tried per harmonic (chosen by AIC).")
+@click.option("--window", type=click.IntRange(3, 100000), default=None,
+              help="Deformations per sliding window for K over time and change detection (default max(8, T/4)).")
+@click.option("--welch", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Welch segments of each contour (1: one periodogram per frame, averaged over frames).")
+@click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@run_options
+def sysid(source, out, residual, points, signal, max_order, window, welch, overwrite, quiet, debug):
+    """Estimate how many dimensions the deformation uses (K) and how it evolves.
+
+    SOURCE is a folder `pfseg track` or `pfseg smooth` wrote, or a folder of
+    mask images (one object per frame; the largest component is used).
+    Writes OUT/sysid.json (M, f_min, K, the spectrum, an AR model per
+    harmonic, translation, K over sliding windows, change frames),
+    OUT/psd.png and OUT/k_over_time.png.
+
+    \b
+    Examples:
+      pfseg sysid out/track -o out/sysid
+      pfseg sysid masks/ -o out/sysid --residual 0.01 --points 256 --window 20
+    """
+    from .pipeline import sysid as run_sysid
+
+    result = run_sysid(source, out, residual=residual, points=points, signal=signal, max_order=max_order,
+                       window=window, segments=welch, overwrite=overwrite,
+                       command=shlex.join(["pfseg"] + sys.argv[1:]))
+    if not quiet:
+        click.echo(f"K = {result['K']} (f_min = {result['f_min']:.4f}, M = {result['M']} points, "
+                   f"{result['frames']} frames); outputs in {out}/ (psd.png, k_over_time.png, sysid.json)")
+        if result["changes"]:
+            click.echo(f"note: the deformation changes at frame(s) {result['changes']} (see k_over_time.png)",
+                       err=True)
+        several = result["components"]["frames_with_several"]
+        if several:
+            click.echo(f"note: {len(several)} frame(s) hold several components; the largest was used", err=True)
+
+
 @cli.group()
 def config():
     """Show the resolved configuration and the schema."""

@@ -274,3 +274,51 @@ def smooth(track_out, out, trajectories: int | None = None, seed: int | None = N
         report["timings"] = {k: round(v, 4) for k, v in timings.items()}
         write_json(tmp / "report.json", report)
     return report
+
+
+def _mask_sequence(source: Path):
+    """Masks of a track/smooth output (its masks/) or of a folder of mask images, and what was read."""
+    from .io.readers import IMAGE_EXTS, natural_key, read_image_2d
+
+    if not source.is_dir():
+        raise PfsegError(f"{str(source)!r} is not a folder: give a track or smooth output, or a folder of masks")
+    folder = source / "masks" if (source / "report.json").is_file() and (source / "masks").is_dir() else source
+    files = sorted((f for f in folder.iterdir() if f.is_file() and f.name.lower().endswith(IMAGE_EXTS)),
+                   key=lambda f: natural_key(f.name))
+    if len(files) < 3:
+        raise PfsegError(f"{str(folder)!r} holds {len(files)} mask image(s); sysid needs at least 3 frames")
+    masks = [read_image_2d(f) > 0 for f in files]
+    shapes = {m.shape for m in masks}
+    if len(shapes) > 1:
+        raise PfsegError(f"the masks in {str(folder)!r} differ in size ({sorted(shapes)}); give one sequence")
+    kind = "track output" if folder != source else "mask folder"
+    return np.stack(masks), {"path": str(source), "kind": kind, "frames": len(files)}
+
+
+def sysid(source, out, residual=0.05, points=None, signal="normal", max_order=3, window=None, segments=1,
+          overwrite=False, command: str = "") -> dict:
+    """Effective dimension and dynamics of the deformation in ``source``; writes sysid.json and two plots.
+
+    ``source`` is a ``track``/``smooth`` output folder or a folder of mask
+    images (one object per frame; the largest component is used).
+    """
+    from .io.plots import write_k_plot, write_psd_plot
+    from .sysid import identify
+
+    source, out = Path(source), Path(out)
+    check_output_dir(out, overwrite)
+    t0 = time.perf_counter()
+    masks, described = _mask_sequence(source)
+    try:
+        result = identify(masks, residual=residual, M=points, signal=signal, max_order=max_order, window=window,
+                          segments=segments)
+    except ValueError as exc:
+        raise PfsegError(f"{str(source)!r}: {exc}") from None
+    result = {"schema_version": REPORT_SCHEMA_VERSION, "pfseg_version": __version__, "stage": "sysid",
+              "command": command, "source": described, **result,
+              "timings": {"total": round(time.perf_counter() - t0, 4)}}
+    with atomic_output_dir(out, overwrite) as tmp:
+        write_json(tmp / "sysid.json", result)
+        write_psd_plot(tmp / "psd.png", result)
+        write_k_plot(tmp / "k_over_time.png", result)
+    return result

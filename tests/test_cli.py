@@ -390,3 +390,49 @@ def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
     code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "x"], capsys)
     assert code == 2 and "input frames" in err and "are gone" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_sysid_on_a_mask_folder_and_on_a_track_output(tmp_path, capsys, disk_seq):
+    from .sysid.test_sysid import star_masks
+
+    masks = star_masks(30, 4, 0.5, seed=2)
+    (tmp_path / "m").mkdir()
+    for t, m in enumerate(masks):
+        skio.imsave(tmp_path / "m" / f"mask_{t}.png", (m * 255).astype(np.uint8), check_contrast=False)
+    code, out, err = run(["sysid", tmp_path / "m", "-o", tmp_path / "s", "--window", "10"], capsys)
+    assert code == 0, err
+    assert out.startswith("K = ")
+    doc = json.loads((tmp_path / "s" / "sysid.json").read_text())
+    for key in ("M", "f_min", "K", "residual", "signal", "psd", "ar", "translation", "windows", "changes"):
+        assert key in doc
+    assert abs(doc["K"] - 8) <= 2 and doc["source"]["kind"] == "mask folder" and doc["window"] == 10
+    assert doc["ar"][0]["power"] >= doc["ar"][-1]["power"] and set(doc["psd"]) == {"freq", "power"}
+    assert (tmp_path / "s" / "psd.png").stat().st_size > 1000 and (tmp_path / "s" / "k_over_time.png").is_file()
+    # a track output: its masks/
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "t", "--method",
+                        "single", "-q"], capsys)
+    assert code == 0, err
+    code, _, err = run(["sysid", tmp_path / "t", "-o", tmp_path / "s2", "--signal", "complex", "-M", "64", "-q"],
+                       capsys)
+    assert code == 0, err
+    doc = json.loads((tmp_path / "s2" / "sysid.json").read_text())
+    assert doc["source"]["kind"] == "track output" and doc["M"] == 64 and doc["signal"] == "complex"
+
+
+def test_sysid_bad_input_exits_2(tmp_path, capsys):
+    (tmp_path / "few").mkdir()
+    skio.imsave(tmp_path / "few" / "a.png", np.zeros((8, 8), np.uint8), check_contrast=False)
+    (tmp_path / "empty_frame").mkdir()
+    for t in range(4):
+        m = np.zeros((30, 30), np.uint8)
+        if t != 2:
+            m[10:20, 10:20] = 255
+        skio.imsave(tmp_path / "empty_frame" / f"{t}.png", m, check_contrast=False)
+    for source, message in ((tmp_path / "nope", "is not a folder"), (tmp_path / "few", "at least 3 frames"),
+                            (tmp_path / "empty_frame", "frame 2 has an empty mask")):
+        code, _, err = run(["sysid", source, "-o", tmp_path / "x"], capsys)
+        assert code == 2 and err.startswith("error: ") and message in err, err
+    code, _, err = run(["sysid", tmp_path / "empty_frame", "-o", tmp_path / "x", "--residual", "1.5"], capsys)
+    assert code == 2 and "--residual" in err
