@@ -24,7 +24,7 @@ levelset:
 tracker:
   method: deform_pfmt     # deform_pfmt | affine_pfmt | condensation | single
   n_particles: 64
-  K: 8                    # deform_pfmt: normal-deformation basis points on the contour
+  K: 8                    # deform_pfmt basis points; auto (pfseg run only): first pass, sysid, second pass
   interpolation: spline   # spline | fourier
   ar_coef: 0.7            # A = ar_coef * I in v_t = A v_(t-1) + n_t
   translation_noise: 1.0  # pixels per frame
@@ -45,3 +45,14 @@ output:
   overview_frames: 12
   contour_points: 0       # 0 = one contour point per pixel of perimeter
   probability: false      # write probability/NNNN.png
+smoother:
+  method: ffbsi           # ffbsi | rejection | mcmc (backward simulation)
+  trajectories: 100       # R, smoothed trajectories per run
+  seed: 0
+pipeline:                 # pfseg run
+  init: null              # --init spec (pfseg run --init overrides it)
+  smooth: true
+  sysid: true
+  sysid_source: smooth    # smooth | track: the masks sysid measures
+  residual: 0.05          # sysid: share of power left above f_min
+  first_pass_K: 8         # K of the first pass when tracker.K is auto

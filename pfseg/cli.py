@@ -208,6 +208,46 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
             click.echo(f"note: {len(several)} frame(s) hold several components; the largest was used", err=True)
 
 
+@cli.command("run")
+@click.argument("input_path", metavar="INPUT", type=click.Path())
+@click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
+@click.option("--init", "init", default=None, metavar="SPEC", help="First contour, as for track (overrides pipeline.init).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the tracker's random draws.")
+@click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@config_options
+@run_options
+def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides, quiet, debug):
+    """Track, smooth and identify in one go, as the config's pipeline section says.
+
+    Writes OUT/track/, OUT/smooth/, OUT/sysid/ (the outputs of each command)
+    and OUT/report.json summarising them.  With tracker.K: auto the first
+    pass (OUT/first_pass/) measures K and the track uses it.
+
+    \b
+    Example:
+      pfseg run t1.nii.gz -c configs/pipeline.yaml --init labels.nii.gz -o out/study1
+    """
+    from .pipeline import run as run_all
+
+    config = load_config(config_path, list(overrides))
+    report = run_all(input_path, out, config, init=init, seed=seed, overwrite=overwrite,
+                     progress_factory=lambda n: _progress(n, quiet), command=shlex.join(["pfseg"] + sys.argv[1:]))
+    if not quiet:
+        st = report["stages"]
+        parts = [f"tracked {st['track']['frames']} frames ({st['track']['method']}"
+                 + (f", K = {st['track']['K']}" if st["track"]["K"] is not None else "") + ")"]
+        if "first_pass" in st:
+            parts.insert(0, f"first pass measured K = {st['first_pass']['K_measured']}")
+        if "smooth" in st:
+            parts.append(f"smoothed (mean Dice tracked vs smoothed {st['smooth']['mean_dice_tracked_vs_smoothed']:.3f})")
+        if "sysid" in st:
+            parts.append(f"K = {st['sysid']['K']} on the {st['sysid']['source']} masks")
+        click.echo("; ".join(parts) + f"; {report['timings']['total']:.1f} s; outputs in {out}/")
+        suspect = st["track"]["suspect_frames"]
+        if suspect:
+            click.echo(f"note: {len(suspect)} frame(s) flagged suspect: {suspect[:20]}", err=True)
+
+
 @cli.group()
 def config():
     """Show the resolved configuration and the schema."""

@@ -63,7 +63,10 @@ class TrackerConfig:
                           "tracking method: particle filter with mode tracking on a deformation or affine basis, "
                           "Condensation (affine, no mode tracking) or a single per-frame level set")
     n_particles: int = _num(64, 1, 4096, "number of particles")
-    K: int = _num(8, 3, 256, "deform_pfmt: number of normal-deformation basis points on the contour")
+    K: int | str = field(default=8, metadata={"range": (3, 256), "keywords": ("auto",),
+                                              "doc": "deform_pfmt: number of normal-deformation basis points on "
+                                                     "the contour; auto (pfseg run only): a first pass, sysid, "
+                                                     "and a second pass with the K it measured"})
     interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points")
     ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
     translation_noise: float = _num(1.0, 0.0, 100.0, "std of the translation velocity noise, pixels per frame")
@@ -102,6 +105,16 @@ class SmootherConfig:
 
 
 @dataclass(frozen=True)
+class PipelineConfig:
+    init: str | None = field(default=None, metadata={"doc": "--init spec of pfseg run (its --init overrides it)"})
+    smooth: bool = field(default=True, metadata={"doc": "pfseg run: smooth the track"})
+    sysid: bool = field(default=True, metadata={"doc": "pfseg run: identify the deformation's dimension and dynamics"})
+    sysid_source: str = _choice("smooth", ("smooth", "track"), "pfseg run: the masks sysid measures (smooth needs smooth: true)")
+    residual: float = _num(0.05, 0.0, 1.0, "pfseg run: sysid's share of power left above f_min", lo_open=True)
+    first_pass_K: int = _num(8, 3, 256, "pfseg run with tracker.K: auto: K of the first tracking pass")
+
+
+@dataclass(frozen=True)
 class Config:
     input: InputConfig = field(default_factory=InputConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
@@ -110,6 +123,7 @@ class Config:
     init: InitConfig = field(default_factory=InitConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
     smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
 
 SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(Config)}
@@ -132,6 +146,13 @@ def _coerce_field(section_cls, fld, value, path: str):
     base = tp
     if optional:
         base = next(a for a in tp.__args__ if a is not type(None))
+    keywords = meta.get("keywords", ())
+    if keywords:  # a number, or one of a few words
+        if isinstance(value, str):
+            if value not in keywords:
+                raise PfsegError(f"{path}: {value!r} is not allowed; give a number or one of {', '.join(keywords)}")
+            return value
+        base = int
     if base is tuple or getattr(base, "__origin__", None) is tuple:
         if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in value

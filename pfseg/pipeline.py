@@ -77,6 +77,9 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     """
     out = Path(out)
     check_output_dir(out, overwrite)  # fail before the slow part
+    if config.tracker.K == "auto":
+        raise PfsegError("tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); "
+                         "give a number for pfseg track")
     timings = {}
     t0 = time.perf_counter()
     inp = config.input
@@ -322,3 +325,78 @@ def sysid(source, out, residual=0.05, points=None, signal="normal", max_order=3,
         write_psd_plot(tmp / "psd.png", result)
         write_k_plot(tmp / "k_over_time.png", result)
     return result
+
+
+def run(input_path, out, config: Config, init: str | None = None, seed: int = 0, overwrite: bool = False,
+        progress_factory=None, command: str = "") -> dict:
+    """The whole pipeline into ``out``: track, then smooth and sysid as ``config.pipeline`` says.
+
+    ``tracker.K: auto`` tracks a first pass with ``pipeline.first_pass_K``,
+    measures K on it with sysid, and tracks again with that K.  Each stage
+    writes its usual outputs to ``out/<stage>/``; ``out/report.json``
+    summarises them.  The whole of ``out`` is written atomically.
+    """
+    from dataclasses import replace
+
+    out = Path(out)
+    check_output_dir(out, overwrite)
+    pc = config.pipeline
+    spec = init or pc.init
+    if not spec:
+        raise PfsegError("pfseg run needs the first contour: give --init SPEC or pipeline.init in the config")
+    auto = config.tracker.K == "auto"
+    if pc.smooth and config.tracker.method == "single":
+        raise PfsegError("pipeline.smooth: true needs a particle method, but tracker.method is single; "
+                         "set pipeline.smooth: false or pick deform_pfmt, affine_pfmt or condensation")
+    if pc.sysid and pc.sysid_source == "smooth" and not pc.smooth:
+        raise PfsegError("pipeline.sysid_source: smooth needs pipeline.smooth: true (or set sysid_source: track)")
+    if auto and (config.tracker.method != "deform_pfmt" or not pc.sysid):
+        raise PfsegError("tracker.K: auto needs tracker.method: deform_pfmt and pipeline.sysid: true")
+    t0 = time.perf_counter()
+    stages, timings = {}, {}
+
+    def timed(name, fn, *args, **kwargs):
+        t = time.perf_counter()
+        result = fn(*args, **kwargs)
+        timings[name] = round(time.perf_counter() - t, 4)
+        return result
+
+    with atomic_output_dir(out, overwrite) as tmp:
+        used = config
+        if auto:
+            first = replace(config, tracker=replace(config.tracker, K=pc.first_pass_K))
+            t1 = timed("first_pass_track", track, input_path, spec, tmp / "first_pass" / "track", first, seed=seed,
+                       progress_factory=progress_factory, command=command)
+            s1 = timed("first_pass_sysid", sysid, tmp / "first_pass" / "track", tmp / "first_pass" / "sysid",
+                       residual=pc.residual)
+            K = int(min(max(s1["K"], 3), 256))
+            used = replace(config, tracker=replace(config.tracker, K=K))
+            stages["first_pass"] = {"K_tracked": pc.first_pass_K, "K_measured": s1["K"], "K_used": K,
+                                    "f_min": s1["f_min"], "frames": len(t1["frames"]),
+                                    "outputs": "first_pass/"}
+        rt = timed("track", track, input_path, spec, tmp / "track", used, seed=seed,
+                   progress_factory=progress_factory, command=command)
+        conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
+        stages["track"] = {"method": rt["method"], "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
+                           "frames": len(rt["frames"]), "suspect_frames": rt["suspect_frames"],
+                           "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
+                           "warnings": rt["warnings"], "outputs": "track/"}
+        if pc.smooth:
+            rs = timed("smooth", smooth, tmp / "track", tmp / "smooth")
+            stages["smooth"] = {"method": rs["smoother"]["method"], "trajectories": rs["smoother"]["trajectories"],
+                                "mean_dice_tracked_vs_smoothed": rs["mean_dice_tracked_vs_smoothed"],
+                                "frames_changed": [f["index"] for f in rs["frames"]
+                                                   if f["dice_tracked_vs_smoothed"] < 0.95],
+                                "outputs": "smooth/"}
+        if pc.sysid:
+            source = tmp / ("smooth" if pc.sysid_source == "smooth" else "track")
+            ry = timed("sysid", sysid, source, tmp / "sysid", residual=pc.residual)
+            stages["sysid"] = {"source": pc.sysid_source, "K": ry["K"], "f_min": ry["f_min"], "M": ry["M"],
+                               "changes": ry["changes"], "ar_coef": ry["spatial_model"]["ar_coef"],
+                               "outputs": "sysid/"}
+        timings["total"] = round(time.perf_counter() - t0, 4)
+        report = {"schema_version": REPORT_SCHEMA_VERSION, "pfseg_version": __version__, "stage": "run",
+                  "command": command, "input": rt["input"], "init": rt["init"], "seed": seed,
+                  "config": config_to_dict(config), "stages": stages, "timings": timings}
+        write_json(tmp / "report.json", report)
+    return report

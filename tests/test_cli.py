@@ -436,3 +436,48 @@ def test_sysid_bad_input_exits_2(tmp_path, capsys):
         assert code == 2 and err.startswith("error: ") and message in err, err
     code, _, err = run(["sysid", tmp_path / "empty_frame", "-o", tmp_path / "x", "--residual", "1.5"], capsys)
     assert code == 2 and "--residual" in err
+
+
+def test_run_pipeline_with_k_auto(tmp_path, capsys):
+    frames, truth = moving_disk_sequence(n_frames=8, shape=(48, 56), noise=0.05)
+    write_volume(tmp_path / "in.nii.gz", frames)
+    code, out, err = run(["run", tmp_path / "in.nii.gz", "-c", SAMPLE.parent / "configs" / "pipeline.yaml",
+                          "--init", "circle:16,15,7", "-o", tmp_path / "r", "--set", "tracker.n_particles=8",
+                          "--set", "smoother.trajectories=10"], capsys)
+    assert code == 0, err
+    assert "first pass measured K" in out
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    st = report["stages"]
+    assert set(st) == {"first_pass", "track", "smooth", "sysid"} and report["stage"] == "run"
+    assert st["track"]["K"] == st["first_pass"]["K_used"] == max(3, min(256, st["first_pass"]["K_measured"]))
+    for sub in ("track", "smooth", "sysid", "first_pass/track", "first_pass/sysid"):
+        assert (tmp_path / "r" / sub).is_dir(), sub
+    track_report = json.loads((tmp_path / "r" / "track" / "report.json").read_text())
+    assert track_report["config"]["tracker"]["K"] == st["track"]["K"]
+    check_outputs(tmp_path / "r" / "smooth", 8)
+    assert (tmp_path / "r" / "sysid" / "sysid.json").is_file()
+    assert not list(tmp_path.glob(".r.partial-*"))
+
+
+def test_run_pipeline_stages_and_refusals(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    code, _, err = run(["run", tmp_path / "in", "-o", tmp_path / "r", "--init", "circle:16,15,7", "--set",
+                        "tracker.method=single", "--set", "pipeline.smooth=false", "--set",
+                        "pipeline.sysid_source=track", "-q"], capsys)
+    assert code == 0, err
+    assert set(json.loads((tmp_path / "r" / "report.json").read_text())["stages"]) == {"track", "sysid"}
+    refusals = [
+        ([], "needs the first contour"),
+        (["--init", "circle:16,15,7", "--set", "tracker.method=single"], "pipeline.smooth: true needs a particle"),
+        (["--init", "circle:16,15,7", "--set", "pipeline.smooth=false"], "sysid_source: smooth needs"),
+        (["--init", "circle:16,15,7", "--set", "tracker.K=auto", "--set", "tracker.method=affine_pfmt"],
+         "tracker.K: auto needs"),
+    ]
+    for extra, message in refusals:
+        code, _, err = run(["run", tmp_path / "in", "-o", tmp_path / "x", *extra], capsys)
+        assert code == 2 and message in err and err.startswith("error: "), err
+    assert not (tmp_path / "x").exists()
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "x", "--set",
+                        "tracker.K=auto"], capsys)
+    assert code == 2 and "tracker.K: auto is for pfseg run" in err

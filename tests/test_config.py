@@ -102,3 +102,16 @@ def test_empty_yaml_is_defaults(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("# nothing\n")
     assert load_config(p) == Config()
+
+
+def test_smoother_choices_are_the_backward_registry_and_k_takes_auto():
+    from pfseg.smc import BACKWARD
+
+    fld = {f.name: f for f in dataclasses.fields(Config().smoother)}["method"]
+    assert list(fld.metadata["choices"]) == list(BACKWARD)
+    assert load_config(overrides=["tracker.K=auto"]).tracker.K == "auto"
+    assert load_config(overrides=["tracker.K=12"]).tracker.K == 12
+    for bad, message in (("tracker.K=often", "give a number or one of auto"), ("tracker.K=2", "must be >= 3"),
+                         ("tracker.K=3.5", "expected an integer")):
+        with pytest.raises(PfsegError, match=message):
+            load_config(overrides=[bad])
