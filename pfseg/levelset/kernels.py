@@ -990,23 +990,12 @@ def length_and_edge(phi, g, with_edge):
     segments = zero_segments(phi, 0.0)
     length = 0.0
     edge = 0.0
-    m, n = g.shape
     for s in range(segments.shape[0]):
         ar, ac, br, bc = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
         seg = math.hypot(br - ar, bc - ac)
         length += seg
         if with_edge:
-            r = min(max(0.5 * (ar + br), 0.0), m - 1.0)
-            c = min(max(0.5 * (ac + bc), 0.0), n - 1.0)
-            r0 = min(int(r), m - 2) if m > 1 else 0
-            c0 = min(int(c), n - 2) if n > 1 else 0
-            fr = r - r0
-            fc = c - c0
-            r1 = min(r0 + 1, m - 1)
-            c1 = min(c0 + 1, n - 1)
-            value = ((1 - fr) * (1 - fc) * g[r0, c0] + (1 - fr) * fc * g[r0, c1]
-                     + fr * (1 - fc) * g[r1, c0] + fr * fc * g[r1, c1])
-            edge += value * seg
+            edge += _bilinear(g, 0.5 * (ar + br), 0.5 * (ac + bc)) * seg
     return length, edge
 
 
