@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed clean
+.PHONY: demo test install bench bench-speed bench-css clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,9 @@ test: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.accuracy --markdown benchmarks/accuracy.md
+
+bench-css: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md
 
 bench-speed: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.speed --memory --markdown benchmarks/speed.md
