@@ -38,6 +38,10 @@ tracker:
   resampling: systematic  # systematic | stratified | residual | multinomial
   estimate: mean          # mean | map
   workers: 0              # 0 = all cores
+  proposal: stp           # stp | css (covariance scaled sampling)
+  css_scale: 8.0          # css: covariance inflation s
+  css_max_modes: 4        # css: modes kept in the posterior mixture
+  css_max_spread: 5.0     # css: largest proposal std after inflation / the dynamics' noise std
 init:
   auto_iterations: 200
   min_area: 4

@@ -80,6 +80,11 @@ class TrackerConfig:
     resampling: str = _choice("systematic", ("systematic", "stratified", "residual", "multinomial"), "resampling scheme")
     estimate: str = _choice("mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle")
     workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
+    proposal: str = _choice("stp", ("stp", "css"), "importance sampling from the state-transition prior (stp) or "
+                            "covariance scaled sampling from the posterior's modes (css)")
+    css_scale: float = _num(8.0, 1.0, 16.0, "css: inflation s of the modes' covariances (samples from N(mode, s^2 H^-1))")
+    css_max_modes: int = _num(4, 1, 64, "css: distinct modes kept in the posterior mixture")
+    css_max_spread: float = _num(5.0, 0.1, 100.0, "css: largest std of a proposal direction (after inflation), in units of the dynamics' noise std (the Hessian's eigenvalue floor)")
 
 
 @dataclass(frozen=True)

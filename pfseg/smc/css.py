@@ -16,34 +16,52 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def hessian(cost, x0, steps):
-    """Central finite-difference Hessian of ``cost`` at ``x0`` (d,), step ``steps[k]`` along coordinate k.
+def hessian(cost, x0, steps, scheme="central"):
+    """Finite-difference Hessian of ``cost`` at ``x0`` (d,), step ``steps[k]`` along coordinate k.
 
-    ``cost`` takes a batch (n, d) and returns (n,): all 2 d^2 + 1 points are
-    evaluated in one call (the caller may evaluate them in parallel).
+    ``cost`` takes a batch (n, d) and returns (n,): every point is evaluated
+    in one call (the caller may evaluate them in parallel).  ``central``
+    uses 2 d^2 + 1 points (error O(h^2)); ``forward`` uses (d + 1)(d + 2) / 2
+    (f at x0, x0 + h_i, x0 + 2 h_i, x0 + h_i + h_j; error O(h)).  Both are
+    exact for a quadratic.
     """
     x0 = np.asarray(x0, dtype=float)
     h = np.broadcast_to(np.asarray(steps, dtype=float), x0.shape)
     d = len(x0)
     if np.any(h <= 0):
         raise ValueError(f"steps must be positive, got {h}")
+    if scheme not in ("central", "forward"):
+        raise ValueError(f"scheme must be central or forward, got {scheme!r}")
     E = np.eye(d) * h
-    points = [x0]
-    for i in range(d):
-        points += [x0 + E[i], x0 - E[i]]
     pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
-    for i, j in pairs:
-        points += [x0 + E[i] + E[j], x0 + E[i] - E[j], x0 - E[i] + E[j], x0 - E[i] - E[j]]
+    points = [x0]
+    if scheme == "central":
+        for i in range(d):
+            points += [x0 + E[i], x0 - E[i]]
+        for i, j in pairs:
+            points += [x0 + E[i] + E[j], x0 + E[i] - E[j], x0 - E[i] + E[j], x0 - E[i] - E[j]]
+    else:
+        for i in range(d):
+            points += [x0 + E[i], x0 + 2 * E[i]]
+        for i, j in pairs:
+            points.append(x0 + E[i] + E[j])
     f = np.asarray(cost(np.array(points)), dtype=float)
     if f.shape != (len(points),):
         raise ValueError(f"cost must return one value per point, got shape {f.shape} for {len(points)} points")
     H = np.empty((d, d))
-    for i in range(d):
-        H[i, i] = (f[1 + 2 * i] - 2 * f[0] + f[2 + 2 * i]) / h[i] ** 2
     base = 1 + 2 * d
-    for n, (i, j) in enumerate(pairs):
-        pp, pm, mp, mm = f[base + 4 * n: base + 4 * n + 4]
-        H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4 * h[i] * h[j])
+    if scheme == "central":
+        for i in range(d):
+            H[i, i] = (f[1 + 2 * i] - 2 * f[0] + f[2 + 2 * i]) / h[i] ** 2
+        for n, (i, j) in enumerate(pairs):
+            pp, pm, mp, mm = f[base + 4 * n: base + 4 * n + 4]
+            H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4 * h[i] * h[j])
+    else:
+        one = f[1:base:2]  # f(x0 + h_i)
+        for i in range(d):
+            H[i, i] = (f[2 + 2 * i] - 2 * one[i] + f[0]) / h[i] ** 2
+        for n, (i, j) in enumerate(pairs):
+            H[i, j] = H[j, i] = (f[base + n] - one[i] - one[j] + f[0]) / (h[i] * h[j])
     return H
 
 

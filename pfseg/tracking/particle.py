@@ -32,6 +32,7 @@ from ..levelset import kernels
 from ..levelset import (edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
                         sdf_from_mask)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
+from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
 from .shape import ShapeMemory
@@ -54,6 +55,8 @@ class FilterState:
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
     centres: np.ndarray   # (N, 2) centroid of each particle's region, in frame coordinates
     boxes: np.ndarray     # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
+    mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
+    reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
 
 
 def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
@@ -166,6 +169,13 @@ class ParticleTracker:
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)))
+        if self.config.tracker.proposal == "css":
+            rows, cols = window.slices
+            frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
+            edges = self._edges(image)
+            edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
+            state.mixture, state.reps = self._posterior_mixture(frame, flow, edges, phis[:1], v[:1], np.ones(1),
+                                                                shape, scale)
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
@@ -191,9 +201,76 @@ class ParticleTracker:
             "noise_std": [float(x) for x in self._noise_std(shape)], "scale": float(scale)}
 
     def _propose(self, state):
+        """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
+
+        ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
+        every particle.  ``css`` samples the mixture of the last frame's
+        modes, covariances inflated by ``css_scale^2``: a (mode, v) pair has
+        prior density ``W_m N(v; A v_m, Sigma_s)`` and proposal density
+        ``W_m N(v; A v_m, s^2 Sigma_m)``, whose ratio corrects the weights
+        so the filter stays a valid importance sampler.
+        """
         tc = self.config.tracker
-        noise = self.rng.normal(size=(self.n, self.basis.dim)) * self._noise_std(state.shape)
-        return tc.ar_coef * state.v + noise
+        std = self._noise_std(state.shape)
+        if tc.proposal == "css" and state.mixture is not None:
+            v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
+            mean = state.mixture.means[modes]
+            log_prior = (np.log(state.mixture.weights[modes]) - 0.5 * (((v - mean) / std) ** 2).sum(axis=1)
+                         - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
+            return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
+        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
+        return tc.ar_coef * state.v + noise, np.arange(self.n), None
+
+    def _mode_groups(self, phis, W):
+        """Particles grouped by agreement of their regions (Dice > 0.9), heaviest first: [(rep, members)]."""
+        flat = [np.ascontiguousarray(p) for p in phis]
+        areas = [kernels.region_moments(p)[0] for p in flat]
+        groups = []
+        for i in np.argsort(-W, kind="stable"):
+            for rep, members in groups:
+                total = areas[i] + areas[rep]
+                if total - kernels.sign_differences(flat[i], flat[rep]) > 0.9 * max(total, 1):
+                    members.append(int(i))
+                    break
+            else:
+                groups.append((int(i), [int(i)]))
+        return sorted(groups, key=lambda g: -W[g[1]].sum())
+
+    def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
+        """css: the heaviest modes of this frame's particles as a Gaussian mixture over the next basis state.
+
+        Each mode's posterior covariance is the inverse of the cost's Hessian
+        (energy / sigma_obs^2 of the mode's contour moved by a basis state,
+        forward finite differences with the dynamics' noise std as steps)
+        plus the dynamics' prior precision, its eigenvalues floored so that,
+        inflated by ``css_scale``, no direction's std exceeds
+        ``css_max_spread`` noise std; the proposal's covariance is that
+        carried one step by the dynamics (``a^2 Sigma_post + Sigma_s``).
+        Returns (mixture, representative particles).
+        """
+        tc = self.config.tracker
+        std = self._noise_std(shape)
+        # inflated by css_scale, no direction may spread wider than css_max_spread noise std
+        floor = (tc.css_scale / (tc.css_max_spread * float(std.max()))) ** 2
+        window = (0, frame.shape[0], 0, frame.shape[1])
+        groups = self._mode_groups(phis, W)[:tc.css_max_modes]
+        means, covs, masses, reps = [], [], [], []
+        for rep, members in groups:
+            def cost(points, rep=rep):
+                return np.array(self._map(lambda x: energy(frame, self.basis.apply(phis[rep], x, self.reach), flow,
+                                                           edges=edges, window=window)["total"] / scale, points))
+
+            H = hessian(cost, np.zeros(self.basis.dim), std, scheme="forward")
+            w = W[members]
+            means.append(tc.ar_coef * (w @ v[members]) / max(w.sum(), 1e-300))
+            # the mode's posterior covariance (the cost's Hessian and the dynamics' prior together), carried
+            # one step by the dynamics: a^2 Sigma_post + Sigma_s
+            posterior = covariance_from_hessian(H + np.diag(1.0 / std**2), floor)
+            covs.append(tc.ar_coef**2 * posterior + np.diag(std**2))
+            masses.append(max(w.sum(), 1e-300))
+            reps.append(rep)
+        mixture = GaussianMixture(np.array(means), np.array(covs), np.log(np.array(masses) / np.sum(masses)))
+        return mixture, np.array(reps)
 
     def _window(self, state, v, frame_shape):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
@@ -208,8 +285,10 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return union.grown(self.reach + moved + 2.0, frame_shape)
 
-    def _track_particle(self, i, frame, flow, edges, sampled, window, state, speck_area):
-        """Mode-track particle ``i`` from its sampled level set and measure its cost; runs in a worker thread.
+    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area):
+        """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
+
+        ``parent`` is the index in ``state`` of the particle it was moved from.
 
         The key shape is carried to the sampled contour's pose; a few
         narrow-band steps go towards the data, the sampled contour and the
@@ -225,7 +304,7 @@ class ParticleTracker:
         frame).
         """
         tc, ls = self.config.tracker, self.config.levelset
-        rotation, shape_phi = state.rotations[i], sampled
+        rotation, shape_phi = state.rotations[parent], sampled
         if tc.shape_weight > 0:
             carried, rotation = state.shape.carried(sampled, rotation, window)
             shape_phi = sampled if carried is None else carried
@@ -252,13 +331,13 @@ class ParticleTracker:
             full_edges = self._edges(image)
             flow = self._frame_flow(image, state.flow, state.estimate)
             # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
-            v = self._propose(state)
+            v, parents, correction = self._propose(state)
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
-            previous = [window.take(p, state.window, self.reach) for p in state.phis]
+            previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
             sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
 
         with timer("mode_track"):
@@ -269,7 +348,7 @@ class ParticleTracker:
             stack = np.empty((self.n,) + frame.shape)
 
             def track(i):
-                out = self._track_particle(i, frame, flow, edges, sampled[i], window, state, speck_area)
+                out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area)
                 stack[i] = out[0]
                 return out
 
@@ -277,15 +356,18 @@ class ParticleTracker:
             phis = list(stack)
             rotations = np.array([t[1] for t in tracked])
             # the state's translation is the motion the particle really made, mode tracking included
-            centres = np.array([t[2] + window.origin if t[2] is not None else p
-                                for t, p in zip(tracked, state.centres)])
-            v[:, self.basis.translation] = centres - state.centres
+            before = state.centres[parents]
+            centres = np.array([t[2] + window.origin if t[2] is not None else p for t, p in zip(tracked, before)])
+            v[:, self.basis.translation] = centres - before
             boxes = np.array([t[5] for t in tracked], dtype=np.int64)
 
         with timer("weight"):
             # 3. reweight: log of exp(-cost / sigma_obs^2)
             delta = -np.array([t[3] for t in tracked]) / state.scale
-            weights = state.weights.add(delta - delta.max())
+            if correction is None:
+                weights = state.weights.add(delta - delta.max())
+            else:  # css: the mixture carries the previous weights; p/q corrects for sampling from it
+                weights = Weights(delta + correction - np.max(delta + correction))
             W = weights.W
 
         with timer("estimate"):
@@ -299,14 +381,23 @@ class ParticleTracker:
             modes = distinct_modes(stack, W, areas=areas)
 
         with timer("history"):
-            self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors)
+            self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
 
-        with timer("resample"):
-            # 5. resample
-            ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-            new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights, ancestors,
-                                    state.flow, estimate, state.scale, state.shape, rotations[ancestors],
-                                    centres[ancestors], boxes[ancestors])
+        if tc.proposal == "css":
+            with timer("css"):
+                # 5. css: the next proposal is the posterior's modes; it replaces resampling
+                mixture, reps = self._posterior_mixture(frame, flow, edges, phis, v, W, state.shape, state.scale)
+                resampled = False
+                new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
+                                        state.scale, state.shape, rotations, centres, boxes, mixture, reps)
+        else:
+            with timer("resample"):
+                # 5. resample
+                ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling,
+                                                                   self.rng)
+                new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights,
+                                        ancestors, state.flow, estimate, state.scale, state.shape,
+                                        rotations[ancestors], centres[ancestors], boxes[ancestors])
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

@@ -16,7 +16,15 @@ def test_hessian_of_a_quadratic_is_recovered():
     def cost(X):
         return 0.5 * np.einsum("ni,ij,nj->n", X - x0, H_true, X - x0) + (X - x0) @ b + 3.0
 
-    np.testing.assert_allclose(hessian(cost, x0 + 0.3, [0.5, 0.1, 1.0, 0.2, 0.7]), H_true, atol=1e-9)
+    steps = [0.5, 0.1, 1.0, 0.2, 0.7]
+    np.testing.assert_allclose(hessian(cost, x0 + 0.3, steps), H_true, atol=1e-9)
+    np.testing.assert_allclose(hessian(cost, x0 + 0.3, steps, "forward"), H_true, atol=1e-8)
+    # and of a smooth non-quadratic cost, to the schemes' orders
+    smooth = lambda X: np.cos(X).sum(axis=1) + X[:, 0] * X[:, 1] ** 2
+    x = np.array([0.3, -0.5, 1.0])
+    want = np.diag(-np.cos(x)) + np.array([[0, 2 * x[1], 0], [2 * x[1], 2 * x[0], 0], [0, 0, 0]])
+    np.testing.assert_allclose(hessian(smooth, x, 1e-3), want, atol=1e-5)
+    np.testing.assert_allclose(hessian(smooth, x, 1e-4, "forward"), want, atol=1e-3)
     with pytest.raises(ValueError, match="steps must be positive"):
         hessian(cost, x0, 0.0)
 

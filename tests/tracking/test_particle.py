@@ -100,3 +100,17 @@ def test_quality_flags_drift(sequence):
     assess(result.frames, 16)
     assert result.frames[4].extra["suspect"] and "region lost" in result.frames[4].extra["suspect_reasons"]
     assert result.frames[4].extra["confidence"] == 0.0
+
+
+def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
+    """proposal: css runs end to end (modes, Hessians, inflated mixture, p/q weights) and is seeded."""
+    frames, truth = sequence
+    extra = ("tracker.proposal=css", "tracker.css_scale=2", "tracker.css_max_modes=2")
+    tracker, result = track("deform_pfmt", frames, truth, extra=extra)
+    assert min(dice(m, t) for m, t in zip(result.masks, truth)) > 0.8
+    assert "css" in tracker.timer.seconds and "resample" not in tracker.timer.seconds
+    _, again = track("deform_pfmt", frames, truth, extra=extra)
+    np.testing.assert_array_equal(result.masks, again.masks)
+    # the stored weights are proper (finite, normalisable) importance weights
+    for f in tracker.history.frames.values():
+        assert np.isfinite(f.log_weights).all()
