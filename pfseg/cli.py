@@ -248,6 +248,51 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
             click.echo(f"note: {len(suspect)} frame(s) flagged suspect: {suspect[:20]}", err=True)
 
 
+@cli.command()
+@click.argument("manifest", metavar="MANIFEST", type=click.Path())
+@click.option("-o", "--out", "out", required=True, type=click.Path(),
+              help="Output folder: one folder per case, batch.json and batch.csv.")
+@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
+              help="Cases tracked at once, each in its own process.")
+@click.option("--only", type=click.IntRange(0), default=None, metavar="INDEX",
+              help="Track only case INDEX (0-based), e.g. --only $SLURM_ARRAY_TASK_ID.")
+@click.option("--force", is_flag=True, help="Redo cases whose outputs are complete for the same config.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every case's random draws.")
+@config_options
+@run_options
+def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet, debug):
+    """Track every case of MANIFEST (CSV or YAML) into OUT, going on past failing cases.
+
+    Each case (input, init, optional id and per-case `set` overrides) is
+    tracked into OUT/<id>/ as `pfseg track` would; OUT/batch.csv and
+    OUT/batch.json say per case: ok / skipped / failed with the reason,
+    frames, mean confidence, suspect frames and time.  Running it again
+    skips the cases already complete for the same config and retries the
+    rest.  Exit status 1 when a case failed, 0 otherwise.
+
+    \b
+    Examples:
+      pfseg batch studies.csv -o out/batch --jobs 2 -c configs/mri.yaml
+      pfseg batch studies.csv -o out/batch --only $SLURM_ARRAY_TASK_ID
+    """
+    from .batch import run_batch
+
+    def report_case(row):
+        if not quiet:
+            reason = f" ({row['reason']})" if row["reason"] else ""
+            click.echo(f"[{row['index']}] {row['id']}: {row['status']}{reason}", err=row["status"] == "failed")
+
+    result = run_batch(manifest, out, jobs=jobs, config_path=config_path, overrides=overrides, seed=seed,
+                       force=force, only=only, progress=report_case)
+    ran = [r for r in result["rows"] if r["index"] in set(result["ran"])]
+    counts = {s: sum(r["status"] == s for r in ran) for s in ("ok", "skipped", "failed")}
+    if not quiet:
+        click.echo(f"{len(ran)} case(s): {counts['ok']} tracked, {counts['skipped']} already complete, "
+                   f"{counts['failed']} failed; summary in {out}/batch.csv")
+    if result["failed"]:
+        raise click.exceptions.Exit(1)
+
+
 @cli.group()
 def config():
     """Show the resolved configuration and the schema."""
@@ -282,7 +327,10 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = _wants_debug(argv)
     try:
-        cli.main(args=argv, prog_name="pfseg", standalone_mode=False)
+        # without standalone mode click returns a command's exit status (batch: 1 when a case failed)
+        status = cli.main(args=argv, prog_name="pfseg", standalone_mode=False)
+        if isinstance(status, int) and status:
+            sys.exit(status)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.Abort:

@@ -32,6 +32,16 @@ def frame_report(result, geometry) -> dict:
     return entry
 
 
+def config_hash(config: Config, input_path, init, seed) -> str:
+    """What makes a track what it is: the resolved config, the input, the init spec and the seed (16 hex digits)."""
+    import hashlib
+    import json
+
+    doc = {"config": config_to_dict(config), "input": str(Path(str(input_path)).resolve()), "init": init,
+           "seed": seed}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def write_segmentation(folder: Path, masks, probability, sequence, keys, config: Config, title: str) -> dict:
     """The outputs ``track`` and ``smooth`` share, written into ``folder``; returns the report's ``outputs``."""
     write_masks(folder, masks)
@@ -126,6 +136,7 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
         "input": sequence.describe(),
         "init": {"spec": init, "point": point, "key_frames": sorted(int(k) for k in keys)},
         "config": config_to_dict(config),
+        "config_hash": config_hash(config, input_path, init, seed),
         "seed": seed,
         "method": tracker.name,
         "warnings": [lost_note] if lost_note else [],

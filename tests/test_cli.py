@@ -481,3 +481,64 @@ def test_run_pipeline_stages_and_refusals(tmp_path, capsys, disk_seq):
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "x", "--set",
                         "tracker.K=auto"], capsys)
     assert code == 2 and "tracker.K: auto is for pfseg run" in err
+
+
+def test_batch_of_20_with_2_broken_cases_then_resumed(tmp_path, capsys):
+    frames, truth = moving_disk_sequence(n_frames=4, shape=(36, 40), noise=0.05)
+    write_png_folder(tmp_path / "data" / "seq", frames)
+    rows = ["input,init,id,set"]
+    for k in range(20):
+        if k == 5:
+            rows.append('data/missing,"circle:16,15,7",broken_input,')  # the input does not exist
+        elif k == 12:
+            rows.append('data/seq,"circle:500,500,3",broken_init,')  # the circle lies outside the frame
+        else:
+            rows.append(f"data/seq,\"circle:16,15,7\",case{k:02d},tracker.n_particles=4;output.overview_frames=2")
+    (tmp_path / "m.csv").write_text("\n".join(rows) + "\n")
+    code, out, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"],
+                         capsys)
+    assert code == 1, err
+    import csv
+
+    table = list(csv.DictReader((tmp_path / "out" / "batch.csv").read_text().splitlines()))
+    assert [r["status"] for r in table].count("ok") == 18
+    failed = {r["id"]: r["reason"] for r in table if r["status"] == "failed"}
+    assert set(failed) == {"broken_input", "broken_init"}
+    assert "does not exist" in failed["broken_input"] and failed["broken_init"].startswith("error:")
+    for r in table:
+        if r["status"] == "ok":
+            check_outputs(tmp_path / "out" / r["id"], 4)
+            assert int(r["frames"]) == 4 and r["seconds"]
+    doc = json.loads((tmp_path / "out" / "batch.json").read_text())
+    assert doc["counts"] == {"ok": 18, "skipped": 0, "failed": 2, "not run": 0}
+    stamp = (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns
+    # again: no work for the 18, the 2 retried (and still failing)
+    code, out, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"],
+                         capsys)
+    assert code == 1 and "0 tracked, 18 already complete, 2 failed" in out
+    assert (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns == stamp
+    # a changed config redoes the case; --only runs one case
+    code, out, _ = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--only", "0", "--set",
+                        "tracker.method=single", "--set", "levelset.iterations=7"], capsys)
+    assert code == 0 and "1 tracked" in out
+    assert (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns != stamp
+    code, _, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--only", "20"], capsys)
+    assert code == 2 and "cases 0..19" in err
+
+
+def test_batch_yaml_manifest_with_two_jobs(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "seq", frames)
+    (tmp_path / "m.yaml").write_text("- {input: seq, init: 'circle:16,15,7', id: a}\n"
+                                     "- {input: seq, init: 'circle:16,15,7', id: b, set: {tracker.method: single}}\n")
+    code, out, err = run(["batch", tmp_path / "m.yaml", "-o", tmp_path / "out", "--jobs", "2", "--set",
+                          "tracker.n_particles=4"], capsys)
+    assert code == 0, err
+    doc = json.loads((tmp_path / "out" / "batch.json").read_text())
+    assert [c["status"] for c in doc["cases"]] == ["ok", "ok"]
+    assert json.loads((tmp_path / "out" / "b" / "report.json").read_text())["method"] == "single"
+    for text, message in (("[1, 2]\n", "expected a mapping"), ("- {input: seq}\n", "needs both input and init"),
+                          ("- {input: seq, init: auto, colour: red}\n", "unknown field"), ("{}\n", "expected a list")):
+        (tmp_path / "bad.yaml").write_text(text)
+        code, _, err = run(["batch", tmp_path / "bad.yaml", "-o", tmp_path / "o2"], capsys)
+        assert code == 2 and message in err, err

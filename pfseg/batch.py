@@ -1,0 +1,213 @@
+"""Many studies in one command: a manifest of cases, worker processes, a summary, resumable.
+
+A manifest (CSV with a header, or YAML: a list of mappings) lists cases:
+``input`` and ``init`` (paths relative to the manifest's folder), optional
+``id`` (the case's output folder name; default the input's name) and
+optional per-case config overrides (``set``: ``section.key=value`` items,
+separated by ``;`` in a CSV).  Each case is tracked into ``OUT/<id>/``
+exactly as ``pfseg track`` would; a failing case is recorded with its
+error and the batch goes on.  Each case's outcome is kept in
+``OUT/.status/<index>.json``; ``OUT/batch.json`` and ``OUT/batch.csv``
+summarise them all and are rebuilt (atomically) by every run, so SLURM-style
+``--only INDEX`` tasks never write the same file at once.  A case whose
+output is complete for the same resolved config, input, init and seed
+(``config_hash`` in its report) is skipped unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .config import load_config
+from .errors import PfsegError
+from .pipeline import config_hash
+
+SUMMARY_FIELDS = ("index", "id", "input", "status", "reason", "frames", "mean_confidence", "suspect_frames",
+                  "seconds", "output")
+
+
+@dataclass(frozen=True)
+class Case:
+    index: int
+    id: str
+    input: str
+    init: str
+    overrides: tuple
+
+
+def _resolve(base: Path, value: str) -> str:
+    """A manifest path relative to the manifest's folder; init specs that are not paths stay as they are."""
+    if value.split(":", 1)[0] in ("circle", "box", "auto") or value == "auto":
+        return value
+    p = Path(value)
+    return str(p if p.is_absolute() else base / p)
+
+
+def read_manifest(path) -> list:
+    """The cases of a CSV or YAML manifest, validated (clear errors naming the row)."""
+    path = Path(path)
+    if not path.is_file():
+        raise PfsegError(f"manifest {str(path)!r} does not exist")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PfsegError(f"cannot read manifest {str(path)!r}: {exc}") from None
+    if path.suffix.lower() in (".yaml", ".yml"):
+        try:
+            rows = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise PfsegError(f"manifest {str(path)!r} is not valid YAML: {' '.join(str(exc).split())}") from None
+        if not isinstance(rows, list):
+            raise PfsegError(f"manifest {str(path)!r}: expected a list of cases, got {type(rows).__name__}")
+    elif path.suffix.lower() == ".csv":
+        rows = list(csv.DictReader(text.splitlines()))
+    else:
+        raise PfsegError(f"manifest {str(path)!r}: expected a .csv or .yaml file")
+    if not rows:
+        raise PfsegError(f"manifest {str(path)!r} lists no cases")
+    cases, ids = [], set()
+    for k, row in enumerate(rows):
+        where = f"manifest {path.name}, case {k}"
+        if not isinstance(row, dict):
+            raise PfsegError(f"{where}: expected a mapping with input and init, got {row!r}")
+        unknown = set(row) - {"input", "init", "id", "set"}
+        if unknown:
+            raise PfsegError(f"{where}: unknown field(s) {sorted(unknown)}; allowed: input, init, id, set")
+        if not row.get("input") or not row.get("init"):
+            raise PfsegError(f"{where}: needs both input and init")
+        sets = row.get("set") or ()
+        if isinstance(sets, str):
+            sets = [s.strip() for s in sets.split(";") if s.strip()]
+        elif isinstance(sets, dict):
+            sets = [f"{key}={value}" for key, value in sets.items()]
+        case_id = str(row.get("id") or f"{k:03d}_{Path(str(row['input'])).name.split('.')[0]}")
+        if "/" in case_id or case_id.startswith(".") or case_id in ids:
+            raise PfsegError(f"{where}: id {case_id!r} must be unique, without '/', not starting with '.'")
+        ids.add(case_id)
+        cases.append(Case(k, case_id, _resolve(path.parent, str(row["input"])),
+                          _resolve(path.parent, str(row["init"])), tuple(str(s) for s in sets)))
+    return cases
+
+
+def _complete(out: Path, digest: str) -> bool:
+    report = out / "report.json"
+    if not report.is_file():
+        return False
+    try:
+        doc = json.loads(report.read_text())
+    except ValueError:
+        return False
+    return doc.get("config_hash") == digest and (out / "masks").is_dir()
+
+
+def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> dict:
+    """Track one case into ``out_root/<id>``; never raises: the outcome is a summary row."""
+    from .pipeline import track  # here too: a spawned worker imports what it needs
+
+    out = Path(out_root) / case.id
+    row = {"index": case.index, "id": case.id, "input": case.input, "status": "failed", "reason": "",
+           "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": 0.0, "output": case.id}
+    t0 = time.perf_counter()
+    try:
+        config = load_config(config_path, [*overrides, *case.overrides])
+        digest = config_hash(config, case.input, case.init, seed)
+        if not force and _complete(out, digest):
+            doc = json.loads((out / "report.json").read_text())
+            row.update(_summary(doc), status="skipped", reason="complete for this config")
+            return row
+        report = track(case.input, case.init, out, config, seed=seed, overwrite=True,
+                       command=f"pfseg batch (case {case.index})")
+        row.update(_summary(report), status="ok")
+    except PfsegError as exc:
+        row["reason"] = "error: " + " ".join(str(exc).split())
+    except Exception as exc:  # an internal failure of one case must not stop the batch
+        row["reason"] = f"internal error: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        row["traceback"] = traceback.format_exc(limit=5)
+    row["seconds"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def _summary(report: dict) -> dict:
+    conf = [f["confidence"] for f in report.get("frames", []) if f.get("confidence") is not None]
+    return {"frames": len(report.get("frames", [])),
+            "mean_confidence": round(sum(conf) / len(conf), 4) if conf else None,
+            "suspect_frames": report.get("suspect_frames", [])}
+
+
+def _write_atomic(path: Path, text: str):
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def _write_summary(out: Path, cases: list) -> list:
+    rows = []
+    for case in cases:
+        status = out / ".status" / f"{case.index}.json"
+        if status.is_file():
+            rows.append(json.loads(status.read_text()))
+        else:
+            rows.append({"index": case.index, "id": case.id, "input": case.input, "status": "not run", "reason": "",
+                         "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": None,
+                         "output": case.id})
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "skipped", "failed", "not run")}
+    _write_atomic(out / "batch.json", json.dumps({"cases": rows, "counts": counts}, indent=1) + "\n")
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_FIELDS, extrasaction="ignore")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({**r, "suspect_frames": " ".join(str(t) for t in r.get("suspect_frames") or [])})
+    lines = buf.getvalue()
+    _write_atomic(out / "batch.csv", lines)
+    return rows
+
+
+def run_batch(manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None,
+              progress=None) -> dict:
+    """Track every case of ``manifest`` (or only case ``only``) into ``out``; returns the summary counts and rows."""
+    cases = read_manifest(manifest)
+    load_config(config_path, list(overrides))  # a bad config fails the whole batch at once, before any work
+    if only is not None:
+        if not 0 <= only < len(cases):
+            raise PfsegError(f"--only {only}: the manifest has cases 0..{len(cases) - 1}")
+        todo = [cases[only]]
+    else:
+        todo = cases
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
+    (out / ".status").mkdir(parents=True, exist_ok=True)
+    args = (str(out), config_path, tuple(overrides), seed, force)
+    if jobs > 1 and len(todo) > 1:
+        import multiprocessing
+
+        # spawn: a fresh interpreter per worker, never a fork of a process holding threads and numba state
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(run_case, case, *args) for case in todo]
+            for future in futures:
+                row = future.result()
+                _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
+                if progress:
+                    progress(row)
+    else:
+        for case in todo:
+            row = run_case(case, *args)
+            _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
+            if progress:
+                progress(row)
+    rows = _write_summary(out, cases)
+    ran = {c.index for c in todo}
+    return {"rows": rows, "ran": sorted(ran),
+            "failed": [r for r in rows if r["index"] in ran and r["status"] == "failed"]}
