@@ -322,10 +322,24 @@ def _wants_debug(argv) -> bool:
     return "--debug" in argv
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived: unwind like Ctrl-C (temporary outputs are removed on the way out)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None):
     """Console entry point: map every failure to an exit status and one line on stderr."""
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = _wants_debug(argv)
+    import signal
+
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (an embedding program): leave its signals alone
+        previous = None
     try:
         # without standalone mode click returns a command's exit status (batch: 1 when a case failed)
         status = cli.main(args=argv, prog_name="pfseg", standalone_mode=False)
@@ -348,11 +362,17 @@ def main(argv=None):
     except KeyboardInterrupt:
         click.echo("error: interrupted; no output was written", err=True)
         sys.exit(130)
+    except Terminated:
+        click.echo("error: terminated; no output was written", err=True)
+        sys.exit(143)
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
         if debug:
             traceback.print_exc()
         click.echo(f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with --debug for a traceback)", err=True)
         sys.exit(1)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     sys.exit(0)
 
 

@@ -542,3 +542,55 @@ def test_batch_yaml_manifest_with_two_jobs(tmp_path, capsys, disk_seq):
         (tmp_path / "bad.yaml").write_text(text)
         code, _, err = run(["batch", tmp_path / "bad.yaml", "-o", tmp_path / "o2"], capsys)
         assert code == 2 and message in err, err
+
+
+def _long_volume(tmp_path, n_frames=60):
+    frames, truth = moving_disk_sequence(n_frames=n_frames, shape=(96, 96), noise=0.05, dr=0.3, dc=0.4, radius=12)
+    write_volume(tmp_path / "long.nii.gz", frames)
+    return tmp_path / "long.nii.gz"
+
+
+def _start_track(tmp_path, vol, out):
+    exe = Path(sys.executable).with_name("pfseg")
+    return subprocess.Popen([str(exe), "track", str(vol), "--init", "circle:16,15,10", "-o", str(out), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("sig, status", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_signals_stop_within_a_second_and_leave_nothing(tmp_path, sig, status):
+    import signal
+    import time
+
+    vol = _long_volume(tmp_path)
+    proc = _start_track(tmp_path, vol, tmp_path / "out")
+    time.sleep(4.0)  # past start-up and compile, into the tracking
+    assert proc.poll() is None, proc.communicate()
+    t0 = time.perf_counter()
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=10)
+    assert time.perf_counter() - t0 < 1.0
+    assert proc.returncode == status
+    assert err.strip().splitlines() == [f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; "
+                                        "no output was written"]
+    assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.partial-*"))
+
+
+def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
+    import signal
+    import time
+
+    vol = _long_volume(tmp_path, 40)
+    proc = _start_track(tmp_path, vol, tmp_path / "out")
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=10)
+    # a temporary folder a killed run may leave (here made by hand, with a pid no process has)
+    stale = tmp_path / ".out.partial-999999999-abc"
+    (stale / "masks").mkdir(parents=True)
+    (stale / "report.json").write_text("{}")
+    assert not (tmp_path / "out" / "report.json").exists()  # nothing that looks complete
+    code, _, err = run(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"],
+                       capsys)
+    assert code == 0, err
+    check_outputs(tmp_path / "out", 40)
+    assert not stale.exists() and not list(tmp_path.glob(".out.partial-*"))

@@ -31,6 +31,31 @@ def check_output_dir(out: Path, overwrite: bool):
         raise PfsegError(f"cannot write into {str(parent)!r}; choose another -o")
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def remove_stale_partials(out: Path):
+    """Remove the temporary folders of earlier runs into ``out`` whose process is gone (killed, crashed).
+
+    Each temporary folder carries its process id (``.NAME.partial-PID-*``);
+    one of a live process (a run going on now) is left alone.
+    """
+    parent = Path(out).resolve().parent
+    if not parent.is_dir():
+        return
+    for tmp in parent.glob(f".{Path(out).name}.partial-*"):
+        pid = tmp.name[len(f".{Path(out).name}.partial-"):].split("-", 1)[0]
+        if tmp.is_dir() and pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 @contextlib.contextmanager
 def atomic_output_dir(out: Path, overwrite: bool):
     """Yield a temporary folder beside ``out``; on success it replaces ``out``, on any failure it is removed.
@@ -41,7 +66,8 @@ def atomic_output_dir(out: Path, overwrite: bool):
     out = Path(out)
     check_output_dir(out, overwrite)
     out.resolve().parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.resolve().parent))
+    remove_stale_partials(out)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.resolve().parent))
     try:
         yield tmp
         if out.exists():

@@ -408,7 +408,8 @@ class ParticleTracker:
 
     def close(self):
         if self.pool is not None:
-            self.pool.shutdown()
+            # on an interrupt the frame's queued particles are dropped, so the process stops within a frame
+            self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 class DeformPFMT(ParticleTracker):
