@@ -5,6 +5,7 @@ input:
   window: null            # [lo, hi] fixed intensity window (CT); null = robust percentiles
   percentiles: [1.0, 99.0]
   series: null            # DICOM SeriesInstanceUID when a folder holds several
+  nan: refuse            # refuse | fill (NaN/Inf voxels filled with their frame's median)
 energy:
   kind: region            # region | edge | mixed
   potential: truncated    # squared | lorentzian | leclerc | truncated

@@ -108,11 +108,11 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
     config = load_config(config_path, extra)
     report = run_track(input_path, init, out, config, seed=seed, point=point, overwrite=overwrite,
                        progress_factory=lambda n: _progress(n, quiet), command=shlex.join(["pfseg"] + sys.argv[1:]))
+    for w in report["warnings"]:  # even with --quiet: a batch log must show them
+        click.echo(f"warning: {w}", err=True)
     if not quiet:
         click.echo(f"tracked {len(report['frames'])} frames with {report['method']} in "
                    f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)")
-        for w in report["warnings"]:
-            click.echo(f"warning: {w}", err=True)
         suspect = report["suspect_frames"]
         if suspect:
             shown = ", ".join(str(t) for t in suspect[:20]) + (", ..." if len(suspect) > 20 else "")

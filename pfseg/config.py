@@ -33,6 +33,7 @@ class InputConfig:
     window: tuple | None = field(default=None, metadata={"doc": "fixed intensity window [lo, hi] (CT); null = robust percentiles"})
     percentiles: tuple = field(default=(1.0, 99.0), metadata={"doc": "robust normalisation percentiles [lo, hi] over the whole sequence"})
     series: str | None = field(default=None, metadata={"doc": "DICOM SeriesInstanceUID to read when a folder holds several"})
+    nan: str = _choice("refuse", ("refuse", "fill"), "NaN/Inf voxels: an error naming the frames, or filled with their frame's median")
 
 
 @dataclass(frozen=True)

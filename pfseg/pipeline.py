@@ -20,9 +20,17 @@ from .io.writers import (REPORT_SCHEMA_VERSION, atomic_output_dir, check_output_
 from .tracking import TRACKERS, assess, run_schedule, warm_up
 
 
+def components(mask) -> int:
+    """Number of 4-connected regions of a mask: a contour that split into two shows here."""
+    from scipy import ndimage
+
+    return int(ndimage.label(mask)[1])
+
+
 def frame_report(result, geometry) -> dict:
     entry = {"index": result.index, "key": result.is_key, "source": result.source, "area_px": result.area,
-             "energy": round(result.energy, 6), "seconds": round(result.seconds, 5)}
+             "components": components(result.mask), "energy": round(result.energy, 6),
+             "seconds": round(result.seconds, 5)}
     if geometry.is_volume:
         other = [a for a in range(3) if a != AXES[geometry.axis]]
         # (z, y, x) array axes map to ITK spacing (x, y, z) reversed
@@ -55,12 +63,17 @@ def write_segmentation(folder: Path, masks, probability, sequence, keys, config:
             "probability": "probability/" if probability is not None else None}
 
 
+def lost_frames(masks) -> list:
+    return [int(t) for t in np.flatnonzero(~np.asarray(masks).any(axis=(1, 2)))]
+
+
 def lost_frames_note(masks):
-    """A warning naming the frames whose mask is empty, or None."""
-    if masks.any(axis=(1, 2)).all():
+    """A warning naming the frames whose mask is empty (the object left the image or shrank away), or None."""
+    lost = lost_frames(masks)
+    if not lost:
         return None
-    lost = [int(t) for t in np.flatnonzero(~masks.any(axis=(1, 2)))]
-    return f"region lost (empty mask) in frames {lost}"
+    shown = ", ".join(str(t) for t in lost[:20]) + (", ..." if len(lost) > 20 else "")
+    return f"region lost (empty mask) in {len(lost)} frame(s): {shown}"
 
 
 def track(input_path, init: str, out, config: Config, seed: int = 0, point: str | None = None,
@@ -94,7 +107,7 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     t0 = time.perf_counter()
     inp = config.input
     sequence = read_sequence(input_path, axis=inp.axis, series=inp.series, window=inp.window,
-                             percentiles=inp.percentiles)
+                             percentiles=inp.percentiles, nan=inp.nan)
     timings["read"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
@@ -139,6 +152,8 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
         "config_hash": config_hash(config, input_path, init, seed),
         "seed": seed,
         "method": tracker.name,
+        "status": "lost" if lost_note else "complete",
+        "lost_frames": lost_frames(masks),
         "warnings": [lost_note] if lost_note else [],
         "frames": [frame_report(r, sequence.geometry) for r in result.frames],
     }
@@ -236,7 +251,7 @@ def smooth(track_out, out, trajectories: int | None = None, seed: int | None = N
                          "put them back where they were tracked from")
     inp = config.input
     sequence = read_sequence(source, axis=inp.axis, series=inp.series, window=inp.window,
-                             percentiles=inp.percentiles)
+                             percentiles=inp.percentiles, nan=inp.nan)
     if list(sequence.frames.shape[1:]) != list(recorded.get("frame_shape", sequence.frames.shape[1:])) \
             or len(sequence) != recorded.get("n_frames", len(sequence)):
         raise PfsegError(f"the input {source!r} changed since it was tracked ({len(sequence)} frames of "

@@ -594,3 +594,39 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     assert code == 0, err
     check_outputs(tmp_path / "out", 40)
     assert not stale.exists() and not list(tmp_path.glob(".out.partial-*"))
+
+
+def test_object_leaving_the_image_ends_lost_with_a_warning(tmp_path, capsys):
+    frames, _ = moving_disk_sequence(n_frames=12, shape=(40, 48), noise=0.05, dr=0.0, dc=5.0)
+    write_png_folder(tmp_path / "in", frames)
+    code, out, err = run(["track", tmp_path / "in", "--init", "circle:16,15,8", "-o", tmp_path / "out", "-q",
+                          "--set", "tracker.n_particles=8"], capsys)
+    assert code == 0 and out == ""
+    assert err.strip().splitlines()[0].startswith("warning: region lost (empty mask) in 3 frame(s): 9, 10, 11")
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["status"] == "lost" and report["lost_frames"] == [9, 10, 11]
+    masks, _ = read_masks(tmp_path / "out")
+    assert not masks[9:].any() and masks[:8].any(axis=(1, 2)).all()
+
+
+def test_a_splitting_object_and_degenerate_frames(tmp_path, capsys):
+    rr, cc = np.mgrid[:40, :60]
+    frames = []
+    for t in range(8):  # two disks joined by a bar that thins away: the region splits in two
+        neck = max(0.0, 4 - t)
+        m = ((rr - 20) ** 2 + (cc - 15) ** 2 <= 64) | ((rr - 20) ** 2 + (cc - 45) ** 2 <= 64)
+        m |= (np.abs(rr - 20) < neck) & (cc > 15) & (cc < 45)
+        frames.append(np.clip(0.2 + 0.6 * m + np.random.default_rng(t).normal(0, 0.03, m.shape), 0, 1))
+    write_png_folder(tmp_path / "split", np.array(frames))
+    code, _, err = run(["track", tmp_path / "split", "--init", "box:6,16,54,24", "-o", tmp_path / "o1", "-q",
+                        "--method", "single"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp_path / "o1" / "report.json").read_text())
+    assert report["frames"][0]["components"] == 1 and report["frames"][-1]["components"] == 2
+    for name, seq in (("constant", np.full((5, 30, 30), 0.5)), ("zero", np.zeros((5, 30, 30))),
+                      ("saturated", np.ones((5, 30, 30)))):
+        write_png_folder(tmp_path / name, seq)
+        code, _, err = run(["track", tmp_path / name, "--init", "circle:15,15,5", "-o", tmp_path / f"o_{name}", "-q",
+                            "--set", "tracker.n_particles=8"], capsys)
+        assert code == 0 and "Traceback" not in err and "internal error" not in err, err
+        assert json.loads((tmp_path / f"o_{name}" / "report.json").read_text())["status"] in ("complete", "lost")

@@ -154,12 +154,27 @@ def read_image_2d(path: Path) -> np.ndarray:
     return to_grey(arr, str(path))
 
 
-def _check_finite(frames: np.ndarray, what: str):
+NAN_POLICIES = ("refuse", "fill")
+
+
+def _check_finite(frames: np.ndarray, what: str, nan="refuse"):
+    """Refuse NaN/Inf voxels, naming the frames; or (``nan="fill"``) fill them with their frame's median."""
     bad = ~np.isfinite(frames)
-    if bad.any():
-        t = int(np.argwhere(bad)[0][0])
-        raise PfsegError(f"{what} has {int(bad.sum())} NaN/Inf values (first in frame {t}); "
-                         "fill or mask them before tracking")
+    if not bad.any():
+        return frames
+    per_frame = bad.reshape(len(frames), -1).any(axis=1)
+    where = [int(t) for t in np.flatnonzero(per_frame)]
+    shown = ", ".join(str(t) for t in where[:10]) + (", ..." if len(where) > 10 else "")
+    if nan != "fill":
+        raise PfsegError(f"{what} has {int(bad.sum())} NaN/Inf values in {len(where)} frame(s): {shown}; "
+                         "fill or mask them before tracking, or set input.nan: fill")
+    frames = frames.astype(np.float32) if frames.dtype != np.float32 else frames
+    for t in where:
+        finite = frames[t][np.isfinite(frames[t])]
+        if finite.size == 0:
+            raise PfsegError(f"{what}: frame {t} holds no finite value at all; input.nan: fill cannot fill it")
+        frames[t][~np.isfinite(frames[t])] = np.median(finite)
+    return frames
 
 
 PERCENTILE_SAMPLES = 1 << 22
@@ -294,7 +309,7 @@ def read_video(path: Path):
     return np.stack(arrays), [f"frame {i}" for i in range(len(arrays))]
 
 
-def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99.0)) -> Sequence:
+def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99.0), nan="refuse") -> Sequence:
     """Read any supported input into a normalised :class:`Sequence`.
 
     Parameters
@@ -310,6 +325,9 @@ def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99
         Fixed intensity window instead of robust percentiles.
     percentiles : (lo, hi)
         Percentiles mapped to 0 and 1 when no window is given.
+    nan : {'refuse', 'fill'}
+        NaN/Inf voxels are an error naming their frames, or are filled with
+        the median of their frame's finite values.
     """
     if axis not in AXES:
         raise PfsegError(f"axis must be one of x, y, z; got {axis!r}")
@@ -350,7 +368,7 @@ def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99
     if frames.shape[1] < 4 or frames.shape[2] < 4:
         raise PfsegError(f"input {str(path)!r}: frames of {frames.shape[1]}x{frames.shape[2]} pixels are too small "
                          "(need at least 4x4); for a volume, check --axis")
-    _check_finite(frames, f"input {str(path)!r}")
+    frames = _check_finite(frames, f"input {str(path)!r}", nan)
     normed, rng = normalise(frames, window, percentiles)
     geometry = Geometry(frame_shape=tuple(normed.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)
     return Sequence(frames=normed, geometry=geometry, kind=kind, path=str(path), names=names, intensity_range=rng)

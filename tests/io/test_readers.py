@@ -144,8 +144,14 @@ def test_nan_voxels(tmp_path, ext):
     vol[2, 3, 3] = np.nan
     vol[1, 1, 1] = np.inf
     write_volume(tmp_path / f"v{ext}", vol)
-    with pytest.raises(PfsegError, match=r"has 2 NaN/Inf values \(first in frame 1\)"):
+    with pytest.raises(PfsegError, match=r"has 2 NaN/Inf values in 2 frame\(s\): 1, 2; .*input.nan: fill"):
         read_sequence(tmp_path / f"v{ext}")
+    filled = read_sequence(tmp_path / f"v{ext}", nan="fill", window=(0, 2))
+    assert np.isfinite(filled.frames).all() and filled.frames[2, 3, 3] == pytest.approx(0.5)
+    vol[3] = np.nan  # a frame of nothing but NaN cannot be filled
+    write_volume(tmp_path / f"w{ext}", vol)
+    with pytest.raises(PfsegError, match="frame 3 holds no finite value"):
+        read_sequence(tmp_path / f"w{ext}", nan="fill")
 
 
 def test_nan_in_float_tiff_frames(tmp_path):
@@ -156,7 +162,7 @@ def test_nan_in_float_tiff_frames(tmp_path):
         if t == 2:
             a[0, 0] = np.nan
         tifffile.imwrite(folder / f"{t}.tif", a)
-    with pytest.raises(PfsegError, match=r"1 NaN/Inf values \(first in frame 2\)"):
+    with pytest.raises(PfsegError, match=r"1 NaN/Inf values in 1 frame\(s\): 2;"):
         read_sequence(folder)
 
 
