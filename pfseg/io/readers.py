@@ -260,7 +260,8 @@ def volume_frames(img: sitk.Image, axis: str, what: str):
     if img.GetDimension() != 3 or img.GetNumberOfComponentsPerPixel() != 1:
         raise PfsegError(f"{what}: expected a 3-D scalar volume, got {img.GetDimension()}-D with "
                          f"{img.GetNumberOfComponentsPerPixel()} component(s) per voxel")
-    arr = sitk.GetArrayViewFromImage(img).astype(np.float32)  # float32 holds 16-bit scanner values exactly
+    with np.errstate(over="ignore"):  # values beyond float32 (a damaged file) become inf, refused as such below
+        arr = sitk.GetArrayViewFromImage(img).astype(np.float32)  # float32 holds 16-bit scanner values exactly
     frames = np.moveaxis(arr, AXES[axis], 0)
     geometry = dict(size=tuple(int(s) for s in img.GetSize()), spacing=tuple(img.GetSpacing()),
                     origin=tuple(img.GetOrigin()), direction=tuple(img.GetDirection()))
