@@ -607,6 +607,15 @@ def test_object_leaving_the_image_ends_lost_with_a_warning(tmp_path, capsys):
     assert report["status"] == "lost" and report["lost_frames"] == [9, 10, 11]
     masks, _ = read_masks(tmp_path / "out")
     assert not masks[9:].any() and masks[:8].any(axis=(1, 2)).all()
+    # an object that shrinks to nothing ends the same way
+    rr, cc = np.mgrid[:40, :40]
+    shrinking = np.array([0.2 + 0.6 * ((rr - 20) ** 2 + (cc - 20) ** 2 <= max(0, 10 - 2 * t) ** 2) for t in range(8)])
+    write_png_folder(tmp_path / "shrink", shrinking)
+    code, _, err = run(["track", tmp_path / "shrink", "--init", "circle:20,20,10", "-o", tmp_path / "o2", "-q",
+                        "--set", "tracker.n_particles=8"], capsys)
+    report = json.loads((tmp_path / "o2" / "report.json").read_text())
+    assert code == 0 and "warning: region lost" in err and report["status"] == "lost"
+    assert report["lost_frames"] == list(range(report["lost_frames"][0], 8))  # once lost, every later frame is empty
 
 
 def test_a_splitting_object_and_degenerate_frames(tmp_path, capsys):
