@@ -4,7 +4,9 @@ One filter step (design.md section 4) reads as propose -> mode-track ->
 reweight -> estimate -> resample:
 
 1. propose: ``v_t = A v_{t-1} + n_t`` in the effective basis, applied to
-   each particle's contour;
+   each particle's contour (``proposal: stp``), or a draw from the last
+   frame's posterior modes with inflated Hessian covariances, weighted by
+   p/q (``proposal: css``);
 2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
    d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
 3. reweight: ``w_t ∝ w_{t-1} exp(-(E + d^2(C, C_hat) + lambda d^2(C, T C_key)) / sigma_obs^2)``,
@@ -12,7 +14,12 @@ reweight -> estimate -> resample:
    uses their smooth SDF form, weighted by 1 / Delta_r);
 4. estimate: the weighted-mean SDF thresholded at zero (or the MAP
    particle), a probability map, ESS and the number of distinct modes;
-5. resample when ESS < ess_threshold * N.
+5. resample when ESS < ess_threshold * N (under css the modes' mixture
+   takes its place).
+
+All per-particle work (move, mode tracking, cost, polygons) runs in one
+worker job per particle, in compiled code free of the GIL; every random
+draw is made in the calling thread.
 
 Energies are made comparable across particles by giving them all the same
 region means in a frame: from the key frame (``region_stats: fixed``) or
