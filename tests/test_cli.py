@@ -544,16 +544,24 @@ def test_batch_yaml_manifest_with_two_jobs(tmp_path, capsys, disk_seq):
         assert code == 2 and message in err, err
 
 
-def _long_volume(tmp_path, n_frames=60):
+def _long_volume(tmp_path, n_frames=150):  # long enough to still be tracking seconds after the start
     frames, truth = moving_disk_sequence(n_frames=n_frames, shape=(96, 96), noise=0.05, dr=0.3, dc=0.4, radius=12)
     write_volume(tmp_path / "long.nii.gz", frames)
     return tmp_path / "long.nii.gz"
 
 
+def _default_sigint():
+    import signal
+
+    # a job started in the background by a non-interactive shell inherits SIGINT ignored, and Python then
+    # (rightly) keeps ignoring it: give the child the default, as a terminal's Ctrl-C would find it
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_track(tmp_path, vol, out):
     exe = Path(sys.executable).with_name("pfseg")
     return subprocess.Popen([str(exe), "track", str(vol), "--init", "circle:16,15,10", "-o", str(out), "-q"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
 
 
 @pytest.mark.parametrize("sig, status", [("SIGTERM", 143), ("SIGINT", 130)])
@@ -563,7 +571,7 @@ def test_signals_stop_within_a_second_and_leave_nothing(tmp_path, sig, status):
 
     vol = _long_volume(tmp_path)
     proc = _start_track(tmp_path, vol, tmp_path / "out")
-    time.sleep(4.0)  # past start-up and compile, into the tracking
+    time.sleep(3.0)  # past start-up and the compile cache, into the tracking
     assert proc.poll() is None, proc.communicate()
     t0 = time.perf_counter()
     proc.send_signal(getattr(signal, sig))
@@ -579,9 +587,10 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     import signal
     import time
 
-    vol = _long_volume(tmp_path, 40)
+    vol = _long_volume(tmp_path, 120)
     proc = _start_track(tmp_path, vol, tmp_path / "out")
-    time.sleep(4.0)
+    time.sleep(3.0)
+    assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=10)
     # a temporary folder a killed run may leave (here made by hand, with a pid no process has)
@@ -592,7 +601,7 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     code, _, err = run(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"],
                        capsys)
     assert code == 0, err
-    check_outputs(tmp_path / "out", 40)
+    check_outputs(tmp_path / "out", 120)
     assert not stale.exists() and not list(tmp_path.glob(".out.partial-*"))
 
 
