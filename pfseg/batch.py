@@ -194,13 +194,22 @@ def run_batch(manifest, out, jobs=1, config_path=None, overrides=(), seed=0, for
         import multiprocessing
 
         # spawn: a fresh interpreter per worker, never a fork of a process holding threads and numba state
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+        try:
             futures = [pool.submit(run_case, case, *args) for case in todo]
             for future in futures:
                 row = future.result()
                 _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
                 if progress:
                     progress(row)
+        except BaseException:
+            # interrupted (Ctrl-C, SIGTERM): stop the workers now rather than wait for their cases; what they
+            # leave is a hidden partial folder, removed by the next run into the same case
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     else:
         for case in todo:
             row = run_case(case, *args)

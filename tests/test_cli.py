@@ -648,3 +648,32 @@ def test_a_splitting_object_and_degenerate_frames(tmp_path, capsys):
                             "--set", "tracker.n_particles=8"], capsys)
         assert code == 0 and "Traceback" not in err and "internal error" not in err, err
         assert json.loads((tmp_path / f"o_{name}" / "report.json").read_text())["status"] in ("complete", "lost")
+
+
+def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
+    import signal
+    import time
+
+    vol = _long_volume(tmp_path, 150)
+    (tmp_path / "m.csv").write_text("input,init\n" + "".join(f'{vol.name},"circle:16,15,10"\n' for _ in range(4)))
+    exe = Path(sys.executable).with_name("pfseg")
+    proc = subprocess.Popen([str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    time.sleep(6.0)  # workers spawned and tracking
+    assert proc.poll() is None, proc.communicate()
+    workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(workers) >= 2
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 143 and time.perf_counter() - t0 < 3.0, err
+    assert "error: terminated" in err
+    time.sleep(0.5)
+
+    def alive(pid):
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().split()[2] not in ("Z", "X")
+        except FileNotFoundError:
+            return False
+
+    assert not [w for w in workers if alive(w)]  # no worker process lives on
