@@ -43,7 +43,8 @@ def blob_sequence(size, radius, n_frames, seed=0):
     for t in range(n_frames):
         harm = [(2, 0.22 * np.sin(0.45 * t), 0.3 * t), (3, 0.15 * np.sin(0.6 * t + 1.0), 0.5 - 0.2 * t)]
         c = size / 2
-        m = star((size, size), c + 0.05 * radius * np.sin(0.2 * t) * 6, c - 0.2 * radius + 0.03 * radius * t,
+        # the drift is 0.03 radius per frame at first and stays bounded, so long sequences keep the object
+        m = star((size, size), c + 0.05 * radius * np.sin(0.2 * t) * 6, c - 0.2 * radius + 0.6 * radius * np.sin(0.05 * t),
                  radius, harm)
         truth.append(m)
         frames.append(np.clip(np.where(m, 0.52, 0.40) + rng.normal(0, 0.08, m.shape), 0, 1))
@@ -174,9 +175,12 @@ def peak_memory_mb(n_frames=200, size=512, radius=80):
         from skimage import io as skio
 
         skio.imsave(init, (truth[0] * 255).astype(np.uint8), check_contrast=False)
-        code = ("import resource, sys\nfrom pfseg.cli import main\ntry:\n    main(sys.argv[1:])\n"
+        # VmHWM, the high-water mark of this process image: ru_maxrss keeps the forking parent's resident size
+        # across exec, so a big benchmark parent would inflate it (measured: 1635 MB against 1191 MB)
+        code = ("import sys\nfrom pfseg.cli import main\ntry:\n    main(sys.argv[1:])\n"
                 "except SystemExit as e:\n    assert not e.code, e.code\n"
-                "print('PEAK_KB', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+                "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+                "print('PEAK_KB', hwm)")
         t0 = time.perf_counter()
         run = subprocess.run([sys.executable, "-c", code, "track", str(vol), "--init", str(init), "-o",
                               str(Path(tmp) / "out"), "-q"], capture_output=True, text=True)
