@@ -48,7 +48,7 @@ class Case:
 
 def _resolve(base: Path, value: str) -> str:
     """A manifest path relative to the manifest's folder; init specs that are not paths stay as they are."""
-    if value.split(":", 1)[0] in ("circle", "box", "auto") or value == "auto":
+    if value == "auto" or value.split(":", 1)[0] in ("circle", "box"):
         return value
     p = Path(value)
     return str(p if p.is_absolute() else base / p)

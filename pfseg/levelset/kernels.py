@@ -196,7 +196,11 @@ def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
     GIL between steps, so particles evolved in threads run side by side.
     The region force of a band pixel depends on its intensity and the
     means only, so it is computed once for all steps (the same arithmetic,
-    the same result as :func:`band_speed` step by step).
+    the same result as :func:`band_speed` step by step, tested bitwise).
+    The per-pixel speed is written out here rather than shared with
+    :func:`band_speed` through a helper: with one, the whole evolution
+    measured 2.2x slower (2.3 -> 5.1 ms per particle; numba's inlining
+    loses the hoisted branches).
     """
     B = rows.shape[0]
     region = np.zeros(B)
@@ -343,20 +347,10 @@ def warp_affine(phi, m00, m01, m10, m11, off_r, off_c, clamp, out_r, out_c):
     ``M = [[m00, m01], [m10, m11]]`` maps output (row, column) to input
     coordinates; samples outside the input grid take the nearest border value.
     """
-    m, n = phi.shape
     out = np.empty((out_r, out_c))
     for i in range(out_r):
         for j in range(out_c):
-            r = m00 * i + m01 * j + off_r
-            c = m10 * i + m11 * j + off_c
-            r = min(max(r, 0.0), m - 1.0)
-            c = min(max(c, 0.0), n - 1.0)
-            r0 = min(int(r), m - 2) if m > 1 else 0
-            c0 = min(int(c), n - 2) if n > 1 else 0
-            fr = r - r0
-            fc = c - c0
-            v = ((1 - fr) * (1 - fc) * phi[r0, c0] + (1 - fr) * fc * phi[r0, c0 + 1]
-                 + fr * (1 - fc) * phi[r0 + 1, c0] + fr * fc * phi[r0 + 1, c0 + 1])
+            v = _bilinear(phi, m00 * i + m01 * j + off_r, m10 * i + m11 * j + off_c)
             out[i, j] = min(clamp, max(-clamp, v))
     return out
 

@@ -66,16 +66,22 @@ def _check(log_weights, R):
     return [_normalised(lw) for lw in log_weights]
 
 
+def _start(log_weights, R, rng):
+    """Normalised weights of every step and the (T, R) paths with their last step drawn from W_{T-1}."""
+    Ws = _check(log_weights, R)
+    paths = np.empty((len(Ws), R), dtype=np.int64)
+    paths[-1] = rng.choice(len(Ws[-1]), size=R, p=Ws[-1])
+    return Ws, paths
+
+
 def _exact_draw(W, col, rng):
     return int(rng.choice(len(W), p=_normalised(np.log(W + 1e-300) + col)))
 
 
 def ffbsi(log_weights, log_transition, R, rng, **_):
     """Exact backward simulation; returns (T, R) particle indices, one column per trajectory."""
-    Ws = _check(log_weights, R)
+    Ws, paths = _start(log_weights, R, rng)
     T = len(Ws)
-    paths = np.empty((T, R), dtype=np.int64)
-    paths[-1] = rng.choice(len(Ws[-1]), size=R, p=Ws[-1])
     for t in range(T - 2, -1, -1):
         log_w = np.log(Ws[t] + 1e-300)
         # trajectories through the same particle at t+1 share one backward kernel: one draw of them all
@@ -90,10 +96,8 @@ def rejection(log_weights, log_transition, R, rng, log_bound=None, max_tries=32,
     """Backward simulation by rejection against ``log_bound(t)``, exact fallback after ``max_tries``."""
     if log_bound is None:
         raise ValueError("the rejection sampler needs log_bound(t) >= every log_transition(t, j)[i]")
-    Ws = _check(log_weights, R)
+    Ws, paths = _start(log_weights, R, rng)
     T = len(Ws)
-    paths = np.empty((T, R), dtype=np.int64)
-    paths[-1] = rng.choice(len(Ws[-1]), size=R, p=Ws[-1])
     for t in range(T - 2, -1, -1):
         cols = _Columns(log_transition, t, {})
         bound = float(log_bound(t))
@@ -116,10 +120,8 @@ def mcmc(log_weights, log_transition, R, rng, ancestors=None, moves=4, **_):
     ``ancestors[t+1][j]`` is the filter's ancestor at t of particle j at
     t+1, the chain's start (a draw from W_t without it).
     """
-    Ws = _check(log_weights, R)
+    Ws, paths = _start(log_weights, R, rng)
     T = len(Ws)
-    paths = np.empty((T, R), dtype=np.int64)
-    paths[-1] = rng.choice(len(Ws[-1]), size=R, p=Ws[-1])
     for t in range(T - 2, -1, -1):
         cols = _Columns(log_transition, t, {})
         for r in range(R):

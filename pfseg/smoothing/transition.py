@@ -87,7 +87,8 @@ class FrameContours:
 
     def __init__(self, frame: FrameParticles):
         n = len(frame.offsets) - 1
-        prepared = [prepared_contour(frame.polygons(i)) for i in range(n)]
+        self.polygons = [frame.polygons(i) for i in range(n)]
+        prepared = [prepared_contour(p) for p in self.polygons]
         self.n = n
         self.points = np.vstack([p[0] for p in prepared])
         self.normals = np.vstack([p[1] for p in prepared])
@@ -100,7 +101,6 @@ class FrameContours:
         self.centres = np.array([p[6] for p in prepared])
         self.states = np.asarray(frame.states, dtype=float)
         self.log_weights = np.asarray(frame.log_weights, dtype=float)
-        self.polygons = [frame.polygons(i) for i in range(n)]
 
     def distance_maps(self, margin):
         """Unsigned distance to each particle's contour, capped, on one window around all of them.

@@ -66,28 +66,32 @@ class FilterState:
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
 
 
-def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
-    """Number of groups of particles whose regions agree (Dice > dice_same), holding at least min_weight.
+def mode_groups(regions, W, dice_same=0.9, areas=None):
+    """Particles grouped by agreement of their regions (Dice > dice_same), heaviest first: [(rep, members)].
 
     ``regions`` is (N, M, N') level sets (negative inside) or masks; ``areas``
-    their pixel counts when already known.
+    their pixel counts when already known.  Each group is represented by its
+    heaviest particle.
     """
     regions = np.where(regions, -1.0, 1.0) if regions.dtype == bool else np.ascontiguousarray(regions, np.float64)
     if areas is None:
         areas = (regions < 0).reshape(len(regions), -1).sum(axis=1)
-    order = np.argsort(-W)
-    reps, mass = [], []
-    for i in order:
-        for g, r in enumerate(reps):
-            total = areas[i] + areas[r]
+    groups = []
+    for i in np.argsort(-W, kind="stable"):
+        for rep, members in groups:
+            total = areas[i] + areas[rep]
             # Dice = 2 |A & B| / (|A| + |B|) = 1 - |A ^ B| / (|A| + |B|)
-            if total - kernels.sign_differences(regions[i], regions[r]) > dice_same * max(total, 1):
-                mass[g] += W[i]
+            if total - kernels.sign_differences(regions[i], regions[rep]) > dice_same * max(total, 1):
+                members.append(int(i))
                 break
         else:
-            reps.append(i)
-            mass.append(W[i])
-    return int(sum(m >= min_weight for m in mass))
+            groups.append((int(i), [int(i)]))
+    return sorted(groups, key=lambda g: -W[g[1]].sum())
+
+
+def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
+    """Number of groups of particles whose regions agree (Dice > dice_same), holding at least min_weight."""
+    return int(sum(W[members].sum() >= min_weight for _, members in mode_groups(regions, W, dice_same, areas)))
 
 
 def symmetric_difference(phi, other):
@@ -228,21 +232,6 @@ class ParticleTracker:
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
         return tc.ar_coef * state.v + noise, np.arange(self.n), None
 
-    def _mode_groups(self, phis, W):
-        """Particles grouped by agreement of their regions (Dice > 0.9), heaviest first: [(rep, members)]."""
-        flat = [np.ascontiguousarray(p) for p in phis]
-        areas = [kernels.region_moments(p)[0] for p in flat]
-        groups = []
-        for i in np.argsort(-W, kind="stable"):
-            for rep, members in groups:
-                total = areas[i] + areas[rep]
-                if total - kernels.sign_differences(flat[i], flat[rep]) > 0.9 * max(total, 1):
-                    members.append(int(i))
-                    break
-            else:
-                groups.append((int(i), [int(i)]))
-        return sorted(groups, key=lambda g: -W[g[1]].sum())
-
     def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
         """css: the heaviest modes of this frame's particles as a Gaussian mixture over the next basis state.
 
@@ -260,7 +249,7 @@ class ParticleTracker:
         # inflated by css_scale, no direction may spread wider than css_max_spread noise std
         floor = (tc.css_scale / (tc.css_max_spread * float(std.max()))) ** 2
         window = (0, frame.shape[0], 0, frame.shape[1])
-        groups = self._mode_groups(phis, W)[:tc.css_max_modes]
+        groups = mode_groups(np.asarray(phis), W)[:tc.css_max_modes]
         means, covs, masses, reps = [], [], [], []
         for rep, members in groups:
             def cost(points, rep=rep):
