@@ -558,41 +558,127 @@ def _default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _start_track(tmp_path, vol, out):
-    exe = Path(sys.executable).with_name("pfseg")
-    return subprocess.Popen([str(exe), "track", str(vol), "--init", "circle:16,15,10", "-o", str(out), "-q"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+class _Terminal:
+    """A ``pfseg`` child whose stderr is a pseudo-terminal, so it draws its progress bar as for a person.
+
+    The bar is the child's own word that it is tracking: tests wait for it
+    instead of sleeping, so a slow start-up (a loaded machine, a cold
+    compile cache) cannot make a signal arrive before the run it is meant to
+    stop.
+    """
+
+    def __init__(self, args):
+        import fcntl
+        import os
+        import pty
+        import struct
+        import termios
+        import threading
+
+        self.master, slave = pty.openpty()
+        # a new pty is 0 x 0 characters, where the progress bar draws nothing: give it a terminal's size
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+        exe = Path(sys.executable).with_name("pfseg")
+        self.proc = subprocess.Popen([str(exe), *map(str, args)], stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=slave, preexec_fn=_default_sigint)
+        os.close(slave)
+        self.text, self._lock = "", threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        import os
+
+        while True:
+            try:
+                chunk = os.read(self.master, 4096)
+            except OSError:  # the child closed its side
+                break
+            if not chunk:
+                break
+            with self._lock:
+                self.text += chunk.decode(errors="replace")
+
+    def wait_for_frames(self, done, total, timeout=None):
+        """Block until the progress bar shows at least ``done`` of ``total`` frames (False if it never does)."""
+        import re
+        import time
+
+        deadline = time.monotonic() + (STARTUP_TIMEOUT if timeout is None else timeout)
+        while time.monotonic() < deadline and self.proc.poll() is None:
+            with self._lock:
+                counts = [int(n) for n in re.findall(rf"(\d+)/{total}\b", self.text)]
+            if counts and max(counts) >= done:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def finish(self, timeout):
+        """Wait for the child to exit; its stderr lines as last drawn (progress-bar redraws dropped)."""
+        import os
+
+        self.proc.wait(timeout=timeout)
+        self._reader.join(timeout=5)
+        os.close(self.master)
+        lines = [line.rsplit("\r", 1)[-1].strip() for line in self.text.replace("\r\n", "\n").split("\n")]
+        return [line for line in lines if line]
+
+
+# how long a child may take to start tracking (imports, compile cache, reading): generous, it is only waited for
+STARTUP_TIMEOUT = 120.0
+# how long a signalled run may take to stop: 0.1-0.3 s on an idle 2-core machine; the margin is for a loaded
+# one (the frame's running particles finish, the temporary folder is removed, the interpreter exits)
+STOP_DEADLINE = 3.0
 
 
 @pytest.mark.parametrize("sig, status", [("SIGTERM", 143), ("SIGINT", 130)])
-def test_signals_stop_within_a_second_and_leave_nothing(tmp_path, sig, status):
+def test_signals_stop_promptly_and_leave_nothing(tmp_path, sig, status):
     import signal
     import time
 
     vol = _long_volume(tmp_path)
-    proc = _start_track(tmp_path, vol, tmp_path / "out")
-    time.sleep(3.0)  # past start-up and the compile cache, into the tracking
-    assert proc.poll() is None, proc.communicate()
+    child = _Terminal(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out"])
+    assert child.wait_for_frames(2, 150), child.text  # tracking: past start-up and its first frames
     t0 = time.perf_counter()
-    proc.send_signal(getattr(signal, sig))
-    _, err = proc.communicate(timeout=10)
-    assert time.perf_counter() - t0 < 1.0
-    assert proc.returncode == status
-    assert err.strip().splitlines() == [f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; "
-                                        "no output was written"]
+    child.proc.send_signal(getattr(signal, sig))
+    lines = child.finish(timeout=30)
+    assert time.perf_counter() - t0 < STOP_DEADLINE
+    assert child.proc.returncode == status, lines
+    assert lines[-1] == f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; no output was written"
+    assert not any("Traceback" in line for line in lines)
     assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".out.partial-*"))
+
+
+@pytest.mark.parametrize("sig, status", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_signals_during_start_up_give_one_line(sig, status):
+    """A signal before tracking starts (imports, compiling) ends the same way: one line, no traceback."""
+    import signal
+    import time
+
+    exe = Path(sys.executable).with_name("pfseg")
+    proc = subprocess.Popen([str(exe), "config", "show"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+    time.sleep(0.3)  # any moment of start-up will do: the interpreter is starting or importing
+    proc.send_signal(getattr(signal, sig))
+    out, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:  # a very fast machine had finished already
+        return
+    # before the interpreter installs any handler the signal itself ends it (-N); after, the one line
+    assert proc.returncode in (status, -getattr(signal, sig)), err
+    assert "Traceback" not in err
+    if proc.returncode == status:
+        assert err.strip().splitlines() == [f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; "
+                                            "no output was written"]
 
 
 def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     import signal
-    import time
 
     vol = _long_volume(tmp_path, 120)
-    proc = _start_track(tmp_path, vol, tmp_path / "out")
-    time.sleep(3.0)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=10)
+    child = _Terminal(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out"])
+    assert child.wait_for_frames(2, 120), child.text
+    child.proc.send_signal(signal.SIGKILL)
+    child.finish(timeout=30)
     # a temporary folder a killed run may leave (here made by hand, with a pid no process has)
     stale = tmp_path / ".out.partial-999999999-abc"
     (stale / "masks").mkdir(parents=True)
@@ -659,16 +745,18 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     exe = Path(sys.executable).with_name("pfseg")
     proc = subprocess.Popen([str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
-    time.sleep(6.0)  # workers spawned and tracking
-    assert proc.poll() is None, proc.communicate()
-    workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
-    assert len(workers) >= 2
+    # the workers exist (spawned): from then on the main process owns them and must stop them
+    deadline = time.monotonic() + STARTUP_TIMEOUT
+    workers = []
+    while len(workers) < 2 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+        workers = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert proc.poll() is None and len(workers) >= 2, proc.communicate()
     t0 = time.perf_counter()
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=20)
-    assert proc.returncode == 143 and time.perf_counter() - t0 < 3.0, err
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143 and time.perf_counter() - t0 < 2 * STOP_DEADLINE, err
     assert "error: terminated" in err
-    time.sleep(0.5)
 
     def alive(pid):
         try:
@@ -676,4 +764,7 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
         except FileNotFoundError:
             return False
 
+    deadline = time.monotonic() + STOP_DEADLINE
+    while [w for w in workers if alive(w)] and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert not [w for w in workers if alive(w)]  # no worker process lives on

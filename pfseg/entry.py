@@ -1,0 +1,39 @@
+"""The ``pfseg`` console script: signals are answered from the first instruction on.
+
+Importing the command line loads numba, SimpleITK and scikit-image, which
+takes a second or two; a Ctrl-C or SIGTERM in that time used to print a
+Python traceback (SIGINT) or kill the process with no message (SIGTERM).
+Here both end start-up as they end a run: one ``error:`` line, exit 130 / 143.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+INTERRUPTED, TERMINATED = 130, 143
+
+
+class _StartupTerminated(BaseException):
+    """SIGTERM arrived while the command line was still being imported."""
+
+
+def _raise_terminated(signum, frame):
+    raise _StartupTerminated()
+
+
+def main(argv=None):
+    try:
+        # kept until cli.main installs its own: restoring the default in between would reopen the gap
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread (an embedding program): leave its signals alone
+        pass
+    try:
+        from .cli import main as cli_main
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted; no output was written\n")
+        sys.exit(INTERRUPTED)
+    except _StartupTerminated:
+        sys.stderr.write("error: terminated; no output was written\n")
+        sys.exit(TERMINATED)
+    cli_main(argv)
