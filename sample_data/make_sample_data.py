@@ -81,6 +81,36 @@ def colin27_putamen(ch2: Path, aal: Path):
     io.imsave(HERE / "colin27_putamen_init.png", (first * 255).astype(np.uint8), check_contrast=False)
 
 
+ATLAS_STRUCTURES = {  # AAL label: file name
+    37: "hippocampus_l", 38: "hippocampus_r", 71: "caudate_l", 72: "caudate_r",
+    73: "putamen_l", 74: "putamen_r", 77: "thalamus_l", 78: "thalamus_r",
+}
+ATLAS_MARGIN = 20  # voxels of the T1 kept around each structure's bounding box
+
+
+def atlas_structures(ch2: Path, aal: Path):
+    """Crops of the Colin27 T1 around each AAL structure, with the structure's label as truth.
+
+    One crop per structure (its 3-D bounding box grown by ATLAS_MARGIN), so the
+    benchmark can slice it along any axis; geometry kept.
+    """
+    img = sitk.ReadImage(str(ch2))
+    labels = sitk.ReadImage(str(aal))
+    arr = sitk.GetArrayFromImage(labels)  # (z, y, x)
+    out = HERE / "atlas"
+    out.mkdir(exist_ok=True)
+    for label, name in ATLAS_STRUCTURES.items():
+        idx = np.nonzero(arr == label)
+        lo = [max(int(i.min()) - ATLAS_MARGIN, 0) for i in idx]
+        hi = [min(int(i.max()) + ATLAS_MARGIN + 1, n) for i, n in zip(idx, arr.shape)]
+        (z0, y0, x0), (z1, y1, x1) = lo, hi
+        crop = img[x0:x1, y0:y1, z0:z1]  # SimpleITK indexes (x, y, z)
+        truth = sitk.Cast(labels[x0:x1, y0:y1, z0:z1] == label, sitk.sitkUInt8)
+        truth.CopyInformation(crop)
+        sitk.WriteImage(crop, str(out / f"{name}.nii.gz"), useCompression=True)
+        sitk.WriteImage(truth, str(out / f"{name}_truth.nii.gz"), useCompression=True)
+
+
 def synthetic(n_frames=10, size=64, seed=7):
     """A bright blob that moves and changes shape on a noisy background, with truth masks."""
     rng = np.random.default_rng(seed)
@@ -105,3 +135,4 @@ if __name__ == "__main__":
         colin27(Path(sys.argv[1]))
     if len(sys.argv) > 2:
         colin27_putamen(Path(sys.argv[1]), Path(sys.argv[2]))
+        atlas_structures(Path(sys.argv[1]), Path(sys.argv[2]))

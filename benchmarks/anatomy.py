@@ -1,0 +1,76 @@
+"""Real anatomy with truth not made from its own intensities: AAL structures on the Colin27 T1.
+
+The AAL atlas was drawn by anatomists on this same single-subject brain, so
+its labels are independent truth for the T1's slices (``sample_data/atlas/``,
+made by ``sample_data/make_sample_data.py``).  Each structure is sliced along
+two axes; a case holds the slices where the structure covers at least
+``MIN_TRUTH_PX`` pixels, and the key frame (the one outline a user draws) is
+the slice where it is largest, tracked both ways.  The Colin27 lateral
+ventricles (semi-automatic reference masks, tracked from their first slice as
+in ``make bench``) are kept as their own case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
+STRUCTURES = ("putamen_l", "putamen_r", "caudate_l", "caudate_r", "thalamus_l", "thalamus_r",
+              "hippocampus_l", "hippocampus_r")
+AXES = {"z": "axial", "y": "coronal"}  # pfseg's --axis: z = the first axis of SimpleITK's (z, y, x) array
+MIN_TRUTH_PX = 20
+
+
+@dataclass
+class RealCase:
+    """Frames (T, M, N) in [0, 1] as pfseg reads them, truth (T, M, N) bool, key frames {index: mask}."""
+
+    name: str
+    frames: np.ndarray
+    truth: np.ndarray
+    keys: dict
+
+
+def _truth_frames(path: Path, axis: str) -> np.ndarray:
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import volume_frames
+
+    return volume_frames(sitk.ReadImage(str(path)), axis, path.name)[0] > 0
+
+
+def atlas_case(structure: str, axis: str) -> RealCase:
+    from pfseg.io.readers import read_sequence
+
+    frames = read_sequence(SAMPLE / "atlas" / f"{structure}.nii.gz", axis=axis).frames
+    truth = _truth_frames(SAMPLE / "atlas" / f"{structure}_truth.nii.gz", axis)
+    keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
+    lo, hi = int(keep.min()), int(keep.max()) + 1
+    frames, truth = frames[lo:hi], truth[lo:hi]
+    key = int(np.argmax(truth.sum(axis=(1, 2))))
+    return RealCase(f"{structure}_{AXES[axis]}", frames, truth, {key: truth[key]})
+
+
+def ventricles_case() -> RealCase:
+    from pfseg.io.readers import read_sequence
+
+    frames = read_sequence(SAMPLE / "colin27_ventricles.nii.gz").frames
+    truth = _truth_frames(SAMPLE / "colin27_ventricles_reference.nii.gz", "z")
+    return RealCase("ventricles_axial", frames, truth, {0: truth[0]})
+
+
+def real_case_names() -> list:
+    return ["ventricles_axial"] + [f"{s}_{AXES[a]}" for s in STRUCTURES for a in AXES]
+
+
+def real_case(name: str) -> RealCase:
+    if name == "ventricles_axial":
+        return ventricles_case()
+    for s in STRUCTURES:
+        for a, label in AXES.items():
+            if name == f"{s}_{label}":
+                return atlas_case(s, a)
+    raise ValueError(f"unknown real case {name!r}; expected one of {', '.join(real_case_names())}")

@@ -1,0 +1,272 @@
+"""Robust benchmark: pfseg's defaults on many random sequences of every kind, and on real anatomy.
+
+    python -m benchmarks.robust [--split dev|heldout] [--kinds a,b,...,real] [--seeds 0-4]
+                                [--methods deform_pfmt,...] [--set KEY=VALUE] [--jobs 2]
+                                [--markdown FILE] [--json FILE]
+
+Every synthetic kind (``benchmarks/generators.py``: the parameter ranges;
+``benchmarks/kinds.py``: the kinds) is a family of sequences, one per seed.
+Seeds are split: ``dev`` (0-9) may be looked at and tuned on; ``heldout``
+(1000-1019) is only ever reported.  ``real`` is the AAL structures on the
+Colin27 T1 and the Colin27 ventricles (``benchmarks/anatomy.py``).
+
+pfseg runs with its defaults (no config file) except for the method and
+``--set``; the scikit-image scripts of ``benchmarks/baselines.py`` and
+``keep_first_mask`` run on the same sequences from the same key frames.
+Their per-frame Dice is cached in ``benchmarks/.cache/`` under a hash of the
+generator and baseline code, so a rerun only tracks with pfseg.
+
+Reported per kind and method: the mean over sequences of each sequence's
+mean Dice (over every frame but the key frames), the 10th percentile and the
+worst of those sequence means, and the share of lost frames (Dice < 0.5 where
+the truth has at least ``LOST_MIN_PX`` pixels).  For pfseg methods also the
+suspect flags against truth: recall (the share of frames with Dice <
+``POOR_DICE`` that are flagged) and precision (the share of flagged frames
+that are below it), and the time per frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from .anatomy import real_case, real_case_names
+from .baselines import BASELINES
+from .kinds import GENERATORS, make_sequence
+
+HERE = Path(__file__).resolve().parent
+CACHE = HERE / ".cache" / "robust"
+SPLITS = {"dev": list(range(0, 10)), "heldout": list(range(1000, 1020))}
+LOST_MIN_PX = 50
+POOR_DICE = 0.8
+DEFAULT_METHODS = ["deform_pfmt", *BASELINES]
+
+
+def dice(a, b):
+    total = int(a.sum()) + int(b.sum())
+    return 1.0 if total == 0 else 2.0 * int(np.logical_and(a, b).sum()) / total
+
+
+def code_hash() -> str:
+    """Of the code that decides a baseline's result: a change to any of it invalidates the cache."""
+    h = hashlib.sha256()
+    for name in ("generators.py", "kinds.py", "baselines.py", "anatomy.py"):
+        h.update((HERE / name).read_bytes())
+    return h.hexdigest()[:12]
+
+
+def load_case(case: str):
+    """(frames, truth, keys) of a case name: ``<kind><seed>`` (e.g. ``a1003``) or a real case's name."""
+    from pfseg.io.readers import normalise
+
+    if case in real_case_names():
+        c = real_case(case)
+        return c.frames, c.truth, c.keys
+    seq = make_sequence(case[0], int(case[1:]))
+    frames, _ = normalise(seq.frames.copy())  # as pfseg reads a file: robust percentiles to [0, 1]
+    return frames, seq.truth, {0: seq.truth[0]}
+
+
+def run_baseline(fn, frames, keys):
+    """A per-frame script over the key-frame schedule pfseg uses: each frame started from its source's mask."""
+    from pfseg.tracking.base import schedule
+
+    masks = [None] * len(frames)
+    for target, source in schedule(len(frames), keys):
+        masks[target] = np.asarray(keys[target], bool) if source is None else fn(frames[target], masks[source])
+    return np.stack(masks)
+
+
+def per_frame(masks, truth):
+    return np.array([dice(m, t) for m, t in zip(masks, truth)])
+
+
+def _baseline_job(args):
+    case, name = args
+    frames, truth, keys = load_case(case)
+    t0 = time.perf_counter()
+    d = per_frame(run_baseline(BASELINES[name], frames, keys), truth)
+    return case, name, d, (time.perf_counter() - t0) / max(len(frames) - len(keys), 1)
+
+
+def cached_baselines(cases, names, jobs):
+    """Per-frame Dice of every (case, baseline), from the cache or computed in ``jobs`` processes."""
+    folder = CACHE / code_hash()
+    folder.mkdir(parents=True, exist_ok=True)
+    out, todo = {}, []
+    for case in cases:
+        for name in names:
+            path = folder / f"{case}.{name}.npz"
+            if path.exists():
+                z = np.load(path)
+                out[(case, name)] = (z["dice"], float(z["seconds"]))
+            else:
+                todo.append((case, name))
+    if todo:
+        print(f"baselines: {len(todo)} runs not cached, {jobs} process(es)", flush=True)
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            for case, name, d, s in pool.map(_baseline_job, todo):
+                np.savez(folder / f"{case}.{name}.npz", dice=d, seconds=s)
+                out[(case, name)] = (d, s)
+    return out
+
+
+def run_pfseg(method, frames, keys, seed, overrides=()):
+    """Per-frame masks, suspect flags and seconds per tracked frame of pfseg with its defaults."""
+    from pfseg.config import load_config
+    from pfseg.tracking import TRACKERS, run_schedule
+    from pfseg.tracking.quality import assess
+
+    config = load_config(overrides=[f"tracker.method={method}", *overrides])
+    tracker = TRACKERS[method](config, np.random.default_rng(seed))
+    t0 = time.perf_counter()
+    try:
+        result = run_schedule(tracker, frames, keys)
+    finally:
+        getattr(tracker, "close", lambda: None)()
+    seconds = (time.perf_counter() - t0) / max(len(frames) - len(keys), 1)
+    assess(result.frames, getattr(tracker, "n", 1))
+    suspect = np.array([bool(r.extra.get("suspect")) for r in result.frames])
+    return result.masks, suspect, seconds
+
+
+def case_row(case, kind, method, d, truth, keys, seconds, suspect=None):
+    tracked = np.ones(len(d), bool)
+    tracked[list(keys)] = False
+    area = truth.sum(axis=(1, 2))
+    counted = tracked & (area >= LOST_MIN_PX)
+    row = {"case": case, "kind": kind, "method": method, "mean": float(d[tracked].mean()),
+           "min": float(d[tracked].min()), "lost": int((d[counted] < 0.5).sum()), "counted": int(counted.sum()),
+           "frames": int(tracked.sum()), "keys": sorted(int(k) for k in keys), "s_per_frame": seconds, "dice": [round(float(x), 4) for x in d]}
+    if suspect is not None:
+        row["suspect"] = [bool(x) for x in suspect]
+    return row
+
+
+def kind_of(case):
+    return "real" if case in real_case_names() else case[0]
+
+
+def evaluate(cases, methods, seed=0, overrides=(), jobs=2):
+    baselines = [m for m in methods if m in BASELINES]
+    cached = cached_baselines(cases, baselines, jobs) if baselines else {}
+    rows = []
+    for case in cases:
+        frames, truth, keys = load_case(case)
+        for method in methods:
+            if method in BASELINES:
+                d, seconds = cached[(case, method)]
+                rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds))
+            else:
+                masks, suspect, seconds = run_pfseg(method, frames, keys, seed, overrides)
+                rows.append(case_row(case, kind_of(case), method, per_frame(masks, truth), truth, keys, seconds,
+                                     suspect))
+            r = rows[-1]
+            print(f"{case:28s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:3d}/"
+                  f"{r['counted']:3d}  {1000 * r['s_per_frame']:7.1f} ms/frame  {frames.shape[1:]}", flush=True)
+    return rows
+
+
+def summarise(rows, group):
+    """Per (group, method): mean, 10th percentile and worst of the case means, lost share, suspect quality."""
+    out = {}
+    for key in dict.fromkeys((group(r), r["method"]) for r in rows):
+        rs = [r for r in rows if (group(r), r["method"]) == key]
+        means = np.array([r["mean"] for r in rs])
+        s = {"n": len(rs), "mean": float(means.mean()), "p10": float(np.percentile(means, 10)),
+             "worst": float(means.min()), "lost": sum(r["lost"] for r in rs) / max(sum(r["counted"] for r in rs), 1),
+             "s_per_frame": float(np.mean([r["s_per_frame"] for r in rs]))}
+        if "suspect" in rs[0]:
+            s.update(suspect_quality(rs))
+        out[key] = s
+    return out
+
+
+def suspect_quality(rows):
+    """Recall and precision of the suspect flags for frames below POOR_DICE (key frames left out)."""
+    poor, flagged, both = 0, 0, 0
+    for r in rows:
+        tracked = np.array([i not in r.get("keys", ()) for i in range(len(r["dice"]))])
+        d, f = np.array(r["dice"])[tracked], np.array(r["suspect"])[tracked]
+        poor += int((d < POOR_DICE).sum())
+        flagged += int(f.sum())
+        both += int(((d < POOR_DICE) & f).sum())
+    return {"poor_frames": poor, "flagged": flagged,
+            "recall": both / poor if poor else float("nan"), "precision": both / flagged if flagged else float("nan")}
+
+
+def markdown(rows, methods):
+    lines = ["| kind | n | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
+    by_kind = summarise(rows, lambda r: r["kind"])
+    real = [r for r in rows if r["kind"] == "real"]
+    by_case = summarise(real, lambda r: r["case"]) if real else {}
+    for kind in dict.fromkeys(r["kind"] for r in rows):
+        cells = [f"{by_kind[(kind, m)]['mean']:.3f} / {by_kind[(kind, m)]['p10']:.2f} / "
+                 f"{100 * by_kind[(kind, m)]['lost']:.1f} %" for m in methods]
+        lines.append(f"| {kind} | {by_kind[(kind, methods[0])]['n']} | " + " | ".join(cells) + " |")
+    for case in dict.fromkeys(r["case"] for r in real):
+        cells = [f"{by_case[(case, m)]['mean']:.3f} / {100 * by_case[(case, m)]['lost']:.0f} %" for m in methods]
+        lines.append(f"| real: {case} | 1 | " + " | ".join(cells) + " |")
+    suspects = [m for m in methods if m not in BASELINES]
+    if suspects:
+        lines += ["", "| suspect flags (Dice < %.1f) | poor frames | flagged | recall | precision |" % POOR_DICE,
+                  "|---|---|---|---|---|"]
+        for m in suspects:
+            q = suspect_quality([r for r in rows if r["method"] == m])
+            lines.append(f"| {m} | {q['poor_frames']} | {q['flagged']} | {q['recall']:.2f} | {q['precision']:.2f} |")
+        lines += ["", "| ms per frame | " + " | ".join(f"{1000 * np.mean([r['s_per_frame'] for r in rows if r['method'] == m]):.0f}"
+                                                     for m in methods) + " |"]
+    return "\n".join(lines)
+
+
+def parse_seeds(text):
+    seeds = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+    return seeds
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--split", choices=sorted(SPLITS), default="dev")
+    parser.add_argument("--kinds", default=",".join([*GENERATORS, "real"]))
+    parser.add_argument("--seeds", default=None, help="seeds instead of the split's, e.g. 0-4 or 1000,1003")
+    parser.add_argument("--real", default=None, help="real cases instead of all, comma-separated")
+    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS))
+    parser.add_argument("--seed", type=int, default=0, help="pfseg's --seed")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--jobs", type=int, default=2, help="processes for the baselines")
+    parser.add_argument("--markdown", type=Path, default=None)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+    seeds = parse_seeds(args.seeds) if args.seeds else SPLITS[args.split]
+    cases = []
+    for kind in args.kinds.split(","):
+        if kind == "real":
+            cases += args.real.split(",") if args.real else real_case_names()
+        elif kind in GENERATORS:
+            cases += [f"{kind}{s}" for s in seeds]
+        else:
+            parser.error(f"unknown kind {kind!r}; expected {', '.join([*GENERATORS, 'real'])}")
+    methods = args.methods.split(",")
+    rows = evaluate(cases, methods, args.seed, args.overrides, args.jobs)
+    table = markdown(rows, methods)
+    header = (f"split {args.split if not args.seeds else 'seeds ' + args.seeds}; cells: mean Dice of the sequences / "
+              f"10th percentile / lost frames (Dice < 0.5 where truth >= {LOST_MIN_PX} px); real: mean / lost")
+    print("\n" + header + "\n\n" + table)
+    if args.markdown:
+        args.markdown.write_text(header + "\n\n" + table + "\n")
+    if args.json:
+        args.json.write_text(json.dumps({"split": args.split, "seeds": seeds, "overrides": args.overrides,
+                                         "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
