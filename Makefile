@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,10 @@ test: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.accuracy --markdown benchmarks/accuracy.md
+
+# held-out seeds only: the development seeds (--split dev) are for tuning; see benchmarks/robust.py
+bench-robust: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.robust --split heldout --markdown benchmarks/robust.md --json benchmarks/robust.json
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md

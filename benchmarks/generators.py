@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 # the ranges every kind draws from unless its own entry in KINDS says otherwise
 COMMON = {

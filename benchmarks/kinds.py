@@ -89,13 +89,23 @@ def kind_d(rng):
     scene = draw_scene(rng, "d")
     centres = path(rng, scene, _margin(scene))
     truth = object_masks(scene, centres)
-    mid = int(rng.integers(scene.n_frames // 3, max(2 * scene.n_frames // 3, scene.n_frames // 3 + 1)))
-    motion = centres[min(mid + 1, scene.n_frames - 1)] - centres[max(mid - 1, 0)]
-    heading = np.arctan2(motion[0], motion[1]) if np.hypot(*motion) > 1e-6 else rng.uniform(0, np.pi)
-    normal = heading + rng.normal(0, 0.35)  # the bar lies across the motion, give or take 20 degrees
     width = _draw(rng, "d", "bar_width") * 2 * scene.radius
+    clear = 1.5 * scene.radius + width / 2 + 2  # the first frame (the one a user outlines) is clear of the bar
+    lo, hi = scene.n_frames // 3, max(2 * scene.n_frames // 3, scene.n_frames // 3 + 1)
+    normals = []
+    for t in range(lo, hi):
+        motion = centres[min(t + 1, scene.n_frames - 1)] - centres[max(t - 1, 0)]
+        heading = np.arctan2(motion[0], motion[1]) if np.hypot(*motion) > 1e-6 else rng.uniform(0, np.pi)
+        normal = heading + rng.normal(0, 0.35)  # the bar lies across the motion, give or take 20 degrees
+        n = np.array([np.sin(normal), np.cos(normal)])
+        normals.append((abs((centres[0] - centres[t]) @ n), t, n))
+    far, mid, n = max(normals, key=lambda x: x[0])
+    point = centres[mid]
+    if far < clear:  # the object never gets far from its start: put the bar just clear of the first frame
+        side = np.sign((centres[mid] - centres[0]) @ n) or 1.0
+        point = centres[0] + side * clear * n
     rr, cc = np.mgrid[: scene.shape[0], : scene.shape[1]].astype(float)
-    across = (rr - centres[mid][0]) * np.sin(normal) + (cc - centres[mid][1]) * np.cos(normal)
+    across = (rr - point[0]) * n[0] + (cc - point[1]) * n[1]
     bar = np.abs(across) <= width / 2
     levels = (scene.background, scene.background + scene.contrast)
     darker = rng.random() < 0.5

@@ -17,6 +17,7 @@ energy:
   edge_sigma: 1.5
   edge_lambda: 0.05
   balloon: 0.0
+  evidence: measured      # measured (image energy weighted by the key frame's smoothed CNR) | full
 levelset:
   iterations: 40
   band_width: 4.0

@@ -15,12 +15,19 @@ import numpy as np
 from scipy import ndimage
 
 from . import kernels
+from .sdf import sdf_from_mask
 
 STATS_MODES = ("band", "window", "fixed", "global")
 MIN_CONTRAST = 0.02
 # sigma/tau never fall below this many noise standard deviations, so that at low contrast the
 # robust potentials still count the object's own noisy pixels as inliers
 NOISE_FACTOR = 2.0
+# evidence: the region contrast against the variability left after smoothing at this scale (pixels); white
+# noise averages away there, tissue texture and neighbouring structures do not
+EVIDENCE_SIGMA = 2.0
+# at or above this smoothed contrast-to-noise ratio the image energy has its full weight; below it the weight
+# falls as the ratio squared (a Gaussian log-likelihood ratio per pixel grows as CNR^2)
+FULL_EVIDENCE_CNR = 3.0
 
 
 @dataclass(frozen=True)
@@ -109,6 +116,36 @@ def means_and_spread(image, sel_in, sel_out):
     residuals = np.concatenate([image[sel_in] - c_in, image[sel_out] - c_out])
     spread = 1.4826 * float(np.median(np.abs(residuals - np.median(residuals)))) if len(residuals) else 0.0
     return c_in, c_out, spread
+
+
+def evidence(image, mask, band=6.0):
+    """Smoothed contrast-to-noise ratio of a region against the band around it: how much the image says.
+
+    The image is smoothed by a Gaussian of ``EVIDENCE_SIGMA`` pixels; the
+    inside pixels deeper than that and the outside pixels between that and
+    ``EVIDENCE_SIGMA + band`` pixels from the contour give two means and
+    their pooled robust spread.  Returns ``|c_in - c_out| / spread`` (inf for
+    a noise-free image).  On the benchmark's synthetic sequences (white
+    noise, CNR 0.7-4 per pixel) it is 5-13; on AAL structures of the Colin27
+    T1 (putamen, caudate, thalamus, hippocampus) 0.1-1.3, where grey matter
+    borders grey matter and the outside holds darker and brighter tissue.
+    """
+    mask = np.asarray(mask, bool)
+    smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
+    phi = sdf_from_mask(mask)
+    inside = phi < -EVIDENCE_SIGMA
+    if inside.sum() < 10:  # a small or thin region: all of it
+        inside = mask
+    outside = (phi > EVIDENCE_SIGMA) & (phi < EVIDENCE_SIGMA + band)
+    if not inside.any() or not outside.any():
+        return float("inf")
+    c_in, c_out, spread = means_and_spread(smooth, inside, outside)
+    return abs(c_in - c_out) / spread if spread > 0 else float("inf")
+
+
+def evidence_weight(cnr):
+    """Weight of the image energy for a smoothed contrast-to-noise ratio: ``min(1, (cnr / FULL_EVIDENCE_CNR)^2)``."""
+    return float(min(1.0, (cnr / FULL_EVIDENCE_CNR) ** 2))
 
 
 def potential_scale(flow: Flow, c_in, c_out, spread=0.0):

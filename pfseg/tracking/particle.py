@@ -38,6 +38,7 @@ from ..config import Config
 from ..levelset import kernels
 from ..levelset import (edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
                         sdf_from_mask)
+from ..levelset.energy import evidence, evidence_weight
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
@@ -92,6 +93,27 @@ def mode_groups(regions, W, dice_same=0.9, areas=None):
 def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
     """Number of groups of particles whose regions agree (Dice > dice_same), holding at least min_weight."""
     return int(sum(W[members].sum() >= min_weight for _, members in mode_groups(regions, W, dice_same, areas)))
+
+
+def area_preserving(mean_phi, area):
+    """The weighted-mean level set shifted so that its region has the particles' weighted mean ``area``.
+
+    Averaging the signed distances of particles that disagree in position
+    erodes the region (a pixel is inside the mean only where most particles
+    cover it deeply): with weak evidence the particles spread as the
+    dynamics say, and the unshifted mean shrank the track to nothing while
+    every particle kept its size.  The shift keeps the mean's shape and the
+    particles' size; where they agree it is a fraction of a pixel.
+    """
+    k = int(round(area))
+    flat = mean_phi.ravel()
+    if k <= 0:
+        return mean_phi - (flat.min() - 1.0)
+    if k >= flat.size:
+        return mean_phi - (flat.max() + 1.0)
+    # the k-th smallest value and the next: the zero level between them holds exactly k pixels
+    part = np.partition(flat, (k - 1, k))
+    return mean_phi - 0.5 * (part[k - 1] + part[k])
 
 
 def symmetric_difference(phi, other):
@@ -165,6 +187,10 @@ class ParticleTracker:
         flow = self.base_flow
         if flow.stats == "fixed":
             flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
+        cnr = evidence(image, mask, self.config.energy.stats_band)
+        # where the image says little, its energy counts little against the prior (dynamics, shape memory)
+        w = evidence_weight(cnr) if self.config.energy.evidence == "measured" else 1.0
+        flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
         phi = reinitialise(sdf_from_mask(mask), self.reach)
         e = energy(image, phi, flow, edges=self._edges(image))
         length = max(e["length"], 1.0)
@@ -191,6 +217,7 @@ class ParticleTracker:
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
                              extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
+                                    "evidence_cnr": round(min(cnr, 1e6), 3), "evidence_weight": round(w, 4),
                                     "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / length},
                              probability=(key_mask * 255).astype(np.uint8))
@@ -369,7 +396,7 @@ class ParticleTracker:
         with timer("estimate"):
             # 4. estimate
             mean, prob, areas = kernels.weighted_mean_probability(stack, W)
-            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else mean
+            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else area_preserving(mean, float(W @ areas))
             e = energy(frame, est_phi, flow, edges=edges)
             probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
             ess = weights.ESS

@@ -114,3 +114,43 @@ def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
     # the stored weights are proper (finite, normalisable) importance weights
     for f in tracker.history.frames.values():
         assert np.isfinite(f.log_weights).all()
+
+
+def test_area_preserving_mean_keeps_the_particles_size():
+    from pfseg.levelset import sdf_from_mask
+    from pfseg.tracking.particle import area_preserving
+
+    from ..helpers import disk
+
+    shape = (60, 60)
+    # particles that disagree in position: the plain mean SDF erodes their region
+    phis = np.stack([sdf_from_mask(disk(shape, 30 + dr, 30 + dc, 8)) for dr, dc in
+                     ((-5, 0), (5, 0), (0, -5), (0, 5))])
+    W = np.full(4, 0.25)
+    mean = (W[:, None, None] * phis).sum(axis=0)
+    areas = (phis < 0).sum(axis=(1, 2))
+    assert (mean < 0).sum() < 0.85 * areas.mean()
+    kept = area_preserving(mean, float(W @ areas))
+    assert (kept < 0).sum() == int(round(W @ areas))
+    # particles that agree: the shift is a fraction of a pixel and the region the same
+    same = np.stack([sdf_from_mask(disk(shape, 30, 30, 8))] * 3)
+    shifted = area_preserving(same.mean(axis=0), float((same[0] < 0).sum()))
+    assert np.array_equal(shifted < 0, same[0] < 0) and np.abs(shifted - same[0]).max() < 0.5
+    assert not (area_preserving(mean, 0.0) < 0).any() and (area_preserving(mean, mean.size) < 0).all()
+
+
+def test_without_evidence_the_track_keeps_the_outline():
+    """Pure noise (no contrast at all): the contour follows the prior, it neither shrinks away nor leaks."""
+    rr, cc = np.mgrid[:70, :70]
+    ellipse = ((rr - 35) / 22.0) ** 2 + ((cc - 35) / 9.0) ** 2 <= 1
+    rng = np.random.default_rng(3)
+    frames = np.clip(0.5 + rng.normal(0, 0.15, (12, 70, 70)), 0, 1)
+    _, result = track("deform_pfmt", frames, np.stack([ellipse] * 12))
+    areas = result.masks.sum(axis=(1, 2))
+    assert result.frames[0].extra["evidence_weight"] < 0.05
+    assert areas.min() > 0.8 * ellipse.sum() and areas.max() < 1.25 * ellipse.sum(), areas
+    assert dice(result.masks[3], ellipse) > 0.8  # later frames drift as the dynamics allow: nothing holds them
+    # the full-weight energy (the previous default) on the same frames is what loses it
+    _, full = track("deform_pfmt", frames, np.stack([ellipse] * 12), extra=("energy.evidence=full",))
+    full_areas = full.masks.sum(axis=(1, 2))
+    assert full_areas.min() < 0.8 * ellipse.sum() or full_areas.max() > 1.25 * ellipse.sum(), full_areas
