@@ -9,9 +9,11 @@ reweight -> estimate -> resample:
    p/q (``proposal: css``);
 2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
    d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
-3. reweight: ``w_t ∝ w_{t-1} exp(-(E + d^2(C, C_hat) + lambda d^2(C, T C_key)) / sigma_obs^2)``,
-   the d^2 terms measured as areas of symmetric difference (mode tracking
-   uses their smooth SDF form, weighted by 1 / Delta_r);
+3. reweight: ``w_t ∝ w_{t-1} exp(-(e E + d^2(C, C_hat) + lambda d^2(C, T C_key)
+   + (1 - e) d^2(C, C_{t-1})) / sigma_obs^2)``, the d^2 terms measured as
+   areas of symmetric difference (mode tracking uses their smooth SDF form,
+   weighted by 1 / Delta_r); ``e`` in [0, 1] is the evidence weight measured
+   at the key frame (``energy.evidence``), ``C_{t-1}`` the last estimate;
 4. estimate: the weighted-mean SDF thresholded at zero (or the MAP
    particle), a probability map, ESS and the number of distinct modes;
 5. resample when ESS < ess_threshold * N (under css the modes' mixture
@@ -65,6 +67,7 @@ class FilterState:
     boxes: np.ndarray     # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
     mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
+    evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
 
 
 def mode_groups(regions, W, dice_same=0.9, areas=None):
@@ -205,7 +208,8 @@ class ParticleTracker:
         self._describe_model(index, shape, scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
-                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)))
+                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
+                            evidence=w)
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -308,7 +312,7 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return union.grown(self.reach + moved + 2.0, frame_shape)
 
-    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area):
+    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, previous=None):
         """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
 
         ``parent`` is the index in ``state`` of the particle it was moved from.
@@ -321,7 +325,10 @@ class ParticleTracker:
         region energy, so a local leak or cut costs what it gains (a
         band-averaged SDF gap would dilute it).  The region energy is summed
         over the whole window: every particle's, so they compare fairly (a
-        band sum favours shorter contours).
+        band sum favours shorter contours).  ``previous`` (the last estimate
+        on the window, given where the evidence weight is below 1) adds
+        ``(1 - evidence) d^2(C, C_prev)``: with little evidence the particles'
+        weights are flat, and a cloud free in pose wandered off.
 
         Returns (level set, rotation of the pose, centroid or None, cost, polygons, bounding box in the
         frame).
@@ -343,6 +350,9 @@ class ParticleTracker:
             cost += symmetric_difference(phi, sampled)
         if tc.shape_weight > 0:
             cost += tc.shape_weight * symmetric_difference(phi, shape_phi)
+        if previous is not None:
+            # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
+            cost += (1.0 - state.evidence) * symmetric_difference(phi, previous)
         r0, r1, c0, c1 = kernels.region_box(phi)
         box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
         return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
@@ -367,11 +377,15 @@ class ParticleTracker:
             # 2. mode-track, and each particle's cost (both in the worker threads)
             # islands and holes below 0.5 % of the key region are noise
             speck_area = max(3.0, 0.005 * state.shape.area)
+            # where the evidence is weak, particles are also measured against the last estimate (its weight
+            # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
+            previous = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
             # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
             stack = np.empty((self.n,) + frame.shape)
 
             def track(i):
-                out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area)
+                out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area,
+                                           previous)
                 stack[i] = out[0]
                 return out
 
@@ -412,7 +426,8 @@ class ParticleTracker:
                 mixture, reps = self._posterior_mixture(frame, flow, edges, phis, v, W, state.shape, state.scale)
                 resampled = False
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
-                                        state.scale, state.shape, rotations, centres, boxes, mixture, reps)
+                                        state.scale, state.shape, rotations, centres, boxes, mixture, reps,
+                                        evidence=state.evidence)
         else:
             with timer("resample"):
                 # 5. resample
@@ -420,7 +435,8 @@ class ParticleTracker:
                                                                    self.rng)
                 new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights,
                                         ancestors, state.flow, estimate, state.scale, state.shape,
-                                        rotations[ancestors], centres[ancestors], boxes[ancestors])
+                                        rotations[ancestors], centres[ancestors], boxes[ancestors],
+                                        evidence=state.evidence)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
