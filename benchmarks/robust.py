@@ -46,6 +46,9 @@ SPLITS = {"dev": list(range(0, 10)), "heldout": list(range(1000, 1020))}
 LOST_MIN_PX = 50
 POOR_DICE = 0.8
 DEFAULT_METHODS = ["deform_pfmt", *BASELINES]
+# per-frame numbers of pfseg's report kept in the JSON rows, to study the suspect flags against truth
+FEATURES = ("confidence", "ess", "modes", "region_per_length", "fit", "area_change", "suspect_reasons",
+            "evidence_weight")
 
 
 def dice(a, b):
@@ -133,7 +136,12 @@ def run_pfseg(method, frames, keys, seed, overrides=()):
     seconds = (time.perf_counter() - t0) / max(len(frames) - len(keys), 1)
     assess(result.frames, getattr(tracker, "n", 1))
     suspect = np.array([bool(r.extra.get("suspect")) for r in result.frames])
-    return result.masks, suspect, seconds
+    features = [{k: r.extra.get(k) for k in FEATURES} for r in result.frames]
+    for f, r in zip(features, result.frames):
+        f["area"] = r.area
+        p = r.probability.astype(np.int32) if r.probability is not None else None
+        f["uncertain_px"] = int(((p > 25) & (p < 230)).sum()) if p is not None else 0
+    return result.masks, suspect, seconds, features
 
 
 def case_row(case, kind, method, d, truth, keys, seconds, suspect=None):
@@ -164,9 +172,10 @@ def evaluate(cases, methods, seed=0, overrides=(), jobs=2):
                 d, seconds = cached[(case, method)]
                 rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds))
             else:
-                masks, suspect, seconds = run_pfseg(method, frames, keys, seed, overrides)
+                masks, suspect, seconds, features = run_pfseg(method, frames, keys, seed, overrides)
                 rows.append(case_row(case, kind_of(case), method, per_frame(masks, truth), truth, keys, seconds,
                                      suspect))
+                rows[-1]["features"] = features
             r = rows[-1]
             print(f"{case:28s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:3d}/"
                   f"{r['counted']:3d}  {1000 * r['s_per_frame']:7.1f} ms/frame  {frames.shape[1:]}", flush=True)

@@ -440,6 +440,7 @@ class ParticleTracker:
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
+                                    "evidence_weight": round(state.evidence, 4),
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / max(e["length"], 1.0),
                                     "window_px": int(frame.size)})

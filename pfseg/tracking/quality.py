@@ -1,6 +1,6 @@
 """Per-frame confidence and the ``suspect`` flag: where a track likely drifted.
 
-Three signs, each scored in [0, 1]; the confidence is the smallest:
+Five signs, each scored in [0, 1]; the confidence is the smallest:
 
 - fit: the region energy per unit contour length, relative to the key frame
   of the frame's run (1 = as good a fit as the outlined frame). Score 1 up
@@ -8,10 +8,20 @@ Three signs, each scored in [0, 1]; the confidence is the smallest:
 - ESS: the effective sample size as a fraction of the particles. Score 1 from
   10 % up, falling linearly to 0; suspect below 5 % ("collapsed ESS"). A
   one-hypothesis tracker scores 1.
-- area: the relative change of area from the frame it was tracked from.
-  Score 1 up to 20 %, 0 at 60 %; suspect above 40 % ("sudden area change").
+- area change: the relative change of area from the frame it was tracked
+  from. Score 1 up to 20 %, 0 at 60 %; suspect above 40 % ("sudden area
+  change").
+- area from the key: the relative difference of area from the key frame of
+  its run. Score 1 up to 30 %, 0 at 70 %; suspect above 50 % ("area far from
+  the key frame's"): a leak or a loss that came on slowly.
+- evidence: the weight the image energy got at the key frame
+  (``energy.evidence``); suspect below 0.5 ("weak evidence: the contour
+  follows the prior").
 
-An empty mask has confidence 0 ("region lost").
+An empty mask has confidence 0 ("region lost").  The thresholds were chosen
+on the development seeds of ``benchmarks/robust.py`` (recall and precision
+of the flag for frames with Dice < 0.8); the held-out figures are in the
+README.
 """
 
 from __future__ import annotations
@@ -31,32 +41,52 @@ def run_keys(results) -> dict:
     return keys
 
 
+FIT_SUSPECT, FIT_ZERO = 2.0, 3.0
+ESS_SUSPECT, ESS_FULL = 0.05, 0.1
+STEP_FULL, STEP_SUSPECT, STEP_ZERO = 0.2, 0.4, 0.6
+KEY_FULL, KEY_SUSPECT, KEY_ZERO = 0.3, 0.5, 0.7
+WEAK_EVIDENCE = 0.5
+
+
+def _falling(x, full, zero):
+    """1 up to ``full``, 0 from ``zero``, linear between."""
+    return float(np.clip((zero - x) / (zero - full), 0.0, 1.0))
+
+
 def assess(results, n_particles: int):
     """Add ``confidence``, ``suspect`` and ``suspect_reasons`` to every result's ``extra``."""
     by_index = {r.index: r for r in results}
     keys = run_keys(results)
     for r in results:
-        reasons = []
         if r.is_key:
             r.extra.update(confidence=1.0, suspect=False, suspect_reasons=[])
             continue
-        key_fit = max(by_index[keys[r.index]].extra.get("region_per_length", 0.0), 1e-6)
-        fit = r.extra.get("region_per_length", 0.0) / key_fit
-        fit_score = float(np.clip((3.0 - fit) / 2.0, 0.0, 1.0))
-        if fit > 2.0:
+        key = by_index[keys[r.index]]
+        reasons, scores = [], []
+        fit = r.extra.get("region_per_length", 0.0) / max(key.extra.get("region_per_length", 0.0), 1e-6)
+        scores.append(_falling(fit, 1.0, FIT_ZERO))
+        if fit > FIT_SUSPECT:
             reasons.append("low likelihood")
-        ess_frac = r.extra.get("ess", float(n_particles)) / max(n_particles, 1)
-        ess_score = float(np.clip(ess_frac / 0.1, 0.0, 1.0)) if n_particles > 1 else 1.0
-        if n_particles > 1 and ess_frac < 0.05:
-            reasons.append("collapsed ESS")
-        src_area = by_index[r.source].area
-        change = abs(r.area - src_area) / max(src_area, 1)
-        area_score = float(np.clip(1.0 - (change - 0.2) / 0.4, 0.0, 1.0))
-        if change > 0.4:
+        if n_particles > 1:
+            ess_frac = r.extra.get("ess", float(n_particles)) / n_particles
+            scores.append(float(np.clip(ess_frac / ESS_FULL, 0.0, 1.0)))
+            if ess_frac < ESS_SUSPECT:
+                reasons.append("collapsed ESS")
+        change = abs(r.area - by_index[r.source].area) / max(by_index[r.source].area, 1)
+        scores.append(_falling(change, STEP_FULL, STEP_ZERO))
+        if change > STEP_SUSPECT:
             reasons.append("sudden area change")
-        confidence = min(fit_score, ess_score, area_score)
+        from_key = abs(r.area - key.area) / max(key.area, 1)
+        scores.append(_falling(from_key, KEY_FULL, KEY_ZERO))
+        if from_key > KEY_SUSPECT:
+            reasons.append("area far from the key frame's")
+        evidence = r.extra.get("evidence_weight", 1.0)
+        scores.append(float(evidence))
+        if evidence < WEAK_EVIDENCE:
+            reasons.append("weak evidence: the contour follows the prior")
+        confidence = min(scores)
         if r.area == 0:
             confidence = 0.0
             reasons.append("region lost")
         r.extra.update(confidence=round(confidence, 3), fit=round(fit, 3), area_change=round(change, 3),
-                       suspect=bool(reasons), suspect_reasons=reasons)
+                       area_from_key=round(from_key, 3), suspect=bool(reasons), suspect_reasons=reasons)

@@ -100,6 +100,21 @@ def test_quality_flags_drift(sequence):
     assess(result.frames, 16)
     assert result.frames[4].extra["suspect"] and "region lost" in result.frames[4].extra["suspect_reasons"]
     assert result.frames[4].extra["confidence"] == 0.0
+    # a leak that comes on slowly (no step above 40 %) is flagged once the area is far from the key frame's
+    key_area = result.frames[0].area
+    for t, f in enumerate(result.frames[1:], start=1):
+        f.mask = np.zeros_like(f.mask)
+        f.mask.flat[: int(key_area * (1 + 0.2 * t))] = True
+        f.extra["evidence_weight"] = 1.0
+    assess(result.frames, 16)
+    flags = [("area far from the key frame's" in f.extra["suspect_reasons"]) for f in result.frames]
+    assert flags == [False, False, False, True, True, True] and not result.frames[2].extra["suspect"]
+    # and every frame of a run whose key frame gave little evidence
+    for f in result.frames[1:]:
+        f.extra["evidence_weight"] = 0.2
+    assess(result.frames, 16)
+    assert all("weak evidence: the contour follows the prior" in f.extra["suspect_reasons"] for f in result.frames[1:])
+    assert max(f.extra["confidence"] for f in result.frames[1:]) <= 0.2
 
 
 def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
