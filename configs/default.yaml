@@ -17,6 +17,7 @@ energy:
   edge_sigma: 1.5
   edge_lambda: 0.05
   balloon: 0.0
+  presmooth: 1.0          # Gaussian std (px) of the frames the particles see (at most 1/3 of the key's inscribed radius)
   evidence: measured      # measured (image energy weighted by the key frame's smoothed CNR) | full
 levelset:
   iterations: 40

@@ -48,6 +48,7 @@ class EnergyConfig:
     edge_sigma: float = _num(1.5, 0.0, 20.0, "Gaussian smoothing (pixels) before the gradient of the edge energy", lo_open=True)
     edge_lambda: float = _num(0.05, 0.0, 10.0, "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]", lo_open=True)
     balloon: float = _num(0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step")
+    presmooth: float = _num(1.0, 0.0, 10.0, "particle trackers: Gaussian std (pixels) of the frames the particles see, at most a third of the key region's inscribed radius; 0 = off")
     evidence: str = _choice("measured", ("measured", "full"), "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)")
 
 

@@ -946,6 +946,43 @@ def speck_pixels(phi, min_area):
 
 
 @njit(cache=True, nogil=True)
+def unsupported_components(phi, support):
+    """Pixels of the inside components of ``phi`` that lie mostly (over half their area) outside ``support``.
+
+    ``support`` is a level set on the same grid (negative inside), the region
+    a component must come from: an island that grew beside the contour
+    during mode tracking is not there, while both halves of a region that
+    split are.  The component with the most support is kept whatever its
+    share.  4-connected components from row runs, as :func:`speck_pixels`.
+    Returns a boolean mask and its pixel count.
+    """
+    m, n = phi.shape
+    runs = _sign_runs(phi)
+    root = _run_components(runs)
+    R = runs.shape[0]
+    sizes = np.zeros(R, dtype=np.int64)
+    inside = np.zeros(R, dtype=np.int64)
+    for r in range(R):
+        if runs[r, 3]:
+            i = runs[r, 0]
+            sizes[root[r]] += runs[r, 2] - runs[r, 1]
+            for j in range(runs[r, 1], runs[r, 2]):
+                inside[root[r]] += support[i, j] < 0.0
+    best = -1  # the component with the most support is always kept: the contour itself, however far it moved
+    for r in range(R):
+        if runs[r, 3] and root[r] == r and (best < 0 or inside[r] > inside[best]):
+            best = r
+    drop = np.zeros((m, n), dtype=np.bool_)
+    total = 0
+    for r in range(R):
+        if runs[r, 3] and root[r] != best and 2 * inside[root[r]] < sizes[root[r]]:
+            for j in range(runs[r, 1], runs[r, 2]):
+                drop[runs[r, 0], j] = True
+            total += runs[r, 2] - runs[r, 1]
+    return drop, total
+
+
+@njit(cache=True, nogil=True)
 def region_moments(phi):
     """Pixel count, sums of rows and columns, and of their products over ``phi < 0``: (n, sr, sc, srr, src, scc)."""
     m, n = phi.shape

@@ -35,6 +35,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import ndimage
 
 from ..config import Config
 from ..levelset import kernels
@@ -68,6 +69,7 @@ class FilterState:
     mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
     evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
+    presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
 
 
 def mode_groups(regions, W, dice_same=0.9, areas=None):
@@ -98,8 +100,19 @@ def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
     return int(sum(W[members].sum() >= min_weight for _, members in mode_groups(regions, W, dice_same, areas)))
 
 
+def weighted_median(values, W):
+    """The value below which half the weight lies (the smallest such value)."""
+    order = np.argsort(values, kind="stable")
+    cum = np.cumsum(W[order])
+    return float(np.asarray(values)[order][min(int(np.searchsorted(cum, 0.5 * cum[-1])), len(order) - 1)])
+
+
 def area_preserving(mean_phi, area):
-    """The weighted-mean level set shifted so that its region has the particles' weighted mean ``area``.
+    """The weighted-mean level set shifted so that its region has the particles' typical ``area``.
+
+    ``area`` is the particles' weighted median area: a mean would let a
+    minority that leaked into clutter grow the estimate, and the shift would
+    then add the pixels only those particles cover (a component of its own).
 
     Averaging the signed distances of particles that disagree in position
     erodes the region (a pixel is inside the mean only where most particles
@@ -117,6 +130,61 @@ def area_preserving(mean_phi, area):
     # the k-th smallest value and the next: the zero level between them holds exactly k pixels
     part = np.partition(flat, (k - 1, k))
     return mean_phi - 0.5 * (part[k - 1] + part[k])
+
+
+# the particles' frames are smoothed by at most a third of the key region's inscribed radius, so a thin
+# region (a sliver a few pixels across) keeps its contrast
+PRESMOOTH_SHARE = 1.0 / 3.0
+
+
+def presmooth_sigma(mask, largest):
+    """Gaussian std (pixels) of the frames the particles see: ``largest``, or less for a thin key region.
+
+    Smoothing by about a pixel takes the per-pixel noise down ~3.5x, so an
+    occluder or clutter whose mean differs from the object's by half the
+    contrast no longer passes for the object pixel by pixel (on the
+    development seeds of the robust benchmark: occluder 0.72 -> 0.96 mean
+    Dice, look-alike 0.89 -> 0.92, clutter 0.85 -> 0.88).
+    """
+    if largest <= 0:
+        return 0.0
+    inscribed = -float(sdf_from_mask(mask).min())  # the largest distance from the outline inside the region
+    return float(min(largest, PRESMOOTH_SHARE * max(inscribed, 0.0)))
+
+
+def presmoothed(image, sigma):
+    """``image`` smoothed by a Gaussian of ``sigma`` pixels (itself when ``sigma`` is 0)."""
+    if sigma <= 0:
+        return image
+    return ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), sigma)
+
+
+def moved_without_specks(basis, phi, v, reach, speck_area):
+    """``phi`` moved by the basis state ``v``, without the specks the move can leave.
+
+    A normal move with a large displacement can leave islands of a few
+    pixels just outside the contour (about half the particles of a frame
+    on an occluder sequence); mode tracking then grew some into components
+    of their own.  Their pixels are put just across the zero level (the
+    evolution's reinitialisation makes them exact).
+    """
+    moved = basis.apply(phi, v, reach)
+    kernels.flip_specks(moved, speck_area)
+    return moved
+
+
+def drop_unsupported(phi, sampled, reach):
+    """``phi`` without the inside components that lie mostly outside the sampled region, reinitialised.
+
+    Mode tracking may grow an island beside the contour (noise, a bright
+    neighbour within the band); kept, it drifted towards clutter over the
+    following frames and carried the window and the estimate with it.  A
+    region that splits keeps both halves: each lies in the sampled region.
+    """
+    drop, count = kernels.unsupported_components(phi, np.ascontiguousarray(sampled, dtype=np.float64))
+    if count == 0:
+        return phi
+    return reinitialise(np.where(drop, 0.5, phi), reach)
 
 
 def symmetric_difference(phi, other):
@@ -187,10 +255,12 @@ class ParticleTracker:
     # --- the tracker interface -----------------------------------------------------------
 
     def start(self, index, image, mask):
+        cnr = evidence(image, mask, self.config.energy.stats_band)
+        sigma = presmooth_sigma(mask, self.config.energy.presmooth)
+        image = presmoothed(image, sigma)
         flow = self.base_flow
         if flow.stats == "fixed":
             flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
-        cnr = evidence(image, mask, self.config.energy.stats_band)
         # where the image says little, its energy counts little against the prior (dynamics, shape memory)
         w = evidence_weight(cnr) if self.config.energy.evidence == "measured" else 1.0
         flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
@@ -209,7 +279,7 @@ class ParticleTracker:
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
-                            evidence=w)
+                            evidence=w, presmooth=sigma)
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -345,6 +415,7 @@ class ParticleTracker:
             phi = evolve(sampled, frame, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
                          reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
                          anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area)
+            phi = drop_unsupported(phi, sampled, self.reach)
         cost = energy(frame, phi, flow, edges=edges, window=(0, frame.shape[0], 0, frame.shape[1]))["total"]
         if self.mode_tracking:
             cost += symmetric_difference(phi, sampled)
@@ -358,6 +429,7 @@ class ParticleTracker:
         return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
 
     def step(self, index, image, state: FilterState):
+        image = presmoothed(image, state.presmooth)
         tc = self.config.tracker
         timer = self.timer
         with timer("propose"):
@@ -371,12 +443,13 @@ class ParticleTracker:
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
             previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
-            sampled = self._map(lambda i: self.basis.apply(previous[i], v[i], self.reach), range(self.n))
+            # islands and holes below 0.5 % of the key region are noise
+            speck_area = max(3.0, 0.005 * state.shape.area)
+            sampled = self._map(lambda i: moved_without_specks(self.basis, previous[i], v[i], self.reach, speck_area),
+                                range(self.n))
 
         with timer("mode_track"):
             # 2. mode-track, and each particle's cost (both in the worker threads)
-            # islands and holes below 0.5 % of the key region are noise
-            speck_area = max(3.0, 0.005 * state.shape.area)
             # where the evidence is weak, particles are also measured against the last estimate (its weight
             # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
             previous = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
@@ -410,7 +483,7 @@ class ParticleTracker:
         with timer("estimate"):
             # 4. estimate
             mean, prob, areas = kernels.weighted_mean_probability(stack, W)
-            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else area_preserving(mean, float(W @ areas))
+            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else area_preserving(mean, weighted_median(areas, W))
             e = energy(frame, est_phi, flow, edges=edges)
             probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
             ess = weights.ESS
@@ -427,7 +500,7 @@ class ParticleTracker:
                 resampled = False
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
-                                        evidence=state.evidence)
+                                        evidence=state.evidence, presmooth=state.presmooth)
         else:
             with timer("resample"):
                 # 5. resample
@@ -436,7 +509,7 @@ class ParticleTracker:
                 new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights,
                                         ancestors, state.flow, estimate, state.scale, state.shape,
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
-                                        evidence=state.evidence)
+                                        evidence=state.evidence, presmooth=state.presmooth)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

@@ -302,3 +302,52 @@ def test_region_box_and_weighted_mean_probability():
     r, c = np.nonzero(stack[0] < 0)
     assert kernels.region_box(stack[0]) == (r.min(), r.max() + 1, c.min(), c.max() + 1)
     assert kernels.region_box(np.ones((4, 4))) == (0, 0, 0, 0)
+
+
+def _unsupported_reference(phi, support):
+    """scipy.ndimage.label over the inside: components with no more than half their pixels in the support,
+    except the one with the most support pixels."""
+    from scipy import ndimage
+
+    labels, n = ndimage.label(phi < 0)  # 4-connected by default
+    drop = np.zeros(phi.shape, bool)
+    ids = np.arange(1, n + 1)
+    if n == 0:
+        return drop
+    sizes = ndimage.sum(np.ones_like(phi), labels, ids)
+    inside = ndimage.sum(support < 0, labels, ids)
+    best = ids[np.argmax(inside)]  # ties: the first label in scan order, as the kernel's first root
+    for i, s, k in zip(ids, sizes, inside):
+        if i != best and 2 * k < s:
+            drop |= labels == i
+    return drop
+
+
+def ndimage_smooth_noise(rng, shape):
+    """A smooth random field: its negative part has several components of various sizes."""
+    from scipy import ndimage
+
+    return ndimage.gaussian_filter(rng.normal(size=shape), 2.0) + rng.uniform(-0.05, 0.15)
+
+
+def test_unsupported_components_matches_a_scipy_reference():
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        phi = ndimage_smooth_noise(rng, (40, 50))
+        support = ndimage_smooth_noise(rng, (40, 50))
+        drop, count = kernels.unsupported_components(phi, support)
+        ref = _unsupported_reference(phi, support)
+        assert np.array_equal(drop, ref) and count == ref.sum()
+
+
+def test_unsupported_components_keeps_split_halves_and_drops_an_island():
+    rr, cc = np.mgrid[:40, :60]
+    sampled = np.where(((rr - 20) / 8.0) ** 2 + ((cc - 25) / 18.0) ** 2 <= 1, -1.0, 1.0)
+    halves = ((rr - 20) ** 2 + (cc - 15) ** 2 <= 36) | ((rr - 20) ** 2 + (cc - 35) ** 2 <= 36)
+    island = (rr - 20) ** 2 + (cc - 54) ** 2 <= 9
+    phi = np.where(halves | island, -1.0, 1.0)
+    drop, count = kernels.unsupported_components(phi, sampled)
+    assert np.array_equal(drop, island) and count == island.sum()
+    # a contour that moved off its sampled region entirely is kept (the best-supported component)
+    far = np.where((rr - 20) ** 2 + (cc - 54) ** 2 <= 16, -1.0, 1.0)
+    assert kernels.unsupported_components(far, sampled)[1] == 0
