@@ -14,8 +14,9 @@ reweight -> estimate -> resample:
    areas of symmetric difference (mode tracking uses their smooth SDF form,
    weighted by 1 / Delta_r); ``e`` in [0, 1] is the evidence weight measured
    at the key frame (``energy.evidence``), ``C_{t-1}`` the last estimate;
-4. estimate: the weighted-mean SDF thresholded at zero (or the MAP
-   particle), a probability map, ESS and the number of distinct modes;
+4. estimate: the weighted-mean SDF shifted to the particles' weighted
+   median area (or the MAP particle), a probability map, ESS and the
+   number of distinct modes;
 5. resample when ESS < ess_threshold * N (under css the modes' mixture
    takes its place).
 
@@ -35,12 +36,10 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import ndimage
 
 from ..config import Config
 from ..levelset import kernels
-from ..levelset import (edge_map, energy, evolve, extract_contours, region_stats, reinitialise,
-                        sdf_from_mask)
+from ..levelset import edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import evidence, evidence_weight
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
@@ -48,6 +47,9 @@ from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
 from .shape import ShapeMemory
 from .single import fixed_flow
+from .regions import (area_preserving, centroid, distinct_modes, drop_unsupported, mode_groups,
+                      moved_without_specks, particle_polygons, presmooth_sigma, presmoothed, symmetric_difference,
+                      weighted_median)
 from .window import Window
 
 
@@ -70,138 +72,6 @@ class FilterState:
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
     evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
     presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
-
-
-def mode_groups(regions, W, dice_same=0.9, areas=None):
-    """Particles grouped by agreement of their regions (Dice > dice_same), heaviest first: [(rep, members)].
-
-    ``regions`` is (N, M, N') level sets (negative inside) or masks; ``areas``
-    their pixel counts when already known.  Each group is represented by its
-    heaviest particle.
-    """
-    regions = np.where(regions, -1.0, 1.0) if regions.dtype == bool else np.ascontiguousarray(regions, np.float64)
-    if areas is None:
-        areas = (regions < 0).reshape(len(regions), -1).sum(axis=1)
-    groups = []
-    for i in np.argsort(-W, kind="stable"):
-        for rep, members in groups:
-            total = areas[i] + areas[rep]
-            # Dice = 2 |A & B| / (|A| + |B|) = 1 - |A ^ B| / (|A| + |B|)
-            if total - kernels.sign_differences(regions[i], regions[rep]) > dice_same * max(total, 1):
-                members.append(int(i))
-                break
-        else:
-            groups.append((int(i), [int(i)]))
-    return sorted(groups, key=lambda g: -W[g[1]].sum())
-
-
-def distinct_modes(regions, W, dice_same=0.9, min_weight=0.02, areas=None):
-    """Number of groups of particles whose regions agree (Dice > dice_same), holding at least min_weight."""
-    return int(sum(W[members].sum() >= min_weight for _, members in mode_groups(regions, W, dice_same, areas)))
-
-
-def weighted_median(values, W):
-    """The value below which half the weight lies (the smallest such value)."""
-    order = np.argsort(values, kind="stable")
-    cum = np.cumsum(W[order])
-    return float(np.asarray(values)[order][min(int(np.searchsorted(cum, 0.5 * cum[-1])), len(order) - 1)])
-
-
-def area_preserving(mean_phi, area):
-    """The weighted-mean level set shifted so that its region has the particles' typical ``area``.
-
-    ``area`` is the particles' weighted median area: a mean would let a
-    minority that leaked into clutter grow the estimate, and the shift would
-    then add the pixels only those particles cover (a component of its own).
-
-    Averaging the signed distances of particles that disagree in position
-    erodes the region (a pixel is inside the mean only where most particles
-    cover it deeply): with weak evidence the particles spread as the
-    dynamics say, and the unshifted mean shrank the track to nothing while
-    every particle kept its size.  The shift keeps the mean's shape and the
-    particles' size; where they agree it is a fraction of a pixel.
-    """
-    k = int(round(area))
-    flat = mean_phi.ravel()
-    if k <= 0:
-        return mean_phi - (flat.min() - 1.0)
-    if k >= flat.size:
-        return mean_phi - (flat.max() + 1.0)
-    # the k-th smallest value and the next: the zero level between them holds exactly k pixels
-    part = np.partition(flat, (k - 1, k))
-    return mean_phi - 0.5 * (part[k - 1] + part[k])
-
-
-# the particles' frames are smoothed by at most a third of the key region's inscribed radius, so a thin
-# region (a sliver a few pixels across) keeps its contrast
-PRESMOOTH_SHARE = 1.0 / 3.0
-
-
-def presmooth_sigma(mask, largest):
-    """Gaussian std (pixels) of the frames the particles see: ``largest``, or less for a thin key region.
-
-    Smoothing by about a pixel takes the per-pixel noise down ~3.5x, so an
-    occluder or clutter whose mean differs from the object's by half the
-    contrast no longer passes for the object pixel by pixel (on the
-    development seeds of the robust benchmark: occluder 0.72 -> 0.96 mean
-    Dice, look-alike 0.89 -> 0.92, clutter 0.85 -> 0.88).
-    """
-    if largest <= 0:
-        return 0.0
-    inscribed = -float(sdf_from_mask(mask).min())  # the largest distance from the outline inside the region
-    return float(min(largest, PRESMOOTH_SHARE * max(inscribed, 0.0)))
-
-
-def presmoothed(image, sigma):
-    """``image`` smoothed by a Gaussian of ``sigma`` pixels (itself when ``sigma`` is 0)."""
-    if sigma <= 0:
-        return image
-    return ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), sigma)
-
-
-def moved_without_specks(basis, phi, v, reach, speck_area):
-    """``phi`` moved by the basis state ``v``, without the specks the move can leave.
-
-    A normal move with a large displacement can leave islands of a few
-    pixels just outside the contour (about half the particles of a frame
-    on an occluder sequence); mode tracking then grew some into components
-    of their own.  Their pixels are put just across the zero level (the
-    evolution's reinitialisation makes them exact).
-    """
-    moved = basis.apply(phi, v, reach)
-    kernels.flip_specks(moved, speck_area)
-    return moved
-
-
-def drop_unsupported(phi, sampled, reach):
-    """``phi`` without the inside components that lie mostly outside the sampled region, reinitialised.
-
-    Mode tracking may grow an island beside the contour (noise, a bright
-    neighbour within the band); kept, it drifted towards clutter over the
-    following frames and carried the window and the estimate with it.  A
-    region that splits keeps both halves: each lies in the sampled region.
-    """
-    drop, count = kernels.unsupported_components(phi, np.ascontiguousarray(sampled, dtype=np.float64))
-    if count == 0:
-        return phi
-    return reinitialise(np.where(drop, 0.5, phi), reach)
-
-
-def symmetric_difference(phi, other):
-    """d^2 between two contours: the area in pixels of the symmetric difference of their regions."""
-    return float(kernels.sign_differences(np.ascontiguousarray(phi, dtype=np.float64),
-                                          np.ascontiguousarray(other, dtype=np.float64)))
-
-
-def centroid(phi):
-    """(row, column) centroid of the region ``phi < 0``; None when it is empty."""
-    n, sr, sc, _, _, _ = kernels.region_moments(np.ascontiguousarray(phi, dtype=np.float64))
-    return np.array([sr, sc]) / n if n else None
-
-
-def particle_polygons(phi, origin):
-    """Closed zero-level polygons of one particle (last vertex not repeated), in frame coordinates."""
-    return [c[:-1] + origin for c in extract_contours(phi) if len(c) >= 4]
 
 
 class ParticleTracker:
