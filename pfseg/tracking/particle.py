@@ -353,7 +353,10 @@ class ParticleTracker:
         with timer("estimate"):
             # 4. estimate
             mean, prob, areas = kernels.weighted_mean_probability(stack, W)
-            est_phi = phis[int(np.argmax(W))] if tc.estimate == "map" else area_preserving(mean, weighted_median(areas, W))
+            if tc.estimate == "map":
+                est_phi = phis[int(np.argmax(W))]
+            else:
+                est_phi = area_preserving(mean, weighted_median(areas, W))
             e = energy(frame, est_phi, flow, edges=edges)
             probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
             ess = weights.ESS
