@@ -127,3 +127,28 @@ def drop_specks(phi, min_area, width):
         return phi
     moved = np.where(flip, np.where(phi < 0, 0.5, -0.5), phi)  # just across the zero level, on the other side
     return reinitialise(moved, width)
+
+
+def area_preserving(mean_phi, area):
+    """The weighted-mean level set shifted so that its region has the particles' typical ``area``.
+
+    ``area`` is the particles' weighted median area: a mean would let a
+    minority that leaked into clutter grow the estimate, and the shift would
+    then add the pixels only those particles cover (a component of its own).
+
+    Averaging the signed distances of particles that disagree in position
+    erodes the region (a pixel is inside the mean only where most particles
+    cover it deeply): with weak evidence the particles spread as the
+    dynamics say, and the unshifted mean shrank the track to nothing while
+    every particle kept its size.  The shift keeps the mean's shape and the
+    particles' size; where they agree it is a fraction of a pixel.
+    """
+    k = int(round(area))
+    flat = mean_phi.ravel()
+    if k <= 0:
+        return mean_phi - (flat.min() - 1.0)
+    if k >= flat.size:
+        return mean_phi - (flat.max() + 1.0)
+    # the k-th smallest value and the next: the zero level between them holds exactly k pixels
+    part = np.partition(flat, (k - 1, k))
+    return mean_phi - 0.5 * (part[k - 1] + part[k])

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..levelset import band_sdf_from_polygons
+from ..levelset import area_preserving, band_sdf_from_polygons
 from ..smc import BACKWARD, ParticleHistory
 from .transition import FrameContours, log_bound, transition_matrix
 
@@ -62,7 +62,7 @@ class _ChainModel:
 
 
 def smoothed_estimate(polygons_of, draws, shape, reach):
-    """Mean signed distance of the drawn particles thresholded at zero, and the fraction of draws covering each pixel.
+    """Mean signed distance of the drawn particles at their median area, and the fraction of draws covering each pixel.
 
     ``polygons_of(i)`` gives particle i's polygons (frame coordinates);
     ``draws`` (R,) the drawn particle indices.  Work is done on the window
@@ -81,12 +81,15 @@ def smoothed_estimate(polygons_of, draws, shape, reach):
     window = tuple(hi - lo)
     mean = np.zeros(window)
     prob = np.zeros(window)
+    areas = []
     for i, c in zip(ids, counts):
         sdf = band_sdf_from_polygons(polys[int(i)], window, reach, origin=lo)
         mean += c * sdf
         prob += c * (sdf < 0)
+        areas.append(int((sdf < 0).sum()))
     R = counts.sum()
-    mask[lo[0]:hi[0], lo[1]:hi[1]] = mean / R < 0
+    # as the filter's estimate: the mean's shape at the draws' median area (a plain mean erodes where they differ)
+    mask[lo[0]:hi[0], lo[1]:hi[1]] = area_preserving(mean / R, float(np.median(np.repeat(areas, counts)))) < 0
     probability[lo[0]:hi[0], lo[1]:hi[1]] = prob / R
     return mask, np.clip(np.round(probability * 255), 0, 255).astype(np.uint8)
 

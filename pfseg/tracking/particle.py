@@ -39,7 +39,7 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import kernels
-from ..levelset import edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
+from ..levelset import area_preserving, edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import evidence, evidence_weight
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
@@ -47,7 +47,7 @@ from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
 from .shape import ShapeMemory
 from .single import fixed_flow
-from .regions import (area_preserving, centroid, distinct_modes, drop_unsupported, mode_groups,
+from .regions import (centroid, distinct_modes, drop_unsupported, mode_groups,
                       moved_without_specks, particle_polygons, presmooth_sigma, presmoothed, symmetric_difference,
                       weighted_median)
 from .window import Window

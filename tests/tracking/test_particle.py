@@ -133,7 +133,7 @@ def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
 
 def test_area_preserving_mean_keeps_the_particles_size():
     from pfseg.levelset import sdf_from_mask
-    from pfseg.tracking.particle import area_preserving
+    from pfseg.levelset import area_preserving
 
     from ..helpers import disk
 
