@@ -1,4 +1,4 @@
-"""Challenge sequences of the kinds in the sources, each with truth masks.
+"""Challenge sequences of the kinds PF-MT is meant for (docs/method.md), each with truth masks.
 
 (a) low contrast with a large non-affine change of shape every frame;
 (b) a static object of intermediate intensity overlapping the object's path;

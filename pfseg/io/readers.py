@@ -1,6 +1,6 @@
 """Readers: every input kind becomes a :class:`Sequence` of float frames in [0, 1] plus geometry.
 
-Input kinds (design.md section 7): a folder of 2-D images, a multi-page
+Input kinds (docs/method.md, section 1): a folder of 2-D images, a multi-page
 TIFF, a 3-D volume SimpleITK reads, a DICOM series folder, a video file.
 """
 

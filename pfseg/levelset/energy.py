@@ -1,4 +1,4 @@
-"""Observation energies of design.md section 3: region (Chan-Vese), edge (geodesic), mixed.
+"""Observation energies of docs/method.md (section 2): region (Chan-Vese), edge (geodesic), mixed.
 
 :class:`Flow` gathers the plain numbers an evolution or an energy
 evaluation needs; it knows nothing of config files.  Region statistics are

@@ -1,4 +1,4 @@
-"""Offline smoothing: backward simulation over the stored particle history (design.md section 5)."""
+"""Offline smoothing: backward simulation over the stored particle history (docs/method.md, section 4)."""
 
 from .smoother import SmoothResult, chains, smooth_history, smoothed_estimate
 from .transition import FrameContours, prepared_contour, transition_matrix

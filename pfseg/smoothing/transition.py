@@ -1,4 +1,4 @@
-"""The contour transition density of design.md section 4, from the stored particle history.
+"""The contour transition density of docs/method.md (section 4), from the stored particle history.
 
 ``p(X_{t+1} | X_t)`` for X = (contour C, effective-basis state v):
 

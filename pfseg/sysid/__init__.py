@@ -1,4 +1,4 @@
-"""System identification (design.md section 6): how many dimensions the deformation uses, and how it evolves."""
+"""System identification (docs/method.md, section 5): how many dimensions the deformation uses, and how it evolves."""
 
 from .analysis import identify
 from .spectrum import effective_dimension, f_min_of, k_from_fmin, power_spectrum

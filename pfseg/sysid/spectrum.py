@@ -1,11 +1,11 @@
-"""The spatial power spectrum of the deformation and the effective dimension K it implies (design.md section 6).
+"""The spatial power spectrum of the deformation and the effective dimension K it implies (docs/method.md, section 5).
 
 The periodogram of each frame's deformation signal (M points around the
 contour) is averaged over frames (Bartlett), or over Welch segments of the
 contour.  ``f_min`` is the smallest frequency such that the power at
 |frequency| above it is at most ``residual`` of the total; by Nyquist the
 deformation then needs ``K = ceil(2 * f_min * M)`` basis points (the
-sources' worked example: M = 178, f_min = 0.0332 gives K = 12).
+worked example in docs/method.md: M = 178, f_min = 0.0332 gives K = 12).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Particle filters on level-set contours: deform PF-MT, affine PF-MT and Condensation.
 
-One filter step (design.md section 4) reads as propose -> mode-track ->
+One filter step (docs/method.md, section 3) reads as propose -> mode-track ->
 reweight -> estimate -> resample:
 
 1. propose: ``v_t = A v_{t-1} + n_t`` in the effective basis, applied to
@@ -417,7 +417,7 @@ class AffinePFMT(ParticleTracker):
 
 
 class Condensation(ParticleTracker):
-    """Affine sampling weighted by the likelihood alone, no mode tracking (the sources' baseline)."""
+    """Affine sampling weighted by the likelihood alone, no mode tracking (the classical baseline)."""
 
     name = "condensation"
     mode_tracking = False
