@@ -23,13 +23,8 @@ from pfseg.config import load_config
 from pfseg.smoothing import smooth_history
 from pfseg.tracking import TRACKERS, run_schedule
 
-from .baselines import BASELINES, run_baseline
+from .baselines import BASELINES, dice, run_baseline
 from .challenges import CASES, make
-
-
-def dice(a, b):
-    total = a.sum() + b.sum()
-    return 1.0 if total == 0 else 2.0 * np.logical_and(a, b).sum() / total
 
 
 SMOOTHED = "+smooth"  # a method name with this suffix: the same track, smoothed offline
@@ -65,7 +60,7 @@ def evaluate(cases, methods, seed=0, overrides=()):
         for method in methods:
             t0 = time.perf_counter()
             if method in BASELINES:
-                masks = run_baseline(BASELINES[method], frames, truth[0])
+                masks = run_baseline(BASELINES[method], frames, {0: truth[0]})
             elif method.endswith(SMOOTHED):
                 masks = run_smoother(trackers[method[:-len(SMOOTHED)]], frames, truth[0], seed, overrides)
             else:

@@ -40,8 +40,16 @@ BASELINES = {"skimage_mcv": mcv_whole_frame, "skimage_mgac": mgac, "skimage_mcv_
              "keep_first_mask": keep_first}
 
 
-def run_baseline(fn, frames, first_mask):
-    masks = [np.asarray(first_mask, bool)]
-    for frame in frames[1:]:
-        masks.append(fn(frame, masks[-1]))
+def dice(a, b):
+    total = int(a.sum()) + int(b.sum())
+    return 1.0 if total == 0 else 2.0 * int(np.logical_and(a, b).sum()) / total
+
+
+def run_baseline(fn, frames, keys):
+    """A per-frame script over pfseg's key-frame schedule: each frame started from its source frame's mask."""
+    from pfseg.tracking.base import schedule
+
+    masks = [None] * len(frames)
+    for target, source in schedule(len(frames), keys):
+        masks[target] = np.asarray(keys[target], bool) if source is None else fn(frames[target], masks[source])
     return np.stack(masks)

@@ -13,9 +13,8 @@ frame's margins; frames are ``background +/- contrast`` inside, blurred, plus
 Gaussian noise of std ``contrast / cnr``.  Truth is the whole object, occluded
 or hidden parts included.
 
-``make_sequence(kind, seed)`` is deterministic in (kind, seed);
-``GENERATOR_VERSION`` changes whenever a generator changes, which invalidates
-cached baseline results.
+``make_sequence(kind, seed)`` is deterministic in (kind, seed); cached
+baseline results are keyed by a hash of this code (``robust.code_hash``).
 """
 
 from __future__ import annotations
@@ -24,8 +23,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
-
-GENERATOR_VERSION = 2
 
 # the ranges every kind draws from unless its own entry in KINDS says otherwise
 COMMON = {

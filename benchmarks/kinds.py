@@ -18,10 +18,17 @@ def _margin(scene, factor=1.5):
     return min(factor * scene.radius + 2, 0.45 * min(scene.shape))
 
 
-def kind_a(rng):  # low contrast, large non-affine change: the ranges of KINDS["a"] do it
-    scene = draw_scene(rng, "a")
-    truth = object_masks(scene, path(rng, scene, _margin(scene)))
-    return plain_frames(scene, rng, truth), truth, {}
+def _plain(kind):
+    """A kind made by its ranges alone (KINDS[kind]): a moving, deforming object and nothing else."""
+    def generate(rng):
+        scene = draw_scene(rng, kind)
+        truth = object_masks(scene, path(rng, scene, _margin(scene)))
+        return plain_frames(scene, rng, truth), truth, {}
+    return generate
+
+
+kind_a = _plain("a")  # low contrast, large non-affine change
+kind_i = _plain("i")  # long sequences
 
 
 def kind_b(rng):
@@ -196,12 +203,6 @@ def kind_h(rng):
                                    ang, (f, 1.0)))
     truth = np.array(truth)
     return plain_frames(scene, rng, truth), truth, {"change": change}
-
-
-def kind_i(rng):  # long: the ranges of KINDS["i"] do it
-    scene = draw_scene(rng, "i")
-    truth = object_masks(scene, path(rng, scene, _margin(scene)))
-    return plain_frames(scene, rng, truth), truth, {}
 
 
 GENERATORS = {"a": kind_a, "b": kind_b, "c": kind_c, "d": kind_d, "e": kind_e, "f": kind_f, "g": kind_g,

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .anatomy import real_case, real_case_names
-from .baselines import BASELINES
+from .baselines import BASELINES, dice, run_baseline
 from .kinds import GENERATORS, make_sequence
 
 HERE = Path(__file__).resolve().parent
@@ -47,19 +47,14 @@ LOST_MIN_PX = 50
 POOR_DICE = 0.8
 DEFAULT_METHODS = ["deform_pfmt", *BASELINES]
 # per-frame numbers of pfseg's report kept in the JSON rows, to study the suspect flags against truth
-FEATURES = ("confidence", "ess", "modes", "region_per_length", "fit", "area_change", "suspect_reasons",
-            "evidence_weight")
-
-
-def dice(a, b):
-    total = int(a.sum()) + int(b.sum())
-    return 1.0 if total == 0 else 2.0 * int(np.logical_and(a, b).sum()) / total
+FEATURES = ("confidence", "ess", "modes", "region_per_length", "fit", "area_change", "area_from_key",
+            "suspect_reasons", "evidence_weight")
 
 
 def code_hash() -> str:
     """Of the code that decides a baseline's result: a change to any of it invalidates the cache."""
     h = hashlib.sha256()
-    for name in ("generators.py", "kinds.py", "baselines.py", "anatomy.py"):
+    for name in ("generators.py", "kinds.py", "baselines.py", "anatomy.py", "robust.py"):
         h.update((HERE / name).read_bytes())
     return h.hexdigest()[:12]
 
@@ -74,16 +69,6 @@ def load_case(case: str):
     seq = make_sequence(case[0], int(case[1:]))
     frames, _ = normalise(seq.frames.copy())  # as pfseg reads a file: robust percentiles to [0, 1]
     return frames, seq.truth, {0: seq.truth[0]}
-
-
-def run_baseline(fn, frames, keys):
-    """A per-frame script over the key-frame schedule pfseg uses: each frame started from its source's mask."""
-    from pfseg.tracking.base import schedule
-
-    masks = [None] * len(frames)
-    for target, source in schedule(len(frames), keys):
-        masks[target] = np.asarray(keys[target], bool) if source is None else fn(frames[target], masks[source])
-    return np.stack(masks)
 
 
 def per_frame(masks, truth):

@@ -30,10 +30,12 @@ def main(argv=None):
         pass
     try:
         from .cli import main as cli_main
+
+        # cli.main answers signals itself; this also covers the moment before it installs its handler
+        cli_main(argv)
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted; no output was written\n")
         sys.exit(INTERRUPTED)
     except _StartupTerminated:
         sys.stderr.write("error: terminated; no output was written\n")
         sys.exit(TERMINATED)
-    cli_main(argv)

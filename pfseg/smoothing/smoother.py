@@ -84,9 +84,10 @@ def smoothed_estimate(polygons_of, draws, shape, reach):
     areas = []
     for i, c in zip(ids, counts):
         sdf = band_sdf_from_polygons(polys[int(i)], window, reach, origin=lo)
+        inside = sdf < 0
         mean += c * sdf
-        prob += c * (sdf < 0)
-        areas.append(int((sdf < 0).sum()))
+        prob += c * inside
+        areas.append(int(inside.sum()))
     R = counts.sum()
     # as the filter's estimate: the mean's shape at the draws' median area (a plain mean erodes where they differ)
     mask[lo[0]:hi[0], lo[1]:hi[1]] = area_preserving(mean / R, float(np.median(np.repeat(areas, counts)))) < 0

@@ -252,7 +252,7 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return union.grown(self.reach + moved + 2.0, frame_shape)
 
-    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, previous=None):
+    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, last_estimate=None):
         """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
 
         ``parent`` is the index in ``state`` of the particle it was moved from.
@@ -265,7 +265,7 @@ class ParticleTracker:
         region energy, so a local leak or cut costs what it gains (a
         band-averaged SDF gap would dilute it).  The region energy is summed
         over the whole window: every particle's, so they compare fairly (a
-        band sum favours shorter contours).  ``previous`` (the last estimate
+        band sum favours shorter contours).  ``last_estimate`` (the last estimate
         on the window, given where the evidence weight is below 1) adds
         ``(1 - evidence) d^2(C, C_prev)``: with little evidence the particles'
         weights are flat, and a cloud free in pose wandered off.
@@ -291,9 +291,9 @@ class ParticleTracker:
             cost += symmetric_difference(phi, sampled)
         if tc.shape_weight > 0:
             cost += tc.shape_weight * symmetric_difference(phi, shape_phi)
-        if previous is not None:
+        if last_estimate is not None:
             # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
-            cost += (1.0 - state.evidence) * symmetric_difference(phi, previous)
+            cost += (1.0 - state.evidence) * symmetric_difference(phi, last_estimate)
         r0, r1, c0, c1 = kernels.region_box(phi)
         box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
         return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
@@ -322,13 +322,13 @@ class ParticleTracker:
             # 2. mode-track, and each particle's cost (both in the worker threads)
             # where the evidence is weak, particles are also measured against the last estimate (its weight
             # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
-            previous = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
+            last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
             # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
             stack = np.empty((self.n,) + frame.shape)
 
             def track(i):
                 out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area,
-                                           previous)
+                                           last_estimate)
                 stack[i] = out[0]
                 return out
 
