@@ -49,6 +49,7 @@ class EnergyConfig:
     edge_lambda: float = _num(0.05, 0.0, 10.0, "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]", lo_open=True)
     balloon: float = _num(0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step")
     presmooth: float = _num(1.0, 0.0, 10.0, "particle trackers: Gaussian std (pixels) of the frames the particles see, at most a third of the key region's inscribed radius; 0 = off")
+    occlusion: str = _choice("neutral", ("neutral", "none"), "particle trackers: pixels that neither the object's nor the surroundings' intensity explains (an occluder beyond both, smoothed) count as neither inside nor outside (neutral), or as they are (none)")
     evidence: str = _choice("measured", ("measured", "full"), "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)")
 
 
@@ -72,6 +73,7 @@ class TrackerConfig:
                                                      "and a second pass with the K it measured"})
     interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points")
     ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
+    motion: str = _choice("measured", ("measured", "fixed"), "particle trackers (stp proposal): the translation velocity's AR coefficient measured from the estimates' velocities, shrunk towards ar_coef (measured), or ar_coef (fixed)")
     translation_noise: float = _num(1.0, 0.0, 100.0, "std of the translation velocity noise, pixels per frame")
     deform_noise: float = _num(0.03, 0.0, 1.0, "std of the normal-deformation noise, as a fraction of the object's equivalent radius")
     affine_noise: float = _num(0.03, 0.0, 1.0, "affine_pfmt/condensation: std of the linear affine parameters per frame")

@@ -28,6 +28,15 @@ EVIDENCE_SIGMA = 2.0
 # at or above this smoothed contrast-to-noise ratio the image energy has its full weight; below it the weight
 # falls as the ratio squared (a Gaussian log-likelihood ratio per pixel grows as CNR^2)
 FULL_EVIDENCE_CNR = 3.0
+# a smoothed pixel this many smoothed-noise spreads beyond both region means is explained by neither region
+UNEXPLAINED_MARGIN = 3.0
+# ... and at least this share of the contrast (in low noise, the blur of the key frame's means is the larger
+# error: the surroundings' mean taken near the outline is pulled towards the object's)
+UNEXPLAINED_CONTRAST = 0.25
+# ... in a connected patch of at least this many pixels (a disk two smoothing widths across) ...
+UNEXPLAINED_MIN_AREA = int(np.pi * (2 * EVIDENCE_SIGMA) ** 2)
+# ... and everything within this many pixels of such a patch (two smoothing widths)
+UNEXPLAINED_REACH = 2 * EVIDENCE_SIGMA
 
 
 @dataclass(frozen=True)
@@ -118,29 +127,105 @@ def means_and_spread(image, sel_in, sel_out):
     return c_in, c_out, spread
 
 
-def evidence(image, mask, band=6.0):
-    """Smoothed contrast-to-noise ratio of a region against the band around it: how much the image says.
+def smoothed_stats(image, mask, band=6.0):
+    """(c_in, c_out, spread) of the image smoothed by ``EVIDENCE_SIGMA`` pixels, around a region.
 
-    The image is smoothed by a Gaussian of ``EVIDENCE_SIGMA`` pixels; the
-    inside pixels deeper than that and the outside pixels between that and
-    ``EVIDENCE_SIGMA + band`` pixels from the contour give two means and
-    their pooled robust spread.  Returns ``|c_in - c_out| / spread`` (inf for
-    a noise-free image).  On the benchmark's synthetic sequences (white
-    noise, CNR 0.7-4 per pixel) it is 5-13; on AAL structures of the Colin27
-    T1 (putamen, caudate, thalamus, hippocampus) 0.1-1.3, where grey matter
-    borders grey matter and the outside holds darker and brighter tissue.
+    The inside pixels deeper than ``EVIDENCE_SIGMA`` and the outside pixels
+    between that and ``EVIDENCE_SIGMA + band`` pixels from the contour give
+    two means and their pooled robust spread (a small or thin region counts
+    all of its pixels).  None when either set is empty.
     """
     mask = np.asarray(mask, bool)
     smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
     phi = sdf_from_mask(mask)
     inside = phi < -EVIDENCE_SIGMA
-    if inside.sum() < 10:  # a small or thin region: all of it
+    if inside.sum() < 10:
         inside = mask
     outside = (phi > EVIDENCE_SIGMA) & (phi < EVIDENCE_SIGMA + band)
     if not inside.any() or not outside.any():
+        return None
+    return means_and_spread(smooth, inside, outside)
+
+
+def evidence(image, mask, band=6.0):
+    """Smoothed contrast-to-noise ratio of a region against the band around it: how much the image says.
+
+    ``|c_in - c_out| / spread`` of :func:`smoothed_stats` (inf for a
+    noise-free image).  On the benchmark's synthetic sequences (white
+    noise, CNR 0.7-4 per pixel) it is 5-13; on AAL structures of the Colin27
+    T1 (putamen, caudate, thalamus, hippocampus) 0.1-1.3, where grey matter
+    borders grey matter and the outside holds darker and brighter tissue.
+    """
+    stats = smoothed_stats(image, mask, band)
+    if stats is None:
         return float("inf")
-    c_in, c_out, spread = means_and_spread(smooth, inside, outside)
+    c_in, c_out, spread = stats
     return abs(c_in - c_out) / spread if spread > 0 else float("inf")
+
+
+def unexplained(image, c_in, c_out, spread, margin=UNEXPLAINED_MARGIN, beyond_inside=True):
+    """Pixels neither region explains: smoothed, they lie beyond both means by ``margin`` spreads (and a quarter
+    of the contrast).
+
+    ``image`` is smoothed by ``EVIDENCE_SIGMA`` pixels and ``spread`` is the
+    noise of that smoothed image (:func:`smoothed_stats`).  A mix of object
+    and surroundings (a blurred boundary, a partial-volume pixel) lies
+    between the two means, so only something that is neither - an
+    occluder darker or brighter than both, a flash - is beyond them.
+    ``beyond_inside=False`` looks only past ``c_out``: for a key region
+    thinner than the smoothing, whose ``c_in`` partial volume has pulled
+    towards ``c_out``, the object's own pixels lie beyond ``c_in``.
+
+    Returns
+    -------
+    (M, N) bool ndarray
+    """
+    smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
+    m = max(margin * spread, UNEXPLAINED_CONTRAST * abs(c_in - c_out))
+    if c_in < c_out:
+        found = smooth > c_out + m
+        if beyond_inside:
+            found |= smooth < c_in - m
+    else:
+        found = smooth < c_out - m
+        if beyond_inside:
+            found |= smooth > c_in + m
+    if not found.any():
+        return found
+    # noise alone crosses the margin now and then, in blobs about a smoothing width across; an occluder is larger
+    labels, n = ndimage.label(found)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    keep = sizes >= UNEXPLAINED_MIN_AREA
+    keep[0] = False
+    found = keep[labels]
+    if not found.any():
+        return found
+    # smoothing pulls an occluder's edge towards its neighbours: its last UNEXPLAINED_REACH pixels are found
+    # here too, or they, raw and nearer one mean than the other, wall the contour off from the occluder
+    return ndimage.binary_dilation(found, structure=_disk(UNEXPLAINED_REACH))
+
+
+def _disk(radius):
+    r = int(np.ceil(radius))
+    y, x = np.mgrid[-r:r + 1, -r:r + 1]
+    return y * y + x * x <= radius * radius
+
+
+def neutralised(image, c_in, c_out, spread, margin=UNEXPLAINED_MARGIN, beyond_inside=True):
+    """``image`` with its :func:`unexplained` pixels set to the midpoint of the means, and those pixels.
+
+    At the midpoint any symmetric potential charges a pixel the same inside
+    as outside: it pushes the contour neither way and does not favour one
+    particle over another, so a contour follows its prior (dynamics, shape
+    memory) there.  Left as they are, an occluder's pixels sit nearer one
+    mean and, with noise, push the hidden part of the contour out or in.
+    """
+    out = unexplained(image, c_in, c_out, spread, margin, beyond_inside)
+    if not out.any():
+        return image, out
+    image = np.array(image, dtype=np.float64)
+    image[out] = 0.5 * (c_in + c_out)
+    return image, out
 
 
 def evidence_weight(cnr):
@@ -170,7 +255,7 @@ def contour_length_and_edge(phi, g=None):
     return float(length), float(edge)
 
 
-def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=None):
+def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=None, hold=None):
     """Total energy E(Y, C) of the zero level of ``phi`` on ``image``.
 
     ``E = w_region * sum_band rho / norm + mu * length + w_edge * integral g ds``,
@@ -179,7 +264,10 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=Non
     statistics, or over the fixed ``window`` (r0, r1, c0, c1) when given:
     compare different contours on one window, since a band sum grows with
     the contour's length.  ``means`` is an optional (c_in, c_out, spread)
-    to use instead of measuring them.
+    to use instead of measuring them.  ``hold`` (M, N), non-zero where the
+    image has no evidence (:func:`unexplained`): the length there is left
+    out as well, so that a contour hidden by an occluder is not charged
+    for keeping its length while the image cannot say where it runs.
 
     Returns
     -------
@@ -200,10 +288,23 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=Non
         else:
             r0, r1, c0, c1 = (int(v) for v in window)
             region = kernels.window_energy(image, phi, c_in, c_out, code, scale, r0, r1, c0, c1) / norm
+    if hold is not None and region > 0:
+        # a held pixel holds the midpoint of the means and costs the same inside and outside: leave it out, so
+        # the fit is that of what the image shows
+        held = np.asarray(hold, bool)
+        if window is None:
+            n_held = int((held & (np.abs(phi) < band)).sum())
+        else:
+            r0, r1, c0, c1 = (int(v) for v in window)
+            n_held = int(held[r0:r1, c0:c1].sum())
+        code = kernels.POTENTIAL_CODES[flow.potential]
+        region = max(region - n_held * kernels.rho(0.5 * abs(c_in - c_out), code, scale) / norm, 0.0)
     g = None
     if flow.w_edge > 0:
         g = edges[0] if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)[0]
     length, edge = contour_length_and_edge(phi, g)
+    if hold is not None:
+        length = contour_length_and_edge(phi, 1.0 - np.asarray(hold, dtype=np.float64))[1]
     total = flow.w_region * region + flow.mu * length + flow.w_edge * edge
     return {"total": float(total), "region": float(region), "length": length, "edge": edge,
             "c_in": c_in, "c_out": c_out}

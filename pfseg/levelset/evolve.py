@@ -15,7 +15,7 @@ def band_indices(phi, width):
 
 
 def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
-           anchor=None, anchor_weight=0.0, reinit_start=True, speck_area=0.0):
+           anchor=None, anchor_weight=0.0, reinit_start=True, speck_area=0.0, hold=None):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
     Parameters
@@ -46,6 +46,10 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     speck_area : float
         Inside components and holes smaller than this many pixels are
         dropped at the end (noise grows them; see :func:`drop_specks`).
+    hold : (M, N) bool ndarray, optional
+        Pixels without evidence (:func:`~pfseg.levelset.energy.unexplained`):
+        there only the anchor's pull moves the contour, neither the image
+        nor the length term.
 
     Returns
     -------
@@ -81,12 +85,18 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         anchor = np.ascontiguousarray(anchor, dtype=np.float64)
         if anchor.shape != phi.shape:
             raise ValueError(f"anchor must have the shape of phi {phi.shape}, got {anchor.shape}")
+    if hold is None:
+        hold = np.zeros((1, 1), dtype=np.uint8)
+    else:
+        hold = np.ascontiguousarray(hold, dtype=np.uint8)
+        if hold.shape != phi.shape:
+            raise ValueError(f"hold must have the shape of phi {phi.shape}, got {hold.shape}")
     if flow.stats == "fixed":
         # the means never change: the whole evolution is one compiled call, free of the GIL
         c_in, c_out, spread = region_stats(image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         return kernels.evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, code, scale, norm, flow.w_region,
-                                    flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt,
+                                    flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), hold, dt,
                                     float(band_width), float(reach), int(iterations), int(reinit_every),
                                     float(speck_area))
     done = 0
@@ -98,7 +108,7 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         steps = min(reinit_every, iterations - done)
         kernels.band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm, flow.w_region,
-                           flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), dt, reach, steps)
+                           flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), hold, dt, reach, steps)
         done += steps
         phi = np.ascontiguousarray(reinitialise(phi, reach))
     return drop_specks(phi, speck_area, reach) if speck_area > 0 else phi

@@ -149,7 +149,7 @@ def curvature_at(phi, i, j):
 
 @njit(cache=True, nogil=True)
 def band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
-               w_region, w_edge, mu, balloon, anchor, anchor_weight):
+               w_region, w_edge, mu, balloon, anchor, anchor_weight, hold):
     """Level-set velocity ``d phi / dt`` at the band pixels ``(rows[k], cols[k])``.
 
     ``phi_t = |grad phi| (w_region F + mu kappa + w_edge g (kappa - balloon))
@@ -158,11 +158,18 @@ def band_speed(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
     gradient descent on the Chan-Vese + length + geodesic energy for a level
     set that is negative inside, plus the pull ``d^2(C, C_hat) / Delta_r``
     towards an anchor level set (the sampled contour of mode tracking).
+    Where ``hold`` (uint8, the shape of ``phi``; any other shape: nowhere)
+    is non-zero only the pull acts: pixels without evidence (an occluder)
+    leave the contour to its prior.
     """
     out = np.empty(rows.shape[0])
+    held = hold.shape[0] == phi.shape[0] and hold.shape[1] == phi.shape[1]
     for k in range(rows.shape[0]):
         i = rows[k]
         j = cols[k]
+        if held and hold[i, j]:
+            out[k] = -anchor_weight * (phi[i, j] - anchor[i, j]) if anchor_weight > 0.0 else 0.0
+            continue
         kappa, pr, pc, grad = curvature_at(phi, i, j)
         force = mu * kappa
         if w_region > 0.0:
@@ -189,7 +196,7 @@ def apply_update(phi, rows, cols, speed, dt, clamp):
 
 @njit(cache=True, nogil=True)
 def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm,
-               w_region, w_edge, mu, balloon, anchor, anchor_weight, dt, clamp, n_steps):
+               w_region, w_edge, mu, balloon, anchor, anchor_weight, hold, dt, clamp, n_steps):
     """``n_steps`` explicit steps of :func:`band_speed` + :func:`apply_update` on one band, in place.
 
     One call instead of 2 * n_steps from Python: no interpreter work and no
@@ -212,10 +219,14 @@ def band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scal
     speed = np.empty(B)
     found = np.empty(B, dtype=np.int64)
     values = np.empty(B)
+    held = hold.shape[0] == phi.shape[0] and hold.shape[1] == phi.shape[1]
     for _ in range(n_steps):
         for k in range(B):
             i = rows[k]
             j = cols[k]
+            if held and hold[i, j]:
+                speed[k] = -anchor_weight * (phi[i, j] - anchor[i, j]) if anchor_weight > 0.0 else 0.0
+                continue
             kappa, pr, pc, grad = curvature_at(phi, i, j)
             force = mu * kappa
             if w_region > 0.0:
@@ -653,7 +664,7 @@ def flip_specks(phi, min_area):
 
 @njit(cache=True, nogil=True)
 def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon,
-                 anchor, anchor_weight, dt, band_width, reach, iterations, reinit_every, speck_area):
+                 anchor, anchor_weight, hold, dt, band_width, reach, iterations, reinit_every, speck_area):
     """A whole narrow-band evolution with fixed region means, in one call (no GIL, no interpreter).
 
     ``reinit_every`` steps of :func:`band_steps` on the band |phi| < band_width,
@@ -674,7 +685,7 @@ def evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w
             break
         steps = min(reinit_every, iterations - done)
         band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge,
-                   mu, balloon, anchor, anchor_weight, dt, reach, steps)
+                   mu, balloon, anchor, anchor_weight, hold, dt, reach, steps)
         done += steps
         if done < iterations:
             phi = signed_distance(phi, inner)

@@ -99,6 +99,7 @@ class FrameContours:
         self.following = np.concatenate([p[4] + o for p, o in zip(prepared, self.offsets[:-1])]).astype(np.int64)
         self.areas = np.array([p[5] for p in prepared])
         self.centres = np.array([p[6] for p in prepared])
+        self.index = int(frame.index)
         self.states = np.asarray(frame.states, dtype=float)
         self.log_weights = np.asarray(frame.log_weights, dtype=float)
 
@@ -128,7 +129,8 @@ def transition_matrix(source: FrameContours, target: FrameContours, model: dict,
     """(N_source, N_target) matrix of ``log p(x_target^j | x_source^i)`` for one step of a run from ``key``."""
     run = model["keys"][str(int(key))]
     std = np.asarray(run["noise_std"], dtype=float)
-    a = float(model["ar_coef"])
+    # the AR coefficients the filter used for this step (the translation's is measured per frame), or ar_coef
+    a = np.asarray(model.get("ar", {}).get(str(target.index), model["ar_coef"]), dtype=float)
     # the Gauss-Markov velocity term
     diff = (target.states[None, :, :] - a * source.states[:, None, :]) / std
     log_velocity = -0.5 * (diff**2).sum(axis=2) - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi)

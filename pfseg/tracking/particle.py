@@ -40,14 +40,15 @@ import numpy as np
 from ..config import Config
 from ..levelset import kernels
 from ..levelset import area_preserving, edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
-from ..levelset.energy import evidence, evidence_weight
+from ..levelset.energy import UNEXPLAINED_REACH, evidence, evidence_weight, neutralised, smoothed_stats
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
+from .motion import Persistence
 from .shape import ShapeMemory
 from .single import fixed_flow
-from .regions import (centroid, distinct_modes, drop_unsupported, mode_groups,
+from .regions import (centroid, held_share, remembered_size, distinct_modes, drop_unsupported, mode_groups,
                       moved_without_specks, particle_polygons, presmooth_sigma, presmoothed, symmetric_difference,
                       weighted_median)
 from .window import Window
@@ -72,6 +73,10 @@ class FilterState:
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
     evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
     presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
+    unexplained_spread: float | None = None  # energy.occlusion: the key frame's smoothed noise (None: off)
+    size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
+    beyond_inside: bool = True  # unexplained pixels may lie past c_in too (False for a key region thinner than that)
+    motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
 
 
 class ParticleTracker:
@@ -128,6 +133,12 @@ class ParticleTracker:
         cnr = evidence(image, mask, self.config.energy.stats_band)
         sigma = presmooth_sigma(mask, self.config.energy.presmooth)
         image = presmoothed(image, sigma)
+        spread, beyond_inside = None, True
+        if self.config.energy.occlusion == "neutral":
+            stats = smoothed_stats(image, mask, self.config.energy.stats_band)
+            spread = None if stats is None else stats[2]
+            # a key region thinner than the smoothing has a c_in pulled towards c_out: its own pixels lie past it
+            beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
         flow = self.base_flow
         if flow.stats == "fixed":
             flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
@@ -149,7 +160,8 @@ class ParticleTracker:
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
-                            evidence=w, presmooth=sigma)
+                            evidence=w, presmooth=sigma, unexplained_spread=spread, size=float(shape.area),
+                            beyond_inside=beyond_inside, motion=Persistence(centres=(shape.centre,)))
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -201,7 +213,15 @@ class ParticleTracker:
                          - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
             return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
-        return tc.ar_coef * state.v + noise, np.arange(self.n), None
+        return self._ar(state) * state.v + noise, np.arange(self.n), None
+
+    def _ar(self, state):
+        """(d,) AR coefficients of the dynamics: ``ar_coef``, the translation's measured (``tracker.motion``)."""
+        tc = self.config.tracker
+        a = np.full(self.basis.dim, tc.ar_coef)
+        if tc.motion == "measured":
+            a[self.basis.translation] = state.motion.coefficient(tc.ar_coef, tc.translation_noise)
+        return a
 
     def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
         """css: the heaviest modes of this frame's particles as a Gaussian mixture over the next basis state.
@@ -252,7 +272,8 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return union.grown(self.reach + moved + 2.0, frame_shape)
 
-    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, last_estimate=None):
+    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, last_estimate=None,
+                        hold=None, prior=(None, 0.0)):
         """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
 
         ``parent`` is the index in ``state`` of the particle it was moved from.
@@ -276,7 +297,7 @@ class ParticleTracker:
         tc, ls = self.config.tracker, self.config.levelset
         rotation, shape_phi = state.rotations[parent], sampled
         if tc.shape_weight > 0:
-            carried, rotation = state.shape.carried(sampled, rotation, window)
+            carried, rotation = state.shape.carried(sampled, rotation, window, *prior)
             shape_phi = sampled if carried is None else carried
         phi = sampled
         if self.mode_tracking and tc.mt_iterations > 0:
@@ -284,9 +305,15 @@ class ParticleTracker:
             anchor = (sampled + tc.shape_weight * shape_phi) / (1.0 + tc.shape_weight)
             phi = evolve(sampled, frame, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
                          reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
-                         anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area)
+                         anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area,
+                         hold=hold)
+            if hold is not None and prior[1] > 0 and tc.shape_weight > 0:
+                # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
+                fitted = state.shape.fitted_to_seen(phi, hold, rotation, window, *prior)
+                if fitted is not None:
+                    phi = reinitialise(np.where(hold > 0, fitted, phi), self.reach)
             phi = drop_unsupported(phi, sampled, self.reach)
-        cost = energy(frame, phi, flow, edges=edges, window=(0, frame.shape[0], 0, frame.shape[1]))["total"]
+        cost = energy(frame, phi, flow, edges=edges, window=(0, frame.shape[0], 0, frame.shape[1]), hold=hold)["total"]
         if self.mode_tracking:
             cost += symmetric_difference(phi, sampled)
         if tc.shape_weight > 0:
@@ -307,9 +334,19 @@ class ParticleTracker:
             flow = self._frame_flow(image, state.flow, state.estimate)
             # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
             v, parents, correction = self._propose(state)
+            if correction is None:  # what the smoother's transition density needs of this step
+                self.history.model.setdefault("ar", {})[str(int(index))] = [float(a) for a in self._ar(state)]
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
+            hold = None
+            if state.unexplained_spread is not None:
+                # what neither region explains (an occluder) is neutral: the hidden contour follows its prior
+                frame, hold = neutralised(frame, *flow.fixed_means, state.unexplained_spread,
+                                          beyond_inside=state.beyond_inside)
+                hold = hold.astype(np.uint8) if hold.any() else None
+            share = held_share(state.estimate, window, hold)
+            prior = (state.size, share)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
             previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
@@ -328,7 +365,7 @@ class ParticleTracker:
 
             def track(i):
                 out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area,
-                                           last_estimate)
+                                           last_estimate, hold, prior)
                 stack[i] = out[0]
                 return out
 
@@ -357,11 +394,16 @@ class ParticleTracker:
                 est_phi = phis[int(np.argmax(W))]
             else:
                 est_phi = area_preserving(mean, weighted_median(areas, W))
-            e = energy(frame, est_phi, flow, edges=edges)
+            e = energy(frame, est_phi, flow, edges=edges, hold=hold)
             probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
             ess = weights.ESS
             estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
             modes = distinct_modes(stack, W, areas=areas)
+            # the believed size follows the estimate where the image shows the outline, and keeps where it does not
+            hidden = held_share(estimate, window, hold)
+            size = remembered_size(state.size, float((estimate < 0).sum()), hidden)
+            est_centre = centroid(est_phi)
+            motion = state.motion.updated(None if est_centre is None else est_centre + window.origin, hidden)
 
         with timer("history"):
             self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
@@ -373,7 +415,9 @@ class ParticleTracker:
                 resampled = False
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
-                                        evidence=state.evidence, presmooth=state.presmooth)
+                                        evidence=state.evidence, presmooth=state.presmooth,
+                                        unexplained_spread=state.unexplained_spread, size=size,
+                                        beyond_inside=state.beyond_inside, motion=motion)
         else:
             with timer("resample"):
                 # 5. resample
@@ -382,14 +426,17 @@ class ParticleTracker:
                 new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights,
                                         ancestors, state.flow, estimate, state.scale, state.shape,
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
-                                        evidence=state.evidence, presmooth=state.presmooth)
+                                        evidence=state.evidence, presmooth=state.presmooth,
+                                        unexplained_spread=state.unexplained_spread, size=size,
+                                        beyond_inside=state.beyond_inside, motion=motion)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
                                     "evidence_weight": round(state.evidence, 4),
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / max(e["length"], 1.0),
-                                    "window_px": int(frame.size)})
+                                    "window_px": int(frame.size), "unexplained_px": 0 if hold is None else int(hold.sum()),
+                                    "hidden_share": round(hidden, 3)})
         return new_state, result
 
     def close(self):

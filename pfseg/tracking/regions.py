@@ -119,3 +119,30 @@ def centroid(phi):
 def particle_polygons(phi, origin):
     """Closed zero-level polygons of one particle (last vertex not repeated), in frame coordinates."""
     return [c[:-1] + origin for c in extract_contours(phi) if len(c) >= 4]
+
+
+def held_share(estimate, window, hold):
+    """Share of the last estimate's outline on ``hold`` pixels (no evidence there); 0 without them.
+
+    ``estimate`` is the last estimate's level set on the whole frame,
+    ``hold`` (on ``window``) the pixels no region explains, or None.
+    """
+    if hold is None:
+        return 0.0
+    est = np.ascontiguousarray(estimate[window.slices])
+    length, held = kernels.length_and_edge(est, np.ascontiguousarray(hold, dtype=np.float64), True)
+    return float(held / length) if length > 0 else 0.0
+
+
+def remembered_size(size, area, share):
+    """The believed area after an estimate of ``area`` whose outline is ``share`` unseen (geometric blend).
+
+    Where the image shows the outline the estimate sets the size; where an
+    occluder hides it the size is kept, so the hidden part is not lost
+    along with the view of it.
+    """
+    if area <= 0:
+        return size
+    if size <= 0:
+        return area
+    return float(np.exp((1.0 - share) * np.log(area) + share * np.log(size)))

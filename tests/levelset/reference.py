@@ -56,8 +56,8 @@ def _shift(a, dr, dc):
 
 
 def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_edge, mu, balloon,
-          anchor=None, anchor_weight=0.0):
-    """Dense d phi / dt of the same scheme as kernels.band_speed."""
+          anchor=None, anchor_weight=0.0, hold=None):
+    """Dense d phi / dt of the same scheme as kernels.band_speed (only the pull where ``hold``)."""
     pr = 0.5 * (_shift(phi, 1, 0) - _shift(phi, -1, 0))
     pc = 0.5 * (_shift(phi, 0, 1) - _shift(phi, 0, -1))
     prr = _shift(phi, 1, 0) - 2 * phi + _shift(phi, -1, 0)
@@ -73,6 +73,8 @@ def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_e
         force = force + w_edge * g * (kappa - balloon)
         advect = w_edge * (g_r * pr + g_c * pc)
     out = force * np.sqrt(g2) + advect
+    if hold is not None:
+        out = np.where(hold, 0.0, out)
     if anchor_weight > 0:
         out = out - anchor_weight * (phi - anchor)
     return out

@@ -166,7 +166,8 @@ def test_fixed_means_evolution_in_one_call_equals_the_step_by_step_loop():
         rows, cols = np.nonzero(np.abs(phi) < 4.0)
         steps = min(5, 23 - done)
         kernels.band_steps(phi, image, empty, empty, empty, rows.astype(np.int64), cols.astype(np.int64), 0.7, 0.3,
-                           kernels.TRUNCATED, scale, norm, 1.0, 0.0, 0.2, 0.0, anchor, 0.02, 0.4, 7.0, steps)
+                           kernels.TRUNCATED, scale, norm, 1.0, 0.0, 0.2, 0.0, anchor, 0.02,
+                           np.zeros((1, 1), dtype=np.uint8), 0.4, 7.0, steps)
         done += steps
         phi = reinitialise(phi, 7.0)
     np.testing.assert_array_equal(got, phi)

@@ -13,6 +13,7 @@ from . import reference as ref
 from ..helpers import disk
 
 POTENTIALS = list(kernels.POTENTIAL_CODES)
+NO_HOLD = np.zeros((1, 1), dtype=np.uint8)  # a hold map of another shape than phi: held nowhere
 
 
 @pytest.mark.parametrize("kind", POTENTIALS)
@@ -69,8 +70,15 @@ def test_band_speed_matches_dense_reference(kind, weights):
     code = kernels.POTENTIAL_CODES[kind]
     anchor = phi + rng.normal(0, 0.5, shape)
     got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
-                             w_region, w_edge, mu, balloon, anchor, 0.3)
+                             w_region, w_edge, mu, balloon, anchor, 0.3, NO_HOLD)
     want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon, anchor, 0.3)
+    np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
+    # held pixels (no evidence there) move by the pull alone
+    hold = (rng.random(shape) < 0.3).astype(np.uint8)
+    got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
+                             w_region, w_edge, mu, balloon, anchor, 0.3, hold)
+    want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon, anchor, 0.3,
+                     hold=hold.astype(bool))
     np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
 
 
@@ -171,7 +179,8 @@ def test_band_steps_equals_step_by_step_updates():
     rows, cols = (a.astype(np.int64) for a in np.nonzero(np.abs(phi) < 4))
     g = g_r = g_c = np.zeros((1, 1))
     anchor = phi.copy()
-    args = (0.8, 0.2, kernels.POTENTIAL_CODES["truncated"], 0.25, 0.36, 1.0, 0.0, 0.2, 0.0, anchor, 0.05)
+    hold = (rng.random(shape) < 0.2).astype(np.uint8)
+    args = (0.8, 0.2, kernels.POTENTIAL_CODES["truncated"], 0.25, 0.36, 1.0, 0.0, 0.2, 0.0, anchor, 0.05, hold)
     by_steps = phi.copy()
     for _ in range(7):
         speed = kernels.band_speed(by_steps, image, g, g_r, g_c, rows, cols, *args)
@@ -182,7 +191,7 @@ def test_band_steps_equals_step_by_step_updates():
     np.testing.assert_array_equal(at_once, by_steps)
     # and with the edge terms
     g, g_r, g_c = edge_map(image, 1.0, 0.1)
-    args = (0.8, 0.2, kernels.POTENTIAL_CODES["lorentzian"], 0.25, 0.36, 0.7, 0.3, 0.2, 0.1, anchor, 0.05)
+    args = (0.8, 0.2, kernels.POTENTIAL_CODES["lorentzian"], 0.25, 0.36, 0.7, 0.3, 0.2, 0.1, anchor, 0.05, NO_HOLD)
     by_steps, at_once = phi.copy(), phi.copy()
     for _ in range(7):
         speed = kernels.band_speed(by_steps, image, g, g_r, g_c, rows, cols, *args)

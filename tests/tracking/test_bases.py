@@ -101,6 +101,32 @@ def test_shape_memory_follows_affine_pose():
     assert abs(rotation) < 0.05 and dice(carried < 0, shifted) > 0.97
 
 
+def test_shape_memory_keeps_the_believed_size_for_the_hidden_share():
+    key = np.zeros((90, 90), bool)
+    key[35:55, 25:65] = True  # 800 px, oriented
+    memory = ShapeMemory(sdf_from_mask(key), key, 7.0)
+    seen = np.zeros_like(key)
+    seen[35:55, 25:45] = True  # the left half is all that is still seen
+    area = lambda phi: int((phi < 0).sum())
+    assert abs(area(memory.carried(seen)[0]) - 400) < 40  # alone, it carries the key shape at the seen size
+    # half the outline hidden: the geometric mean of the seen size and the believed one
+    assert abs(area(memory.carried(seen, prior_area=800, prior_share=0.5)[0]) - np.sqrt(400 * 800)) < 40
+    assert abs(area(memory.carried(seen, prior_area=800, prior_share=1.0)[0]) - 800) < 60
+    disk_key = disk((90, 90), 45, 45, 12)  # not oriented: the scale alone
+    round_memory = ShapeMemory(sdf_from_mask(disk_key), disk_key, 7.0)
+    small = disk((90, 90), 45, 45, 6)
+    assert abs(area(round_memory.carried(small, prior_area=disk_key.sum(), prior_share=1.0)[0]) - disk_key.sum()) < 20
+
+
+def test_remembered_size_follows_what_is_seen_and_keeps_what_is_hidden():
+    from pfseg.tracking.regions import remembered_size
+
+    assert remembered_size(800.0, 400.0, 0.0) == pytest.approx(400.0)
+    assert remembered_size(800.0, 400.0, 1.0) == pytest.approx(800.0)
+    assert remembered_size(800.0, 200.0, 0.5) == pytest.approx(400.0)
+    assert remembered_size(800.0, 0.0, 0.2) == 800.0 and remembered_size(0.0, 300.0, 0.9) == 300.0
+
+
 @pytest.mark.parametrize("kind", ["spline", "fourier"])
 @pytest.mark.parametrize("K", [3, 8, 9])
 def test_periodic_values_equal_the_basis_matrix(kind, K):

@@ -5,7 +5,7 @@ from pfseg.config import load_config
 from pfseg.tracking import TRACKERS, assess, run_schedule
 from pfseg.tracking.particle import distinct_modes
 
-from ..helpers import dice, moving_disk_sequence
+from ..helpers import dice, disk, moving_disk_sequence
 
 PF_METHODS = ["deform_pfmt", "affine_pfmt", "condensation"]
 
@@ -169,3 +169,25 @@ def test_without_evidence_the_track_keeps_the_outline():
     _, full = track("deform_pfmt", frames, np.stack([ellipse] * 12), extra=("energy.evidence=full",))
     full_areas = full.masks.sum(axis=(1, 2))
     assert full_areas.min() < 0.8 * ellipse.sum() or full_areas.max() > 1.25 * ellipse.sum(), full_areas
+
+
+def occluder_sequence(noise=0.08, seed=0):
+    """A dark disk moving right under a bright bar wider than itself (columns 40-57), noisy background."""
+    rng = np.random.default_rng(seed)
+    shape = (50, 96)
+    truth = np.stack([disk(shape, 25, 14 + 2.0 * t, 7) for t in range(18)])
+    clean = np.where(truth, 0.3, 0.5)
+    clean[:, :, 40:58] = 0.85
+    return np.clip(clean + rng.normal(0, noise, clean.shape), 0, 1), truth
+
+
+def test_an_occluder_hides_part_of_the_object_without_taking_it_away():
+    """Frames 8-15 hide a growing part of the disk: the hidden part follows the prior, not the bar's edge."""
+    frames, truth = occluder_sequence()
+    _, result = track("deform_pfmt", frames, truth)
+    hidden = [dice(m, t) for m, t in zip(result.masks[8:16], truth[8:16])]
+    assert np.mean(hidden) > 0.85 and min(hidden) > 0.75, hidden
+    assert max(result.frames[t].extra["hidden_share"] for t in range(8, 16)) > 0.7
+    # counted as they are, the bar's pixels (nearer the background's mean) push the contour out of it
+    _, plain = track("deform_pfmt", frames, truth, extra=("energy.occlusion=none",))
+    assert np.mean([dice(m, t) for m, t in zip(plain.masks[8:16], truth[8:16])]) < np.mean(hidden) - 0.1

@@ -1,0 +1,43 @@
+import numpy as np
+import pytest
+
+from pfseg.tracking.motion import HISTORY, MAX_HIDDEN, Persistence
+
+
+def run(centres, hidden=None):
+    p = Persistence()
+    for t, c in enumerate(centres):
+        p = p.updated(c, 0.0 if hidden is None else hidden[t])
+    return p
+
+
+def test_a_steady_motion_seen_through_jitter_is_persistent():
+    rng = np.random.default_rng(0)
+    t = np.arange(40)[:, None]
+    centres = np.hstack([20 + 0.7 * t, 30 + 1.9 * t]) + rng.normal(0, 0.3, (40, 2))  # 2 px/frame, 0.3 px jitter
+    a = run(centres).coefficient(0.7, 1.0)
+    assert a > 0.95
+    # one-frame velocities would read about 0.86 here (the jitter's bias the two-frame displacements avoid)
+    v = np.diff(centres, axis=0)
+    assert (v[1:] * v[:-1]).sum() / (v[:-1] ** 2).sum() < 0.9
+
+
+def test_jitter_in_place_is_not_persistent_and_little_data_keeps_the_prior():
+    rng = np.random.default_rng(1)
+    jitter = 40 + rng.normal(0, 1.5, (60, 2))
+    assert run(jitter).coefficient(0.7, 1.0) < 0.4
+    assert run(jitter[:3]).coefficient(0.7, 1.0) == pytest.approx(0.7)  # no two-frame pairs yet
+    assert Persistence().coefficient(0.7, 1.0) == pytest.approx(0.7)
+    still = np.full((30, 2), 12.0)  # no motion at all: no evidence either way
+    assert run(still).coefficient(0.7, 1.0) == pytest.approx(0.7)
+
+
+def test_hidden_or_lost_frames_break_the_chain():
+    t = np.arange(12)[:, None]
+    centres = np.hstack([10 + 2.0 * t, 10 + 0.0 * t])
+    hidden = np.zeros(12)
+    hidden[5] = MAX_HIDDEN + 0.1
+    seen = run(centres)
+    broken = run(centres, hidden)
+    assert broken.sxx < seen.sxx and len(broken.centres) == min(HISTORY, 12 - 6)
+    assert run([*centres[:4], None]).centres == ()
