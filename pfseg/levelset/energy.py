@@ -33,8 +33,8 @@ UNEXPLAINED_MARGIN = 3.0
 # ... and at least this share of the contrast (in low noise, the blur of the key frame's means is the larger
 # error: the surroundings' mean taken near the outline is pulled towards the object's)
 UNEXPLAINED_CONTRAST = 0.25
-# ... in a connected patch of at least this many pixels (a disk two smoothing widths across) ...
-UNEXPLAINED_MIN_AREA = int(np.pi * (2 * EVIDENCE_SIGMA) ** 2)
+# ... in a connected patch of at least this many pixels (a disk of radius three smoothing widths) ...
+UNEXPLAINED_MIN_AREA = int(np.pi * (3 * EVIDENCE_SIGMA) ** 2)
 # ... and everything within this many pixels of such a patch (two smoothing widths)
 UNEXPLAINED_REACH = 2 * EVIDENCE_SIGMA
 
