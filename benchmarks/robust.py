@@ -48,7 +48,7 @@ POOR_DICE = 0.8
 DEFAULT_METHODS = ["deform_pfmt", *BASELINES]
 # per-frame numbers of pfseg's report kept in the JSON rows, to study the suspect flags against truth
 FEATURES = ("confidence", "ess", "modes", "region_per_length", "fit", "area_change", "area_from_key",
-            "suspect_reasons", "evidence_weight", "hidden_share")
+            "suspect_reasons", "evidence_weight", "hidden_share", "shape_from_key")
 
 
 def code_hash() -> str:

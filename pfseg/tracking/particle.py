@@ -403,6 +403,11 @@ class ParticleTracker:
             hidden = held_share(estimate, window, hold)
             size = remembered_size(state.size, float((estimate < 0).sum()), hidden)
             est_centre = centroid(est_phi)
+            # how far the estimate's shape is from the key shape at its own affine pose (a scale or viewpoint
+            # change is not, a glued neighbour or a lost part is): for the suspect flags
+            carried, _ = state.shape.carried(est_phi, float(rotations[int(np.argmax(W))]), window)
+            est_area = float((est_phi < 0).sum())
+            shape_from_key = symmetric_difference(est_phi, carried) / est_area if carried is not None and est_area else 1.0
             motion = state.motion.updated(None if est_centre is None else est_centre + window.origin, hidden)
 
         with timer("history"):
@@ -436,7 +441,7 @@ class ParticleTracker:
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / max(e["length"], 1.0),
                                     "window_px": int(frame.size), "unexplained_px": 0 if hold is None else int(hold.sum()),
-                                    "hidden_share": round(hidden, 3)})
+                                    "hidden_share": round(hidden, 3), "shape_from_key": round(shape_from_key, 3)})
         return new_state, result
 
     def close(self):

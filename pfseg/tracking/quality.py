@@ -13,7 +13,13 @@ Five signs, each scored in [0, 1]; the confidence is the smallest:
   change").
 - area from the key: the relative difference of area from the key frame of
   its run. Score 1 up to 30 %, 0 at 70 %; suspect above 50 % ("area far from
-  the key frame's"): a leak or a loss that came on slowly.
+  the key frame's"): a leak or a loss that came on slowly. Where the tracker
+  measures the shape against the key shape at the estimate's own affine
+  pose (``shape_from_key``, the symmetric difference over the area), this
+  sign counts only when that is above 0.2: an object that really grew,
+  shrank or turned keeps its shape, a glued neighbour or a lost part does
+  not (on the development seeds it took the flag's precision on synthetic
+  sequences from 0.34 to 0.41 at recall 0.78 -> 0.76).
 - evidence: the weight the image energy got at the key frame
   (``energy.evidence``); suspect below 0.5 ("weak evidence: the contour
   follows the prior").
@@ -45,6 +51,7 @@ FIT_SUSPECT, FIT_ZERO = 2.0, 3.0
 ESS_SUSPECT, ESS_FULL = 0.05, 0.1
 STEP_FULL, STEP_SUSPECT, STEP_ZERO = 0.2, 0.4, 0.6
 KEY_FULL, KEY_SUSPECT, KEY_ZERO = 0.3, 0.5, 0.7
+SHAPE_SUSPECT = 0.2
 WEAK_EVIDENCE = 0.5
 
 
@@ -77,9 +84,11 @@ def assess(results, n_particles: int):
         if change > STEP_SUSPECT:
             reasons.append("sudden area change")
         from_key = abs(r.area - key.area) / max(key.area, 1)
-        scores.append(_falling(from_key, KEY_FULL, KEY_ZERO))
-        if from_key > KEY_SUSPECT:
-            reasons.append("area far from the key frame's")
+        # a change of size that keeps the key's shape is the object's own (scale, viewpoint, shrinking away)
+        if r.extra.get("shape_from_key", float("inf")) > SHAPE_SUSPECT:
+            scores.append(_falling(from_key, KEY_FULL, KEY_ZERO))
+            if from_key > KEY_SUSPECT:
+                reasons.append("area far from the key frame's")
         evidence = r.extra.get("evidence_weight", 1.0)
         scores.append(float(evidence))
         if evidence < WEAK_EVIDENCE:

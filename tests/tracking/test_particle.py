@@ -106,9 +106,15 @@ def test_quality_flags_drift(sequence):
         f.mask = np.zeros_like(f.mask)
         f.mask.flat[: int(key_area * (1 + 0.2 * t))] = True
         f.extra["evidence_weight"] = 1.0
+        f.extra["shape_from_key"] = 0.5  # the leak does not keep the key's shape
     assess(result.frames, 16)
     flags = [("area far from the key frame's" in f.extra["suspect_reasons"]) for f in result.frames]
     assert flags == [False, False, False, True, True, True] and not result.frames[2].extra["suspect"]
+    # the same growth keeping the key's shape is the object's own (a scale or viewpoint change)
+    for f in result.frames[1:]:
+        f.extra["shape_from_key"] = 0.05
+    assess(result.frames, 16)
+    assert not any(f.extra["suspect"] for f in result.frames)
     # and every frame of a run whose key frame gave little evidence
     for f in result.frames[1:]:
         f.extra["evidence_weight"] = 0.2
