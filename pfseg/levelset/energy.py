@@ -28,11 +28,12 @@ EVIDENCE_SIGMA = 2.0
 # at or above this smoothed contrast-to-noise ratio the image energy has its full weight; below it the weight
 # falls as the ratio squared (a Gaussian log-likelihood ratio per pixel grows as CNR^2)
 FULL_EVIDENCE_CNR = 3.0
-# a smoothed pixel this many smoothed-noise spreads beyond both region means is explained by neither region
-UNEXPLAINED_MARGIN = 3.0
-# ... and at least this share of the contrast (in low noise, the blur of the key frame's means is the larger
-# error: the surroundings' mean taken near the outline is pulled towards the object's)
-UNEXPLAINED_CONTRAST = 0.25
+# a smoothed pixel beyond the 1st-99th percentiles of what the key frame showed in and around the region, by
+# this many smoothed-noise spreads ...
+EXPLAINED_PERCENTILES = (1.0, 99.0)
+UNEXPLAINED_MARGIN = 1.0
+# ... and at least this share of the contrast ...
+UNEXPLAINED_CONTRAST = 0.1
 # ... in a connected patch of at least this many pixels (a disk of radius three smoothing widths) ...
 UNEXPLAINED_MIN_AREA = int(np.pi * (3 * EVIDENCE_SIGMA) ** 2)
 # ... and everything within this many pixels of such a patch (two smoothing widths)
@@ -127,6 +128,18 @@ def means_and_spread(image, sel_in, sel_out):
     return c_in, c_out, spread
 
 
+def _smoothed_sets(image, mask, band):
+    """The image smoothed by ``EVIDENCE_SIGMA`` and the inside / outside pixel sets of :func:`smoothed_stats`."""
+    mask = np.asarray(mask, bool)
+    smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
+    phi = sdf_from_mask(mask)
+    inside = phi < -EVIDENCE_SIGMA
+    if inside.sum() < 10:
+        inside = mask
+    outside = (phi > EVIDENCE_SIGMA) & (phi < EVIDENCE_SIGMA + band)
+    return smooth, inside, outside
+
+
 def smoothed_stats(image, mask, band=6.0):
     """(c_in, c_out, spread) of the image smoothed by ``EVIDENCE_SIGMA`` pixels, around a region.
 
@@ -135,13 +148,7 @@ def smoothed_stats(image, mask, band=6.0):
     two means and their pooled robust spread (a small or thin region counts
     all of its pixels).  None when either set is empty.
     """
-    mask = np.asarray(mask, bool)
-    smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
-    phi = sdf_from_mask(mask)
-    inside = phi < -EVIDENCE_SIGMA
-    if inside.sum() < 10:
-        inside = mask
-    outside = (phi > EVIDENCE_SIGMA) & (phi < EVIDENCE_SIGMA + band)
+    smooth, inside, outside = _smoothed_sets(image, mask, band)
     if not inside.any() or not outside.any():
         return None
     return means_and_spread(smooth, inside, outside)
@@ -163,33 +170,58 @@ def evidence(image, mask, band=6.0):
     return abs(c_in - c_out) / spread if spread > 0 else float("inf")
 
 
-def unexplained(image, c_in, c_out, spread, margin=UNEXPLAINED_MARGIN, beyond_inside=True):
-    """Pixels neither region explains: smoothed, they lie beyond both means by ``margin`` spreads (and a quarter
-    of the contrast).
+@dataclass(frozen=True)
+class Explained:
+    """The smoothed intensities a key frame showed in and around its region: what needs no occluder to explain.
 
-    ``image`` is smoothed by ``EVIDENCE_SIGMA`` pixels and ``spread`` is the
-    noise of that smoothed image (:func:`smoothed_stats`).  A mix of object
-    and surroundings (a blurred boundary, a partial-volume pixel) lies
-    between the two means, so only something that is neither - an
-    occluder darker or brighter than both, a flash - is beyond them.
-    ``beyond_inside=False`` looks only past ``c_out``: for a key region
-    thinner than the smoothing, whose ``c_in`` partial volume has pulled
-    towards ``c_out``, the object's own pixels lie beyond ``c_in``.
+    ``lo``/``hi`` bound them (either may be infinite: not looked past);
+    ``margin`` is how far beyond a smoothed pixel must lie to be unexplained.
+    """
+
+    lo: float
+    hi: float
+    margin: float
+
+
+def explained_range(image, mask, band=6.0, beyond_inside=True):
+    """The :class:`Explained` range of a key frame: the 1st-99th percentiles of its smoothed inside and outside.
+
+    Pixels as in :func:`smoothed_stats`.  The outside of a real region is
+    rarely one tissue (grey clutter against the outline and a bright
+    background behind it): all of what the key frame shows around the
+    region is explained, not just values near the outside mean.  The margin
+    is ``UNEXPLAINED_MARGIN`` smoothed-noise spreads, at least
+    ``UNEXPLAINED_CONTRAST`` of the contrast.  ``beyond_inside=False`` does
+    not look past the inside's side: for a key region thinner than the
+    smoothing, partial volume pulls its inside towards the outside, and the
+    object's own pixels lie beyond them.  None when a pixel set is empty.
+    """
+    smooth, inside, outside = _smoothed_sets(image, mask, band)
+    if not inside.any() or not outside.any():
+        return None
+    c_in, c_out, spread = means_and_spread(smooth, inside, outside)
+    q_in = np.percentile(smooth[inside], EXPLAINED_PERCENTILES)
+    q_out = np.percentile(smooth[outside], EXPLAINED_PERCENTILES)
+    lo, hi = float(min(q_in[0], q_out[0])), float(max(q_in[1], q_out[1]))
+    if not beyond_inside:
+        lo, hi = (lo, np.inf) if c_in > c_out else (-np.inf, hi)
+    return Explained(lo, hi, max(UNEXPLAINED_MARGIN * spread, UNEXPLAINED_CONTRAST * abs(c_in - c_out)))
+
+
+def unexplained(image, explained: Explained):
+    """Pixels no region explains: smoothed, they lie beyond the key frame's :class:`Explained` range.
+
+    ``image`` is smoothed by ``EVIDENCE_SIGMA`` pixels.  A mix of object and
+    surroundings (a blurred boundary, a partial-volume pixel) lies within
+    the range, so only something new - an occluder darker or brighter than
+    all the key frame showed, a flash - is beyond it.
 
     Returns
     -------
     (M, N) bool ndarray
     """
     smooth = ndimage.gaussian_filter(np.asarray(image, dtype=np.float64), EVIDENCE_SIGMA)
-    m = max(margin * spread, UNEXPLAINED_CONTRAST * abs(c_in - c_out))
-    if c_in < c_out:
-        found = smooth > c_out + m
-        if beyond_inside:
-            found |= smooth < c_in - m
-    else:
-        found = smooth < c_out - m
-        if beyond_inside:
-            found |= smooth > c_in + m
+    found = (smooth < explained.lo - explained.margin) | (smooth > explained.hi + explained.margin)
     if not found.any():
         return found
     # noise alone crosses the margin now and then, in blobs about a smoothing width across; an occluder is larger
@@ -211,7 +243,7 @@ def _disk(radius):
     return y * y + x * x <= radius * radius
 
 
-def neutralised(image, c_in, c_out, spread, margin=UNEXPLAINED_MARGIN, beyond_inside=True):
+def neutralised(image, c_in, c_out, explained: Explained):
     """``image`` with its :func:`unexplained` pixels set to the midpoint of the means, and those pixels.
 
     At the midpoint any symmetric potential charges a pixel the same inside
@@ -220,9 +252,12 @@ def neutralised(image, c_in, c_out, spread, margin=UNEXPLAINED_MARGIN, beyond_in
     memory) there.  Left as they are, an occluder's pixels sit nearer one
     mean and, with noise, push the hidden part of the contour out or in.
     """
-    out = unexplained(image, c_in, c_out, spread, margin, beyond_inside)
+    out = unexplained(image, explained)
     if not out.any():
         return image, out
+    image = np.array(image, dtype=np.float64)
+    image[out] = 0.5 * (c_in + c_out)
+    return image, out
     image = np.array(image, dtype=np.float64)
     image[out] = 0.5 * (c_in + c_out)
     return image, out

@@ -40,7 +40,7 @@ import numpy as np
 from ..config import Config
 from ..levelset import kernels
 from ..levelset import area_preserving, edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
-from ..levelset.energy import UNEXPLAINED_REACH, evidence, evidence_weight, neutralised, smoothed_stats
+from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range, neutralised
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
@@ -73,9 +73,8 @@ class FilterState:
     reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
     evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
     presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
-    unexplained_spread: float | None = None  # energy.occlusion: the key frame's smoothed noise (None: off)
+    explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
     size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
-    beyond_inside: bool = True  # unexplained pixels may lie past c_in too (False for a key region thinner than that)
     motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
 
 
@@ -133,12 +132,12 @@ class ParticleTracker:
         cnr = evidence(image, mask, self.config.energy.stats_band)
         sigma = presmooth_sigma(mask, self.config.energy.presmooth)
         image = presmoothed(image, sigma)
-        spread, beyond_inside = None, True
+        explained = None
         if self.config.energy.occlusion == "neutral":
-            stats = smoothed_stats(image, mask, self.config.energy.stats_band)
-            spread = None if stats is None else stats[2]
-            # a key region thinner than the smoothing has a c_in pulled towards c_out: its own pixels lie past it
+            # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
+            # lie past it
             beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
+            explained = explained_range(image, mask, self.config.energy.stats_band, beyond_inside)
         flow = self.base_flow
         if flow.stats == "fixed":
             flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
@@ -160,8 +159,7 @@ class ParticleTracker:
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
-                            evidence=w, presmooth=sigma, unexplained_spread=spread, size=float(shape.area),
-                            beyond_inside=beyond_inside, motion=Persistence(centres=(shape.centre,)))
+                            evidence=w, presmooth=sigma, explained=explained, size=float(shape.area), motion=Persistence(centres=(shape.centre,)))
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -340,10 +338,9 @@ class ParticleTracker:
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             hold = None
-            if state.unexplained_spread is not None:
-                # what neither region explains (an occluder) is neutral: the hidden contour follows its prior
-                frame, hold = neutralised(frame, *flow.fixed_means, state.unexplained_spread,
-                                          beyond_inside=state.beyond_inside)
+            if state.explained is not None:
+                # what the key frame did not show (an occluder) is neutral: the hidden contour follows its prior
+                frame, hold = neutralised(frame, *flow.fixed_means, state.explained)
                 hold = hold.astype(np.uint8) if hold.any() else None
             share = held_share(state.estimate, window, hold)
             prior = (state.size, share)
@@ -421,8 +418,7 @@ class ParticleTracker:
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        unexplained_spread=state.unexplained_spread, size=size,
-                                        beyond_inside=state.beyond_inside, motion=motion)
+                                        explained=state.explained, size=size, motion=motion)
         else:
             with timer("resample"):
                 # 5. resample
@@ -432,8 +428,7 @@ class ParticleTracker:
                                         ancestors, state.flow, estimate, state.scale, state.shape,
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        unexplained_spread=state.unexplained_spread, size=size,
-                                        beyond_inside=state.beyond_inside, motion=motion)
+                                        explained=state.explained, size=size, motion=motion)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

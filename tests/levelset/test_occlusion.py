@@ -1,10 +1,10 @@
-"""Pixels neither region explains (an occluder) and the energy without them."""
+"""Pixels the key frame did not show (an occluder) and the energy without them."""
 
 import numpy as np
 
 from pfseg.levelset import kernels, sdf_from_mask
-from pfseg.levelset.energy import (EVIDENCE_SIGMA, UNEXPLAINED_REACH, Flow, energy, neutralised, potential_scale, smoothed_stats,
-                                   unexplained)
+from pfseg.levelset.energy import (EVIDENCE_SIGMA, UNEXPLAINED_REACH, Explained, Flow, energy, explained_range,
+                                   neutralised, potential_scale, smoothed_stats, unexplained)
 
 from ..helpers import disk
 
@@ -20,11 +20,16 @@ def bar_scene(level, seed=0, noise=0.05):
     return clean + rng.normal(0, noise, SHAPE), obj
 
 
+def key_range(obj, noise=0.05, seed=9, **kwargs):
+    """The explained range of the bar scene's key frame: the disk without the bar."""
+    rng = np.random.default_rng(seed)
+    return explained_range(np.where(obj, 0.3, 0.5) + rng.normal(0, noise, SHAPE), obj, **kwargs)
+
+
 def test_an_occluder_beyond_both_means_is_unexplained_and_a_blurred_edge_is_not():
     for level in (0.8, 0.05):  # brighter than both, darker than both
         image, obj = bar_scene(level)
-        c_in, c_out, spread = smoothed_stats(image, obj)
-        found = unexplained(image, c_in, c_out, spread)
+        found = unexplained(image, key_range(obj))
         assert found[:, 46:54].all()  # the bar's inside
         # and its edges (which smoothing pulls towards the neighbours) up to UNEXPLAINED_REACH beyond them
         assert found[:, 44].all() and found[:, 55].all()
@@ -34,41 +39,54 @@ def test_an_occluder_beyond_both_means_is_unexplained_and_a_blurred_edge_is_not(
     from scipy import ndimage
     obj = disk(SHAPE, 30, 35, 12)
     blurred = ndimage.gaussian_filter(np.where(obj, 0.8, 0.2), 2.0) + np.random.default_rng(1).normal(0, 0.05, SHAPE)
-    assert not unexplained(blurred, *smoothed_stats(blurred, obj)).any()
+    assert not unexplained(blurred, explained_range(blurred, obj)).any()
 
 
 def test_noise_alone_is_explained():
     obj = disk(SHAPE, 30, 30, 12)
     for seed in range(3):
         image = np.where(obj, 0.6, 0.4) + np.random.default_rng(seed).normal(0, 0.1, SHAPE)
-        assert not unexplained(image, *smoothed_stats(image, obj)).any()
+        assert not unexplained(image, explained_range(image, obj)).any()
 
 
-def test_only_past_c_out_when_told():
-    image, obj = bar_scene(0.05)  # the bar is past c_in (darker than the dark object)
-    c_in, c_out, spread = smoothed_stats(image, obj)
-    assert unexplained(image, c_in, c_out, spread).any()
-    assert not unexplained(image, c_in, c_out, spread, beyond_inside=False).any()
-    bright, _ = bar_scene(0.8)  # past c_out: found either way
-    assert unexplained(bright, c_in, c_out, spread, beyond_inside=False)[:, 46:54].all()
+def test_what_the_key_frame_showed_around_the_region_is_explained():
+    """Grey clutter against the outline and a bright background behind it: the background is no occluder."""
+    rng = np.random.default_rng(4)
+    obj = disk(SHAPE, 30, 30, 9)
+    clean = np.full(SHAPE, 0.8)  # bright background
+    clean[disk(SHAPE, 30, 38, 14)] = 0.55  # grey clutter the outline touches
+    clean[obj] = 0.2
+    key = clean + rng.normal(0, 0.04, SHAPE)
+    c_in, c_out, _ = smoothed_stats(key, obj)
+    assert c_out < 0.7  # the outside mean is the clutter's: the background lies well beyond it
+    later = np.roll(clean, 3, axis=1) + rng.normal(0, 0.04, SHAPE)
+    assert not unexplained(later, explained_range(key, obj)).any()
+
+
+def test_only_past_the_outside_when_told():
+    image, obj = bar_scene(0.05)  # the bar is past the inside (darker than the dark object)
+    assert unexplained(image, key_range(obj)).any()
+    assert not unexplained(image, key_range(obj, beyond_inside=False)).any()
+    bright, _ = bar_scene(0.8)  # past the outside: found either way
+    assert unexplained(bright, key_range(obj, beyond_inside=False))[:, 46:54].all()
 
 
 def test_neutral_pixels_cost_the_same_inside_and_outside():
     image, obj = bar_scene(0.8)
     c_in, c_out, spread = smoothed_stats(image, obj)
-    neutral, held = neutralised(image, c_in, c_out, spread)
+    neutral, held = neutralised(image, c_in, c_out, key_range(obj))
     assert held.any() and np.all(neutral[held] == 0.5 * (c_in + c_out)) and np.array_equal(neutral[~held], image[~held])
     code = kernels.POTENTIAL_CODES["truncated"]
     for y in neutral[held][:5]:
         assert kernels.rho(y - c_in, code, 0.07) == kernels.rho(y - c_out, code, 0.07)
-    nothing, none = neutralised(image, c_in, c_out, 1e6)
+    nothing, none = neutralised(image, c_in, c_out, Explained(-np.inf, np.inf, 0.0))
     assert nothing is image and not none.any()
 
 
 def test_energy_without_held_pixels_is_that_of_what_is_seen():
     image, obj = bar_scene(0.8)
     c_in, c_out, spread = smoothed_stats(image, obj)
-    neutral, held = neutralised(image, c_in, c_out, spread)
+    neutral, held = neutralised(image, c_in, c_out, key_range(obj))
     flow = Flow(stats="fixed", fixed_means=(c_in, c_out), fixed_spread=spread, mu=0.2)
     # a contour half under the bar
     phi = sdf_from_mask(disk(SHAPE, 30, 46, 9))
