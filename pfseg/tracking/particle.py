@@ -48,8 +48,8 @@ from .base import FrameResult, PhaseTimer, flow_from_config
 from .motion import Persistence
 from .shape import ShapeMemory
 from .single import fixed_flow
-from .regions import (centroid, held_share, remembered_size, distinct_modes, drop_unsupported, mode_groups,
-                      moved_without_specks, particle_polygons, presmooth_sigma, presmoothed, symmetric_difference,
+from .regions import (centroid, distinct_modes, drop_unsupported, held_share, mode_groups, moved_without_specks,
+                      particle_polygons, presmooth_sigma, presmoothed, remembered_size, symmetric_difference,
                       weighted_median)
 from .window import Window
 
@@ -159,7 +159,8 @@ class ParticleTracker:
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
-                            evidence=w, presmooth=sigma, explained=explained, size=float(shape.area), motion=Persistence(centres=(shape.centre,)))
+                            evidence=w, presmooth=sigma, explained=explained, size=float(shape.area),
+                            motion=Persistence(centres=(shape.centre,)))
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -311,7 +312,8 @@ class ParticleTracker:
                 if fitted is not None:
                     phi = reinitialise(np.where(hold > 0, fitted, phi), self.reach)
             phi = drop_unsupported(phi, sampled, self.reach)
-        cost = energy(frame, phi, flow, edges=edges, window=(0, frame.shape[0], 0, frame.shape[1]), hold=hold)["total"]
+        window_box = (0, frame.shape[0], 0, frame.shape[1])
+        cost = energy(frame, phi, flow, edges=edges, window=window_box, hold=hold)["total"]
         if self.mode_tracking:
             cost += symmetric_difference(phi, sampled)
         if tc.shape_weight > 0:
@@ -322,6 +324,35 @@ class ParticleTracker:
         r0, r1, c0, c1 = kernels.region_box(phi)
         box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
         return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
+
+    def _neutral(self, frame, flow, state):
+        """The frame with what the key frame did not show (an occluder) made neutral, and those pixels (uint8 or None).
+
+        There the hidden contour follows its prior (``energy.occlusion``).
+        """
+        if state.explained is None:
+            return frame, None
+        frame, hold = neutralised(frame, *flow.fixed_means, state.explained)
+        return frame, (hold.astype(np.uint8) if hold.any() else None)
+
+    def _after_estimate(self, state, est_phi, estimate, window, hold, rotation):
+        """What a new estimate tells the next step: (hidden share, believed size, motion, shape_from_key).
+
+        The believed size follows the estimate where the image shows the
+        outline and keeps where it does not; the motion persistence is
+        measured where it was seen; ``shape_from_key`` (for the suspect
+        flags) is how far the estimate is from the key shape at its own
+        affine pose: a scale or viewpoint change is not, a glued neighbour
+        or a lost part is.
+        """
+        hidden = held_share(estimate, window, hold)
+        size = remembered_size(state.size, float((estimate < 0).sum()), hidden)
+        centre = centroid(est_phi)
+        motion = state.motion.updated(None if centre is None else centre + window.origin, hidden)
+        carried, _ = state.shape.carried(est_phi, rotation, window)
+        area = float((est_phi < 0).sum())
+        shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
+        return hidden, size, motion, shape_from_key
 
     def step(self, index, image, state: FilterState):
         image = presmoothed(image, state.presmooth)
@@ -337,11 +368,7 @@ class ParticleTracker:
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-            hold = None
-            if state.explained is not None:
-                # what the key frame did not show (an occluder) is neutral: the hidden contour follows its prior
-                frame, hold = neutralised(frame, *flow.fixed_means, state.explained)
-                hold = hold.astype(np.uint8) if hold.any() else None
+            frame, hold = self._neutral(frame, flow, state)
             share = held_share(state.estimate, window, hold)
             prior = (state.size, share)
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
@@ -396,16 +423,8 @@ class ParticleTracker:
             ess = weights.ESS
             estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
             modes = distinct_modes(stack, W, areas=areas)
-            # the believed size follows the estimate where the image shows the outline, and keeps where it does not
-            hidden = held_share(estimate, window, hold)
-            size = remembered_size(state.size, float((estimate < 0).sum()), hidden)
-            est_centre = centroid(est_phi)
-            # how far the estimate's shape is from the key shape at its own affine pose (a scale or viewpoint
-            # change is not, a glued neighbour or a lost part is): for the suspect flags
-            carried, _ = state.shape.carried(est_phi, float(rotations[int(np.argmax(W))]), window)
-            est_area = float((est_phi < 0).sum())
-            shape_from_key = symmetric_difference(est_phi, carried) / est_area if carried is not None and est_area else 1.0
-            motion = state.motion.updated(None if est_centre is None else est_centre + window.origin, hidden)
+            hidden, size, motion, shape_from_key = self._after_estimate(state, est_phi, estimate, window, hold,
+                                                                        float(rotations[int(np.argmax(W))]))
 
         with timer("history"):
             self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
@@ -435,7 +454,8 @@ class ParticleTracker:
                                     "evidence_weight": round(state.evidence, 4),
                                     "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
                                     "region_per_length": e["region"] / max(e["length"], 1.0),
-                                    "window_px": int(frame.size), "unexplained_px": 0 if hold is None else int(hold.sum()),
+                                    "window_px": int(frame.size),
+                                    "unexplained_px": 0 if hold is None else int(hold.sum()),
                                     "hidden_share": round(hidden, 3), "shape_from_key": round(shape_from_key, 3)})
         return new_state, result
 

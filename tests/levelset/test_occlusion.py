@@ -101,7 +101,7 @@ def test_energy_without_held_pixels_is_that_of_what_is_seen():
     window = (0, SHAPE[0], 0, SHAPE[1])
     moved = sdf_from_mask(disk(SHAPE, 30, 48, 9))
     # on a whole window the held pixels are a constant: they change no comparison of the region term
-    with_hold = energy(neutral, phi, flow, window=window, hold=held)["region"] - energy(
-        neutral, moved, flow, window=window, hold=held)["region"]
-    without = energy(neutral, phi, flow, window=window)["region"] - energy(neutral, moved, flow, window=window)["region"]
-    assert np.isclose(with_hold, without)
+    def region(level_set, **kw):
+        return energy(neutral, level_set, flow, window=window, **kw)["region"]
+
+    assert np.isclose(region(phi, hold=held) - region(moved, hold=held), region(phi) - region(moved))
