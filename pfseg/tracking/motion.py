@@ -15,7 +15,9 @@ centroid, with opposite signs: at 2 px/frame and 0.3 px of jitter it reads
 ``D_t = c_t - c_(t-2)`` regressed on ``D_(t-2)`` carry four times the
 signal for the same jitter, and their coefficient is ``a^2``.  It is shrunk
 towards the configured ``ar_coef^2`` by a prior worth ``PRIOR_FRAMES``
-frames of velocity noise.
+frames of velocity noise.  Frames whose estimate was mostly hidden, or
+whose area changed by more than ``MAX_AREA_CHANGE`` (a look-alike glued on
+moves the centroid, not the object), start the chain of centroids again.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ import numpy as np
 PRIOR_FRAMES = 5.0
 # a frame whose estimate has more than this share of its outline hidden says nothing about the motion
 MAX_HIDDEN = 0.5
+# ... nor one whose area changed by more than this share since the last: its centroid moved because the region
+# gained or lost a part (a look-alike glued on), not because the object moved
+MAX_AREA_CHANGE = 0.15
 # centroids kept: enough for D_t and D_(t-2)
 HISTORY = 5
 
@@ -39,6 +44,7 @@ class Persistence:
     sxy: float = 0.0
     sxx: float = 0.0
     centres: tuple = ()  # the latest centroids of seen estimates in a row, oldest first
+    area: float = 0.0    # the last estimate's area
 
     def coefficient(self, prior, noise_px):
         """The measured AR coefficient in [0, 1], shrunk towards ``prior``."""
@@ -48,11 +54,13 @@ class Persistence:
         a2 = (self.sxy + k * float(prior) ** 2) / (self.sxx + k)
         return float(np.sqrt(np.clip(a2, 0.0, 1.0)))
 
-    def updated(self, centre, hidden):
-        """After an estimate with centroid ``centre`` (None when empty) whose outline is ``hidden`` unseen."""
-        if centre is None or hidden > MAX_HIDDEN:
-            # the motion through a hidden stretch is the prior's, not a measurement: the chain starts again
-            return Persistence(self.sxy, self.sxx, ())
+    def updated(self, centre, hidden, area):
+        """After an estimate with centroid ``centre`` (None when empty), ``hidden`` of its outline unseen."""
+        jumped = self.area > 0 and abs(area / self.area - 1.0) > MAX_AREA_CHANGE
+        if centre is None or hidden > MAX_HIDDEN or jumped:
+            # the motion through a hidden stretch or a change of region is the prior's: the chain starts again
+            return Persistence(self.sxy, self.sxx, () if centre is None else (np.asarray(centre, dtype=float),),
+                               float(area))
         centres = (*self.centres, np.asarray(centre, dtype=float))[-HISTORY:]
         sxy, sxx = self.sxy, self.sxx
         if len(centres) == HISTORY:
@@ -60,4 +68,4 @@ class Persistence:
             before = centres[-3] - centres[-5]
             sxy += float(now @ before)
             sxx += float(before @ before)
-        return Persistence(sxy, sxx, centres)
+        return Persistence(sxy, sxx, centres, float(area))

@@ -45,7 +45,7 @@ from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resam
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
-from .motion import Persistence
+from .motion import MAX_AREA_CHANGE, Persistence
 from .shape import ShapeMemory
 from .single import fixed_flow
 from .regions import (centroid, distinct_modes, drop_unsupported, held_share, mode_groups, moved_without_specks,
@@ -160,7 +160,7 @@ class ParticleTracker:
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
                             evidence=w, presmooth=sigma, explained=explained, size=float(shape.area),
-                            motion=Persistence(centres=(shape.centre,)))
+                            motion=Persistence(centres=(shape.centre,), area=float(shape.area)))
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -346,11 +346,11 @@ class ParticleTracker:
         or a lost part is.
         """
         hidden = held_share(estimate, window, hold)
-        size = remembered_size(state.size, float((estimate < 0).sum()), hidden)
+        area = float((estimate < 0).sum())
+        size = remembered_size(state.size, area, hidden)
         centre = centroid(est_phi)
-        motion = state.motion.updated(None if centre is None else centre + window.origin, hidden)
+        motion = state.motion.updated(None if centre is None else centre + window.origin, hidden, area)
         carried, _ = state.shape.carried(est_phi, rotation, window)
-        area = float((est_phi < 0).sum())
         shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
         return hidden, size, motion, shape_from_key
 
@@ -396,10 +396,15 @@ class ParticleTracker:
             tracked = self._map(track, range(self.n))
             phis = list(stack)
             rotations = np.array([t[1] for t in tracked])
-            # the state's translation is the motion the particle really made, mode tracking included
+            # the state's translation is the motion the particle really made, mode tracking included, unless its
+            # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
+            # and carried on by the dynamics it threw the particle off
             before = state.centres[parents]
             centres = np.array([t[2] + window.origin if t[2] is not None else p for t, p in zip(tracked, before)])
-            v[:, self.basis.translation] = centres - before
+            was = np.array([np.count_nonzero(p < 0) for p in previous], dtype=float)
+            now = np.count_nonzero(stack < 0, axis=(1, 2)).astype(float)
+            steady = np.abs(now - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
+            v[steady, self.basis.translation] = (centres - before)[steady]
             boxes = np.array([t[5] for t in tracked], dtype=np.int64)
 
         with timer("weight"):

@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 
-from pfseg.tracking.motion import HISTORY, MAX_HIDDEN, Persistence
+from pfseg.tracking.motion import HISTORY, MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
 
 
 def run(centres, hidden=None):
     p = Persistence()
     for t, c in enumerate(centres):
-        p = p.updated(c, 0.0 if hidden is None else hidden[t])
+        p = p.updated(c, 0.0 if hidden is None else hidden[t], 100.0)
     return p
 
 
@@ -41,3 +41,16 @@ def test_hidden_or_lost_frames_break_the_chain():
     broken = run(centres, hidden)
     assert broken.sxx < seen.sxx and len(broken.centres) == min(HISTORY, 12 - 6)
     assert run([*centres[:4], None]).centres == ()
+
+
+def test_a_change_of_region_is_not_motion():
+    """A look-alike glued on doubles the area and drags the centroid: that step is not measured."""
+    t = np.arange(12)[:, None]
+    centres = np.hstack([10 + 2.0 * t, 10 + 0.0 * t])
+    p = Persistence()
+    for c in centres[:8]:
+        p = p.updated(c, 0.0, 100.0)
+    steady = p
+    p = p.updated(centres[8] + np.array([0.0, 15.0]), 0.0, 200.0)  # the glued neighbour's centroid jump
+    assert p.sxx == steady.sxx and len(p.centres) == 1
+    assert p.updated(centres[9], 0.0, 200.0 * (1 + MAX_AREA_CHANGE / 2)).area > 0
