@@ -18,6 +18,7 @@ energy:
   edge_lambda: 0.05
   balloon: 0.0
   presmooth: 1.0          # Gaussian std (px) of the frames the particles see (at most 1/3 of the key's inscribed radius)
+  occlusion: neutral      # neutral (pixels beyond all the key frame showed count as neither inside nor outside) | none
   evidence: measured      # measured (image energy weighted by the key frame's smoothed CNR) | full
 levelset:
   iterations: 40
@@ -30,6 +31,7 @@ tracker:
   K: 8                    # deform_pfmt basis points; auto (pfseg run only): first pass, sysid, second pass
   interpolation: spline   # spline | fourier
   ar_coef: 0.7            # A = ar_coef * I in v_t = A v_(t-1) + n_t
+  motion: measured        # measured (the translation's A from the track, shrunk towards ar_coef) | fixed
   translation_noise: 1.0  # pixels per frame
   deform_noise: 0.03      # fraction of the object's equivalent radius
   affine_noise: 0.03      # affine_pfmt / condensation: linear part per frame

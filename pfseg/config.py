@@ -49,7 +49,7 @@ class EnergyConfig:
     edge_lambda: float = _num(0.05, 0.0, 10.0, "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]", lo_open=True)
     balloon: float = _num(0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step")
     presmooth: float = _num(1.0, 0.0, 10.0, "particle trackers: Gaussian std (pixels) of the frames the particles see, at most a third of the key region's inscribed radius; 0 = off")
-    occlusion: str = _choice("neutral", ("neutral", "none"), "particle trackers: pixels that neither the object's nor the surroundings' intensity explains (an occluder beyond both, smoothed) count as neither inside nor outside (neutral), or as they are (none)")
+    occlusion: str = _choice("neutral", ("neutral", "none"), "particle trackers: pixels that, smoothed, lie beyond every intensity the key frame showed in and around the region (an occluder) count as neither inside nor outside and leave the contour to its prior (neutral), or count as they are (none)")
     evidence: str = _choice("measured", ("measured", "full"), "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)")
 
 

@@ -258,9 +258,6 @@ def neutralised(image, c_in, c_out, explained: Explained):
     image = np.array(image, dtype=np.float64)
     image[out] = 0.5 * (c_in + c_out)
     return image, out
-    image = np.array(image, dtype=np.float64)
-    image[out] = 0.5 * (c_in + c_out)
-    return image, out
 
 
 def evidence_weight(cnr):
@@ -300,9 +297,10 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=Non
     compare different contours on one window, since a band sum grows with
     the contour's length.  ``means`` is an optional (c_in, c_out, spread)
     to use instead of measuring them.  ``hold`` (M, N), non-zero where the
-    image has no evidence (:func:`unexplained`): the length there is left
-    out as well, so that a contour hidden by an occluder is not charged
-    for keeping its length while the image cannot say where it runs.
+    image has no evidence (the :func:`neutralised` pixels): their region
+    cost, the same inside and outside, and the length there are left out,
+    so that a contour hidden by an occluder is not charged for keeping its
+    length while the image cannot say where it runs.
 
     Returns
     -------
@@ -337,9 +335,11 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=Non
     g = None
     if flow.w_edge > 0:
         g = edges[0] if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)[0]
-    length, edge = contour_length_and_edge(phi, g)
-    if hold is not None:
+    if hold is None:
+        length, edge = contour_length_and_edge(phi, g)
+    else:  # the length where the image shows the contour: the integral of 1 - hold along it
         length = contour_length_and_edge(phi, 1.0 - np.asarray(hold, dtype=np.float64))[1]
+        edge = contour_length_and_edge(phi, g)[1] if g is not None else 0.0
     total = flow.w_region * region + flow.mu * length + flow.w_edge * edge
     return {"total": float(total), "region": float(region), "length": length, "edge": edge,
             "c_in": c_in, "c_out": c_out}

@@ -76,6 +76,7 @@ class FilterState:
     explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
     size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
     motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
+    areas: np.ndarray | None = None  # (N,) each particle's region in pixels
 
 
 class ParticleTracker:
@@ -160,7 +161,8 @@ class ParticleTracker:
         state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
                             np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
                             evidence=w, presmooth=sigma, explained=explained, size=float(shape.area),
-                            motion=Persistence(centres=(shape.centre,), area=float(shape.area)))
+                            motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
+                            areas=np.full(self.n, np.count_nonzero(phis[0] < 0)))
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
@@ -396,15 +398,8 @@ class ParticleTracker:
             tracked = self._map(track, range(self.n))
             phis = list(stack)
             rotations = np.array([t[1] for t in tracked])
-            # the state's translation is the motion the particle really made, mode tracking included, unless its
-            # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
-            # and carried on by the dynamics it threw the particle off
             before = state.centres[parents]
             centres = np.array([t[2] + window.origin if t[2] is not None else p for t, p in zip(tracked, before)])
-            was = np.array([np.count_nonzero(p < 0) for p in previous], dtype=float)
-            now = np.count_nonzero(stack < 0, axis=(1, 2)).astype(float)
-            steady = np.abs(now - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
-            v[steady, self.basis.translation] = (centres - before)[steady]
             boxes = np.array([t[5] for t in tracked], dtype=np.int64)
 
         with timer("weight"):
@@ -419,6 +414,12 @@ class ParticleTracker:
         with timer("estimate"):
             # 4. estimate
             mean, prob, areas = kernels.weighted_mean_probability(stack, W)
+            # the state's translation is the motion the particle really made, mode tracking included, unless its
+            # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
+            # and carried on by the dynamics it threw the particle off
+            was = state.areas[parents].astype(float)
+            steady = np.abs(areas - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
+            v[steady, self.basis.translation] = (centres - before)[steady]
             if tc.estimate == "map":
                 est_phi = phis[int(np.argmax(W))]
             else:
@@ -442,7 +443,7 @@ class ParticleTracker:
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion)
+                                        explained=state.explained, size=size, motion=motion, areas=areas)
         else:
             with timer("resample"):
                 # 5. resample
@@ -452,7 +453,8 @@ class ParticleTracker:
                                         ancestors, state.flow, estimate, state.scale, state.shape,
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion)
+                                        explained=state.explained, size=size, motion=motion,
+                                        areas=areas[ancestors])
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
