@@ -260,6 +260,31 @@ def neutralised(image, c_in, c_out, explained: Explained):
     return image, out
 
 
+def rho_array(s, potential, scale):
+    """The error potential of :func:`pfseg.levelset.kernels.rho` on an array of residuals (NumPy)."""
+    s2 = np.square(np.asarray(s, dtype=np.float64))
+    if potential == "squared":
+        return s2
+    if potential == "lorentzian":
+        return np.log1p(s2 / (2.0 * scale * scale))
+    if potential == "leclerc":
+        return 1.0 - np.exp(-s2 / (scale * scale))
+    return np.minimum(s2, scale * scale)
+
+
+def region_gain(image, c_in, c_out, flow: Flow, spread=0.0):
+    """(M, N) what each pixel gains by being inside rather than outside: ``(rho(I - c_out) - rho(I - c_in)) / norm``.
+
+    The region energy's per-pixel difference, in its units (a pixel at
+    ``c_in`` gains 1, one at ``c_out`` loses 1; a held pixel, at the
+    midpoint, 0): its sum over a region is how much lower the region energy
+    of a contour around that region is than with no contour there.
+    """
+    image = np.asarray(image, dtype=np.float64)
+    scale, norm = potential_scale(flow, c_in, c_out, spread)
+    return (rho_array(image - c_out, flow.potential, scale) - rho_array(image - c_in, flow.potential, scale)) / norm
+
+
 def evidence_weight(cnr):
     """Weight of the image energy for a smoothed contrast-to-noise ratio: ``min(1, (cnr / FULL_EVIDENCE_CNR)^2)``."""
     return float(min(1.0, (cnr / FULL_EVIDENCE_CNR) ** 2))

@@ -1023,6 +1023,18 @@ def sign_differences(a, b):
 
 
 @njit(cache=True, nogil=True)
+def seen_sign_differences(a, b, hold):
+    """:func:`sign_differences` counted only where ``hold`` (uint8) is 0: the seen part of the symmetric difference."""
+    m, n = a.shape
+    count = 0
+    for i in range(m):
+        for j in range(n):
+            if hold[i, j] == 0:
+                count += (a[i, j] < 0.0) != (b[i, j] < 0.0)
+    return count
+
+
+@njit(cache=True, nogil=True)
 def length_and_edge(phi, g, with_edge):
     """Length of the zero level of ``phi`` and, when ``with_edge``, the integral of ``g`` along it.
 

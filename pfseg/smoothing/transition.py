@@ -128,8 +128,9 @@ class FrameContours:
 def transition_matrix(source: FrameContours, target: FrameContours, model: dict, key: int):
     """(N_source, N_target) matrix of ``log p(x_target^j | x_source^i)`` for one step of a run from ``key``."""
     run = model["keys"][str(int(key))]
-    std = np.asarray(run["noise_std"], dtype=float)
-    # the AR coefficients the filter used for this step (the translation's is measured per frame), or ar_coef
+    # the AR coefficients and noise std the filter used for this step (the translation's are measured per
+    # frame), or the run's
+    std = np.asarray(model.get("std", {}).get(str(target.index), run["noise_std"]), dtype=float)
     a = np.asarray(model.get("ar", {}).get(str(target.index), model["ar_coef"]), dtype=float)
     # the Gauss-Markov velocity term
     diff = (target.states[None, :, :] - a * source.states[:, None, :]) / std
@@ -163,6 +164,7 @@ def transition_matrix(source: FrameContours, target: FrameContours, model: dict,
 
 
 def log_bound(model: dict, key: int) -> float:
-    """An upper bound of every log transition density of a run: the Gaussian's peak (d^2 >= 0)."""
-    std = np.asarray(model["keys"][str(int(key))]["noise_std"], dtype=float)
-    return float(-np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
+    """An upper bound of every log transition density of a run: the highest of its steps' Gaussian peaks (d^2 >= 0)."""
+    stds = [model["keys"][str(int(key))]["noise_std"], *model.get("std", {}).values()]
+    return max(float(-np.log(np.asarray(std, dtype=float)).sum() - 0.5 * len(std) * np.log(2 * np.pi))
+               for std in stds)

@@ -22,7 +22,7 @@ moves the centroid, not the object), start the chain of centroids again.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,6 +35,11 @@ MAX_HIDDEN = 0.5
 MAX_AREA_CHANGE = 0.15
 # centroids kept: enough for D_t and D_(t-2)
 HISTORY = 5
+# displacement pairs kept for the innovation's size: the latest stretch of the track
+MAX_PAIRS = 40
+# the median of a chi-square with 2 degrees of freedom: median |r|^2 of a 2-D Gaussian residual over its
+# per-component variance
+CHI2_2_MEDIAN = 2.0 * np.log(2.0)
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,7 @@ class Persistence:
 
     sxy: float = 0.0
     sxx: float = 0.0
+    pairs: tuple = ()    # the latest (D_t, D_(t-2)) pairs, for the innovation's size
     centres: tuple = ()  # the latest centroids of seen estimates in a row, oldest first
     area: float = 0.0    # the last estimate's area
 
@@ -54,18 +60,37 @@ class Persistence:
         a2 = (self.sxy + k * float(prior) ** 2) / (self.sxx + k)
         return float(np.sqrt(np.clip(a2, 0.0, 1.0)))
 
+    def innovation_std(self, a, prior_std):
+        """Std (pixels per frame) of the velocity's innovation ``n_t``, measured; at most ``prior_std``.
+
+        The residual of a two-frame displacement, ``D_t - a^2 D_(t-2)``,
+        holds ``n_t + a n_(t-1)`` and the estimates' jitter, so its variance
+        per component over ``1 + a^2`` bounds the innovation's from above.
+        The variance is read from the median squared residual (a turn at
+        the frame's edge is one large residual, not the typical one) and
+        shrunk towards ``prior_std`` by the same ``PRIOR_FRAMES``.
+        """
+        if not self.pairs:
+            return float(prior_std)
+        a2 = float(a) ** 2
+        now, before = (np.array([p[k] for p in self.pairs]) for k in (0, 1))
+        squared = ((now - a2 * before) ** 2).sum(axis=1)
+        var = float(np.median(squared)) / CHI2_2_MEDIAN / (1.0 + a2)  # per component
+        n = len(self.pairs)
+        var = (n * var + PRIOR_FRAMES * float(prior_std) ** 2) / (n + PRIOR_FRAMES)
+        return float(min(float(prior_std), np.sqrt(var)))
+
     def updated(self, centre, hidden, area):
         """After an estimate with centroid ``centre`` (None when empty), ``hidden`` of its outline unseen."""
         jumped = self.area > 0 and abs(area / self.area - 1.0) > MAX_AREA_CHANGE
         if centre is None or hidden > MAX_HIDDEN or jumped:
             # the motion through a hidden stretch or a change of region is the prior's: the chain starts again
-            return Persistence(self.sxy, self.sxx, () if centre is None else (np.asarray(centre, dtype=float),),
-                               float(area))
+            return replace(self, centres=() if centre is None else (np.asarray(centre, dtype=float),),
+                           area=float(area))
         centres = (*self.centres, np.asarray(centre, dtype=float))[-HISTORY:]
-        sxy, sxx = self.sxy, self.sxx
-        if len(centres) == HISTORY:
-            now = centres[-1] - centres[-3]
-            before = centres[-3] - centres[-5]
-            sxy += float(now @ before)
-            sxx += float(before @ before)
-        return Persistence(sxy, sxx, centres, float(area))
+        if len(centres) < HISTORY:
+            return replace(self, centres=centres, area=float(area))
+        now = centres[-1] - centres[-3]
+        before = centres[-3] - centres[-5]
+        return Persistence(self.sxy + float(now @ before), self.sxx + float(before @ before),
+                           (*self.pairs, (now, before))[-MAX_PAIRS:], centres, float(area))

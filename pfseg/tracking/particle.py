@@ -6,7 +6,10 @@ reweight -> estimate -> resample:
 1. propose: ``v_t = A v_{t-1} + n_t`` in the effective basis, applied to
    each particle's contour (``proposal: stp``), or a draw from the last
    frame's posterior modes with inflated Hessian covariances, weighted by
-   p/q (``proposal: css``);
+   p/q (``proposal: css``).  While an occluder hides most of the object
+   the translation noise is the one measured from the seen track, and a
+   share of the particles is sent to where the seen part of the frame
+   shows the object (:mod:`pfseg.tracking.redetect`);
 2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
    d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
 3. reweight: ``w_t ∝ w_{t-1} exp(-(e E + d^2(C, C_hat) + lambda d^2(C, T C_key)
@@ -14,6 +17,8 @@ reweight -> estimate -> resample:
    areas of symmetric difference (mode tracking uses their smooth SDF form,
    weighted by 1 / Delta_r); ``e`` in [0, 1] is the evidence weight measured
    at the key frame (``energy.evidence``), ``C_{t-1}`` the last estimate;
+   on pixels an occluder hides (``energy.occlusion``) none of the terms
+   counts: neither the data nor a move of the contour can be seen there;
 4. estimate: the weighted-mean SDF shifted to the particles' weighted
    median area (or the MAP particle), a probability map, ESS and the
    number of distinct modes;
@@ -40,12 +45,14 @@ import numpy as np
 from ..config import Config
 from ..levelset import kernels
 from ..levelset import area_preserving, edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
-from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range, neutralised
+from ..levelset.energy import (UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range, neutralised,
+                               region_gain)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
-from .motion import MAX_AREA_CHANGE, Persistence
+from .motion import MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
+from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .shape import ShapeMemory
 from .single import fixed_flow
 from .regions import (centroid, distinct_modes, drop_unsupported, held_share, mode_groups, moved_without_specks,
@@ -76,6 +83,7 @@ class FilterState:
     explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
     size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
     motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
+    hidden: float = 0.0   # share of the estimate's outline an occluder hid
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
 
 
@@ -213,8 +221,28 @@ class ParticleTracker:
             log_prior = (np.log(state.mixture.weights[modes]) - 0.5 * (((v - mean) / std) ** 2).sum(axis=1)
                          - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
             return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
-        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
+        noise = self.rng.normal(size=(self.n, self.basis.dim)) * self._step_std(state)
         return self._ar(state) * state.v + noise, np.arange(self.n), None
+
+    def _step_std(self, state):
+        """(d,) noise std of this step's dynamics: the run's, the translation's measured while the object is hidden.
+
+        Where the image shows the object, mode tracking corrects the pose and
+        the configured translation noise covers sudden turns.  Where an
+        occluder hides it, nothing corrects the cloud: drawn with that noise
+        it spreads along the occluder, the particles that stray out of it
+        are the only ones charged, and the cloud's velocity is shaped by
+        that alone (the occluder kind's development seeds lost the object
+        behind the bar this way).  There the translation's innovation is the
+        one measured from the seen track (``tracker.motion: measured``).
+        """
+        tc = self.config.tracker
+        std = self._noise_std(state.shape)
+        if tc.motion == "measured" and state.hidden > MAX_HIDDEN:
+            a = self._ar(state)[self.basis.translation][0]
+            std = std.copy()
+            std[self.basis.translation] = state.motion.innovation_std(a, tc.translation_noise)
+        return std
 
     def _ar(self, state):
         """(d,) AR coefficients of the dynamics: ``ar_coef``, the translation's measured (``tracker.motion``)."""
@@ -259,6 +287,27 @@ class ParticleTracker:
             reps.append(rep)
         mixture = GaussianMixture(np.array(means), np.array(covs), np.log(np.array(masses) / np.sum(masses)))
         return mixture, np.array(reps)
+
+    def _redetected(self, frame, flow, state, window, v, parents):
+        """Basis states with a share of the particles moved to where the seen frame shows the object.
+
+        The last estimate's region is searched for over the window
+        (:func:`~pfseg.tracking.redetect.detect`); where it is found,
+        ``REDETECT_SHARE`` of the particles, drawn in this (the calling)
+        thread, get the translation that takes their contour there, plus
+        the dynamics' translation noise.  Returns (states, indices of the
+        moved particles or None).
+        """
+        c_in, c_out = flow.fixed_means
+        gain = region_gain(frame, c_in, c_out, flow, flow.fixed_spread)
+        found = detect(gain, np.asarray(state.estimate[window.slices]) < 0, self.reach + 1)
+        if found is None:
+            return v, None
+        chosen = self.rng.choice(self.n, max(1, int(round(REDETECT_SHARE * self.n))), replace=False)
+        noise = self.rng.normal(size=(len(chosen), 2)) * self.config.tracker.translation_noise
+        moved = v.copy()
+        moved[chosen, self.basis.translation] = found.centre + window.origin - state.centres[parents[chosen]] + noise
+        return moved, chosen
 
     def _window(self, state, v, frame_shape):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
@@ -317,9 +366,9 @@ class ParticleTracker:
         window_box = (0, frame.shape[0], 0, frame.shape[1])
         cost = energy(frame, phi, flow, edges=edges, window=window_box, hold=hold)["total"]
         if self.mode_tracking:
-            cost += symmetric_difference(phi, sampled)
+            cost += symmetric_difference(phi, sampled, hold)
         if tc.shape_weight > 0:
-            cost += tc.shape_weight * symmetric_difference(phi, shape_phi)
+            cost += tc.shape_weight * symmetric_difference(phi, shape_phi, hold)
         if last_estimate is not None:
             # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
             cost += (1.0 - state.evidence) * symmetric_difference(phi, last_estimate)
@@ -367,18 +416,24 @@ class ParticleTracker:
             v, parents, correction = self._propose(state)
             if correction is None:  # what the smoother's transition density needs of this step
                 self.history.model.setdefault("ar", {})[str(int(index))] = [float(a) for a in self._ar(state)]
+                self.history.model.setdefault("std", {})[str(int(index))] = [float(x) for x in self._step_std(state)]
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             frame, hold = self._neutral(frame, flow, state)
             share = held_share(state.estimate, window, hold)
             prior = (state.size, share)
+            # most of the object hidden in the last frame and in this one: some particles go where the seen part
+            # of the frame shows it (one hidden frame alone is an outlier frame more often than an occluder)
+            hidden_on = state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
+            moved, redetected = (self._redetected(frame, flow, state, window, v, parents)
+                                 if hold is not None and hidden_on and correction is None else (v, None))
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
             previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
             # islands and holes below 0.5 % of the key region are noise
             speck_area = max(3.0, 0.005 * state.shape.area)
-            sampled = self._map(lambda i: moved_without_specks(self.basis, previous[i], v[i], self.reach, speck_area),
+            sampled = self._map(lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area),
                                 range(self.n))
 
         with timer("mode_track"):
@@ -419,6 +474,8 @@ class ParticleTracker:
             # and carried on by the dynamics it threw the particle off
             was = state.areas[parents].astype(float)
             steady = np.abs(areas - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
+            drawn = v[:, self.basis.translation].copy()
+            v = moved.copy()
             v[steady, self.basis.translation] = (centres - before)[steady]
             if tc.estimate == "map":
                 est_phi = phis[int(np.argmax(W))]
@@ -434,6 +491,8 @@ class ParticleTracker:
 
         with timer("history"):
             self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
+        if redetected is not None:  # the jump to a detection is where a particle went, not a velocity it keeps
+            v[redetected, self.basis.translation] = drawn[redetected]
 
         if tc.proposal == "css":
             with timer("css"):
@@ -443,7 +502,7 @@ class ParticleTracker:
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion, areas=areas)
+                                        explained=state.explained, size=size, motion=motion, areas=areas, hidden=hidden)
         else:
             with timer("resample"):
                 # 5. resample
@@ -454,7 +513,7 @@ class ParticleTracker:
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
                                         evidence=state.evidence, presmooth=state.presmooth,
                                         explained=state.explained, size=size, motion=motion,
-                                        areas=areas[ancestors])
+                                        areas=areas[ancestors], hidden=hidden)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

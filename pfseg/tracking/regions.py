@@ -104,10 +104,18 @@ def drop_unsupported(phi, sampled, reach):
     return reinitialise(np.where(drop, 0.5, phi), reach)
 
 
-def symmetric_difference(phi, other):
-    """d^2 between two contours: the area in pixels of the symmetric difference of their regions."""
-    return float(kernels.sign_differences(np.ascontiguousarray(phi, dtype=np.float64),
-                                          np.ascontiguousarray(other, dtype=np.float64)))
+def symmetric_difference(phi, other, hold=None):
+    """d^2 between two contours: the area in pixels of the symmetric difference of their regions.
+
+    With ``hold`` (uint8, non-zero where the image shows nothing) only the
+    seen pixels count: where an occluder hides the contour, neither the
+    data nor a move of the contour can be told apart, so they cost nothing.
+    """
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
+    other = np.ascontiguousarray(other, dtype=np.float64)
+    if hold is None:
+        return float(kernels.sign_differences(phi, other))
+    return float(kernels.seen_sign_differences(phi, other, np.ascontiguousarray(hold, dtype=np.uint8)))
 
 
 def centroid(phi):

@@ -279,6 +279,8 @@ def test_region_moments_and_sign_differences():
     assert (n, sr, sc, srr, src, scc) == (len(r), r.sum(), c.sum(), (r * r).sum(), (r * c).sum(), (c * c).sum())
     other = rng.normal(size=(17, 13))
     assert kernels.sign_differences(phi, other) == np.count_nonzero((phi < 0) != (other < 0))
+    hold = (rng.random((17, 13)) < 0.3).astype(np.uint8)
+    assert kernels.seen_sign_differences(phi, other, hold) == np.count_nonzero(((phi < 0) != (other < 0)) & (hold == 0))
 
 
 def test_length_and_edge_match_reference():

@@ -5,6 +5,7 @@ from pfseg.config import load_config
 from pfseg.levelset import band_sdf_from_polygons, extract_contours, kernels, sdf_from_mask
 from pfseg.smc import FrameParticles, ParticleHistory, pack_polygons
 from pfseg.smoothing import FrameContours, chains, prepared_contour, smooth_history, transition_matrix
+from pfseg.smoothing.transition import log_bound
 from pfseg.tracking import TRACKERS, run_schedule
 
 from ..helpers import dice, disk, moving_disk_sequence
@@ -62,6 +63,24 @@ def test_transition_prefers_the_source_the_target_moved_from():
                                    [[0, 0] + [2.0] * K, [0, 0] + [0.0] * K, [0, 0] + [4.0] * K]))
     L = transition_matrix(FrameContours(frame_of([sources[0]], np.zeros((1, 2 + K)), 0, None)), grown, model, 0)
     assert L[0, 0] > L[0, 1] and L[0, 0] > L[0, 2]
+
+
+def test_a_steps_own_noise_std_sets_its_velocity_term_and_the_bound_holds():
+    """A step the filter drew with a smaller translation noise (an occluded stretch) is scored with it."""
+    shape = (60, 60)
+    K = 4
+    model = {"basis": "deform", "K": K, "interpolation": "spline", "ar_coef": 0.7, "reach": 7.0,
+             "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}}}
+    src = FrameContours(frame_of([disk(shape, 30, 30, 10)], np.zeros((1, 2 + K)), index=0, source=None))
+    tgt = FrameContours(frame_of([disk(shape, 30, 30, 10)] * 2, [[0.0, 0.0] + [0.0] * K, [0.6, 0.0] + [0.0] * K]))
+    wide = transition_matrix(src, tgt, model, 0)
+    model["std"] = {"1": [0.2, 0.2] + [0.5] * K}
+    narrow = transition_matrix(src, tgt, model, 0)
+    # the still target's density rises by the ratio of the translation stds; the moved one's falls
+    assert narrow[0, 0] - wide[0, 0] == pytest.approx(2 * np.log(1.0 / 0.2), rel=1e-6)
+    assert narrow[0, 1] < wide[0, 1]
+    assert np.all(narrow <= log_bound(model, 0) + 1e-9)
+    assert log_bound(model, 0) > log_bound({"keys": model["keys"]}, 0)
 
 
 def test_fill_polygons_and_band_sdf_match_the_mask():

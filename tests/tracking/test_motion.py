@@ -54,3 +54,22 @@ def test_a_change_of_region_is_not_motion():
     p = p.updated(centres[8] + np.array([0.0, 15.0]), 0.0, 200.0)  # the glued neighbour's centroid jump
     assert p.sxx == steady.sxx and len(p.centres) == 1
     assert p.updated(centres[9], 0.0, 200.0 * (1 + MAX_AREA_CHANGE / 2)).area > 0
+
+
+def test_innovation_std_is_measured_from_a_smooth_track_and_bounded_by_the_prior():
+    rng = np.random.default_rng(3)
+    # a velocity that wanders by 0.2 px/frame per frame, seen with 0.1 px jitter
+    v = np.cumsum(rng.normal(0, 0.2, (80, 2)), axis=0) + [1.0, 2.0]
+    centres = np.cumsum(v, axis=0) + rng.normal(0, 0.1, (80, 2))
+    p = run(centres)
+    a = p.coefficient(0.7, 1.0)
+    std = p.innovation_std(a, 1.0)
+    assert 0.15 < std < 0.5  # an upper estimate (the jitter adds to it), far below the configured 1 px
+    # a turn at the frame's edge is one large residual: the median keeps the typical size
+    turned = centres.copy()
+    turned[60:] = turned[59] - (turned[60:] - turned[59])
+    assert run(turned).innovation_std(a, 1.0) < 0.6
+    # without data, or with a wilder motion than configured, the configured noise
+    assert Persistence().innovation_std(0.9, 1.0) == pytest.approx(1.0)
+    wild = np.cumsum(rng.normal(0, 3.0, (40, 2)), axis=0)
+    assert run(wild).innovation_std(0.5, 1.0) == pytest.approx(1.0)

@@ -197,3 +197,33 @@ def test_an_occluder_hides_part_of_the_object_without_taking_it_away():
     # counted as they are, the bar's pixels (nearer the background's mean) push the contour out of it
     _, plain = track("deform_pfmt", frames, truth, extra=("energy.occlusion=none",))
     assert np.mean([dice(m, t) for m, t in zip(plain.masks[8:16], truth[8:16])]) < np.mean(hidden) - 0.1
+
+
+def turning_behind_a_bar(seed=0):
+    """A dark disk that goes under a wide bright bar moving right and comes out 30 px lower: it turned while hidden."""
+    rng = np.random.default_rng(seed)
+    shape = (90, 110)
+    rows, cols, r, c = [], [], 18.0, 12.0
+    for t in range(40):
+        rows.append(r)
+        cols.append(c)
+        hidden = 44 <= c <= 66
+        r, c = r + (4.0 if hidden else 0.0), c + 2.0
+    truth = np.stack([disk(shape, rr, cc, 7) for rr, cc in zip(rows, cols)])
+    clean = np.where(truth, 0.3, 0.5)
+    clean[:, :, 32:78] = 0.85
+    return np.clip(clean + rng.normal(0, 0.06, clean.shape), 0, 1), truth
+
+
+def test_an_object_that_turned_behind_an_occluder_is_found_where_it_comes_out(monkeypatch):
+    frames, truth = turning_behind_a_bar()
+    _, result = track("deform_pfmt", frames, truth)
+    # from frame 34 the disk is half out of the bar (and of the 4 px around it that count as hidden too);
+    # 30 px below where the cloud expects it, it is found within a few frames
+    out = [dice(m, t) for m, t in zip(result.masks[37:], truth[37:])]
+    assert min(out) > 0.85, out
+    # without the search the cloud stays behind the bar, on the path it was on when the bar hid it
+    import pfseg.tracking.particle as particle
+    monkeypatch.setattr(particle, "REDETECT_HIDDEN", 2.0)
+    _, lost = track("deform_pfmt", frames, truth)
+    assert np.mean([dice(m, t) for m, t in zip(lost.masks[37:], truth[37:])]) < 0.3
