@@ -4,9 +4,13 @@ Five signs, each scored in [0, 1]; the confidence is the smallest:
 
 - fit: the region energy per unit contour length, relative to the key frame
   of the frame's run (1 = as good a fit as the outlined frame). Score 1 up
-  to 1x, 0.5 at 2x, 0 at 3x; suspect above 2x ("low likelihood").
+  to 1x, 0.5 at 2x, 0 at 3x; suspect above 2x ("low likelihood"), where
+  the tracker measures ``shape_from_key`` only when that is above 0.2 too:
+  a bad fit of an estimate that keeps the key's shape is the frame's doing
+  (an outlier frame, a noise burst), not a track gone wrong.
 - ESS: the effective sample size as a fraction of the particles. Score 1 from
-  10 % up, falling linearly to 0; suspect below 5 % ("collapsed ESS"). A
+  10 % up, falling linearly to 0. Not a reason to flag a frame: on the
+  development seeds 2 of 48 frames it flagged (below 5 %) were poor. A
   one-hypothesis tracker scores 1.
 - area change: the relative change of area from the frame it was tracked
   from. Score 1 up to 20 %, 0 at 60 %; suspect above 40 % ("sudden area
@@ -25,9 +29,11 @@ Five signs, each scored in [0, 1]; the confidence is the smallest:
   follows the prior").
 
 An empty mask has confidence 0 ("region lost").  The thresholds were chosen
-on the development seeds of ``benchmarks/robust.py`` (recall and precision
-of the flag for frames with Dice < 0.8); the held-out figures are in the
-README.
+on the development seeds of ``benchmarks/robust.py`` and its real structures
+(recall and precision of the flag for frames with Dice < 0.8, synthetic
+frames counted twice as in the held-out set's 20 seeds per kind): the shape
+condition on the fit and no ESS reason took them from 0.87 / 0.43 to
+0.85 / 0.55.  The held-out figures are in the README.
 """
 
 from __future__ import annotations
@@ -48,7 +54,7 @@ def run_keys(results) -> dict:
 
 
 FIT_SUSPECT, FIT_ZERO = 2.0, 3.0
-ESS_SUSPECT, ESS_FULL = 0.05, 0.1
+ESS_FULL = 0.1
 STEP_FULL, STEP_SUSPECT, STEP_ZERO = 0.2, 0.4, 0.6
 KEY_FULL, KEY_SUSPECT, KEY_ZERO = 0.3, 0.5, 0.7
 SHAPE_SUSPECT = 0.2
@@ -70,22 +76,22 @@ def assess(results, n_particles: int):
             continue
         key = by_index[keys[r.index]]
         reasons, scores = [], []
+        # a fit or a size unlike the key frame's counts where the shape is unlike the key's too
+        off_shape = r.extra.get("shape_from_key", float("inf")) > SHAPE_SUSPECT
         fit = r.extra.get("region_per_length", 0.0) / max(key.extra.get("region_per_length", 0.0), 1e-6)
         scores.append(_falling(fit, 1.0, FIT_ZERO))
-        if fit > FIT_SUSPECT:
+        if fit > FIT_SUSPECT and off_shape:
             reasons.append("low likelihood")
         if n_particles > 1:
             ess_frac = r.extra.get("ess", float(n_particles)) / n_particles
             scores.append(float(np.clip(ess_frac / ESS_FULL, 0.0, 1.0)))
-            if ess_frac < ESS_SUSPECT:
-                reasons.append("collapsed ESS")
         change = abs(r.area - by_index[r.source].area) / max(by_index[r.source].area, 1)
         scores.append(_falling(change, STEP_FULL, STEP_ZERO))
         if change > STEP_SUSPECT:
             reasons.append("sudden area change")
         from_key = abs(r.area - key.area) / max(key.area, 1)
         # a change of size that keeps the key's shape is the object's own (scale, viewpoint, shrinking away)
-        if r.extra.get("shape_from_key", float("inf")) > SHAPE_SUSPECT:
+        if off_shape:
             scores.append(_falling(from_key, KEY_FULL, KEY_ZERO))
             if from_key > KEY_SUSPECT:
                 reasons.append("area far from the key frame's")

@@ -121,6 +121,18 @@ def test_quality_flags_drift(sequence):
     assess(result.frames, 16)
     assert all("weak evidence: the contour follows the prior" in f.extra["suspect_reasons"] for f in result.frames[1:])
     assert max(f.extra["confidence"] for f in result.frames[1:]) <= 0.2
+    # a poor fit (an outlier frame) counts when the shape is off the key's too; a collapsed ESS lowers the
+    # confidence but does not flag
+    for f in result.frames[1:]:
+        f.mask = result.frames[0].mask.copy()
+        f.extra.update(evidence_weight=1.0, shape_from_key=0.05, ess=0.5,
+                       region_per_length=3.0 * result.frames[0].extra["region_per_length"])
+    assess(result.frames, 16)
+    assert not any(f.extra["suspect"] for f in result.frames)
+    assert all(f.extra["confidence"] < 0.1 for f in result.frames[1:])
+    result.frames[3].extra["shape_from_key"] = 0.5
+    assess(result.frames, 16)
+    assert result.frames[3].extra["suspect_reasons"] == ["low likelihood"]
 
 
 def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
