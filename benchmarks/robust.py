@@ -6,8 +6,9 @@
 
 Every synthetic kind (``benchmarks/generators.py``: the parameter ranges;
 ``benchmarks/kinds.py``: the kinds) is a family of sequences, one per seed.
-Seeds are split: ``dev`` (0-9) may be looked at and tuned on; ``heldout``
-(1000-1019) is only ever reported.  ``real`` is the AAL structures on the
+Seeds are split: ``dev`` (0-9, and any other seed below 1000 given with
+``--seeds`` to look for rarer failures) may be looked at and tuned on;
+``heldout`` (1000-1019, and every seed from 1000 up) is only ever reported.  ``real`` is the AAL structures on the
 Colin27 T1 and the Colin27 ventricles (``benchmarks/anatomy.py``).
 
 pfseg runs with its defaults (no config file) except for the method and
