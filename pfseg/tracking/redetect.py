@@ -29,7 +29,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import fftconvolve
 
 # search when more than this share of the last estimate's outline is hidden
 REDETECT_HIDDEN = 0.5
@@ -80,7 +79,7 @@ def detect(gain, region, margin):
     if inner.shape[0] < h or inner.shape[1] < w:
         return None
     # score[i, j] = sum of gain under the box placed with its corner at (m + i, m + j)
-    score = fftconvolve(inner, box[::-1, ::-1].astype(np.float64), mode="valid")
+    score = valid_correlation(inner, box.astype(np.float64))
     i, j = np.unravel_index(int(np.argmax(score)), score.shape)
     best = float(score[i, j])
     area = float(box.sum())
@@ -89,3 +88,17 @@ def detect(gain, region, margin):
     rr, cc = np.nonzero(box)
     centre = np.array([m + i + rr.mean(), m + j + cc.mean()])
     return Detection(centre=centre, gain=best)
+
+
+def valid_correlation(image, kernel):
+    """``out[i, j] = sum(image[i:i + h, j:j + w] * kernel)`` for every placement inside ``image`` (FFT).
+
+    NumPy's FFT rather than ``scipy.signal.fftconvolve``: importing
+    ``scipy.signal`` costs ~0.3 s at every start of pfseg, for one call per
+    occluded frame.  The circular correlation of the image's size does not
+    wrap at the valid placements.
+    """
+    H, W = image.shape
+    h, w = kernel.shape
+    spectrum = np.fft.rfft2(image) * np.conj(np.fft.rfft2(kernel, s=(H, W)))
+    return np.fft.irfft2(spectrum, s=(H, W))[: H - h + 1, : W - w + 1]

@@ -3,7 +3,7 @@ import pytest
 
 from pfseg.levelset import sdf_from_mask
 from pfseg.levelset.energy import Flow, energy, region_gain
-from pfseg.tracking.redetect import MIN_GAIN_SHARE, detect
+from pfseg.tracking.redetect import MIN_GAIN_SHARE, detect, valid_correlation
 
 
 def disk(shape, centre, radius):
@@ -58,3 +58,10 @@ def test_detect_finds_nothing_where_everything_is_hidden_or_background():
     assert detect(np.ones(shape), np.zeros(shape, bool), margin=5) is None  # nothing to look for
     with pytest.raises(ValueError, match="same shape"):
         detect(np.zeros((10, 10)), np.zeros((10, 11), bool), margin=1)
+
+
+def test_valid_correlation_matches_the_direct_sum():
+    rng = np.random.default_rng(3)
+    image, kernel = rng.normal(size=(13, 17)), rng.normal(size=(4, 6))
+    direct = np.array([[np.sum(image[i:i + 4, j:j + 6] * kernel) for j in range(12)] for i in range(10)])
+    assert np.allclose(valid_correlation(image, kernel), direct)
