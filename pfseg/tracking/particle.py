@@ -52,6 +52,7 @@ from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
 from .motion import MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
+from .quality import SHAPE_SUSPECT
 from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .shape import ShapeMemory
 from .single import fixed_flow
@@ -84,6 +85,7 @@ class FilterState:
     size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
     motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
     hidden: float = 0.0   # share of the estimate's outline an occluder hid
+    slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
 
 
@@ -298,6 +300,8 @@ class ParticleTracker:
         the dynamics' translation noise.  Returns (states, indices of the
         moved particles or None).
         """
+        if flow.fixed_means is None:
+            return v, None
         c_in, c_out = flow.fixed_means
         gain = region_gain(frame, c_in, c_out, flow, flow.fixed_spread)
         found = detect(gain, np.asarray(state.estimate[window.slices]) < 0, self.reach + 1)
@@ -345,7 +349,7 @@ class ParticleTracker:
         frame).
         """
         tc, ls = self.config.tracker, self.config.levelset
-        rotation, shape_phi = state.rotations[parent], sampled
+        rotation, shape_phi, carried = state.rotations[parent], sampled, None
         if tc.shape_weight > 0:
             carried, rotation = state.shape.carried(sampled, rotation, window, *prior)
             shape_phi = sampled if carried is None else carried
@@ -368,7 +372,11 @@ class ParticleTracker:
         if self.mode_tracking:
             cost += symmetric_difference(phi, sampled, hold)
         if tc.shape_weight > 0:
-            cost += tc.shape_weight * symmetric_difference(phi, shape_phi, hold)
+            # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
+            # size the object was believed to have: left free, an empty particle cost less than one that had
+            # to move to the object
+            lost = tc.shape_weight * state.size if carried is None else 0.0
+            cost += tc.shape_weight * symmetric_difference(phi, shape_phi, hold) + lost
         if last_estimate is not None:
             # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
             cost += (1.0 - state.evidence) * symmetric_difference(phi, last_estimate)
@@ -423,11 +431,12 @@ class ParticleTracker:
             frame, hold = self._neutral(frame, flow, state)
             share = held_share(state.estimate, window, hold)
             prior = (state.size, share)
-            # most of the object hidden in the last frame and in this one: some particles go where the seen part
-            # of the frame shows it (one hidden frame alone is an outlier frame more often than an occluder)
-            hidden_on = state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
+            # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
+            # particles go where the seen part of the frame shows the object (one hidden frame alone is an
+            # outlier frame more often than an occluder)
+            hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
             moved, redetected = (self._redetected(frame, flow, state, window, v, parents)
-                                 if hold is not None and hidden_on and correction is None else (v, None))
+                                 if (hidden_on or state.slipped) and correction is None else (v, None))
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
             previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
@@ -488,11 +497,16 @@ class ParticleTracker:
             modes = distinct_modes(stack, W, areas=areas)
             hidden, size, motion, shape_from_key = self._after_estimate(state, est_phi, estimate, window, hold,
                                                                         float(rotations[int(np.argmax(W))]))
+            # shrank suddenly and lost the key's shape (cut off at the frame's edge after a turn the dynamics did
+            # not foresee, a part left behind): the next step searches for the object too
+            slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
 
         with timer("history"):
             self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
-        if redetected is not None:  # the jump to a detection is where a particle went, not a velocity it keeps
-            v[redetected, self.basis.translation] = drawn[redetected]
+        if redetected is not None:
+            # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
+            # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
+            v[redetected, self.basis.translation] = drawn[redetected] if hidden_on else 0.0
 
         if tc.proposal == "css":
             with timer("css"):
@@ -502,7 +516,8 @@ class ParticleTracker:
                 new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
                                         state.scale, state.shape, rotations, centres, boxes, mixture, reps,
                                         evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion, areas=areas, hidden=hidden)
+                                        explained=state.explained, size=size, motion=motion, areas=areas, hidden=hidden,
+                                        slipped=slipped)
         else:
             with timer("resample"):
                 # 5. resample
@@ -513,7 +528,7 @@ class ParticleTracker:
                                         rotations[ancestors], centres[ancestors], boxes[ancestors],
                                         evidence=state.evidence, presmooth=state.presmooth,
                                         explained=state.explained, size=size, motion=motion,
-                                        areas=areas[ancestors], hidden=hidden)
+                                        areas=areas[ancestors], hidden=hidden, slipped=slipped)
         result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
                              seconds=0.0, probability=window.paste(probability, image.shape, 0),
                              extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,

@@ -239,3 +239,30 @@ def test_an_object_that_turned_behind_an_occluder_is_found_where_it_comes_out(mo
     monkeypatch.setattr(particle, "REDETECT_HIDDEN", 2.0)
     _, lost = track("deform_pfmt", frames, truth)
     assert np.mean([dice(m, t) for m, t in zip(lost.masks[37:], truth[37:])]) < 0.3
+
+
+def bouncing_off_the_edge(seed=0):
+    """A small dark disk moving left at 6 px/frame that bounces off the frame's left edge."""
+    rng = np.random.default_rng(seed)
+    shape = (40, 90)
+    cols, c, v = [], 50.0, -6.0
+    for t in range(16):
+        cols.append(c)
+        if c + v < 8:  # reflected at the edge, as the robust benchmark's paths are
+            v = -v
+        c += v
+    truth = np.stack([disk(shape, 20, cc, 7) for cc in cols])
+    clean = np.where(truth, 0.3, 0.6)
+    return np.clip(clean + rng.normal(0, 0.06, clean.shape), 0, 1), truth
+
+
+def test_a_track_that_slips_off_the_object_searches_for_it(monkeypatch):
+    """The turn puts the predicted contour 12 px off, past the edge: the estimate shrinks, the next step searches."""
+    frames, truth = bouncing_off_the_edge()
+    _, result = track("deform_pfmt", frames, truth)
+    after = [dice(m, t) for m, t in zip(result.masks[11:], truth[11:])]
+    assert min(after) > 0.8, after
+    import pfseg.tracking.particle as particle
+    monkeypatch.setattr(particle, "SHAPE_SUSPECT", np.inf)  # never counts as slipped
+    _, lost = track("deform_pfmt", frames, truth)
+    assert np.mean([dice(m, t) for m, t in zip(lost.masks[11:], truth[11:])]) < 0.3
