@@ -21,6 +21,10 @@ of their state comes from the dynamics.  They then compete with the others
 on the same cost; no proposal weight corrects them, since the dynamics'
 density is what the hidden stretch made unreliable.
 
+The tracker runs the same search after a slip (an estimate that shrank
+suddenly and lost the key's shape: a fast object that turned where the
+dynamics did not foresee it).
+
 Knows nothing of configs or random generators.
 """
 
