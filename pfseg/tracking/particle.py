@@ -9,7 +9,8 @@ reweight -> estimate -> resample:
    p/q (``proposal: css``).  While an occluder hides most of the object
    the translation noise is the one measured from the seen track, and a
    share of the particles is sent to where the seen part of the frame
-   shows the object (:mod:`pfseg.tracking.redetect`);
+   shows the object (:mod:`pfseg.tracking.redetect`); so after a slip
+   (the estimate shrank suddenly and lost the key's shape);
 2. mode-track: a few narrow-band level-set steps on ``E(Y_t, C) +
    d^2(C, C_hat) / Delta_r`` from the sampled contour ``C_hat``;
 3. reweight: ``w_t ∝ w_{t-1} exp(-(e E + d^2(C, C_hat) + lambda d^2(C, T C_key)
