@@ -227,18 +227,24 @@ def turning_behind_a_bar(seed=0):
     return np.clip(clean + rng.normal(0, 0.06, clean.shape), 0, 1), truth
 
 
-def test_an_object_that_turned_behind_an_occluder_is_found_where_it_comes_out(monkeypatch):
-    frames, truth = turning_behind_a_bar()
-    _, result = track("deform_pfmt", frames, truth)
-    # from frame 34 the disk is half out of the bar (and of the 4 px around it that count as hidden too);
-    # 30 px below where the cloud expects it, it is found within a few frames
-    out = [dice(m, t) for m, t in zip(result.masks[37:], truth[37:])]
-    assert min(out) > 0.85, out
-    # without the search the cloud stays behind the bar, on the path it was on when the bar hid it
+def with_and_without(frames, truth, start, monkeypatch, name, value):
+    """Per-frame Dice from ``start`` on of the defaults, and with ``pfseg.tracking.particle.<name>`` set to ``value``."""
     import pfseg.tracking.particle as particle
-    monkeypatch.setattr(particle, "REDETECT_HIDDEN", 2.0)
-    _, lost = track("deform_pfmt", frames, truth)
-    assert np.mean([dice(m, t) for m, t in zip(lost.masks[37:], truth[37:])]) < 0.3
+
+    _, result = track("deform_pfmt", frames, truth)
+    monkeypatch.setattr(particle, name, value)
+    _, other = track("deform_pfmt", frames, truth)
+    return ([dice(m, t) for m, t in zip(result.masks[start:], truth[start:])],
+            [dice(m, t) for m, t in zip(other.masks[start:], truth[start:])])
+
+
+def test_an_object_that_turned_behind_an_occluder_is_found_where_it_comes_out(monkeypatch):
+    # from frame 34 the disk is half out of the bar (and of the 4 px around it that count as hidden too);
+    # 30 px below where the cloud expects it, it is found within a few frames; without the search the cloud
+    # stays behind the bar, on the path it was on when the bar hid it
+    out, lost = with_and_without(*turning_behind_a_bar(), 37, monkeypatch, "REDETECT_HIDDEN", 2.0)
+    assert min(out) > 0.85, out
+    assert np.mean(lost) < 0.3
 
 
 def bouncing_off_the_edge(seed=0):
@@ -258,11 +264,7 @@ def bouncing_off_the_edge(seed=0):
 
 def test_a_track_that_slips_off_the_object_searches_for_it(monkeypatch):
     """The turn puts the predicted contour 12 px off, past the edge: the estimate shrinks, the next step searches."""
-    frames, truth = bouncing_off_the_edge()
-    _, result = track("deform_pfmt", frames, truth)
-    after = [dice(m, t) for m, t in zip(result.masks[11:], truth[11:])]
+    # SHAPE_SUSPECT infinite: never counts as slipped
+    after, lost = with_and_without(*bouncing_off_the_edge(), 11, monkeypatch, "SHAPE_SUSPECT", np.inf)
     assert min(after) > 0.8, after
-    import pfseg.tracking.particle as particle
-    monkeypatch.setattr(particle, "SHAPE_SUSPECT", np.inf)  # never counts as slipped
-    _, lost = track("deform_pfmt", frames, truth)
-    assert np.mean([dice(m, t) for m, t in zip(lost.masks[11:], truth[11:])]) < 0.3
+    assert np.mean(lost) < 0.3
