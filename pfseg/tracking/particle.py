@@ -206,10 +206,11 @@ class ParticleTracker:
         self.history.model.setdefault("keys", {})[str(int(key))] = {
             "noise_std": [float(x) for x in self._noise_std(shape)], "scale": float(scale)}
 
-    def _propose(self, state):
+    def _propose(self, state, a, std):
         """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
 
-        ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
+        ``a`` and ``std`` are this step's AR coefficients and noise std
+        (:meth:`_ar`, :meth:`_step_std`).  ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
         every particle.  ``css`` samples the mixture of the last frame's
         modes, covariances inflated by ``css_scale^2``: a (mode, v) pair has
         prior density ``W_m N(v; A v_m, Sigma_s)`` and proposal density
@@ -217,18 +218,19 @@ class ParticleTracker:
         so the filter stays a valid importance sampler.
         """
         tc = self.config.tracker
-        std = self._noise_std(state.shape)
         if tc.proposal == "css" and state.mixture is not None:
             v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
             mean = state.mixture.means[modes]
-            log_prior = (np.log(state.mixture.weights[modes]) - 0.5 * (((v - mean) / std) ** 2).sum(axis=1)
-                         - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi))
+            run_std = self._noise_std(state.shape)
+            log_prior = (np.log(state.mixture.weights[modes]) - 0.5 * (((v - mean) / run_std) ** 2).sum(axis=1)
+                         - np.log(run_std).sum() - 0.5 * len(run_std) * np.log(2 * np.pi))
             return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
-        noise = self.rng.normal(size=(self.n, self.basis.dim)) * self._step_std(state)
-        return self._ar(state) * state.v + noise, np.arange(self.n), None
+        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
+        return a * state.v + noise, np.arange(self.n), None
 
-    def _step_std(self, state):
-        """(d,) noise std of this step's dynamics: the run's, the translation's measured while the object is hidden.
+    def _step_std(self, state, a):
+        """(d,) noise std of this step's dynamics (``a`` its AR coefficients): the run's, the translation's
+        measured while the object is hidden.
 
         Where the image shows the object, mode tracking corrects the pose and
         the configured translation noise covers sudden turns.  Where an
@@ -242,9 +244,9 @@ class ParticleTracker:
         tc = self.config.tracker
         std = self._noise_std(state.shape)
         if tc.motion == "measured" and state.hidden > MAX_HIDDEN:
-            a = self._ar(state)[self.basis.translation][0]
             std = std.copy()
-            std[self.basis.translation] = state.motion.innovation_std(a, tc.translation_noise)
+            std[self.basis.translation] = state.motion.innovation_std(a[self.basis.translation][0],
+                                                                      tc.translation_noise)
         return std
 
     def _ar(self, state):
@@ -422,10 +424,12 @@ class ParticleTracker:
             full_edges = self._edges(image)
             flow = self._frame_flow(image, state.flow, state.estimate)
             # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
-            v, parents, correction = self._propose(state)
+            a = self._ar(state)
+            std = self._step_std(state, a)
+            v, parents, correction = self._propose(state, a, std)
             if correction is None:  # what the smoother's transition density needs of this step
-                self.history.model.setdefault("ar", {})[str(int(index))] = [float(a) for a in self._ar(state)]
-                self.history.model.setdefault("std", {})[str(int(index))] = [float(x) for x in self._step_std(state)]
+                self.history.model.setdefault("ar", {})[str(int(index))] = [float(x) for x in a]
+                self.history.model.setdefault("std", {})[str(int(index))] = [float(x) for x in std]
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
