@@ -24,7 +24,11 @@ demo: $(VENV)/.installed
 	    --init sample_data/colin27_ventricles_init.png -c configs/mri.yaml -o out/demo --overwrite --quiet
 	@echo "demo outputs in out/demo/: overview.png (look first), masks/, mask.nii.gz, contours.json, report.json"
 
+# lint, format and types first (seconds), then the suite
 test: $(VENV)/.installed-test
+	$(BIN)/ruff check pfseg tests benchmarks
+	$(BIN)/ruff format --check pfseg tests benchmarks
+	$(BIN)/mypy
 	$(BIN)/python -m pytest
 
 bench: $(VENV)/.installed-test

@@ -26,7 +26,6 @@ from pfseg.tracking import TRACKERS, run_schedule
 from .baselines import BASELINES, dice, run_baseline
 from .challenges import CASES, make
 
-
 SMOOTHED = "+smooth"  # a method name with this suffix: the same track, smoothed offline
 
 
@@ -43,8 +42,9 @@ def run_pfseg(method, frames, first_mask, seed, overrides=()):
 def run_smoother(tracker, frames, first_mask, seed, overrides=()):
     config = load_config(overrides=list(overrides))
     sm = config.smoother
-    return smooth_history(tracker.history, frames.shape[1:], {0: first_mask}, sm.trajectories, sm.method,
-                          np.random.default_rng(seed)).masks
+    return smooth_history(
+        tracker.history, frames.shape[1:], {0: first_mask}, sm.trajectories, sm.method, np.random.default_rng(seed)
+    ).masks
 
 
 def score(masks, truth):
@@ -62,14 +62,17 @@ def evaluate(cases, methods, seed=0, overrides=()):
             if method in BASELINES:
                 masks = run_baseline(BASELINES[method], frames, {0: truth[0]})
             elif method.endswith(SMOOTHED):
-                masks = run_smoother(trackers[method[:-len(SMOOTHED)]], frames, truth[0], seed, overrides)
+                masks = run_smoother(trackers[method[: -len(SMOOTHED)]], frames, truth[0], seed, overrides)
             else:
                 masks, trackers[method] = run_pfseg(method, frames, truth[0], seed, overrides)
             per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
             rows.append({"case": case, "method": method, **score(masks, truth), "s_per_frame": per_frame})
             r = rows[-1]
-            print(f"{case:24s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:2d}  "
-                  f"{1000 * per_frame:7.1f} ms/frame", flush=True)
+            print(
+                f"{case:24s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:2d}  "
+                f"{1000 * per_frame:7.1f} ms/frame",
+                flush=True,
+            )
     return rows
 
 
@@ -99,9 +102,12 @@ DEFAULT_METHODS = [m for t in TRACKERS for m in ([t, t + SMOOTHED] if t != "sing
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cases", default=",".join(CASES))
-    parser.add_argument("--methods", default=",".join(DEFAULT_METHODS),
-                        help=f"pfseg methods, baselines, and METHOD{SMOOTHED} for a particle method's track smoothed "
-                             "(listed after the method)")
+    parser.add_argument(
+        "--methods",
+        default=",".join(DEFAULT_METHODS),
+        help=f"pfseg methods, baselines, and METHOD{SMOOTHED} for a particle method's track smoothed "
+        "(listed after the method)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--markdown", type=Path, default=None, help="also write the table to this file")

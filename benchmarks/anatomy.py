@@ -18,8 +18,16 @@ from pathlib import Path
 import numpy as np
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data"
-STRUCTURES = ("putamen_l", "putamen_r", "caudate_l", "caudate_r", "thalamus_l", "thalamus_r",
-              "hippocampus_l", "hippocampus_r")
+STRUCTURES = (
+    "putamen_l",
+    "putamen_r",
+    "caudate_l",
+    "caudate_r",
+    "thalamus_l",
+    "thalamus_r",
+    "hippocampus_l",
+    "hippocampus_r",
+)
 AXES = {"z": "axial", "y": "coronal"}  # pfseg's --axis: z = the first axis of SimpleITK's (z, y, x) array
 MIN_TRUTH_PX = 20
 

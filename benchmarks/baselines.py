@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-from skimage.segmentation import inverse_gaussian_gradient, morphological_chan_vese, morphological_geodesic_active_contour
+from skimage.segmentation import (
+    inverse_gaussian_gradient,
+    morphological_chan_vese,
+    morphological_geodesic_active_contour,
+)
 
 NUM_ITER = 50
 WINDOW_MARGIN = 12
@@ -15,8 +19,9 @@ def mcv_whole_frame(frame, prev):
 
 def mgac(frame, prev):
     gimage = inverse_gaussian_gradient(frame, alpha=100, sigma=2)
-    return morphological_geodesic_active_contour(gimage, NUM_ITER, init_level_set=prev, smoothing=1,
-                                                 balloon=0, threshold="auto").astype(bool)
+    return morphological_geodesic_active_contour(
+        gimage, NUM_ITER, init_level_set=prev, smoothing=1, balloon=0, threshold="auto"
+    ).astype(bool)
 
 
 def mcv_window(frame, prev):
@@ -26,8 +31,9 @@ def mcv_window(frame, prev):
         return out
     r0, r1 = max(rows.min() - WINDOW_MARGIN, 0), min(rows.max() + WINDOW_MARGIN + 1, frame.shape[0])
     c0, c1 = max(cols.min() - WINDOW_MARGIN, 0), min(cols.max() + WINDOW_MARGIN + 1, frame.shape[1])
-    out[r0:r1, c0:c1] = morphological_chan_vese(frame[r0:r1, c0:c1], NUM_ITER, init_level_set=prev[r0:r1, c0:c1],
-                                                smoothing=1).astype(bool)
+    out[r0:r1, c0:c1] = morphological_chan_vese(
+        frame[r0:r1, c0:c1], NUM_ITER, init_level_set=prev[r0:r1, c0:c1], smoothing=1
+    ).astype(bool)
     return out
 
 
@@ -36,8 +42,12 @@ def keep_first(frame, prev):
     return prev.copy()
 
 
-BASELINES = {"skimage_mcv": mcv_whole_frame, "skimage_mgac": mgac, "skimage_mcv_window": mcv_window,
-             "keep_first_mask": keep_first}
+BASELINES = {
+    "skimage_mcv": mcv_whole_frame,
+    "skimage_mgac": mgac,
+    "skimage_mcv_window": mcv_window,
+    "keep_first_mask": keep_first,
+}
 
 
 def dice(a, b):

@@ -46,9 +46,11 @@ def low_contrast_deformation(rng):
     frames, truth = [], []
     phases = rng.uniform(0, 2 * np.pi, 3)
     for t in range(N_FRAMES):
-        harm = [(2, 0.22 * np.sin(0.45 * t + phases[0]), 0.3 * t),
-                (3, 0.15 * np.sin(0.6 * t + phases[1]), phases[2] - 0.2 * t),
-                (4, 0.08 * np.cos(0.7 * t), 0.0)]
+        harm = [
+            (2, 0.22 * np.sin(0.45 * t + phases[0]), 0.3 * t),
+            (3, 0.15 * np.sin(0.6 * t + phases[1]), phases[2] - 0.2 * t),
+            (4, 0.08 * np.cos(0.7 * t), 0.0),
+        ]
         m = star(SHAPE, 64 + 6 * np.sin(0.2 * t), 60 + 0.8 * t, 26, harm)
         truth.append(m)
         frames.append(_render(m, 0.52, 0.40, 0.08, rng))
@@ -62,7 +64,7 @@ def overlapping_clutter(rng):
         m = star(SHAPE, 62, 22 + 4.2 * t, 15, [(2, 0.08, 0.1 * t)])
         truth.append(m)
 
-        def add_clutter(img):
+        def add_clutter(img, m=m):
             img = img.copy()
             img[clutter & ~m] = 0.55
             img[clutter & m] = 0.70
@@ -81,10 +83,10 @@ def outlier_frames(rng):
         kind = (t // 2) % 3 if t % 2 else -1
         if kind == 0:  # a spurious bright blob attached to the object
             blob = star(SHAPE, r0 - 10, c0 + 27, 12)
-            frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img: np.where(blob, 0.75, img)))
+            frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img, blob=blob: np.where(blob, 0.75, img)))
         elif kind == 1:  # a hole of background intensity
             hole = star(SHAPE, r0 + 3, c0 - 2, 10)
-            frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img: np.where(hole, 0.25, img)))
+            frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img, hole=hole: np.where(hole, 0.25, img)))
         elif kind == 2:  # heavy noise
             frames.append(_render(m, 0.75, 0.25, 0.30, rng))
         else:
@@ -114,15 +116,22 @@ def lookalike_neighbour(rng):
         # the look-alike passes by from the right, touching the object in the middle frames
         other = star(SHAPE, 62 + 26 * np.cos(np.pi * t / (N_FRAMES - 1)), 78, 14)
         truth.append(m)
-        frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img: np.where(other, 0.75, img)))
+        frames.append(_render(m, 0.75, 0.25, 0.06, rng, lambda img, other=other: np.where(other, 0.75, img)))
     return np.stack(frames), np.stack(truth)
 
 
 def affine_low_contrast(rng):
     frames, truth = [], []
     for t in range(N_FRAMES):
-        m = star(SHAPE, 64 + 0.5 * t, 62 + 0.7 * t, 20, [(3, 0.12, 0.0)], angle=0.09 * t,
-                 scale=(1.0 + 0.035 * t, 1.3 - 0.02 * t))
+        m = star(
+            SHAPE,
+            64 + 0.5 * t,
+            62 + 0.7 * t,
+            20,
+            [(3, 0.12, 0.0)],
+            angle=0.09 * t,
+            scale=(1.0 + 0.035 * t, 1.3 - 0.02 * t),
+        )
         truth.append(m)
         frames.append(_render(m, 0.55, 0.42, 0.08, rng))
     return np.stack(frames), np.stack(truth)

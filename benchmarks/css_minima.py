@@ -33,8 +33,10 @@ from pfseg.tracking.single import fixed_flow
 
 from .challenges import make
 
-CASES = (("e_lookalike_neighbour", 10, "(e) look-alike touching, frame 10"),
-         ("d_occluding_bar", 8, "(d) occluding bar, frame 8"))
+CASES = (
+    ("e_lookalike_neighbour", 10, "(e) look-alike touching, frame 10"),
+    ("d_occluding_bar", 8, "(d) occluding bar, frame 8"),
+)
 SCALES = (1, 4, 8)
 DICE_SAME = 0.97
 
@@ -45,8 +47,9 @@ class FrameCost:
     def __init__(self, frames, truth, t, config):
         self.config = config
         self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
-        self.flow = fixed_flow(flow_from_config(config, fixed_means=(0.0, 1.0)), frames[0], truth[0],
-                               config.energy.stats_band)
+        self.flow = fixed_flow(
+            flow_from_config(config, fixed_means=(0.0, 1.0)), frames[0], truth[0], config.energy.stats_band
+        )
         self.frame = np.ascontiguousarray(frames[t], dtype=np.float64)
         self.mode = reinitialise(sdf_from_mask(truth[t]), self.reach)
         self.basis = DeformBasis(config.tracker.K, config.tracker.interpolation)
@@ -68,8 +71,16 @@ class FrameCost:
 
     def optimised(self, phi):
         ls = self.config.levelset
-        return evolve(phi, self.frame, self.flow, 40, band_width=ls.band_width, dt=ls.dt,
-                      reinit_every=ls.reinit_every, reinit_start=False)
+        return evolve(
+            phi,
+            self.frame,
+            self.flow,
+            40,
+            band_width=ls.band_width,
+            dt=ls.dt,
+            reinit_every=ls.reinit_every,
+            reinit_start=False,
+        )
 
 
 def distinct(masks):
@@ -97,10 +108,20 @@ def run_case(name, t, n_samples, seed=0):
             raw = [cost.of_phi(p) for p in phis]
             minima = [cost.optimised(p) for p in phis]
             costs = [cost.of_phi(p) for p in minima]
-            rows.append({"scale": s, "sampling": label, "minima": distinct([p < 0 for p in minima]),
-                         "median_minimum": float(np.median(costs)), "median_sample": float(np.median(raw))})
-            print(f"{name} scale {s} {label:9s} minima {rows[-1]['minima']:3d}  median cost of minima "
-                  f"{rows[-1]['median_minimum']:.3f}  of samples {rows[-1]['median_sample']:.3f}", flush=True)
+            rows.append(
+                {
+                    "scale": s,
+                    "sampling": label,
+                    "minima": distinct([p < 0 for p in minima]),
+                    "median_minimum": float(np.median(costs)),
+                    "median_sample": float(np.median(raw)),
+                }
+            )
+            print(
+                f"{name} scale {s} {label:9s} minima {rows[-1]['minima']:3d}  median cost of minima "
+                f"{rows[-1]['median_minimum']:.3f}  of samples {rows[-1]['median_sample']:.3f}",
+                flush=True,
+            )
     return rows
 
 
@@ -109,14 +130,17 @@ def main(argv=None):
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--markdown", type=Path, default=None)
     args = parser.parse_args(argv)
-    lines = ["| frame | scale | sampling | distinct minima | median cost of minima | median cost of samples |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| frame | scale | sampling | distinct minima | median cost of minima | median cost of samples |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, t, label in CASES:
         for r in run_case(name, t, args.samples):
-            lines.append(f"| {label} | {r['scale']} | {r['sampling']} | {r['minima']} | {r['median_minimum']:.2f} "
-                         f"| {r['median_sample']:.2f} |")
-    text = "\n".join([f"{args.samples} samples per row; costs are the tracker's (energy / sigma_obs^2).", "",
-                      *lines])
+            lines.append(
+                f"| {label} | {r['scale']} | {r['sampling']} | {r['minima']} | {r['median_minimum']:.2f} "
+                f"| {r['median_sample']:.2f} |"
+            )
+    text = "\n".join([f"{args.samples} samples per row; costs are the tracker's (energy / sigma_obs^2).", "", *lines])
     print("\n" + text)
     if args.markdown:
         args.markdown.write_text(text + "\n")

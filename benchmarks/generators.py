@@ -26,30 +26,43 @@ from scipy import ndimage
 
 # the ranges every kind draws from unless its own entry in KINDS says otherwise
 COMMON = {
-    "height": (96, 320), "width": (96, 320),   # pixels, independently (frames need not be square)
+    "height": (96, 320),
+    "width": (96, 320),  # pixels, independently (frames need not be square)
     "n_frames": (15, 80),
-    "radius": (8, 60),                         # equivalent radius in pixels, at most 0.3 x the smaller side
-    "cnr": (0.7, 4.0),                          # contrast / noise std
-    "blur": (0.0, 2.0),                         # Gaussian blur std of the clean image, pixels
-    "speed": (0.0, 0.3),                        # translation per frame, in object radii
-    "harmonics": (2, 8),                        # deformation harmonics used (2-4 of them)
-    "deform_rate": (0.0, 0.08),                 # largest relative change of the radius per frame
+    "radius": (8, 60),  # equivalent radius in pixels, at most 0.3 x the smaller side
+    "cnr": (0.7, 4.0),  # contrast / noise std
+    "blur": (0.0, 2.0),  # Gaussian blur std of the clean image, pixels
+    "speed": (0.0, 0.3),  # translation per frame, in object radii
+    "harmonics": (2, 8),  # deformation harmonics used (2-4 of them)
+    "deform_rate": (0.0, 0.08),  # largest relative change of the radius per frame
 }
 MAX_RADIUS_SHARE = 0.3  # of the smaller frame side, so the object fits and can move
 
 KINDS = {
     "a": {"title": "low contrast, large non-affine change", "cnr": (0.7, 1.5), "deform_rate": (0.04, 0.08)},
-    "b": {"title": "clutter of intermediate intensity overlapping the path (static or moving)",
-          "clutter_radius": (0.6, 1.5), "clutter_level": (0.3, 0.7), "clutter_count": (1, 2)},
-    "c": {"title": "outlier frames, 1 in 2 to 1 in 5 (attached blob, hole, noise burst, intensity jump)",
-          "period": (2, 5)},
+    "b": {
+        "title": "clutter of intermediate intensity overlapping the path (static or moving)",
+        "clutter_radius": (0.6, 1.5),
+        "clutter_level": (0.3, 0.7),
+        "clutter_count": (1, 2),
+    },
+    "c": {
+        "title": "outlier frames, 1 in 2 to 1 in 5 (attached blob, hole, noise burst, intensity jump)",
+        "period": (2, 5),
+    },
     "d": {"title": "occluding bar 0.3-1.0 diameters wide, darker or brighter", "bar_width": (0.3, 1.0)},
-    "e": {"title": "look-alike of the same intensity touching or overlapping for up to 5 frames",
-          "contact_frames": (1, 5), "other_radius": (0.7, 1.2), "overlap": (0.0, 0.3)},
+    "e": {
+        "title": "look-alike of the same intensity touching or overlapping for up to 5 frames",
+        "contact_frames": (1, 5),
+        "other_radius": (0.7, 1.2),
+        "overlap": (0.0, 0.3),
+    },
     "f": {"title": "affine / viewpoint change", "rotation_rate": (-0.08, 0.08), "scale_rate": (0.0, 0.04)},
     "g": {"title": "small object moving fast", "radius": (5, 12), "speed": (0.3, 0.8)},
-    "h": {"title": "object that shrinks away, splits in two or appears from a thin sliver",
-          "change": ("shrink", "split", "sliver")},
+    "h": {
+        "title": "object that shrinks away, splits in two or appears from a thin sliver",
+        "change": ("shrink", "split", "sliver"),
+    },
     "i": {"title": "long sequence (drift would accumulate)", "n_frames": (150, 300)},
 }
 
@@ -82,11 +95,11 @@ class Scene:
     n_frames: int
     radius: float
     background: float
-    contrast: float        # signed: the object is brighter (> 0) or darker (< 0)
+    contrast: float  # signed: the object is brighter (> 0) or darker (< 0)
     noise: float
     blur: float
-    speed: float           # pixels per frame
-    harmonics: list        # [(k, amplitude, omega, phase, phase_rate)]
+    speed: float  # pixels per frame
+    harmonics: list  # [(k, amplitude, omega, phase, phase_rate)]
 
     def radius_factor(self, theta, t):
         bound = np.ones_like(theta)
@@ -116,8 +129,17 @@ def draw_scene(rng, kind) -> Scene:
         phase_rate = (budget - omega) / k * rng.choice([-1, 1])
         harmonics.append((int(k), float(a), float(omega), float(rng.uniform(0, 2 * np.pi)), float(phase_rate)))
     speed = _draw(rng, kind, "speed") * radius
-    return Scene((h, w), n_frames, radius, float(rng.uniform(0.3, 0.7)), contrast, abs(contrast) / cnr,
-                 _draw(rng, kind, "blur"), speed, harmonics)
+    return Scene(
+        (h, w),
+        n_frames,
+        radius,
+        float(rng.uniform(0.3, 0.7)),
+        contrast,
+        abs(contrast) / cnr,
+        _draw(rng, kind, "blur"),
+        speed,
+        harmonics,
+    )
 
 
 def path(rng, scene, margin):

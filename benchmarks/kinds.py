@@ -20,10 +20,12 @@ def _margin(scene, factor=1.5):
 
 def _plain(kind):
     """A kind made by its ranges alone (KINDS[kind]): a moving, deforming object and nothing else."""
+
     def generate(rng):
         scene = draw_scene(rng, kind)
         truth = object_masks(scene, path(rng, scene, _margin(scene)))
         return plain_frames(scene, rng, truth), truth, {}
+
     return generate
 
 
@@ -38,7 +40,9 @@ def kind_b(rng):
     n = _draw(rng, "b", "clutter_count", True)
     blobs = []
     for _ in range(n):
-        t_on = int(rng.integers(int(0.3 * scene.n_frames), max(int(0.7 * scene.n_frames), int(0.3 * scene.n_frames) + 1)))
+        t_on = int(
+            rng.integers(int(0.3 * scene.n_frames), max(int(0.7 * scene.n_frames), int(0.3 * scene.n_frames) + 1))
+        )
         centre = centres[t_on] + rng.normal(0, 0.3 * scene.radius, 2)
         radius = _draw(rng, "b", "clutter_radius") * scene.radius
         moving = rng.random() < 0.5
@@ -116,10 +120,12 @@ def kind_d(rng):
     bar = np.abs(across) <= width / 2
     levels = (scene.background, scene.background + scene.contrast)
     darker = rng.random() < 0.5
-    level = (min(levels) - rng.uniform(0.5, 1.5) * abs(scene.contrast) if darker
-             else max(levels) + rng.uniform(0.5, 1.5) * abs(scene.contrast))
-    frames = np.array([render(scene, rng, np.where(bar, level, scene.background + scene.contrast * m))
-                       for m in truth])
+    level = (
+        min(levels) - rng.uniform(0.5, 1.5) * abs(scene.contrast)
+        if darker
+        else max(levels) + rng.uniform(0.5, 1.5) * abs(scene.contrast)
+    )
+    frames = np.array([render(scene, rng, np.where(bar, level, scene.background + scene.contrast * m)) for m in truth])
     return frames, truth, {"bar_width": width, "darker": darker, "middle": mid}
 
 
@@ -176,8 +182,11 @@ def kind_h(rng):
         end = int(start + (T - start) * rng.uniform(0.6, 0.9))
         for t, c in enumerate(centres):
             f = 1.0 if t < start else max(0.0, 1 - (t - start) / max(end - start, 1))
-            truth.append(star_mask(scene.shape, c, scene.radius * f, lambda th, t=t: scene.radius_factor(th, t))
-                         if f > 0 else np.zeros(scene.shape, bool))
+            truth.append(
+                star_mask(scene.shape, c, scene.radius * f, lambda th, t=t: scene.radius_factor(th, t))
+                if f > 0
+                else np.zeros(scene.shape, bool)
+            )
     elif change == "split":  # two lobes joined by a neck that thins away, then drift apart
         lobe = scene.radius * rng.uniform(0.55, 0.7)
         ang = rng.uniform(0, np.pi)
@@ -199,14 +208,24 @@ def kind_h(rng):
         ang = rng.uniform(0, np.pi)
         for t, c in enumerate(centres):
             f = min(1.0, thin + (1 - thin) * t / grow)
-            truth.append(star_mask(scene.shape, c, scene.radius, lambda th, t=t: scene.radius_factor(th, t),
-                                   ang, (f, 1.0)))
+            truth.append(
+                star_mask(scene.shape, c, scene.radius, lambda th, t=t: scene.radius_factor(th, t), ang, (f, 1.0))
+            )
     truth = np.array(truth)
     return plain_frames(scene, rng, truth), truth, {"change": change}
 
 
-GENERATORS = {"a": kind_a, "b": kind_b, "c": kind_c, "d": kind_d, "e": kind_e, "f": kind_f, "g": kind_g,
-              "h": kind_h, "i": kind_i}
+GENERATORS = {
+    "a": kind_a,
+    "b": kind_b,
+    "c": kind_c,
+    "d": kind_d,
+    "e": kind_e,
+    "f": kind_f,
+    "g": kind_g,
+    "h": kind_h,
+    "i": kind_i,
+}
 
 
 def make_sequence(kind: str, seed: int) -> Sequence:

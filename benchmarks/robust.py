@@ -39,13 +39,25 @@ from .anatomy import real_case_names
 from .baselines import BASELINES
 from .cases import cached_baselines, load_case, per_frame
 from .kinds import GENERATORS
+
 SPLITS = {"dev": list(range(0, 10)), "heldout": list(range(1000, 1020))}
 LOST_MIN_PX = 50
 POOR_DICE = 0.8
 DEFAULT_METHODS = ["deform_pfmt", *BASELINES]
 # per-frame numbers of pfseg's report kept in the JSON rows, to study the suspect flags against truth
-FEATURES = ("confidence", "ess", "modes", "region_per_length", "fit", "area_change", "area_from_key",
-            "suspect_reasons", "evidence_weight", "hidden_share", "shape_from_key")
+FEATURES = (
+    "confidence",
+    "ess",
+    "modes",
+    "region_per_length",
+    "fit",
+    "area_change",
+    "area_from_key",
+    "suspect_reasons",
+    "evidence_weight",
+    "hidden_share",
+    "shape_from_key",
+)
 
 
 def run_pfseg(method, frames, keys, seed, overrides=()):
@@ -77,9 +89,19 @@ def case_row(case, kind, method, d, truth, keys, seconds, suspect=None):
     tracked[list(keys)] = False
     area = truth.sum(axis=(1, 2))
     counted = tracked & (area >= LOST_MIN_PX)
-    row = {"case": case, "kind": kind, "method": method, "mean": float(d[tracked].mean()),
-           "min": float(d[tracked].min()), "lost": int((d[counted] < 0.5).sum()), "counted": int(counted.sum()),
-           "frames": int(tracked.sum()), "keys": sorted(int(k) for k in keys), "s_per_frame": seconds, "dice": [round(float(x), 4) for x in d]}
+    row = {
+        "case": case,
+        "kind": kind,
+        "method": method,
+        "mean": float(d[tracked].mean()),
+        "min": float(d[tracked].min()),
+        "lost": int((d[counted] < 0.5).sum()),
+        "counted": int(counted.sum()),
+        "frames": int(tracked.sum()),
+        "keys": sorted(int(k) for k in keys),
+        "s_per_frame": seconds,
+        "dice": [round(float(x), 4) for x in d],
+    }
     if suspect is not None:
         row["suspect"] = [bool(x) for x in suspect]
     return row
@@ -101,12 +123,16 @@ def evaluate(cases, methods, seed=0, overrides=(), jobs=2):
                 rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds))
             else:
                 masks, suspect, seconds, features = run_pfseg(method, frames, keys, seed, overrides)
-                rows.append(case_row(case, kind_of(case), method, per_frame(masks, truth), truth, keys, seconds,
-                                     suspect))
+                rows.append(
+                    case_row(case, kind_of(case), method, per_frame(masks, truth), truth, keys, seconds, suspect)
+                )
                 rows[-1]["features"] = features
             r = rows[-1]
-            print(f"{case:28s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:3d}/"
-                  f"{r['counted']:3d}  {1000 * r['s_per_frame']:7.1f} ms/frame  {frames.shape[1:]}", flush=True)
+            print(
+                f"{case:28s} {method:20s} mean {r['mean']:.3f}  min {r['min']:.3f}  lost {r['lost']:3d}/"
+                f"{r['counted']:3d}  {1000 * r['s_per_frame']:7.1f} ms/frame  {frames.shape[1:]}",
+                flush=True,
+            )
     return rows
 
 
@@ -116,9 +142,14 @@ def summarise(rows, group):
     for key in dict.fromkeys((group(r), r["method"]) for r in rows):
         rs = [r for r in rows if (group(r), r["method"]) == key]
         means = np.array([r["mean"] for r in rs])
-        s = {"n": len(rs), "mean": float(means.mean()), "p10": float(np.percentile(means, 10)),
-             "worst": float(means.min()), "lost": sum(r["lost"] for r in rs) / max(sum(r["counted"] for r in rs), 1),
-             "s_per_frame": float(np.mean([r["s_per_frame"] for r in rs]))}
+        s = {
+            "n": len(rs),
+            "mean": float(means.mean()),
+            "p10": float(np.percentile(means, 10)),
+            "worst": float(means.min()),
+            "lost": sum(r["lost"] for r in rs) / max(sum(r["counted"] for r in rs), 1),
+            "s_per_frame": float(np.mean([r["s_per_frame"] for r in rs])),
+        }
         if "suspect" in rs[0]:
             s.update(suspect_quality(rs))
         out[key] = s
@@ -134,8 +165,12 @@ def suspect_quality(rows):
         poor += int((d < POOR_DICE).sum())
         flagged += int(f.sum())
         both += int(((d < POOR_DICE) & f).sum())
-    return {"poor_frames": poor, "flagged": flagged,
-            "recall": both / poor if poor else float("nan"), "precision": both / flagged if flagged else float("nan")}
+    return {
+        "poor_frames": poor,
+        "flagged": flagged,
+        "recall": both / poor if poor else float("nan"),
+        "precision": both / flagged if flagged else float("nan"),
+    }
 
 
 def markdown(rows, methods):
@@ -144,21 +179,31 @@ def markdown(rows, methods):
     real = [r for r in rows if r["kind"] == "real"]
     by_case = summarise(real, lambda r: r["case"]) if real else {}
     for kind in dict.fromkeys(r["kind"] for r in rows):
-        cells = [f"{by_kind[(kind, m)]['mean']:.3f} / {by_kind[(kind, m)]['p10']:.2f} / "
-                 f"{100 * by_kind[(kind, m)]['lost']:.1f} %" for m in methods]
+        cells = [
+            f"{by_kind[(kind, m)]['mean']:.3f} / {by_kind[(kind, m)]['p10']:.2f} / "
+            f"{100 * by_kind[(kind, m)]['lost']:.1f} %"
+            for m in methods
+        ]
         lines.append(f"| {kind} | {by_kind[(kind, methods[0])]['n']} | " + " | ".join(cells) + " |")
     for case in dict.fromkeys(r["case"] for r in real):
         cells = [f"{by_case[(case, m)]['mean']:.3f} / {100 * by_case[(case, m)]['lost']:.0f} %" for m in methods]
         lines.append(f"| real: {case} | 1 | " + " | ".join(cells) + " |")
     suspects = [m for m in methods if m not in BASELINES]
     if suspects:
-        lines += ["", "| suspect flags (Dice < %.1f) | poor frames | flagged | recall | precision |" % POOR_DICE,
-                  "|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"| suspect flags (Dice < {POOR_DICE:.1f}) | poor frames | flagged | recall | precision |",
+            "|---|---|---|---|---|",
+        ]
         for m in suspects:
             q = suspect_quality([r for r in rows if r["method"] == m])
             lines.append(f"| {m} | {q['poor_frames']} | {q['flagged']} | {q['recall']:.2f} | {q['precision']:.2f} |")
-        lines += ["", "| ms per frame | " + " | ".join(f"{1000 * np.mean([r['s_per_frame'] for r in rows if r['method'] == m]):.0f}"
-                                                     for m in methods) + " |"]
+        lines += [
+            "",
+            "| ms per frame | "
+            + " | ".join(f"{1000 * np.mean([r['s_per_frame'] for r in rows if r['method'] == m]):.0f}" for m in methods)
+            + " |",
+        ]
     return "\n".join(lines)
 
 
@@ -195,14 +240,17 @@ def main(argv=None):
     methods = args.methods.split(",")
     rows = evaluate(cases, methods, args.seed, args.overrides, args.jobs)
     table = markdown(rows, methods)
-    header = (f"split {args.split if not args.seeds else 'seeds ' + args.seeds}; cells: mean Dice of the sequences / "
-              f"10th percentile / lost frames (Dice < 0.5 where truth >= {LOST_MIN_PX} px); real: mean / lost")
+    header = (
+        f"split {args.split if not args.seeds else 'seeds ' + args.seeds}; cells: mean Dice of the sequences / "
+        f"10th percentile / lost frames (Dice < 0.5 where truth >= {LOST_MIN_PX} px); real: mean / lost"
+    )
     print("\n" + header + "\n\n" + table)
     if args.markdown:
         args.markdown.write_text(header + "\n\n" + table + "\n")
     if args.json:
-        args.json.write_text(json.dumps({"split": args.split, "seeds": seeds, "overrides": args.overrides,
-                                         "rows": rows}, indent=1))
+        args.json.write_text(
+            json.dumps({"split": args.split, "seeds": seeds, "overrides": args.overrides, "rows": rows}, indent=1)
+        )
 
 
 if __name__ == "__main__":

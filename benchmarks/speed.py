@@ -44,8 +44,13 @@ def blob_sequence(size, radius, n_frames, seed=0):
         harm = [(2, 0.22 * np.sin(0.45 * t), 0.3 * t), (3, 0.15 * np.sin(0.6 * t + 1.0), 0.5 - 0.2 * t)]
         c = size / 2
         # the drift is 0.03 radius per frame at first and stays bounded, so long sequences keep the object
-        m = star((size, size), c + 0.05 * radius * np.sin(0.2 * t) * 6, c - 0.2 * radius + 0.6 * radius * np.sin(0.05 * t),
-                 radius, harm)
+        m = star(
+            (size, size),
+            c + 0.05 * radius * np.sin(0.2 * t) * 6,
+            c - 0.2 * radius + 0.6 * radius * np.sin(0.05 * t),
+            radius,
+            harm,
+        )
         truth.append(m)
         frames.append(np.clip(np.where(m, 0.52, 0.40) + rng.normal(0, 0.08, m.shape), 0, 1))
     return np.stack(frames), np.stack(truth)
@@ -177,13 +182,18 @@ def peak_memory_mb(n_frames=200, size=512, radius=80):
         skio.imsave(init, (truth[0] * 255).astype(np.uint8), check_contrast=False)
         # VmHWM, the high-water mark of this process image: ru_maxrss keeps the forking parent's resident size
         # across exec, so a big benchmark parent would inflate it (measured: 1635 MB against 1191 MB)
-        code = ("import sys\nfrom pfseg.cli import main\ntry:\n    main(sys.argv[1:])\n"
-                "except SystemExit as e:\n    assert not e.code, e.code\n"
-                "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
-                "print('PEAK_KB', hwm)")
+        code = (
+            "import sys\nfrom pfseg.cli import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+            "print('PEAK_KB', hwm)"
+        )
         t0 = time.perf_counter()
-        run = subprocess.run([sys.executable, "-c", code, "track", str(vol), "--init", str(init), "-o",
-                              str(Path(tmp) / "out"), "-q"], capture_output=True, text=True)
+        run = subprocess.run(
+            [sys.executable, "-c", code, "track", str(vol), "--init", str(init), "-o", str(Path(tmp) / "out"), "-q"],
+            capture_output=True,
+            text=True,
+        )
         elapsed = time.perf_counter() - t0
     peak = [line for line in run.stdout.splitlines() if line.startswith("PEAK_KB")]
     if run.returncode != 0 or not peak:
@@ -199,12 +209,17 @@ def main(argv=None):
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores; times are per frame, the best of {REPEAT} runs each", flush=True)
 
-    lines = ["| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
-             "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    phase_lines = ["| frame | object radius | " + " | ".join(["propose", "mode_track", "weight", "estimate",
-                                                           "history", "resample", "I/O"]) + " |",
-                   "|---|---|" + "---|" * 7]
+    lines = [
+        "| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
+        "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    phase_lines = [
+        "| frame | object radius | "
+        + " | ".join(["propose", "mode_track", "weight", "estimate", "history", "resample", "I/O"])
+        + " |",
+        "|---|---|" + "---|" * 7,
+    ]
     per = {}
     for size, radius in ((256, 40), (512, 40), (512, 80)):
         frames, truth = blob_sequence(size, radius, args.frames)
@@ -213,12 +228,17 @@ def main(argv=None):
         others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
         per[(size, radius)] = pf
         cells = [f"{1000 * pf:.0f} ms", f"{dice:.3f}"]
-        for name, t in others.items():
+        for t in others.values():
             cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
         lines.append(f"| {size}x{size} | {radius} | " + " | ".join(cells) + " |")
-        phase_lines.append(f"| {size}x{size} | {radius} | " + " | ".join(
-            f"{1000 * phases.get(k, 0.0):.1f}" for k in ("propose", "mode_track", "weight", "estimate", "history",
-                                                         "resample")) + f" | {1000 * io_s:.1f} |")
+        phase_lines.append(
+            f"| {size}x{size} | {radius} | "
+            + " | ".join(
+                f"{1000 * phases.get(k, 0.0):.1f}"
+                for k in ("propose", "mode_track", "weight", "estimate", "history", "resample")
+            )
+            + f" | {1000 * io_s:.1f} |"
+        )
         print(lines[-1], flush=True)
 
     frames, truth = blob_sequence(256, 40, args.frames)
@@ -228,23 +248,41 @@ def main(argv=None):
         count_lines.append(f"| {n} | {1000 * pf:.0f} | {1000 * pf / n:.2f} |")
         print(count_lines[-1], flush=True)
 
-    scaling = [f"512x512 / 256x256, same object (radius 40): {per[(512, 40)] / per[(256, 40)]:.2f}x "
-               f"(a dense-grid method: 4x)",
-               f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[(512, 80)] / per[(256, 40)]:.2f}x "
-               f"(contour twice as long; a dense-grid method: 4x)"]
+    scaling = [
+        f"512x512 / 256x256, same object (radius 40): {per[(512, 40)] / per[(256, 40)]:.2f}x (a dense-grid method: 4x)",
+        f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[(512, 80)] / per[(256, 40)]:.2f}x "
+        f"(contour twice as long; a dense-grid method: 4x)",
+    ]
     track_s, smooth_s = time_smoothing()
-    smoothing = [f"smoothing a 100-frame 256x256 track of 64 particles with 100 trajectories: {smooth_s:.1f} s, "
-                 f"tracking it took {track_s:.1f} s ({smooth_s / track_s:.2f}x)"]
+    smoothing = [
+        f"smoothing a 100-frame 256x256 track of 64 particles with 100 trajectories: {smooth_s:.1f} s, "
+        f"tracking it took {track_s:.1f} s ({smooth_s / track_s:.2f}x)"
+    ]
     print(smoothing[0], flush=True)
     memory = []
     if args.memory:
         peak, elapsed = peak_memory_mb()
-        memory = [f"peak resident memory, `pfseg track` on 200 frames of 512x512 with 64 particles: {peak:.0f} MB "
-                  f"({elapsed:.0f} s in all)"]
-    text = "\n".join(["Time per frame (ratio = deform_pfmt / the other tool on one frame):", "", *lines, "",
-                      "deform_pfmt phases, ms per frame (I/O: reading the PNG frame and writing its mask):", "",
-                      *phase_lines, "", "Cost against the number of particles:", "", *count_lines, "",
-                      *[f"- {s}" for s in scaling + smoothing + memory]])
+        memory = [
+            f"peak resident memory, `pfseg track` on 200 frames of 512x512 with 64 particles: {peak:.0f} MB "
+            f"({elapsed:.0f} s in all)"
+        ]
+    text = "\n".join(
+        [
+            "Time per frame (ratio = deform_pfmt / the other tool on one frame):",
+            "",
+            *lines,
+            "",
+            "deform_pfmt phases, ms per frame (I/O: reading the PNG frame and writing its mask):",
+            "",
+            *phase_lines,
+            "",
+            "Cost against the number of particles:",
+            "",
+            *count_lines,
+            "",
+            *[f"- {s}" for s in scaling + smoothing + memory],
+        ]
+    )
     print("\n" + text)
     if args.markdown:
         args.markdown.write_text(text + "\n")

@@ -33,8 +33,18 @@ from .config import load_config
 from .errors import PfsegError
 from .pipeline import config_hash
 
-SUMMARY_FIELDS = ("index", "id", "input", "status", "reason", "frames", "mean_confidence", "suspect_frames",
-                  "seconds", "output")
+SUMMARY_FIELDS = (
+    "index",
+    "id",
+    "input",
+    "status",
+    "reason",
+    "frames",
+    "mean_confidence",
+    "suspect_frames",
+    "seconds",
+    "output",
+)
 
 
 @dataclass(frozen=True)
@@ -95,8 +105,15 @@ def read_manifest(path) -> list:
         if "/" in case_id or case_id.startswith(".") or case_id in ids:
             raise PfsegError(f"{where}: id {case_id!r} must be unique, without '/', not starting with '.'")
         ids.add(case_id)
-        cases.append(Case(k, case_id, _resolve(path.parent, str(row["input"])),
-                          _resolve(path.parent, str(row["init"])), tuple(str(s) for s in sets)))
+        cases.append(
+            Case(
+                k,
+                case_id,
+                _resolve(path.parent, str(row["input"])),
+                _resolve(path.parent, str(row["init"])),
+                tuple(str(s) for s in sets),
+            )
+        )
     return cases
 
 
@@ -116,8 +133,18 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> 
     from .pipeline import track  # here too: a spawned worker imports what it needs
 
     out = Path(out_root) / case.id
-    row = {"index": case.index, "id": case.id, "input": case.input, "status": "failed", "reason": "",
-           "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": 0.0, "output": case.id}
+    row = {
+        "index": case.index,
+        "id": case.id,
+        "input": case.input,
+        "status": "failed",
+        "reason": "",
+        "frames": None,
+        "mean_confidence": None,
+        "suspect_frames": None,
+        "seconds": 0.0,
+        "output": case.id,
+    }
     t0 = time.perf_counter()
     try:
         config = load_config(config_path, [*overrides, *case.overrides])
@@ -126,8 +153,9 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> 
             doc = json.loads((out / "report.json").read_text())
             row.update(_summary(doc), status="skipped", reason="complete for this config")
             return row
-        report = track(case.input, case.init, out, config, seed=seed, overwrite=True,
-                       command=f"pfseg batch (case {case.index})")
+        report = track(
+            case.input, case.init, out, config, seed=seed, overwrite=True, command=f"pfseg batch (case {case.index})"
+        )
         row.update(_summary(report), status="ok")
     except PfsegError as exc:
         row["reason"] = "error: " + " ".join(str(exc).split())
@@ -140,9 +168,11 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> 
 
 def _summary(report: dict) -> dict:
     conf = [f["confidence"] for f in report.get("frames", []) if f.get("confidence") is not None]
-    return {"frames": len(report.get("frames", [])),
-            "mean_confidence": round(sum(conf) / len(conf), 4) if conf else None,
-            "suspect_frames": report.get("suspect_frames", [])}
+    return {
+        "frames": len(report.get("frames", [])),
+        "mean_confidence": round(sum(conf) / len(conf), 4) if conf else None,
+        "suspect_frames": report.get("suspect_frames", []),
+    }
 
 
 def _write_atomic(path: Path, text: str):
@@ -159,9 +189,20 @@ def _write_summary(out: Path, cases: list) -> list:
         if status.is_file():
             rows.append(json.loads(status.read_text()))
         else:
-            rows.append({"index": case.index, "id": case.id, "input": case.input, "status": "not run", "reason": "",
-                         "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": None,
-                         "output": case.id})
+            rows.append(
+                {
+                    "index": case.index,
+                    "id": case.id,
+                    "input": case.input,
+                    "status": "not run",
+                    "reason": "",
+                    "frames": None,
+                    "mean_confidence": None,
+                    "suspect_frames": None,
+                    "seconds": None,
+                    "output": case.id,
+                }
+            )
     counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "skipped", "failed", "not run")}
     _write_atomic(out / "batch.json", json.dumps({"cases": rows, "counts": counts}, indent=1) + "\n")
     buf = io.StringIO()
@@ -174,8 +215,9 @@ def _write_summary(out: Path, cases: list) -> list:
     return rows
 
 
-def run_batch(manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None,
-              progress=None) -> dict:
+def run_batch(
+    manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None, progress=None
+) -> dict:
     """Track every case of ``manifest`` (or only case ``only``) into ``out``; returns the summary counts and rows."""
     cases = read_manifest(manifest)
     load_config(config_path, list(overrides))  # a bad config fails the whole batch at once, before any work
@@ -218,5 +260,8 @@ def run_batch(manifest, out, jobs=1, config_path=None, overrides=(), seed=0, for
                 progress(row)
     rows = _write_summary(out, cases)
     ran = {c.index for c in todo}
-    return {"rows": rows, "ran": sorted(ran),
-            "failed": [r for r in rows if r["index"] in ran and r["status"] == "failed"]}
+    return {
+        "rows": rows,
+        "ran": sorted(ran),
+        "failed": [r for r in rows if r["index"] in ran and r["status"] == "failed"],
+    }

@@ -10,6 +10,7 @@ and rejects unknown keys, wrong types and out-of-range values with a
 from __future__ import annotations
 
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -29,28 +30,79 @@ def _num(default, lo=None, hi=None, doc="", lo_open=False):
 
 @dataclass(frozen=True)
 class InputConfig:
-    axis: str = _choice("z", ("x", "y", "z"), "volume axis to slice along (image axes; z is the first axis of SimpleITK's (z, y, x) array)")
-    window: tuple | None = field(default=None, metadata={"doc": "fixed intensity window [lo, hi] (CT); null = robust percentiles"})
-    percentiles: tuple = field(default=(1.0, 99.0), metadata={"doc": "robust normalisation percentiles [lo, hi] over the whole sequence"})
-    series: str | None = field(default=None, metadata={"doc": "DICOM SeriesInstanceUID to read when a folder holds several"})
-    nan: str = _choice("refuse", ("refuse", "fill"), "NaN/Inf voxels: an error naming the frames, or filled with their frame's median")
+    axis: str = _choice(
+        "z",
+        ("x", "y", "z"),
+        "volume axis to slice along (image axes; z is the first axis of SimpleITK's (z, y, x) array)",
+    )
+    window: tuple | None = field(
+        default=None, metadata={"doc": "fixed intensity window [lo, hi] (CT); null = robust percentiles"}
+    )
+    percentiles: tuple = field(
+        default=(1.0, 99.0), metadata={"doc": "robust normalisation percentiles [lo, hi] over the whole sequence"}
+    )
+    series: str | None = field(
+        default=None, metadata={"doc": "DICOM SeriesInstanceUID to read when a folder holds several"}
+    )
+    nan: str = _choice(
+        "refuse", ("refuse", "fill"), "NaN/Inf voxels: an error naming the frames, or filled with their frame's median"
+    )
 
 
 @dataclass(frozen=True)
 class EnergyConfig:
-    kind: str = _choice("region", ("region", "edge", "mixed"), "observation energy: Chan-Vese region, geodesic edge, or their weighted sum")
-    potential: str = _choice("truncated", ("squared", "lorentzian", "leclerc", "truncated"), "error potential rho of the region term")
-    potential_scale: float = _num(0.35, 0.0, 10.0, "sigma/tau of the robust potential as a fraction of the contrast |c_in - c_out|", lo_open=True)
-    region_stats: str = _choice("fixed", ("band", "window", "fixed", "global"), "where c_in/c_out come from: a band around the contour, a window around it, fixed from the key frame, or the whole frame")
-    stats_band: float = _num(6.0, 1.0, 100.0, "width in pixels of the band (or window margin) used for region statistics")
+    kind: str = _choice(
+        "region",
+        ("region", "edge", "mixed"),
+        "observation energy: Chan-Vese region, geodesic edge, or their weighted sum",
+    )
+    potential: str = _choice(
+        "truncated", ("squared", "lorentzian", "leclerc", "truncated"), "error potential rho of the region term"
+    )
+    potential_scale: float = _num(
+        0.35, 0.0, 10.0, "sigma/tau of the robust potential as a fraction of the contrast |c_in - c_out|", lo_open=True
+    )
+    region_stats: str = _choice(
+        "fixed",
+        ("band", "window", "fixed", "global"),
+        "where c_in/c_out come from: a band around the contour, a window around it, fixed from the key frame, or the whole frame",
+    )
+    stats_band: float = _num(
+        6.0, 1.0, 100.0, "width in pixels of the band (or window margin) used for region statistics"
+    )
     mu: float = _num(0.2, 0.0, 5.0, "weight of the length (curvature) term")
-    edge_weight: float = _num(0.5, 0.0, 1.0, "weight of the edge energy when kind is mixed (region gets 1 - edge_weight)")
-    edge_sigma: float = _num(1.5, 0.0, 20.0, "Gaussian smoothing (pixels) before the gradient of the edge energy", lo_open=True)
-    edge_lambda: float = _num(0.05, 0.0, 10.0, "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]", lo_open=True)
-    balloon: float = _num(0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step")
-    presmooth: float = _num(1.0, 0.0, 10.0, "particle trackers: Gaussian std (pixels) of the frames the particles see, at most a third of the key region's inscribed radius; 0 = off")
-    occlusion: str = _choice("neutral", ("neutral", "none"), "particle trackers: pixels that, smoothed, lie beyond every intensity the key frame showed in and around the region (an occluder) count as neither inside nor outside and leave the contour to its prior (neutral), or count as they are (none)")
-    evidence: str = _choice("measured", ("measured", "full"), "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)")
+    edge_weight: float = _num(
+        0.5, 0.0, 1.0, "weight of the edge energy when kind is mixed (region gets 1 - edge_weight)"
+    )
+    edge_sigma: float = _num(
+        1.5, 0.0, 20.0, "Gaussian smoothing (pixels) before the gradient of the edge energy", lo_open=True
+    )
+    edge_lambda: float = _num(
+        0.05,
+        0.0,
+        10.0,
+        "gradient scale lambda of g(s) = 1 / (1 + (s/lambda)^2), image normalised to [0, 1]",
+        lo_open=True,
+    )
+    balloon: float = _num(
+        0.0, -1.0, 1.0, "constant inflation (+) or deflation (-) speed of the edge flow, pixels per step"
+    )
+    presmooth: float = _num(
+        1.0,
+        0.0,
+        10.0,
+        "particle trackers: Gaussian std (pixels) of the frames the particles see, at most a third of the key region's inscribed radius; 0 = off",
+    )
+    occlusion: str = _choice(
+        "neutral",
+        ("neutral", "none"),
+        "particle trackers: pixels that, smoothed, lie beyond every intensity the key frame showed in and around the region (an occluder) count as neither inside nor outside and leave the contour to its prior (neutral), or count as they are (none)",
+    )
+    evidence: str = _choice(
+        "measured",
+        ("measured", "full"),
+        "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)",
+    )
 
 
 @dataclass(frozen=True)
@@ -63,33 +115,77 @@ class LevelSetConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    method: str = _choice("deform_pfmt", ("deform_pfmt", "affine_pfmt", "condensation", "single"),
-                          "tracking method: particle filter with mode tracking on a deformation or affine basis, "
-                          "Condensation (affine, no mode tracking) or a single per-frame level set")
+    method: str = _choice(
+        "deform_pfmt",
+        ("deform_pfmt", "affine_pfmt", "condensation", "single"),
+        "tracking method: particle filter with mode tracking on a deformation or affine basis, "
+        "Condensation (affine, no mode tracking) or a single per-frame level set",
+    )
     n_particles: int = _num(64, 1, 4096, "number of particles")
-    K: int | str = field(default=8, metadata={"range": (3, 256), "keywords": ("auto",),
-                                              "doc": "deform_pfmt: number of normal-deformation basis points on "
-                                                     "the contour; auto (pfseg run only): a first pass, sysid, "
-                                                     "and a second pass with the K it measured"})
-    interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points")
+    K: int | str = field(
+        default=8,
+        metadata={
+            "range": (3, 256),
+            "keywords": ("auto",),
+            "doc": "deform_pfmt: number of normal-deformation basis points on "
+            "the contour; auto (pfseg run only): a first pass, sysid, "
+            "and a second pass with the K it measured",
+        },
+    )
+    interpolation: str = _choice(
+        "spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points"
+    )
     ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
-    motion: str = _choice("measured", ("measured", "fixed"), "particle trackers (stp proposal): the translation velocity's AR coefficient measured from the estimates' velocities, shrunk towards ar_coef (measured), or ar_coef (fixed)")
+    motion: str = _choice(
+        "measured",
+        ("measured", "fixed"),
+        "particle trackers (stp proposal): the translation velocity's AR coefficient measured from the estimates' velocities, shrunk towards ar_coef (measured), or ar_coef (fixed)",
+    )
     translation_noise: float = _num(1.0, 0.0, 100.0, "std of the translation velocity noise, pixels per frame")
-    deform_noise: float = _num(0.03, 0.0, 1.0, "std of the normal-deformation noise, as a fraction of the object's equivalent radius")
-    affine_noise: float = _num(0.03, 0.0, 1.0, "affine_pfmt/condensation: std of the linear affine parameters per frame")
+    deform_noise: float = _num(
+        0.03, 0.0, 1.0, "std of the normal-deformation noise, as a fraction of the object's equivalent radius"
+    )
+    affine_noise: float = _num(
+        0.03, 0.0, 1.0, "affine_pfmt/condensation: std of the linear affine parameters per frame"
+    )
     mt_iterations: int = _num(20, 0, 1000, "mode-tracking level-set steps per particle and frame")
-    residual_var: float = _num(16.0, 0.0, 1000.0, "Delta_r of mode tracking: the pull (phi - phi_hat) / (Delta_r * band) towards the sampled contour; larger = freer", lo_open=True)
-    obs_scale: float = _num(0.5, 0.0, 1000.0, "sigma_obs^2 as a multiple of the key contour length (larger = flatter weights)", lo_open=True)
-    shape_weight: float = _num(0.6, 0.0, 100.0, "weight of the shape memory: the key shape at the particle's affine pose (0 = off)")
+    residual_var: float = _num(
+        16.0,
+        0.0,
+        1000.0,
+        "Delta_r of mode tracking: the pull (phi - phi_hat) / (Delta_r * band) towards the sampled contour; larger = freer",
+        lo_open=True,
+    )
+    obs_scale: float = _num(
+        0.5, 0.0, 1000.0, "sigma_obs^2 as a multiple of the key contour length (larger = flatter weights)", lo_open=True
+    )
+    shape_weight: float = _num(
+        0.6, 0.0, 100.0, "weight of the shape memory: the key shape at the particle's affine pose (0 = off)"
+    )
     ess_threshold: float = _num(0.5, 0.0, 1.0, "resample when ESS < ess_threshold * n_particles")
-    resampling: str = _choice("systematic", ("systematic", "stratified", "residual", "multinomial"), "resampling scheme")
-    estimate: str = _choice("mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle")
+    resampling: str = _choice(
+        "systematic", ("systematic", "stratified", "residual", "multinomial"), "resampling scheme"
+    )
+    estimate: str = _choice(
+        "mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle"
+    )
     workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
-    proposal: str = _choice("stp", ("stp", "css"), "importance sampling from the state-transition prior (stp) or "
-                            "covariance scaled sampling from the posterior's modes (css)")
-    css_scale: float = _num(8.0, 1.0, 16.0, "css: inflation s of the modes' covariances (samples from N(mode, s^2 H^-1))")
+    proposal: str = _choice(
+        "stp",
+        ("stp", "css"),
+        "importance sampling from the state-transition prior (stp) or "
+        "covariance scaled sampling from the posterior's modes (css)",
+    )
+    css_scale: float = _num(
+        8.0, 1.0, 16.0, "css: inflation s of the modes' covariances (samples from N(mode, s^2 H^-1))"
+    )
     css_max_modes: int = _num(4, 1, 64, "css: distinct modes kept in the posterior mixture")
-    css_max_spread: float = _num(5.0, 0.1, 100.0, "css: largest std of a proposal direction (after inflation), in units of the dynamics' noise std (the Hessian's eigenvalue floor)")
+    css_max_spread: float = _num(
+        5.0,
+        0.1,
+        100.0,
+        "css: largest std of a proposal direction (after inflation), in units of the dynamics' noise std (the Hessian's eigenvalue floor)",
+    )
 
 
 @dataclass(frozen=True)
@@ -101,15 +197,20 @@ class InitConfig:
 @dataclass(frozen=True)
 class OutputConfig:
     overview_frames: int = _num(12, 1, 64, "frames shown in overview.png")
-    contour_points: int = _num(0, 0, 100000, "resample each contour to this many points (0 = one point per pixel of perimeter)")
+    contour_points: int = _num(
+        0, 0, 100000, "resample each contour to this many points (0 = one point per pixel of perimeter)"
+    )
     probability: bool = field(default=False, metadata={"doc": "write probability/NNNN.png (0-255) per frame"})
 
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    method: str = _choice("ffbsi", ("ffbsi", "rejection", "mcmc"),
-                          "backward simulation: exact (ffbsi), by rejection with an exact fallback, or by a few "
-                          "Metropolis-Hastings moves from the filter's ancestor")
+    method: str = _choice(
+        "ffbsi",
+        ("ffbsi", "rejection", "mcmc"),
+        "backward simulation: exact (ffbsi), by rejection with an exact fallback, or by a few "
+        "Metropolis-Hastings moves from the filter's ancestor",
+    )
     trajectories: int = _num(100, 1, 100000, "R, smoothed trajectories drawn per run")
     seed: int = _num(0, 0, 2**63 - 1, "seed of the smoother's random draws (pfseg smooth --seed overrides it)")
 
@@ -119,7 +220,9 @@ class PipelineConfig:
     init: str | None = field(default=None, metadata={"doc": "--init spec of pfseg run (its --init overrides it)"})
     smooth: bool = field(default=True, metadata={"doc": "pfseg run: smooth the track"})
     sysid: bool = field(default=True, metadata={"doc": "pfseg run: identify the deformation's dimension and dynamics"})
-    sysid_source: str = _choice("smooth", ("smooth", "track"), "pfseg run: the masks sysid measures (smooth needs smooth: true)")
+    sysid_source: str = _choice(
+        "smooth", ("smooth", "track"), "pfseg run: the masks sysid measures (smooth needs smooth: true)"
+    )
     residual: float = _num(0.05, 0.0, 1.0, "pfseg run: sysid's share of power left above f_min", lo_open=True)
     first_pass_K: int = _num(8, 3, 256, "pfseg run with tracker.K: auto: K of the first tracking pass")
 
@@ -136,7 +239,8 @@ class Config:
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
 
-SECTIONS = {f.name: f.default_factory for f in dataclasses.fields(Config)}
+# section name -> its dataclass (each Config field is one, made by its default factory)
+SECTIONS: dict[str, type] = {f.name: typing.get_type_hints(Config)[f.name] for f in dataclasses.fields(Config)}
 
 
 def _type_name(tp) -> str:
@@ -164,8 +268,10 @@ def _coerce_field(section_cls, fld, value, path: str):
             return value
         base = int
     if base is tuple or getattr(base, "__origin__", None) is tuple:
-        if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        if (
+            not isinstance(value, (list, tuple))
+            or len(value) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
         ):
             raise PfsegError(f"{path}: expected a pair of numbers [lo, hi], got {value!r}")
         lo, hi = float(value[0]), float(value[1])

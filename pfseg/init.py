@@ -53,8 +53,10 @@ def _check_region(mask, spec, shape, min_area):
     if area == 0:
         raise PfsegError(f"--init {spec}: the region lies outside the {shape[1]}x{shape[0]} (columns x rows) image")
     if area < min_area:
-        raise PfsegError(f"--init {spec}: the region covers {area} pixel(s) of the image; "
-                         f"it needs at least {min_area} (init.min_area)")
+        raise PfsegError(
+            f"--init {spec}: the region covers {area} pixel(s) of the image; "
+            f"it needs at least {min_area} (init.min_area)"
+        )
     if mask.all():
         raise PfsegError(f"--init {spec}: the region covers the whole image; outline the object only")
     return mask
@@ -84,8 +86,10 @@ def _shape_spec(spec, shape, min_area):
 def _mask_image(path: Path, shape, min_area):
     arr = read_image_2d(path)
     if arr.shape != tuple(shape):
-        raise PfsegError(f"--init {str(path)!r}: mask is {arr.shape[1]}x{arr.shape[0]} (columns x rows) but frames are "
-                         f"{shape[1]}x{shape[0]}; give a mask of the first frame's size")
+        raise PfsegError(
+            f"--init {str(path)!r}: mask is {arr.shape[1]}x{arr.shape[0]} (columns x rows) but frames are "
+            f"{shape[1]}x{shape[0]}; give a mask of the first frame's size"
+        )
     mask = np.nan_to_num(arr) != 0
     if not mask.any():
         raise PfsegError(f"--init {str(path)!r}: mask is empty (all zero); non-zero pixels mark the inside")
@@ -97,9 +101,11 @@ def _grid_mismatch(label_img, geometry):
     diffs = []
     if tuple(label_img.GetSize()) != tuple(geometry.size):
         return [f"size {label_img.GetSize()} vs {tuple(geometry.size)}"]
-    for name, theirs, ours in (("spacing", label_img.GetSpacing(), geometry.spacing),
-                               ("origin", label_img.GetOrigin(), geometry.origin),
-                               ("direction", label_img.GetDirection(), geometry.direction)):
+    for name, theirs, ours in (
+        ("spacing", label_img.GetSpacing(), geometry.spacing),
+        ("origin", label_img.GetOrigin(), geometry.origin),
+        ("direction", label_img.GetDirection(), geometry.direction),
+    ):
         if not np.allclose(theirs, ours, rtol=1e-4, atol=1e-4):
             diffs.append(f"{name} {tuple(round(v, 4) for v in theirs)} vs {tuple(round(v, 4) for v in ours)}")
     return diffs
@@ -113,14 +119,20 @@ def _label_volume(path: Path, sequence: Sequence, min_area):
     if geometry.is_volume:
         diffs = _grid_mismatch(img, geometry)
         if diffs:
-            raise PfsegError(f"--init {str(path)!r}: label volume is not on the input's grid ({'; '.join(diffs)}); "
-                             "resample it onto the input")
+            raise PfsegError(
+                f"--init {str(path)!r}: label volume is not on the input's grid ({'; '.join(diffs)}); "
+                "resample it onto the input"
+            )
     arr = np.moveaxis(np.nan_to_num(sitk.GetArrayFromImage(img)), AXES[geometry.axis], 0) != 0
     if arr.shape != sequence.frames.shape:
-        raise PfsegError(f"--init {str(path)!r}: label volume gives {arr.shape[0]} frames of {arr.shape[1]}x{arr.shape[2]}, "
-                         f"input has {len(sequence)} of {sequence.frames.shape[1]}x{sequence.frames.shape[2]}")
-    keys = {int(t): _check_region(arr[t], f"{path} (frame {t})", arr.shape[1:], min_area)
-            for t in np.flatnonzero(arr.reshape(len(arr), -1).any(axis=1))}
+        raise PfsegError(
+            f"--init {str(path)!r}: label volume gives {arr.shape[0]} frames of {arr.shape[1]}x{arr.shape[2]}, "
+            f"input has {len(sequence)} of {sequence.frames.shape[1]}x{sequence.frames.shape[2]}"
+        )
+    keys = {
+        int(t): _check_region(arr[t], f"{path} (frame {t})", arr.shape[1:], min_area)
+        for t in np.flatnonzero(arr.reshape(len(arr), -1).any(axis=1))
+    }
     if not keys:
         raise PfsegError(f"--init {str(path)!r}: label volume is empty (all zero)")
     return keys
@@ -137,8 +149,9 @@ def auto_mask(frame, point=None, iterations=200, min_area=4):
     """
     frame = np.asarray(frame, dtype=np.float64)
     start = frame > threshold_isodata(frame)
-    phi = evolve(sdf_from_mask(start), frame, Flow(stats="global", potential="squared", mu=0.3),
-                 iterations, band_width=3.0)
+    phi = evolve(
+        sdf_from_mask(start), frame, Flow(stats="global", potential="squared", mu=0.3), iterations, band_width=3.0
+    )
     fg = phi < 0
     if point is not None:
         if not fg[point]:
@@ -176,8 +189,10 @@ def initial_masks(spec: str, sequence: Sequence, point: str | None = None, auto_
             return _label_volume(path, sequence, min_area)
         if ext in IMAGE_EXTS:
             return {0: _mask_image(path, shape, min_area)}
-        raise PfsegError(f"--init {spec!r}: unknown file type {ext!r}; give a mask image ({', '.join(IMAGE_EXTS)}) "
-                         f"or a label volume ({', '.join(VOLUME_EXTS)})")
+        raise PfsegError(
+            f"--init {spec!r}: unknown file type {ext!r}; give a mask image ({', '.join(IMAGE_EXTS)}) "
+            f"or a label volume ({', '.join(VOLUME_EXTS)})"
+        )
     if ":" in spec and not spec.startswith(("/", ".")) and spec.split(":")[0].isalpha() and len(spec.split(":")[0]) > 1:
         raise PfsegError(f"--init {spec!r}: unknown kind {spec.split(':')[0]!r}; use one of {', '.join(INIT_KINDS)}")
     raise PfsegError(f"--init {spec!r}: no such file; use one of {', '.join(INIT_KINDS)}")

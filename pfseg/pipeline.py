@@ -15,8 +15,15 @@ from .errors import PfsegError
 from .init import initial_masks
 from .io.overview import write_overview
 from .io.readers import AXES, read_sequence
-from .io.writers import (REPORT_SCHEMA_VERSION, atomic_output_dir, check_output_dir, contours_document,
-                         write_json, write_mask_volume, write_masks)
+from .io.writers import (
+    REPORT_SCHEMA_VERSION,
+    atomic_output_dir,
+    check_output_dir,
+    contours_document,
+    write_json,
+    write_mask_volume,
+    write_masks,
+)
 from .tracking import TRACKERS, assess, run_schedule, warm_up
 
 
@@ -28,9 +35,15 @@ def components(mask) -> int:
 
 
 def frame_report(result, geometry) -> dict:
-    entry = {"index": result.index, "key": result.is_key, "source": result.source, "area_px": result.area,
-             "components": components(result.mask), "energy": round(result.energy, 6),
-             "seconds": round(result.seconds, 5)}
+    entry = {
+        "index": result.index,
+        "key": result.is_key,
+        "source": result.source,
+        "area_px": result.area,
+        "components": components(result.mask),
+        "energy": round(result.energy, 6),
+        "seconds": round(result.seconds, 5),
+    }
     if geometry.is_volume:
         other = [a for a in range(3) if a != AXES[geometry.axis]]
         # (z, y, x) array axes map to ITK spacing (x, y, z) reversed
@@ -45,8 +58,7 @@ def config_hash(config: Config, input_path, init, seed) -> str:
     import hashlib
     import json
 
-    doc = {"config": config_to_dict(config), "input": str(Path(str(input_path)).resolve()), "init": init,
-           "seed": seed}
+    doc = {"config": config_to_dict(config), "input": str(Path(str(input_path)).resolve()), "init": init, "seed": seed}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -57,10 +69,21 @@ def write_segmentation(folder: Path, masks, probability, sequence, keys, config:
         write_masks(folder, probability, folder_name="probability", binary=False)
     volume_name = write_mask_volume(folder, masks, sequence.geometry)
     write_json(folder / "contours.json", contours_document(masks, sequence.geometry, config.output.contour_points))
-    write_overview(folder / "overview.png", sequence.frames, masks, keys=set(keys),
-                   n_show=config.output.overview_frames, title=title)
-    return {"masks": "masks/", "mask_volume": volume_name, "contours": "contours.json", "overview": "overview.png",
-            "probability": "probability/" if probability is not None else None}
+    write_overview(
+        folder / "overview.png",
+        sequence.frames,
+        masks,
+        keys=set(keys),
+        n_show=config.output.overview_frames,
+        title=title,
+    )
+    return {
+        "masks": "masks/",
+        "mask_volume": volume_name,
+        "contours": "contours.json",
+        "overview": "overview.png",
+        "probability": "probability/" if probability is not None else None,
+    }
 
 
 def lost_frames(masks) -> list:
@@ -76,8 +99,17 @@ def lost_frames_note(masks):
     return f"region lost (empty mask) in {len(lost)} frame(s): {shown}"
 
 
-def track(input_path, init: str, out, config: Config, seed: int = 0, point: str | None = None,
-          overwrite: bool = False, progress_factory=None, command: str = "") -> dict:
+def track(
+    input_path,
+    init: str,
+    out,
+    config: Config,
+    seed: int = 0,
+    point: str | None = None,
+    overwrite: bool = False,
+    progress_factory=None,
+    command: str = "",
+) -> dict:
     """Segment the region through every frame of ``input_path`` and write the outputs to ``out``.
 
     Parameters
@@ -101,18 +133,21 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     out = Path(out)
     check_output_dir(out, overwrite)  # fail before the slow part
     if config.tracker.K == "auto":
-        raise PfsegError("tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); "
-                         "give a number for pfseg track")
+        raise PfsegError(
+            "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
+        )
     timings = {}
     t0 = time.perf_counter()
     inp = config.input
-    sequence = read_sequence(input_path, axis=inp.axis, series=inp.series, window=inp.window,
-                             percentiles=inp.percentiles, nan=inp.nan)
+    sequence = read_sequence(
+        input_path, axis=inp.axis, series=inp.series, window=inp.window, percentiles=inp.percentiles, nan=inp.nan
+    )
     timings["read"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    keys = initial_masks(init, sequence, point=point, auto_iterations=config.init.auto_iterations,
-                         min_area=config.init.min_area)
+    keys = initial_masks(
+        init, sequence, point=point, auto_iterations=config.init.auto_iterations, min_area=config.init.min_area
+    )
     timings["init"] = time.perf_counter() - t1
 
     tracker_cls = TRACKERS[config.tracker.method]
@@ -159,8 +194,9 @@ def track(input_path, init: str, out, config: Config, seed: int = 0, point: str 
     }
     with atomic_output_dir(out, overwrite) as tmp:
         probability = [r.probability for r in result.frames] if config.output.probability else None
-        report["outputs"] = write_segmentation(tmp, masks, probability, sequence, keys, config,
-                                               title=f"pfseg {tracker.name}: {Path(str(input_path)).name}")
+        report["outputs"] = write_segmentation(
+            tmp, masks, probability, sequence, keys, config, title=f"pfseg {tracker.name}: {Path(str(input_path)).name}"
+        )
         history = getattr(tracker, "history", None)
         if history is not None:
             history.save(tmp / "particles.npz")
@@ -181,8 +217,9 @@ def _track_output(track_out: Path):
 
     report_path = track_out / "report.json"
     if not track_out.is_dir() or not report_path.is_file():
-        raise PfsegError(f"{str(track_out)!r} is not a pfseg track output (no report.json); "
-                         "give the folder `pfseg track -o` wrote")
+        raise PfsegError(
+            f"{str(track_out)!r} is not a pfseg track output (no report.json); give the folder `pfseg track -o` wrote"
+        )
     try:
         report = json.loads(report_path.read_text())
         particles = (report.get("outputs") or {}).get("particles")
@@ -192,15 +229,19 @@ def _track_output(track_out: Path):
     if report.get("stage", "track") != "track":
         raise PfsegError(f"{str(track_out)!r} is a {report['stage']} output; smooth the track output it came from")
     if not particles or not (track_out / particles).is_file():
-        raise PfsegError(f"{str(track_out)!r} holds no particle history: it was tracked with {method!r}; "
-                         "track with a particle method (deform_pfmt, affine_pfmt, condensation) to smooth")
+        raise PfsegError(
+            f"{str(track_out)!r} holds no particle history: it was tracked with {method!r}; "
+            "track with a particle method (deform_pfmt, affine_pfmt, condensation) to smooth"
+        )
     try:
         history = ParticleHistory.load(track_out / particles)
     except (OSError, ValueError, KeyError) as exc:
         raise PfsegError(f"cannot read {str(track_out / particles)!r}: {exc}") from None
     if not history.model.get("keys"):
-        raise PfsegError(f"{str(track_out / particles)!r} holds no transition model (written by an older "
-                         "pfseg); track again to smooth")
+        raise PfsegError(
+            f"{str(track_out / particles)!r} holds no transition model (written by an older "
+            "pfseg); track again to smooth"
+        )
     return report, history
 
 
@@ -216,8 +257,15 @@ def _tracked_masks(track_out: Path, n_frames: int, shape):
     return masks
 
 
-def smooth(track_out, out, trajectories: int | None = None, seed: int | None = None, method: str | None = None,
-           overwrite: bool = False, command: str = "") -> dict:
+def smooth(
+    track_out,
+    out,
+    trajectories: int | None = None,
+    seed: int | None = None,
+    method: str | None = None,
+    overwrite: bool = False,
+    command: str = "",
+) -> dict:
     """Smooth what ``pfseg track`` wrote to ``track_out`` and write the same output layout to ``out``.
 
     The forward particles, weights and transition model come from
@@ -241,30 +289,42 @@ def smooth(track_out, out, trajectories: int | None = None, seed: int | None = N
     t0 = time.perf_counter()
     report_in, history = _track_output(track_out)
     data = config_to_dict(config_from_dict(report_in.get("config")))
-    data["smoother"].update({k: v for k, v in (("trajectories", trajectories), ("seed", seed), ("method", method))
-                             if v is not None})
+    data["smoother"].update(
+        {k: v for k, v in (("trajectories", trajectories), ("seed", seed), ("method", method)) if v is not None}
+    )
     config = config_from_dict(data)  # validates the overrides like any config
     recorded = report_in.get("input") or {}
     source = recorded.get("absolute_path") or recorded.get("path")
     if not source or not Path(source).exists():
-        raise PfsegError(f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
-                         "put them back where they were tracked from")
+        raise PfsegError(
+            f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
+            "put them back where they were tracked from"
+        )
     inp = config.input
-    sequence = read_sequence(source, axis=inp.axis, series=inp.series, window=inp.window,
-                             percentiles=inp.percentiles, nan=inp.nan)
-    if list(sequence.frames.shape[1:]) != list(recorded.get("frame_shape", sequence.frames.shape[1:])) \
-            or len(sequence) != recorded.get("n_frames", len(sequence)):
-        raise PfsegError(f"the input {source!r} changed since it was tracked ({len(sequence)} frames of "
-                         f"{list(sequence.frames.shape[1:])}, tracked {recorded.get('n_frames')} of "
-                         f"{recorded.get('frame_shape')}); track it again")
+    sequence = read_sequence(
+        source, axis=inp.axis, series=inp.series, window=inp.window, percentiles=inp.percentiles, nan=inp.nan
+    )
+    if list(sequence.frames.shape[1:]) != list(recorded.get("frame_shape", sequence.frames.shape[1:])) or len(
+        sequence
+    ) != recorded.get("n_frames", len(sequence)):
+        raise PfsegError(
+            f"the input {source!r} changed since it was tracked ({len(sequence)} frames of "
+            f"{list(sequence.frames.shape[1:])}, tracked {recorded.get('n_frames')} of "
+            f"{recorded.get('frame_shape')}); track it again"
+        )
     tracked = _tracked_masks(track_out, len(sequence), sequence.frames.shape[1:])
     keys = [int(k) for k in (report_in.get("init") or {}).get("key_frames", [])]
     timings = {"read": time.perf_counter() - t0}
 
     t1 = time.perf_counter()
-    result = smooth_history(history, sequence.frames.shape[1:], {k: tracked[k] for k in keys},
-                            trajectories=config.smoother.trajectories, method=config.smoother.method,
-                            rng=np.random.default_rng(config.smoother.seed))
+    result = smooth_history(
+        history,
+        sequence.frames.shape[1:],
+        {k: tracked[k] for k in keys},
+        trajectories=config.smoother.trajectories,
+        method=config.smoother.method,
+        rng=np.random.default_rng(config.smoother.seed),
+    )
     timings["smooth"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -273,9 +333,16 @@ def smooth(track_out, out, trajectories: int | None = None, seed: int | None = N
         a, b = tracked[t], result.masks[t]
         total = a.sum() + b.sum()
         change = 1.0 if total == 0 else 2.0 * (a & b).sum() / total
-        frames.append({"index": t, "key": bool(info["key"]) if info else False, "area_px": int(b.sum()),
-                       "tracked_area_px": int(a.sum()), "dice_tracked_vs_smoothed": round(float(change), 6),
-                       "distinct_particles": info["distinct"] if info else 0})
+        frames.append(
+            {
+                "index": t,
+                "key": bool(info["key"]) if info else False,
+                "area_px": int(b.sum()),
+                "tracked_area_px": int(a.sum()),
+                "dice_tracked_vs_smoothed": round(float(change), 6),
+                "distinct_particles": info["distinct"] if info else 0,
+            }
+        )
     report = {
         "schema_version": REPORT_SCHEMA_VERSION,
         "pfseg_version": __version__,
@@ -295,9 +362,15 @@ def smooth(track_out, out, trajectories: int | None = None, seed: int | None = N
         "mean_dice_tracked_vs_smoothed": round(float(np.mean([f["dice_tracked_vs_smoothed"] for f in frames])), 6),
     }
     with atomic_output_dir(out, overwrite) as tmp:
-        report["outputs"] = write_segmentation(tmp, result.masks, result.probability, sequence, keys, config,
-                                               title=f"pfseg smooth ({config.smoother.method}): "
-                                                     f"{Path(str(source)).name}")
+        report["outputs"] = write_segmentation(
+            tmp,
+            result.masks,
+            result.probability,
+            sequence,
+            keys,
+            config,
+            title=f"pfseg smooth ({config.smoother.method}): {Path(str(source)).name}",
+        )
         timings["write"] = time.perf_counter() - t2
         timings["total"] = time.perf_counter() - t0
         report["timings"] = {k: round(v, 4) for k, v in timings.items()}
@@ -312,8 +385,10 @@ def _mask_sequence(source: Path):
     if not source.is_dir():
         raise PfsegError(f"{str(source)!r} is not a folder: give a track or smooth output, or a folder of masks")
     folder = source / "masks" if (source / "report.json").is_file() and (source / "masks").is_dir() else source
-    files = sorted((f for f in folder.iterdir() if f.is_file() and f.name.lower().endswith(IMAGE_EXTS)),
-                   key=lambda f: natural_key(f.name))
+    files = sorted(
+        (f for f in folder.iterdir() if f.is_file() and f.name.lower().endswith(IMAGE_EXTS)),
+        key=lambda f: natural_key(f.name),
+    )
     if len(files) < 3:
         raise PfsegError(f"{str(folder)!r} holds {len(files)} mask image(s); sysid needs at least 3 frames")
     masks = [read_image_2d(f) > 0 for f in files]
@@ -324,8 +399,18 @@ def _mask_sequence(source: Path):
     return np.stack(masks), {"path": str(source), "kind": kind, "frames": len(files)}
 
 
-def sysid(source, out, residual=0.05, points=None, signal="normal", max_order=3, window=None, segments=1,
-          overwrite=False, command: str = "") -> dict:
+def sysid(
+    source,
+    out,
+    residual=0.05,
+    points=None,
+    signal="normal",
+    max_order=3,
+    window=None,
+    segments=1,
+    overwrite=False,
+    command: str = "",
+) -> dict:
     """Effective dimension and dynamics of the deformation in ``source``; writes sysid.json and two plots.
 
     ``source`` is a ``track``/``smooth`` output folder or a folder of mask
@@ -339,13 +424,20 @@ def sysid(source, out, residual=0.05, points=None, signal="normal", max_order=3,
     t0 = time.perf_counter()
     masks, described = _mask_sequence(source)
     try:
-        result = identify(masks, residual=residual, M=points, signal=signal, max_order=max_order, window=window,
-                          segments=segments)
+        result = identify(
+            masks, residual=residual, M=points, signal=signal, max_order=max_order, window=window, segments=segments
+        )
     except ValueError as exc:
         raise PfsegError(f"{str(source)!r}: {exc}") from None
-    result = {"schema_version": REPORT_SCHEMA_VERSION, "pfseg_version": __version__, "stage": "sysid",
-              "command": command, "source": described, **result,
-              "timings": {"total": round(time.perf_counter() - t0, 4)}}
+    result = {
+        "schema_version": REPORT_SCHEMA_VERSION,
+        "pfseg_version": __version__,
+        "stage": "sysid",
+        "command": command,
+        "source": described,
+        **result,
+        "timings": {"total": round(time.perf_counter() - t0, 4)},
+    }
     with atomic_output_dir(out, overwrite) as tmp:
         write_json(tmp / "sysid.json", result)
         write_psd_plot(tmp / "psd.png", result)
@@ -353,8 +445,16 @@ def sysid(source, out, residual=0.05, points=None, signal="normal", max_order=3,
     return result
 
 
-def run(input_path, out, config: Config, init: str | None = None, seed: int = 0, overwrite: bool = False,
-        progress_factory=None, command: str = "") -> dict:
+def run(
+    input_path,
+    out,
+    config: Config,
+    init: str | None = None,
+    seed: int = 0,
+    overwrite: bool = False,
+    progress_factory=None,
+    command: str = "",
+) -> dict:
     """The whole pipeline into ``out``: track, then smooth and sysid as ``config.pipeline`` says.
 
     ``tracker.K: auto`` tracks a first pass with ``pipeline.first_pass_K``,
@@ -372,8 +472,10 @@ def run(input_path, out, config: Config, init: str | None = None, seed: int = 0,
         raise PfsegError("pfseg run needs the first contour: give --init SPEC or pipeline.init in the config")
     auto = config.tracker.K == "auto"
     if pc.smooth and config.tracker.method == "single":
-        raise PfsegError("pipeline.smooth: true needs a particle method, but tracker.method is single; "
-                         "set pipeline.smooth: false or pick deform_pfmt, affine_pfmt or condensation")
+        raise PfsegError(
+            "pipeline.smooth: true needs a particle method, but tracker.method is single; "
+            "set pipeline.smooth: false or pick deform_pfmt, affine_pfmt or condensation"
+        )
     if pc.sysid and pc.sysid_source == "smooth" and not pc.smooth:
         raise PfsegError("pipeline.sysid_source: smooth needs pipeline.smooth: true (or set sysid_source: track)")
     if auto and (config.tracker.method != "deform_pfmt" or not pc.sysid):
@@ -391,38 +493,88 @@ def run(input_path, out, config: Config, init: str | None = None, seed: int = 0,
         used = config
         if auto:
             first = replace(config, tracker=replace(config.tracker, K=pc.first_pass_K))
-            t1 = timed("first_pass_track", track, input_path, spec, tmp / "first_pass" / "track", first, seed=seed,
-                       progress_factory=progress_factory, command=command)
-            s1 = timed("first_pass_sysid", sysid, tmp / "first_pass" / "track", tmp / "first_pass" / "sysid",
-                       residual=pc.residual)
+            t1 = timed(
+                "first_pass_track",
+                track,
+                input_path,
+                spec,
+                tmp / "first_pass" / "track",
+                first,
+                seed=seed,
+                progress_factory=progress_factory,
+                command=command,
+            )
+            s1 = timed(
+                "first_pass_sysid",
+                sysid,
+                tmp / "first_pass" / "track",
+                tmp / "first_pass" / "sysid",
+                residual=pc.residual,
+            )
             K = int(min(max(s1["K"], 3), 256))
             used = replace(config, tracker=replace(config.tracker, K=K))
-            stages["first_pass"] = {"K_tracked": pc.first_pass_K, "K_measured": s1["K"], "K_used": K,
-                                    "f_min": s1["f_min"], "frames": len(t1["frames"]),
-                                    "outputs": "first_pass/"}
-        rt = timed("track", track, input_path, spec, tmp / "track", used, seed=seed,
-                   progress_factory=progress_factory, command=command)
+            stages["first_pass"] = {
+                "K_tracked": pc.first_pass_K,
+                "K_measured": s1["K"],
+                "K_used": K,
+                "f_min": s1["f_min"],
+                "frames": len(t1["frames"]),
+                "outputs": "first_pass/",
+            }
+        rt = timed(
+            "track",
+            track,
+            input_path,
+            spec,
+            tmp / "track",
+            used,
+            seed=seed,
+            progress_factory=progress_factory,
+            command=command,
+        )
         conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
-        stages["track"] = {"method": rt["method"], "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
-                           "frames": len(rt["frames"]), "suspect_frames": rt["suspect_frames"],
-                           "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
-                           "warnings": rt["warnings"], "outputs": "track/"}
+        stages["track"] = {
+            "method": rt["method"],
+            "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
+            "frames": len(rt["frames"]),
+            "suspect_frames": rt["suspect_frames"],
+            "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
+            "warnings": rt["warnings"],
+            "outputs": "track/",
+        }
         if pc.smooth:
             rs = timed("smooth", smooth, tmp / "track", tmp / "smooth")
-            stages["smooth"] = {"method": rs["smoother"]["method"], "trajectories": rs["smoother"]["trajectories"],
-                                "mean_dice_tracked_vs_smoothed": rs["mean_dice_tracked_vs_smoothed"],
-                                "frames_changed": [f["index"] for f in rs["frames"]
-                                                   if f["dice_tracked_vs_smoothed"] < 0.95],
-                                "outputs": "smooth/"}
+            stages["smooth"] = {
+                "method": rs["smoother"]["method"],
+                "trajectories": rs["smoother"]["trajectories"],
+                "mean_dice_tracked_vs_smoothed": rs["mean_dice_tracked_vs_smoothed"],
+                "frames_changed": [f["index"] for f in rs["frames"] if f["dice_tracked_vs_smoothed"] < 0.95],
+                "outputs": "smooth/",
+            }
         if pc.sysid:
             source = tmp / ("smooth" if pc.sysid_source == "smooth" else "track")
             ry = timed("sysid", sysid, source, tmp / "sysid", residual=pc.residual)
-            stages["sysid"] = {"source": pc.sysid_source, "K": ry["K"], "f_min": ry["f_min"], "M": ry["M"],
-                               "changes": ry["changes"], "ar_coef": ry["spatial_model"]["ar_coef"],
-                               "outputs": "sysid/"}
+            stages["sysid"] = {
+                "source": pc.sysid_source,
+                "K": ry["K"],
+                "f_min": ry["f_min"],
+                "M": ry["M"],
+                "changes": ry["changes"],
+                "ar_coef": ry["spatial_model"]["ar_coef"],
+                "outputs": "sysid/",
+            }
         timings["total"] = round(time.perf_counter() - t0, 4)
-        report = {"schema_version": REPORT_SCHEMA_VERSION, "pfseg_version": __version__, "stage": "run",
-                  "command": command, "input": rt["input"], "init": rt["init"], "seed": seed,
-                  "config": config_to_dict(config), "stages": stages, "timings": timings}
+        report = {
+            "schema_version": REPORT_SCHEMA_VERSION,
+            "pfseg_version": __version__,
+            "stage": "run",
+            "command": command,
+            "input": rt["input"],
+            "init": rt["init"],
+            "seed": seed,
+            "config": config_to_dict(config),
+            "stages": stages,
+            "timings": timings,
+        }
         write_json(tmp / "report.json", report)
     return report

@@ -55,8 +55,9 @@ def write_volume(path: Path, vol, **geometry):
     return img
 
 
-def write_dicom_series(folder: Path, vol, spacing=(0.8, 0.9, 2.5), origin=(10.0, -20.0, 5.0), series_uid=None,
-                       shuffle_seed=3):
+def write_dicom_series(
+    folder: Path, vol, spacing=(0.8, 0.9, 2.5), origin=(10.0, -20.0, 5.0), series_uid=None, shuffle_seed=3
+):
     """One slice per file, file names shuffled so that only the positions give the order."""
     folder.mkdir(parents=True, exist_ok=True)
     img = volume_image(np.asarray(vol, dtype=np.int16), spacing, origin)
@@ -68,10 +69,16 @@ def write_dicom_series(folder: Path, vol, spacing=(0.8, 0.9, 2.5), origin=(10.0,
     writer.KeepOriginalImageUIDOn()
     for i in range(img.GetDepth()):
         s = img[:, :, i]
-        for tag, value in (("0008|0060", "MR"), ("0020|000d", uid + ".0"), ("0020|000e", uid),
-                           ("0020|0037", orientation), ("0020|0013", str(i + 1)),
-                           ("0008|0018", f"{uid}.{i + 1}"), ("0018|0050", str(spacing[2])),
-                           ("0020|0032", "\\".join(str(v) for v in img.TransformIndexToPhysicalPoint((0, 0, i))))):
+        for tag, value in (
+            ("0008|0060", "MR"),
+            ("0020|000d", uid + ".0"),
+            ("0020|000e", uid),
+            ("0020|0037", orientation),
+            ("0020|0013", str(i + 1)),
+            ("0008|0018", f"{uid}.{i + 1}"),
+            ("0018|0050", str(spacing[2])),
+            ("0020|0032", "\\".join(str(v) for v in img.TransformIndexToPhysicalPoint((0, 0, i)))),
+        ):
             s.SetMetaData(tag, value)
         writer.SetFileName(str(folder / f"img_{order[i]:03d}.dcm"))
         writer.Execute(s)

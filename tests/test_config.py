@@ -36,35 +36,41 @@ def test_tracker_choices_match_registry():
     assert set(field.metadata["choices"]) == set(TRACKERS)
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"levelset": {"iteratons": 3}}, r"levelset\.iteratons: unknown key; allowed keys are iterations"),
-    ({"levelsets": {}}, r"levelsets: unknown config section"),
-    ({"levelset": {"iterations": "many"}}, r"levelset\.iterations: expected an integer, got 'many'"),
-    ({"levelset": {"iterations": 2.5}}, r"levelset\.iterations: expected an integer"),
-    ({"levelset": {"iterations": 0}}, r"levelset\.iterations: must be >= 1, got 0"),
-    ({"levelset": {"dt": 0}}, r"levelset\.dt: must be > 0"),
-    ({"levelset": {"dt": 3}}, r"levelset\.dt: must be <= 1.0, got 3"),
-    ({"energy": {"potential": "cauchy"}}, r"energy\.potential: 'cauchy' is not allowed; choose one of squared"),
-    ({"energy": {"mu": True}}, r"energy\.mu: expected a number"),
-    ({"energy": {"mu": None}}, r"energy\.mu: must not be null"),
-    ({"input": {"window": [5]}}, r"input\.window: expected a pair of numbers"),
-    ({"input": {"window": [5, 1]}}, r"input\.window: expected lo < hi"),
-    ({"input": {"percentiles": [-1, 99]}}, r"input\.percentiles: percentiles must lie in \[0, 100\]"),
-    ({"tracker": {"method": "kalman"}}, r"tracker\.method: 'kalman' is not allowed"),
-    ({"tracker": 3}, r"tracker: expected a mapping"),
-    (["a"], r"config: expected a mapping"),
-])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"levelset": {"iteratons": 3}}, r"levelset\.iteratons: unknown key; allowed keys are iterations"),
+        ({"levelsets": {}}, r"levelsets: unknown config section"),
+        ({"levelset": {"iterations": "many"}}, r"levelset\.iterations: expected an integer, got 'many'"),
+        ({"levelset": {"iterations": 2.5}}, r"levelset\.iterations: expected an integer"),
+        ({"levelset": {"iterations": 0}}, r"levelset\.iterations: must be >= 1, got 0"),
+        ({"levelset": {"dt": 0}}, r"levelset\.dt: must be > 0"),
+        ({"levelset": {"dt": 3}}, r"levelset\.dt: must be <= 1.0, got 3"),
+        ({"energy": {"potential": "cauchy"}}, r"energy\.potential: 'cauchy' is not allowed; choose one of squared"),
+        ({"energy": {"mu": True}}, r"energy\.mu: expected a number"),
+        ({"energy": {"mu": None}}, r"energy\.mu: must not be null"),
+        ({"input": {"window": [5]}}, r"input\.window: expected a pair of numbers"),
+        ({"input": {"window": [5, 1]}}, r"input\.window: expected lo < hi"),
+        ({"input": {"percentiles": [-1, 99]}}, r"input\.percentiles: percentiles must lie in \[0, 100\]"),
+        ({"tracker": {"method": "kalman"}}, r"tracker\.method: 'kalman' is not allowed"),
+        ({"tracker": 3}, r"tracker: expected a mapping"),
+        (["a"], r"config: expected a mapping"),
+    ],
+)
 def test_bad_values_name_the_dotted_path(data, message):
     with pytest.raises(PfsegError, match=message):
         config_from_dict(data)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("levelset.iterations", r"expected section\.key=value"),
-    ("iterations=3", r"expected section\.key=value"),
-    ("a.b.c=3", r"expected section\.key=value"),
-    ("levelset.iterations=[1,", r"not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("levelset.iterations", r"expected section\.key=value"),
+        ("iterations=3", r"expected section\.key=value"),
+        ("a.b.c=3", r"expected section\.key=value"),
+        ("levelset.iterations=[1,", r"not valid YAML"),
+    ],
+)
 def test_bad_override(text, message):
     with pytest.raises(PfsegError, match=message):
         parse_override(text)
@@ -82,10 +88,13 @@ def test_override_of_unknown_section():
         load_config(overrides=["levelsett.iterations=3"])
 
 
-@pytest.mark.parametrize("text, message", [
-    ("levelset: [1, 2\n", r"is not valid YAML at line"),
-    ("- 1\n- 2\n", r"expected a mapping of sections"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("levelset: [1, 2\n", r"is not valid YAML at line"),
+        ("- 1\n- 2\n", r"expected a mapping of sections"),
+    ],
+)
 def test_broken_yaml_files(tmp_path, text, message):
     p = tmp_path / "c.yaml"
     p.write_text(text)
@@ -111,7 +120,10 @@ def test_smoother_choices_are_the_backward_registry_and_k_takes_auto():
     assert list(fld.metadata["choices"]) == list(BACKWARD)
     assert load_config(overrides=["tracker.K=auto"]).tracker.K == "auto"
     assert load_config(overrides=["tracker.K=12"]).tracker.K == 12
-    for bad, message in (("tracker.K=often", "give a number or one of auto"), ("tracker.K=2", "must be >= 3"),
-                         ("tracker.K=3.5", "expected an integer")):
+    for bad, message in (
+        ("tracker.K=often", "give a number or one of auto"),
+        ("tracker.K=2", "must be >= 3"),
+        ("tracker.K=3.5", "expected an integer"),
+    ):
         with pytest.raises(PfsegError, match=message):
             load_config(overrides=[bad])

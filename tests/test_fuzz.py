@@ -35,9 +35,13 @@ def test_config_yaml_of_any_text(text):
 
 
 @FAST
-@given(st.recursive(st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True) | st.text(max_size=8),
-                    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=12), inner,
-                                                                                max_size=4), max_leaves=12))
+@given(
+    st.recursive(
+        st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True) | st.text(max_size=8),
+        lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=12), inner, max_size=4),
+        max_leaves=12,
+    )
+)
 def test_config_of_any_structure(data):
     for candidate in (data, {"tracker": data}, {"energy": {"potential": data}}, {"input": {"window": data}}):
         try:
@@ -65,10 +69,16 @@ def small_sequence(tmp_path_factory):
 
 
 @FAST
-@given(st.one_of(st.text(max_size=40),
-                 st.builds(lambda k, a: f"{k}:{','.join(str(x) for x in a)}", st.sampled_from(["circle", "box"]),
-                           st.lists(st.one_of(st.integers(-50, 80), st.floats(-1e3, 1e3), st.text(max_size=3)),
-                                    max_size=5))))
+@given(
+    st.one_of(
+        st.text(max_size=40),
+        st.builds(
+            lambda k, a: f"{k}:{','.join(str(x) for x in a)}",
+            st.sampled_from(["circle", "box"]),
+            st.lists(st.one_of(st.integers(-50, 80), st.floats(-1e3, 1e3), st.text(max_size=3)), max_size=5),
+        ),
+    )
+)
 def test_init_specs_of_any_string(small_sequence, spec):
     try:
         keys = initial_masks(spec, small_sequence, auto_iterations=5)
@@ -86,8 +96,13 @@ def _sample_files(root: Path):
     write_volume(root / "vol.nii.gz", frames)
     write_volume(root / "vol.nii", frames)
     write_dicom_series(root / "dicom", (frames * 1000).astype(np.int16))
-    return [sorted((root / "png").iterdir())[1], root / "stack.tif", root / "vol.nii.gz", root / "vol.nii",
-            sorted((root / "dicom").iterdir())[1]]
+    return [
+        sorted((root / "png").iterdir())[1],
+        root / "stack.tif",
+        root / "vol.nii.gz",
+        root / "vol.nii",
+        sorted((root / "dicom").iterdir())[1],
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -97,8 +112,11 @@ def sample_files(tmp_path_factory):
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(which=st.integers(0, 4), cut=st.floats(0.0, 1.0), flips=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)),
-                                                                    max_size=6))
+@given(
+    which=st.integers(0, 4),
+    cut=st.floats(0.0, 1.0),
+    flips=st.lists(st.tuples(st.floats(0, 1), st.integers(0, 255)), max_size=6),
+)
 def test_readers_on_truncated_or_corrupted_files(sample_files, tmp_path_factory, which, cut, flips):
     root, files = sample_files
     original = files[which]
@@ -125,8 +143,9 @@ def test_readers_on_truncated_or_corrupted_files(sample_files, tmp_path_factory,
     assert np.isfinite(seq.frames).all() and seq.frames.ndim == 3 and len(seq) >= 1
 
 
-points = st.lists(st.tuples(st.floats(-5, 40, allow_nan=False), st.floats(-5, 40, allow_nan=False)), min_size=0,
-                  max_size=12)
+points = st.lists(
+    st.tuples(st.floats(-5, 40, allow_nan=False), st.floats(-5, 40, allow_nan=False)), min_size=0, max_size=12
+)
 
 
 @FAST

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-import SimpleITK as sitk
 from skimage import io as skio
 
 from pfseg.errors import PfsegError
@@ -65,17 +64,20 @@ def test_label_volume_key_frames(tmp_path):
     assert sorted(keys) == [3, 5] and keys[3].sum() == 30
 
 
-@pytest.mark.parametrize("spec, message", [
-    ("circle:1,2", r"expected 3 numbers as circle:X,Y,R"),
-    ("circle:a,b,c", r"expected 3 numbers"),
-    ("circle:10,10,0", r"radius must be > 0"),
-    ("circle:100,10,3", r"centre outside the 48x40 \(columns x rows\) image"),
-    ("box:60,50,70,60", r"the region lies outside the 48x40"),
-    ("box:5,5,3,8", r"need X0 < X1 and Y0 < Y1"),
-    ("box:-10,-10,100,100", r"covers the whole image"),
-    ("blob:1,2,3", r"unknown kind 'blob'"),
-    ("nofile.png", r"no such file"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("circle:1,2", r"expected 3 numbers as circle:X,Y,R"),
+        ("circle:a,b,c", r"expected 3 numbers"),
+        ("circle:10,10,0", r"radius must be > 0"),
+        ("circle:100,10,3", r"centre outside the 48x40 \(columns x rows\) image"),
+        ("box:60,50,70,60", r"the region lies outside the 48x40"),
+        ("box:5,5,3,8", r"need X0 < X1 and Y0 < Y1"),
+        ("box:-10,-10,100,100", r"covers the whole image"),
+        ("blob:1,2,3", r"unknown kind 'blob'"),
+        ("nofile.png", r"no such file"),
+    ],
+)
 def test_bad_specs(seq, spec, message):
     with pytest.raises(PfsegError, match=message):
         initial_masks(spec, seq)
@@ -99,7 +101,9 @@ def test_label_volume_on_another_grid(tmp_path):
     labels[1, 2:5, 2:5] = 1
     write_volume(tmp_path / "l.mha", labels, spacing=(1.0, 0.9, 2.5))
     s = read_sequence(tmp_path / "v.mha")
-    with pytest.raises(PfsegError, match=r"not on the input's grid \(spacing \(1\.0, 0\.9, 2\.5\) vs \(0\.8, 0\.9, 2\.5\)\)"):
+    with pytest.raises(
+        PfsegError, match=r"not on the input's grid \(spacing \(1\.0, 0\.9, 2\.5\) vs \(0\.8, 0\.9, 2\.5\)\)"
+    ):
         initial_masks(str(tmp_path / "l.mha"), s)
     write_volume(tmp_path / "l2.mha", np.zeros((4, 10, 12), np.uint8))
     with pytest.raises(PfsegError, match="label volume is empty"):

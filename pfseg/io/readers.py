@@ -56,11 +56,14 @@ class Geometry:
         return self.size is not None
 
     def to_dict(self) -> dict:
-        return {"frame_shape": list(self.frame_shape), "axis": self.axis,
-                "size": list(self.size) if self.size else None,
-                "spacing": list(self.spacing) if self.spacing else None,
-                "origin": list(self.origin) if self.origin else None,
-                "direction": list(self.direction) if self.direction else None}
+        return {
+            "frame_shape": list(self.frame_shape),
+            "axis": self.axis,
+            "size": list(self.size) if self.size else None,
+            "spacing": list(self.spacing) if self.spacing else None,
+            "origin": list(self.origin) if self.origin else None,
+            "direction": list(self.direction) if self.direction else None,
+        }
 
     def physical_points(self, frame_index, points_rc):
         """World coordinates (x, y, z) of row/column points of one frame; None for frame inputs."""
@@ -101,10 +104,16 @@ class Sequence:
         return self.frames.shape[0]
 
     def describe(self) -> dict:
-        return {"path": self.path, "absolute_path": str(Path(self.path).resolve()), "kind": self.kind, "n_frames": len(self),
-                "frame_shape": list(self.frames.shape[1:]), "geometry": self.geometry.to_dict(),
-                "intensity_range": [float(v) for v in self.intensity_range],
-                "names": self.names}
+        return {
+            "path": self.path,
+            "absolute_path": str(Path(self.path).resolve()),
+            "kind": self.kind,
+            "n_frames": len(self),
+            "frame_shape": list(self.frames.shape[1:]),
+            "geometry": self.geometry.to_dict(),
+            "intensity_range": [float(v) for v in self.intensity_range],
+            "names": self.names,
+        }
 
 
 def natural_key(name: str):
@@ -166,8 +175,10 @@ def _check_finite(frames: np.ndarray, what: str, nan="refuse"):
     where = [int(t) for t in np.flatnonzero(per_frame)]
     shown = ", ".join(str(t) for t in where[:10]) + (", ..." if len(where) > 10 else "")
     if nan != "fill":
-        raise PfsegError(f"{what} has {int(bad.sum())} NaN/Inf values in {len(where)} frame(s): {shown}; "
-                         "fill or mask them before tracking, or set input.nan: fill")
+        raise PfsegError(
+            f"{what} has {int(bad.sum())} NaN/Inf values in {len(where)} frame(s): {shown}; "
+            "fill or mask them before tracking, or set input.nan: fill"
+        )
     frames = frames.astype(np.float32) if frames.dtype != np.float32 else frames
     for t in where:
         finite = frames[t][np.isfinite(frames[t])]
@@ -214,15 +225,18 @@ def _stack_frames(arrays, names, what):
     if len(shapes) > 1:
         first = arrays[0].shape
         odd = next(n for a, n in zip(arrays, names) if a.shape != first)
-        raise PfsegError(f"{what}: frames differ in size ({names[0]} is {first[0]}x{first[1]}, "
-                         f"{odd} is {arrays[names.index(odd)].shape[0]}x{arrays[names.index(odd)].shape[1]}); "
-                         "all frames must have the same rows x columns")
+        raise PfsegError(
+            f"{what}: frames differ in size ({names[0]} is {first[0]}x{first[1]}, "
+            f"{odd} is {arrays[names.index(odd)].shape[0]}x{arrays[names.index(odd)].shape[1]}); "
+            "all frames must have the same rows x columns"
+        )
     return np.stack(arrays).astype(np.float32)
 
 
 def read_image_folder(folder: Path):
-    files = sorted((p for p in folder.iterdir() if p.is_file() and file_ext(p) in IMAGE_EXTS),
-                   key=lambda p: natural_key(p.name))
+    files = sorted(
+        (p for p in folder.iterdir() if p.is_file() and file_ext(p) in IMAGE_EXTS), key=lambda p: natural_key(p.name)
+    )
     if not files:
         raise PfsegError(f"folder {str(folder)!r} holds no images ({', '.join(IMAGE_EXTS)}) and no DICOM series")
     arrays = [read_image_2d(p) for p in files]
@@ -258,13 +272,19 @@ def read_sitk_image(path: Path) -> sitk.Image:
 def volume_frames(img: sitk.Image, axis: str, what: str):
     """Frames of a 3-D SimpleITK image sliced along ``axis`` and its geometry."""
     if img.GetDimension() != 3 or img.GetNumberOfComponentsPerPixel() != 1:
-        raise PfsegError(f"{what}: expected a 3-D scalar volume, got {img.GetDimension()}-D with "
-                         f"{img.GetNumberOfComponentsPerPixel()} component(s) per voxel")
+        raise PfsegError(
+            f"{what}: expected a 3-D scalar volume, got {img.GetDimension()}-D with "
+            f"{img.GetNumberOfComponentsPerPixel()} component(s) per voxel"
+        )
     with np.errstate(over="ignore"):  # values beyond float32 (a damaged file) become inf, refused as such below
         arr = sitk.GetArrayViewFromImage(img).astype(np.float32)  # float32 holds 16-bit scanner values exactly
     frames = np.moveaxis(arr, AXES[axis], 0)
-    geometry = dict(size=tuple(int(s) for s in img.GetSize()), spacing=tuple(img.GetSpacing()),
-                    origin=tuple(img.GetOrigin()), direction=tuple(img.GetDirection()))
+    geometry = dict(
+        size=tuple(int(s) for s in img.GetSize()),
+        spacing=tuple(img.GetSpacing()),
+        origin=tuple(img.GetOrigin()),
+        direction=tuple(img.GetDirection()),
+    )
     return np.ascontiguousarray(frames), geometry
 
 
@@ -275,8 +295,9 @@ def dicom_series(folder: Path, series: str | None):
         return None
     if series is None:
         if len(ids) > 1:
-            raise PfsegError(f"folder {str(folder)!r} holds {len(ids)} DICOM series ({', '.join(ids)}); "
-                             "choose one with --series UID")
+            raise PfsegError(
+                f"folder {str(folder)!r} holds {len(ids)} DICOM series ({', '.join(ids)}); choose one with --series UID"
+            )
         series = ids[0]
     elif series not in ids:
         raise PfsegError(f"DICOM series {series!r} is not in {str(folder)!r}; it holds {', '.join(ids)}")
@@ -364,11 +385,15 @@ def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99
             frames, names = read_image_2d(path)[None], [path.name]
             kind = "image"
         else:
-            raise PfsegError(f"input {str(path)!r}: unknown file type {ext!r}; expected a folder, "
-                             f"{', '.join(VOLUME_EXTS + ('.tif',) + VIDEO_EXTS)}")
+            raise PfsegError(
+                f"input {str(path)!r}: unknown file type {ext!r}; expected a folder, "
+                f"{', '.join(VOLUME_EXTS + ('.tif',) + VIDEO_EXTS)}"
+            )
     if frames.shape[1] < 4 or frames.shape[2] < 4:
-        raise PfsegError(f"input {str(path)!r}: frames of {frames.shape[1]}x{frames.shape[2]} pixels are too small "
-                         "(need at least 4x4); for a volume, check --axis")
+        raise PfsegError(
+            f"input {str(path)!r}: frames of {frames.shape[1]}x{frames.shape[2]} pixels are too small "
+            "(need at least 4x4); for a volume, check --axis"
+        )
     frames = _check_finite(frames, f"input {str(path)!r}", nan)
     normed, rng = normalise(frames, window, percentiles)
     geometry = Geometry(frame_shape=tuple(normed.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)

@@ -51,7 +51,7 @@ def remove_stale_partials(out: Path):
     if not parent.is_dir():
         return
     for tmp in parent.glob(f".{Path(out).name}.partial-*"):
-        pid = tmp.name[len(f".{Path(out).name}.partial-"):].split("-", 1)[0]
+        pid = tmp.name[len(f".{Path(out).name}.partial-") :].split("-", 1)[0]
         if tmp.is_dir() and pid.isdigit() and not _alive(int(pid)):
             shutil.rmtree(tmp, ignore_errors=True)
 
@@ -121,8 +121,11 @@ def contours_document(masks, geometry: Geometry, n_points=0) -> dict:
                 entry["physical"] = np.round(phys, 4).tolist()
             polys.append(entry)
         frames.append({"index": t, "polygons": polys})
-    return {"schema_version": CONTOURS_SCHEMA_VERSION, "coordinates": "pixel (row, column); physical (x, y, z) in the "
-            "input's world frame for volumes", "frames": frames}
+    return {
+        "schema_version": CONTOURS_SCHEMA_VERSION,
+        "coordinates": "pixel (row, column); physical (x, y, z) in the input's world frame for volumes",
+        "frames": frames,
+    }
 
 
 def write_json(path: Path, doc: dict):

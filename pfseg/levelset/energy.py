@@ -113,7 +113,7 @@ def region_stats(image, phi, flow: Flow):
             if len(rows):
                 # grow by the object's own size too, so the window holds enough outside pixels
                 m = int(np.ceil(flow.stats_band + 0.5 * max(np.ptp(rows), np.ptp(cols))))
-                near[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+                near[max(rows.min() - m, 0) : rows.max() + m + 1, max(cols.min() - m, 0) : cols.max() + m + 1] = True
         sel_in, sel_out = inside & near, ~inside & near
     return means_and_spread(image, sel_in, sel_out)
 
@@ -239,7 +239,7 @@ def unexplained(image, explained: Explained):
 
 def _disk(radius):
     r = int(np.ceil(radius))
-    y, x = np.mgrid[-r:r + 1, -r:r + 1]
+    y, x = np.mgrid[-r : r + 1, -r : r + 1]
     return y * y + x * x <= radius * radius
 
 
@@ -366,5 +366,11 @@ def energy(image, phi, flow: Flow, band=None, means=None, edges=None, window=Non
         length = contour_length_and_edge(phi, 1.0 - np.asarray(hold, dtype=np.float64))[1]
         edge = contour_length_and_edge(phi, g)[1] if g is not None else 0.0
     total = flow.w_region * region + flow.mu * length + flow.w_edge * edge
-    return {"total": float(total), "region": float(region), "length": length, "edge": edge,
-            "c_in": c_in, "c_out": c_out}
+    return {
+        "total": float(total),
+        "region": float(region),
+        "length": length,
+        "edge": edge,
+        "c_in": c_in,
+        "c_out": c_out,
+    }

@@ -14,8 +14,21 @@ def band_indices(phi, width):
     return kernels.band_of(np.ascontiguousarray(phi, dtype=np.float64), float(width))
 
 
-def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_every=5, edges=None,
-           anchor=None, anchor_weight=0.0, reinit_start=True, speck_area=0.0, hold=None):
+def evolve(
+    phi,
+    image,
+    flow: Flow,
+    iterations,
+    band_width=4.0,
+    dt=0.4,
+    reinit_every=5,
+    edges=None,
+    anchor=None,
+    anchor_weight=0.0,
+    reinit_start=True,
+    speck_area=0.0,
+    hold=None,
+):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
     Parameters
@@ -62,8 +75,10 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
     if image.ndim != 2 or image.shape != phi.shape:
         raise ValueError(f"image and phi must be 2-D of the same shape, got {image.shape} and {phi.shape}")
     if iterations < 0 or band_width < 2 or not 0 < dt <= 1 or reinit_every < 1:
-        raise ValueError(f"need iterations >= 0, band_width >= 2, 0 < dt <= 1, reinit_every >= 1; "
-                         f"got {iterations}, {band_width}, {dt}, {reinit_every}")
+        raise ValueError(
+            f"need iterations >= 0, band_width >= 2, 0 < dt <= 1, reinit_every >= 1; "
+            f"got {iterations}, {band_width}, {dt}, {reinit_every}"
+        )
     if flow.w_edge > 0:
         g, g_r, g_c = edges if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)
     else:
@@ -95,10 +110,31 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         # the means never change: the whole evolution is one compiled call, free of the GIL
         c_in, c_out, spread = region_stats(image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
-        return kernels.evolve_fixed(phi, image, g, g_r, g_c, c_in, c_out, code, scale, norm, flow.w_region,
-                                    flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), hold, dt,
-                                    float(band_width), float(reach), int(iterations), int(reinit_every),
-                                    float(speck_area))
+        return kernels.evolve_fixed(
+            phi,
+            image,
+            g,
+            g_r,
+            g_c,
+            c_in,
+            c_out,
+            code,
+            scale,
+            norm,
+            flow.w_region,
+            flow.w_edge,
+            flow.mu,
+            flow.balloon,
+            anchor,
+            float(anchor_weight),
+            hold,
+            dt,
+            float(band_width),
+            float(reach),
+            int(iterations),
+            int(reinit_every),
+            float(speck_area),
+        )
     done = 0
     while done < iterations:
         rows, cols = band_indices(phi, band_width)
@@ -107,8 +143,30 @@ def evolve(phi, image, flow: Flow, iterations, band_width=4.0, dt=0.4, reinit_ev
         c_in, c_out, spread = region_stats(image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         steps = min(reinit_every, iterations - done)
-        kernels.band_steps(phi, image, g, g_r, g_c, rows, cols, c_in, c_out, code, scale, norm, flow.w_region,
-                           flow.w_edge, flow.mu, flow.balloon, anchor, float(anchor_weight), hold, dt, reach, steps)
+        kernels.band_steps(
+            phi,
+            image,
+            g,
+            g_r,
+            g_c,
+            rows,
+            cols,
+            c_in,
+            c_out,
+            code,
+            scale,
+            norm,
+            flow.w_region,
+            flow.w_edge,
+            flow.mu,
+            flow.balloon,
+            anchor,
+            float(anchor_weight),
+            hold,
+            dt,
+            reach,
+            steps,
+        )
         done += steps
         phi = np.ascontiguousarray(reinitialise(phi, reach))
     return drop_specks(phi, speck_area, reach) if speck_area > 0 else phi

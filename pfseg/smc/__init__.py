@@ -5,4 +5,12 @@ from .history import FrameParticles, ParticleHistory, pack_polygons
 from .resampling import RESAMPLING, resample_if_needed
 from .weights import Weights
 
-__all__ = ["BACKWARD", "RESAMPLING", "FrameParticles", "ParticleHistory", "Weights", "pack_polygons", "resample_if_needed"]
+__all__ = [
+    "BACKWARD",
+    "RESAMPLING",
+    "FrameParticles",
+    "ParticleHistory",
+    "Weights",
+    "pack_polygons",
+    "resample_if_needed",
+]

@@ -54,7 +54,7 @@ def hessian(cost, x0, steps, scheme="central"):
         for i in range(d):
             H[i, i] = (f[1 + 2 * i] - 2 * f[0] + f[2 + 2 * i]) / h[i] ** 2
         for n, (i, j) in enumerate(pairs):
-            pp, pm, mp, mm = f[base + 4 * n: base + 4 * n + 4]
+            pp, pm, mp, mm = f[base + 4 * n : base + 4 * n + 4]
             H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4 * h[i] * h[j])
     else:
         one = f[1:base:2]  # f(x0 + h_i)
@@ -98,8 +98,10 @@ class GaussianMixture:
     def __post_init__(self):
         m, d = np.shape(self.means)
         if np.shape(self.covs) != (m, d, d) or np.shape(self.log_weights) != (m,):
-            raise ValueError(f"expected means (m, d), covs (m, d, d), log_weights (m,); got "
-                             f"{np.shape(self.means)}, {np.shape(self.covs)}, {np.shape(self.log_weights)}")
+            raise ValueError(
+                f"expected means (m, d), covs (m, d, d), log_weights (m,); got "
+                f"{np.shape(self.means)}, {np.shape(self.covs)}, {np.shape(self.log_weights)}"
+            )
 
     @property
     def weights(self):

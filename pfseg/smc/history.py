@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import json
 
 import numpy as np
 
@@ -34,8 +33,8 @@ class FrameParticles:
 
     def polygons(self, i):
         """The polygons of particle i, each (P, 2)."""
-        pts = self.points[self.offsets[i]:self.offsets[i + 1]]
-        parts = self.parts[self.offsets[i]:self.offsets[i + 1]]
+        pts = self.points[self.offsets[i] : self.offsets[i + 1]]
+        parts = self.parts[self.offsets[i] : self.offsets[i + 1]]
         return [pts[parts == k].astype(float) for k in np.unique(parts)]
 
 
@@ -77,7 +76,7 @@ class ParticleHistory:
         np.savez_compressed(path, **arrays)
 
     @classmethod
-    def load(cls, path: Path) -> "ParticleHistory":
+    def load(cls, path: Path) -> ParticleHistory:
         history = cls()
         with np.load(path) as data:
             if "model" in data.files:
@@ -85,7 +84,14 @@ class ParticleHistory:
             frames = sorted({int(k.split("/")[0]) for k in data.files if "/" in k})
             for t in frames:
                 index, source = (int(v) for v in data[f"{t}/meta"])
-                history.add(FrameParticles(index=index, source=None if source < 0 else source,
-                                           **{n: data[f"{t}/{n}"] for n in ("points", "offsets", "parts", "states",
-                                                                            "log_weights", "ancestors")}))
+                history.add(
+                    FrameParticles(
+                        index=index,
+                        source=None if source < 0 else source,
+                        **{
+                            n: data[f"{t}/{n}"]
+                            for n in ("points", "offsets", "parts", "states", "log_weights", "ancestors")
+                        },
+                    )
+                )
         return history

@@ -31,7 +31,7 @@ class Weights:
         object.__setattr__(self, "lw", lw)
 
     @classmethod
-    def uniform(cls, n: int) -> "Weights":
+    def uniform(cls, n: int) -> Weights:
         return cls(np.zeros(n))
 
     def __len__(self):
@@ -53,10 +53,10 @@ class Weights:
         """Effective sample size 1 / sum W^2, in [1, N]."""
         return float(1.0 / np.sum(self.W**2))
 
-    def add(self, delta) -> "Weights":
+    def add(self, delta) -> Weights:
         """Weights multiplied by exp(delta)."""
         return Weights(self.lw + np.asarray(delta, dtype=float))
 
-    def normalised(self) -> "Weights":
+    def normalised(self) -> Weights:
         """The same weights with log-sum-exp zero (keeps values bounded over many frames)."""
         return Weights(self.lw - self.log_norm)

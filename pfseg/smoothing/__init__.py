@@ -3,5 +3,12 @@
 from .smoother import SmoothResult, chains, smooth_history, smoothed_estimate
 from .transition import FrameContours, prepared_contour, transition_matrix
 
-__all__ = ["FrameContours", "SmoothResult", "chains", "prepared_contour", "smooth_history", "smoothed_estimate",
-           "transition_matrix"]
+__all__ = [
+    "FrameContours",
+    "SmoothResult",
+    "chains",
+    "prepared_contour",
+    "smooth_history",
+    "smoothed_estimate",
+    "transition_matrix",
+]

@@ -90,13 +90,14 @@ def smoothed_estimate(polygons_of, draws, shape, reach):
         areas.append(int(inside.sum()))
     R = counts.sum()
     # as the filter's estimate: the mean's shape at the draws' median area (a plain mean erodes where they differ)
-    mask[lo[0]:hi[0], lo[1]:hi[1]] = area_preserving(mean / R, float(np.median(np.repeat(areas, counts)))) < 0
-    probability[lo[0]:hi[0], lo[1]:hi[1]] = prob / R
+    mask[lo[0] : hi[0], lo[1] : hi[1]] = area_preserving(mean / R, float(np.median(np.repeat(areas, counts)))) < 0
+    probability[lo[0] : hi[0], lo[1] : hi[1]] = prob / R
     return mask, np.clip(np.round(probability * 255), 0, 255).astype(np.uint8)
 
 
-def smooth_history(history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi",
-                   rng=None) -> SmoothResult:
+def smooth_history(
+    history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi", rng=None
+) -> SmoothResult:
     """R smoothed trajectories along every run of a track, and the smoothed masks they give.
 
     Parameters
@@ -139,11 +140,16 @@ def smooth_history(history: ParticleHistory, shape, key_masks: dict, trajectorie
         contours = [FrameContours(history.frames[t]) for t in run]
         log_weights = [c.log_weights for c in contours]
         ancestors = [None] + [np.asarray(history.frames[t].ancestors) for t in run[1:]]
-        paths = BACKWARD[method](log_weights, _ChainModel(contours, history.model, key), trajectories, rng,
-                                 log_bound=lambda t, key=key: log_bound(history.model, key), ancestors=ancestors)
+        paths = BACKWARD[method](
+            log_weights,
+            _ChainModel(contours, history.model, key),
+            trajectories,
+            rng,
+            log_bound=lambda t, key=key: log_bound(history.model, key),
+            ancestors=ancestors,
+        )
         for step, t in enumerate(run[1:], start=1):
             draws = paths[step]
-            masks[t], probability[t] = smoothed_estimate(lambda i, c=contours[step]: c.polygons[i], draws, shape,
-                                                         reach)
+            masks[t], probability[t] = smoothed_estimate(lambda i, c=contours[step]: c.polygons[i], draws, shape, reach)
             report[t] = {"index": t, "key": False, "distinct": int(len(np.unique(draws)))}
     return SmoothResult(masks=masks, probability=probability, frames=report)

@@ -22,6 +22,7 @@ import numpy as np
 from ..levelset import kernels
 from ..smc.history import FrameParticles
 from ..tracking.bases import interpolant
+from .kernels import predicted_residuals
 
 # distances to a target contour beyond this many pixels all count the same: a contour that far off along
 # its length costs d^2 / sigma_obs^2 of order 10 or more, a weight of ~0 anyway
@@ -78,8 +79,15 @@ def prepared_contour(polygons):
         cr = ((points[:, 0] + points[following, 0]) * area_terms).sum() / (6 * area)
         cc = ((points[:, 1] + points[following, 1]) * area_terms).sum() / (6 * area)
         centre = np.array([cr, cc])
-    return (np.ascontiguousarray(points), np.ascontiguousarray(np.vstack(nrm)),
-            np.concatenate(s) / max(start, 1e-12), np.concatenate(ds), following, float(area), centre)
+    return (
+        np.ascontiguousarray(points),
+        np.ascontiguousarray(np.vstack(nrm)),
+        np.concatenate(s) / max(start, 1e-12),
+        np.concatenate(ds),
+        following,
+        float(area),
+        centre,
+    )
 
 
 class FrameContours:
@@ -154,17 +162,31 @@ def transition_matrix(source: FrameContours, target: FrameContours, model: dict,
         freq = coefficients[0][3] if kind == 1 else np.zeros(1)
         a_coef = np.array([c[4] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
         b_coef = np.array([c[5] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
-    d2 = kernels.predicted_residuals(source.points, source.normals, source.s, source.ds, source.following,
-                                     source.offsets, np.ascontiguousarray(source.centres, dtype=float), kind,
-                                     translations, np.ascontiguousarray(y), np.ascontiguousarray(second),
-                                     np.ascontiguousarray(freq, dtype=float), np.ascontiguousarray(a_coef),
-                                     np.ascontiguousarray(b_coef), np.ascontiguousarray(linear), maps,
-                                     float(origin[0]), float(origin[1]), np.ascontiguousarray(target.areas))
+    d2 = predicted_residuals(
+        source.points,
+        source.normals,
+        source.s,
+        source.ds,
+        source.following,
+        source.offsets,
+        np.ascontiguousarray(source.centres, dtype=float),
+        kind,
+        translations,
+        np.ascontiguousarray(y),
+        np.ascontiguousarray(second),
+        np.ascontiguousarray(freq, dtype=float),
+        np.ascontiguousarray(a_coef),
+        np.ascontiguousarray(b_coef),
+        np.ascontiguousarray(linear),
+        maps,
+        float(origin[0]),
+        float(origin[1]),
+        np.ascontiguousarray(target.areas),
+    )
     return log_velocity - d2 / float(run["scale"])
 
 
 def log_bound(model: dict, key: int) -> float:
     """An upper bound of every log transition density of a run: the highest of its steps' Gaussian peaks (d^2 >= 0)."""
     stds = [model["keys"][str(int(key))]["noise_std"], *model.get("std", {}).values()]
-    return max(float(-np.log(np.asarray(std, dtype=float)).sum() - 0.5 * len(std) * np.log(2 * np.pi))
-               for std in stds)
+    return max(float(-np.log(np.asarray(std, dtype=float)).sum() - 0.5 * len(std) * np.log(2 * np.pi)) for std in stds)

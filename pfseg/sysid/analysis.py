@@ -63,13 +63,17 @@ def identify(masks, residual=0.05, M=None, signal="normal", max_order=3, window=
         "psd": {"freq": [float(f) for f in freq], "power": [float(p) for p in power]},
         "ar": models,
         "spatial_model": spatial_summary(models, K),
-        "translation": {"mean_velocity_px": [float(x) for x in translation.mean(axis=0)],
-                        "std_velocity_px": [float(x) for x in translation.std(axis=0)],
-                        "per_frame": [[round(float(a), 4), round(float(b), 4)] for a, b in translation]},
+        "translation": {
+            "mean_velocity_px": [float(x) for x in translation.mean(axis=0)],
+            "std_velocity_px": [float(x) for x in translation.std(axis=0)],
+            "per_frame": [[round(float(a), 4), round(float(b), 4)] for a, b in translation],
+        },
         "window": int(W),
         "windows": windows(v, W, residual),
         "changes": change_points(v, W, residual),
         "k_over_time": k_over_time(v, W, residual),
-        "components": {"frames_with_several": several,
-                       "note": "the largest component of each frame was used" if several else None},
+        "components": {
+            "frames_with_several": several,
+            "note": "the largest component of each frame was used" if several else None,
+        },
     }

@@ -31,7 +31,7 @@ def windows(signal, W, residual):
     out = []
     step = max(1, W // 2)
     for a in range(0, max(T - W, 0) + 1, step):
-        K, _, _, _ = effective_dimension(signal[a:a + W], residual)
+        K, _, _, _ = effective_dimension(signal[a : a + W], residual)
         # row i of the signal is the deformation from frame i to frame i + 1
         out.append({"start": a, "end": a + W + 1, "K": K})
     return out
@@ -42,7 +42,7 @@ def k_over_time(signal, W, residual):
     T = len(signal)
     ks = [None] * (T + 1)
     for i in range(T - W + 1):
-        ks[i + (W + 1) // 2] = effective_dimension(signal[i:i + W], residual)[0]
+        ks[i + (W + 1) // 2] = effective_dimension(signal[i : i + W], residual)[0]
     return ks
 
 
@@ -57,7 +57,7 @@ def _share_above(freq, power, f):
 def change_statistic(signal, W, residual):
     """Per frame t (W <= t <= T - W): (ratio, K before, K after); ratio as in the module docstring."""
     T = len(signal)
-    fits = {a: effective_dimension(signal[a:a + W], residual) for a in range(0, T - W + 1)}
+    fits = {a: effective_dimension(signal[a : a + W], residual) for a in range(0, T - W + 1)}
     out = {}
     for t in range(W, T - W + 1):
         k_l, f_l, freq_l, p_l = fits[t - W]

@@ -54,8 +54,11 @@ def largest_outline(mask, sigma=OUTLINE_SIGMA):
     sizes = np.bincount(labels.ravel())[1:]
     region = ndimage.binary_fill_holes(labels == (1 + int(np.argmax(sizes))))
     pad = int(np.ceil(3 * sigma)) + 2
-    smooth = ndimage.gaussian_filter(np.pad(region.astype(float), pad), sigma) if sigma > 0 else \
-        np.pad(region.astype(float), pad)
+    smooth = (
+        ndimage.gaussian_filter(np.pad(region.astype(float), pad), sigma)
+        if sigma > 0
+        else np.pad(region.astype(float), pad)
+    )
     contours = [c[:-1] - pad for c in measure.find_contours(smooth, 0.5) if len(c) >= 4]
     if not contours:
         return mask_polygons(region)[0], int(n)
@@ -101,8 +104,9 @@ def contour_sequence(masks, M=None):
             c = np.roll(c, -aligned_shift(c, points[-1]), axis=0)
         points.append(c)
         centroids.append(centre)
-    return ContourSequence(points=np.array(points), centroids=np.array(centroids), components=counts,
-                           perimeters=perimeters)
+    return ContourSequence(
+        points=np.array(points), centroids=np.array(centroids), components=counts, perimeters=perimeters
+    )
 
 
 def outward_normals(points):

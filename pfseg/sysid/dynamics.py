@@ -34,7 +34,7 @@ def fit_ar(series, max_order=3):
     for p in range(1, max_order + 1):
         if len(x) - p < p + 2:
             break
-        rows = [np.column_stack([part[p - k - 1:len(part) - k - 1] for k in range(p)]) for part in parts]
+        rows = [np.column_stack([part[p - k - 1 : len(part) - k - 1] for k in range(p)]) for part in parts]
         A = np.vstack(rows)
         y = np.concatenate([part[p:] for part in parts])
         phi, *_ = np.linalg.lstsq(A, y, rcond=None)
@@ -61,8 +61,15 @@ def harmonic_models(signal, k_max, max_order=3, complex_signal=False):
         fit = fit_ar(X[:, j], max_order)
         if fit is None:
             continue
-        models.append({"harmonic": int(harmonics[j]), "power": float(power[j]), "order": fit["order"],
-                       "coefficients": fit["coefficients"], "noise_var": fit["noise_var"]})
+        models.append(
+            {
+                "harmonic": int(harmonics[j]),
+                "power": float(power[j]),
+                "order": fit["order"],
+                "coefficients": fit["coefficients"],
+                "noise_var": fit["noise_var"],
+            }
+        )
     return models
 
 
@@ -72,7 +79,10 @@ def spatial_summary(models, K):
         return {"K": K, "ar_coef": None, "noise_var": 0.0}
     w = np.array([m["power"] for m in models])
     phi1 = np.array([m["coefficients"][0] for m in models])
-    return {"K": K, "ar_coef": float(np.sum(w * phi1) / max(w.sum(), 1e-300)),
-            "noise_var": float(sum(m["noise_var"] for m in models)),
-            "form": "v_t = A v_(t-1) + n_t on the contour, A circulant: diagonal in the Fourier basis with each "
-                    "retained harmonic's AR coefficients; n_t with the harmonics' noise variances"}
+    return {
+        "K": K,
+        "ar_coef": float(np.sum(w * phi1) / max(w.sum(), 1e-300)),
+        "noise_var": float(sum(m["noise_var"] for m in models)),
+        "form": "v_t = A v_(t-1) + n_t on the contour, A circulant: diagonal in the Fourier basis with each "
+        "retained harmonic's AR coefficients; n_t with the harmonics' noise variances",
+    }

@@ -7,4 +7,13 @@ from .single import SingleTracker
 
 TRACKERS = {cls.name: cls for cls in (DeformPFMT, AffinePFMT, Condensation, SingleTracker)}
 
-__all__ = ["TRACKERS", "FrameResult", "TrackResult", "assess", "flow_from_config", "run_schedule", "schedule", "warm_up"]
+__all__ = [
+    "TRACKERS",
+    "FrameResult",
+    "TrackResult",
+    "assess",
+    "flow_from_config",
+    "run_schedule",
+    "schedule",
+    "warm_up",
+]

@@ -80,12 +80,20 @@ def schedule(n_frames: int, keys) -> list:
 def flow_from_config(config: Config, fixed_means=None) -> Flow:
     """The level-set flow the config describes (region, edge or mixed energy)."""
     e = config.energy
-    w_region, w_edge = {"region": (1.0, 0.0), "edge": (0.0, 1.0),
-                        "mixed": (1.0 - e.edge_weight, e.edge_weight)}[e.kind]
-    return Flow(w_region=w_region, w_edge=w_edge, mu=e.mu, potential=e.potential,
-                potential_scale=e.potential_scale, stats=e.region_stats, stats_band=e.stats_band,
-                fixed_means=fixed_means, edge_sigma=e.edge_sigma, edge_lambda=e.edge_lambda,
-                balloon=e.balloon)
+    w_region, w_edge = {"region": (1.0, 0.0), "edge": (0.0, 1.0), "mixed": (1.0 - e.edge_weight, e.edge_weight)}[e.kind]
+    return Flow(
+        w_region=w_region,
+        w_edge=w_edge,
+        mu=e.mu,
+        potential=e.potential,
+        potential_scale=e.potential_scale,
+        stats=e.region_stats,
+        stats_band=e.stats_band,
+        fixed_means=fixed_means,
+        edge_sigma=e.edge_sigma,
+        edge_lambda=e.edge_lambda,
+        balloon=e.balloon,
+    )
 
 
 def run_schedule(tracker, frames: np.ndarray, keys: dict, progress=None) -> TrackResult:

@@ -145,8 +145,9 @@ class DeformBasis:
         """
         v = np.asarray(v, dtype=float)
         phi = np.ascontiguousarray(phi, dtype=np.float64)
-        return kernels.deform_move(phi, float(reach), float(v[0]), float(v[1]), bool(np.any(v[2:])),
-                                   *interpolant(v[2:], self.interpolation))
+        return kernels.deform_move(
+            phi, float(reach), float(v[0]), float(v[1]), bool(np.any(v[2:])), *interpolant(v[2:], self.interpolation)
+        )
 
 
 class AffineBasis:
@@ -169,5 +170,13 @@ class AffineBasis:
         """Map the region of ``phi`` by the state ``v`` about its centroid; returns a signed distance out to ``reach``."""
         v = np.asarray(v, dtype=float)
         Minv = np.linalg.inv(np.eye(2) + v[:4].reshape(2, 2))
-        return kernels.affine_move(np.ascontiguousarray(phi, dtype=np.float64), Minv[0, 0], Minv[0, 1], Minv[1, 0],
-                                   Minv[1, 1], float(v[4]), float(v[5]), float(reach))
+        return kernels.affine_move(
+            np.ascontiguousarray(phi, dtype=np.float64),
+            Minv[0, 0],
+            Minv[0, 1],
+            Minv[1, 0],
+            Minv[1, 1],
+            float(v[4]),
+            float(v[5]),
+            float(reach),
+        )

@@ -48,9 +48,9 @@ class Persistence:
 
     sxy: float = 0.0
     sxx: float = 0.0
-    pairs: tuple = ()    # the latest (D_t, D_(t-2)) pairs, for the innovation's size
+    pairs: tuple = ()  # the latest (D_t, D_(t-2)) pairs, for the innovation's size
     centres: tuple = ()  # the latest centroids of seen estimates in a row, oldest first
-    area: float = 0.0    # the last estimate's area
+    area: float = 0.0  # the last estimate's area
 
     def coefficient(self, prior, noise_px):
         """The measured AR coefficient in [0, 1], shrunk towards ``prior``."""
@@ -85,12 +85,16 @@ class Persistence:
         jumped = self.area > 0 and abs(area / self.area - 1.0) > MAX_AREA_CHANGE
         if centre is None or hidden > MAX_HIDDEN or jumped:
             # the motion through a hidden stretch or a change of region is the prior's: the chain starts again
-            return replace(self, centres=() if centre is None else (np.asarray(centre, dtype=float),),
-                           area=float(area))
+            return replace(self, centres=() if centre is None else (np.asarray(centre, dtype=float),), area=float(area))
         centres = (*self.centres, np.asarray(centre, dtype=float))[-HISTORY:]
         if len(centres) < HISTORY:
             return replace(self, centres=centres, area=float(area))
         now = centres[-1] - centres[-3]
         before = centres[-3] - centres[-5]
-        return Persistence(self.sxy + float(now @ before), self.sxx + float(before @ before),
-                           (*self.pairs, (now, before))[-MAX_PAIRS:], centres, float(area))
+        return Persistence(
+            self.sxy + float(now @ before),
+            self.sxx + float(before @ before),
+            (*self.pairs, (now, before))[-MAX_PAIRS:],
+            centres,
+            float(area),
+        )

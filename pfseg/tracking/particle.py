@@ -44,48 +44,65 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import kernels
-from ..levelset import area_preserving, edge_map, energy, evolve, region_stats, reinitialise, sdf_from_mask
-from ..levelset.energy import (UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range, neutralised,
-                               region_gain)
+from ..levelset import area_preserving, edge_map, energy, evolve, kernels, region_stats, reinitialise, sdf_from_mask
+from ..levelset.energy import (
+    UNEXPLAINED_REACH,
+    Explained,
+    evidence,
+    evidence_weight,
+    explained_range,
+    neutralised,
+    region_gain,
+)
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
-from .bases import AffineBasis, DeformBasis
 from .base import FrameResult, PhaseTimer, flow_from_config
+from .bases import AffineBasis, DeformBasis
 from .motion import MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
 from .quality import SHAPE_SUSPECT
 from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
+from .regions import (
+    centroid,
+    distinct_modes,
+    drop_unsupported,
+    held_share,
+    mode_groups,
+    moved_without_specks,
+    particle_polygons,
+    presmooth_sigma,
+    presmoothed,
+    remembered_size,
+    symmetric_difference,
+    weighted_median,
+)
 from .shape import ShapeMemory
 from .single import fixed_flow
-from .regions import (centroid, distinct_modes, drop_unsupported, held_share, mode_groups, moved_without_specks,
-                      particle_polygons, presmooth_sigma, presmoothed, remembered_size, symmetric_difference,
-                      weighted_median)
 from .window import Window
 
 
 @dataclass
 class FilterState:
-    index: int            # the frame these particles belong to
-    phis: list            # N signed distances of the current particles, on ``window``
-    window: Window        # the part of the frame the particles' level sets cover
-    v: np.ndarray         # (N, d) effective-basis velocities
+    index: int  # the frame these particles belong to
+    phis: list  # N signed distances of the current particles, on ``window``
+    window: Window  # the part of the frame the particles' level sets cover
+    v: np.ndarray  # (N, d) effective-basis velocities
     weights: Weights
     ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
-    flow: object          # the key frame's flow (fixed means when configured)
+    flow: object  # the key frame's flow (fixed means when configured)
     estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
-    scale: float          # sigma_obs^2: the energy scale of the likelihood
-    shape: ShapeMemory    # the key frame's shape, carried to each particle's pose
+    scale: float  # sigma_obs^2: the energy scale of the likelihood
+    shape: ShapeMemory  # the key frame's shape, carried to each particle's pose
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
-    centres: np.ndarray   # (N, 2) centroid of each particle's region, in frame coordinates
-    boxes: np.ndarray     # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
+    centres: np.ndarray  # (N, 2) centroid of each particle's region, in frame coordinates
+    boxes: np.ndarray  # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
     mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
-    reps: np.ndarray | None = None          # css: the particle (index into phis) each mode's contour is
+    reps: np.ndarray | None = None  # css: the particle (index into phis) each mode's contour is
     evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
     presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
     explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
     size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
     motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
-    hidden: float = 0.0   # share of the estimate's outline an occluder hid
+    hidden: float = 0.0  # share of the estimate's outline an occluder hid
     slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
 
@@ -134,9 +151,18 @@ class ParticleTracker:
     def _record(self, index, source, polygons, v, weights, ancestors):
         """Store a frame's particles: ``polygons`` holds each particle's list of polygons (frame coordinates)."""
         pts, off, parts = pack_polygons(polygons)
-        self.history.add(FrameParticles(index=index, source=source, points=pts, offsets=off, parts=parts,
-                                        states=v.astype(np.float32), log_weights=weights.lw.copy(),
-                                        ancestors=ancestors.astype(np.int32)))
+        self.history.add(
+            FrameParticles(
+                index=index,
+                source=source,
+                points=pts,
+                offsets=off,
+                parts=parts,
+                states=v.astype(np.float32),
+                log_weights=weights.lw.copy(),
+                ancestors=ancestors.astype(np.int32),
+            )
+        )
 
     # --- the tracker interface -----------------------------------------------------------
 
@@ -169,26 +195,57 @@ class ParticleTracker:
         shape = ShapeMemory(phi, mask, self.reach)
         self._describe_model(index, shape, scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
-        state = FilterState(index, phis, window, v, weights, np.arange(self.n), flow, phi, scale, shape,
-                            np.zeros(self.n), np.tile(shape.centre, (self.n, 1)), np.tile(box, (self.n, 1)),
-                            evidence=w, presmooth=sigma, explained=explained, size=float(shape.area),
-                            motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
-                            areas=np.full(self.n, np.count_nonzero(phis[0] < 0)))
+        state = FilterState(
+            index,
+            phis,
+            window,
+            v,
+            weights,
+            np.arange(self.n),
+            flow,
+            phi,
+            scale,
+            shape,
+            np.zeros(self.n),
+            np.tile(shape.centre, (self.n, 1)),
+            np.tile(box, (self.n, 1)),
+            evidence=w,
+            presmooth=sigma,
+            explained=explained,
+            size=float(shape.area),
+            motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
+            areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
+        )
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = self._edges(image)
             edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
-            state.mixture, state.reps = self._posterior_mixture(frame, flow, edges, phis[:1], v[:1], np.ones(1),
-                                                                shape, scale)
+            state.mixture, state.reps = self._posterior_mixture(
+                frame, flow, edges, phis[:1], v[:1], np.ones(1), shape, scale
+            )
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
-        result = FrameResult(index=index, mask=key_mask, energy=e["total"], is_key=True, source=None, seconds=0.0,
-                             extra={"ess": float(self.n), "modes": 1, "resampled": False, "c_in": e["c_in"],
-                                    "evidence_cnr": round(min(cnr, 1e6), 3), "evidence_weight": round(w, 4),
-                                    "c_out": e["c_out"], "length": e["length"],
-                                    "region_per_length": e["region"] / length},
-                             probability=(key_mask * 255).astype(np.uint8))
+        result = FrameResult(
+            index=index,
+            mask=key_mask,
+            energy=e["total"],
+            is_key=True,
+            source=None,
+            seconds=0.0,
+            extra={
+                "ess": float(self.n),
+                "modes": 1,
+                "resampled": False,
+                "c_in": e["c_in"],
+                "evidence_cnr": round(min(cnr, 1e6), 3),
+                "evidence_weight": round(w, 4),
+                "c_out": e["c_out"],
+                "length": e["length"],
+                "region_per_length": e["region"] / length,
+            },
+            probability=(key_mask * 255).astype(np.uint8),
+        )
         return state, result
 
     def _noise_std(self, shape):
@@ -199,12 +256,20 @@ class ParticleTracker:
     def _describe_model(self, key, shape, scale):
         """What the smoother needs to evaluate this run's transition density, in the history."""
         tc = self.config.tracker
-        self.history.model.update({"basis": self.basis.name, "K": getattr(self.basis, "K", None),
-                                   "interpolation": getattr(self.basis, "interpolation", None),
-                                   "ar_coef": tc.ar_coef, "reach": self.reach,
-                                   "mode_tracking": self.mode_tracking})
+        self.history.model.update(
+            {
+                "basis": self.basis.name,
+                "K": getattr(self.basis, "K", None),
+                "interpolation": getattr(self.basis, "interpolation", None),
+                "ar_coef": tc.ar_coef,
+                "reach": self.reach,
+                "mode_tracking": self.mode_tracking,
+            }
+        )
         self.history.model.setdefault("keys", {})[str(int(key))] = {
-            "noise_std": [float(x) for x in self._noise_std(shape)], "scale": float(scale)}
+            "noise_std": [float(x) for x in self._noise_std(shape)],
+            "scale": float(scale),
+        }
 
     def _propose(self, state, a, std):
         """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
@@ -222,8 +287,12 @@ class ParticleTracker:
             v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
             mean = state.mixture.means[modes]
             run_std = self._noise_std(state.shape)
-            log_prior = (np.log(state.mixture.weights[modes]) - 0.5 * (((v - mean) / run_std) ** 2).sum(axis=1)
-                         - np.log(run_std).sum() - 0.5 * len(run_std) * np.log(2 * np.pi))
+            log_prior = (
+                np.log(state.mixture.weights[modes])
+                - 0.5 * (((v - mean) / run_std) ** 2).sum(axis=1)
+                - np.log(run_std).sum()
+                - 0.5 * len(run_std) * np.log(2 * np.pi)
+            )
             return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
         noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
         return a * state.v + noise, np.arange(self.n), None
@@ -245,8 +314,9 @@ class ParticleTracker:
         std = self._noise_std(state.shape)
         if tc.motion == "measured" and state.hidden > MAX_HIDDEN:
             std = std.copy()
-            std[self.basis.translation] = state.motion.innovation_std(a[self.basis.translation][0],
-                                                                      tc.translation_noise)
+            std[self.basis.translation] = state.motion.innovation_std(
+                a[self.basis.translation][0], tc.translation_noise
+            )
         return std
 
     def _ar(self, state):
@@ -274,12 +344,22 @@ class ParticleTracker:
         # inflated by css_scale, no direction may spread wider than css_max_spread noise std
         floor = (tc.css_scale / (tc.css_max_spread * float(std.max()))) ** 2
         window = (0, frame.shape[0], 0, frame.shape[1])
-        groups = mode_groups(np.asarray(phis), W)[:tc.css_max_modes]
+        groups = mode_groups(np.asarray(phis), W)[: tc.css_max_modes]
         means, covs, masses, reps = [], [], [], []
         for rep, members in groups:
+
             def cost(points, rep=rep):
-                return np.array(self._map(lambda x: energy(frame, self.basis.apply(phis[rep], x, self.reach), flow,
-                                                           edges=edges, window=window)["total"] / scale, points))
+                return np.array(
+                    self._map(
+                        lambda x: (
+                            energy(frame, self.basis.apply(phis[rep], x, self.reach), flow, edges=edges, window=window)[
+                                "total"
+                            ]
+                            / scale
+                        ),
+                        points,
+                    )
+                )
 
             H = hessian(cost, np.zeros(self.basis.dim), std, scheme="forward")
             w = W[members]
@@ -329,8 +409,20 @@ class ParticleTracker:
             moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
         return union.grown(self.reach + moved + 2.0, frame_shape)
 
-    def _track_particle(self, parent, frame, flow, edges, sampled, window, state, speck_area, last_estimate=None,
-                        hold=None, prior=(None, 0.0)):
+    def _track_particle(
+        self,
+        parent,
+        frame,
+        flow,
+        edges,
+        sampled,
+        window,
+        state,
+        speck_area,
+        last_estimate=None,
+        hold=None,
+        prior=(None, 0.0),
+    ):
         """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
 
         ``parent`` is the index in ``state`` of the particle it was moved from.
@@ -360,10 +452,21 @@ class ParticleTracker:
         if self.mode_tracking and tc.mt_iterations > 0:
             pull = 1.0 / (tc.residual_var * self.reach)
             anchor = (sampled + tc.shape_weight * shape_phi) / (1.0 + tc.shape_weight)
-            phi = evolve(sampled, frame, flow, tc.mt_iterations, band_width=ls.band_width, dt=ls.dt,
-                         reinit_every=ls.reinit_every, edges=edges, anchor=anchor,
-                         anchor_weight=pull * (1.0 + tc.shape_weight), reinit_start=False, speck_area=speck_area,
-                         hold=hold)
+            phi = evolve(
+                sampled,
+                frame,
+                flow,
+                tc.mt_iterations,
+                band_width=ls.band_width,
+                dt=ls.dt,
+                reinit_every=ls.reinit_every,
+                edges=edges,
+                anchor=anchor,
+                anchor_weight=pull * (1.0 + tc.shape_weight),
+                reinit_start=False,
+                speck_area=speck_area,
+                hold=hold,
+            )
             if hold is not None and prior[1] > 0 and tc.shape_weight > 0:
                 # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
                 fitted = state.shape.fitted_to_seen(phi, hold, rotation, window, *prior)
@@ -440,15 +543,19 @@ class ParticleTracker:
             # particles go where the seen part of the frame shows the object (one hidden frame alone is an
             # outlier frame more often than an occluder)
             hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-            moved, redetected = (self._redetected(frame, flow, state, window, v, parents)
-                                 if (hidden_on or state.slipped) and correction is None else (v, None))
+            moved, redetected = (
+                self._redetected(frame, flow, state, window, v, parents)
+                if (hidden_on or state.slipped) and correction is None
+                else (v, None)
+            )
             edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
             # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
             previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
             # islands and holes below 0.5 % of the key region are noise
             speck_area = max(3.0, 0.005 * state.shape.area)
-            sampled = self._map(lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area),
-                                range(self.n))
+            sampled = self._map(
+                lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area), range(self.n)
+            )
 
         with timer("mode_track"):
             # 2. mode-track, and each particle's cost (both in the worker threads)
@@ -459,8 +566,9 @@ class ParticleTracker:
             stack = np.empty((self.n,) + frame.shape)
 
             def track(i):
-                out = self._track_particle(parents[i], frame, flow, edges, sampled[i], window, state, speck_area,
-                                           last_estimate, hold, prior)
+                out = self._track_particle(
+                    parents[i], frame, flow, edges, sampled[i], window, state, speck_area, last_estimate, hold, prior
+                )
                 stack[i] = out[0]
                 return out
 
@@ -500,8 +608,9 @@ class ParticleTracker:
             ess = weights.ESS
             estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
             modes = distinct_modes(stack, W, areas=areas)
-            hidden, size, motion, shape_from_key = self._after_estimate(state, est_phi, estimate, window, hold,
-                                                                        float(rotations[int(np.argmax(W))]))
+            hidden, size, motion, shape_from_key = self._after_estimate(
+                state, est_phi, estimate, window, hold, float(rotations[int(np.argmax(W))])
+            )
             # shrank suddenly and lost the key's shape (cut off at the frame's edge after a turn the dynamics did
             # not foresee, a part left behind): the next step searches for the object too
             slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
@@ -518,31 +627,81 @@ class ParticleTracker:
                 # 5. css: the next proposal is the posterior's modes; it replaces resampling
                 mixture, reps = self._posterior_mixture(frame, flow, edges, phis, v, W, state.shape, state.scale)
                 resampled = False
-                new_state = FilterState(index, phis, window, v, weights, np.arange(self.n), state.flow, estimate,
-                                        state.scale, state.shape, rotations, centres, boxes, mixture, reps,
-                                        evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion, areas=areas, hidden=hidden,
-                                        slipped=slipped)
+                new_state = FilterState(
+                    index,
+                    phis,
+                    window,
+                    v,
+                    weights,
+                    np.arange(self.n),
+                    state.flow,
+                    estimate,
+                    state.scale,
+                    state.shape,
+                    rotations,
+                    centres,
+                    boxes,
+                    mixture,
+                    reps,
+                    evidence=state.evidence,
+                    presmooth=state.presmooth,
+                    explained=state.explained,
+                    size=size,
+                    motion=motion,
+                    areas=areas,
+                    hidden=hidden,
+                    slipped=slipped,
+                )
         else:
             with timer("resample"):
                 # 5. resample
-                ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling,
-                                                                   self.rng)
-                new_state = FilterState(index, [phis[a] for a in ancestors], window, v[ancestors], weights,
-                                        ancestors, state.flow, estimate, state.scale, state.shape,
-                                        rotations[ancestors], centres[ancestors], boxes[ancestors],
-                                        evidence=state.evidence, presmooth=state.presmooth,
-                                        explained=state.explained, size=size, motion=motion,
-                                        areas=areas[ancestors], hidden=hidden, slipped=slipped)
-        result = FrameResult(index=index, mask=estimate < 0, energy=e["total"], is_key=False, source=None,
-                             seconds=0.0, probability=window.paste(probability, image.shape, 0),
-                             extra={"ess": round(ess, 3), "modes": modes, "resampled": resampled,
-                                    "evidence_weight": round(state.evidence, 4),
-                                    "c_in": e["c_in"], "c_out": e["c_out"], "length": e["length"],
-                                    "region_per_length": e["region"] / max(e["length"], 1.0),
-                                    "window_px": int(frame.size),
-                                    "unexplained_px": 0 if hold is None else int(hold.sum()),
-                                    "hidden_share": round(hidden, 3), "shape_from_key": round(shape_from_key, 3)})
+                ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
+                new_state = FilterState(
+                    index,
+                    [phis[a] for a in ancestors],
+                    window,
+                    v[ancestors],
+                    weights,
+                    ancestors,
+                    state.flow,
+                    estimate,
+                    state.scale,
+                    state.shape,
+                    rotations[ancestors],
+                    centres[ancestors],
+                    boxes[ancestors],
+                    evidence=state.evidence,
+                    presmooth=state.presmooth,
+                    explained=state.explained,
+                    size=size,
+                    motion=motion,
+                    areas=areas[ancestors],
+                    hidden=hidden,
+                    slipped=slipped,
+                )
+        result = FrameResult(
+            index=index,
+            mask=estimate < 0,
+            energy=e["total"],
+            is_key=False,
+            source=None,
+            seconds=0.0,
+            probability=window.paste(probability, image.shape, 0),
+            extra={
+                "ess": round(ess, 3),
+                "modes": modes,
+                "resampled": resampled,
+                "evidence_weight": round(state.evidence, 4),
+                "c_in": e["c_in"],
+                "c_out": e["c_out"],
+                "length": e["length"],
+                "region_per_length": e["region"] / max(e["length"], 1.0),
+                "window_px": int(frame.size),
+                "unexplained_px": 0 if hold is None else int(hold.sum()),
+                "hidden_share": round(hidden, 3),
+                "shape_from_key": round(shape_from_key, 3),
+            },
+        )
         return new_state, result
 
     def close(self):

@@ -103,5 +103,11 @@ def assess(results, n_particles: int):
         if r.area == 0:
             confidence = 0.0
             reasons.append("region lost")
-        r.extra.update(confidence=round(confidence, 3), fit=round(fit, 3), area_change=round(change, 3),
-                       area_from_key=round(from_key, 3), suspect=bool(reasons), suspect_reasons=reasons)
+        r.extra.update(
+            confidence=round(confidence, 3),
+            fit=round(fit, 3),
+            area_change=round(change, 3),
+            area_from_key=round(from_key, 3),
+            suspect=bool(reasons),
+            suspect_reasons=reasons,
+        )

@@ -76,10 +76,10 @@ def detect(gain, region, margin):
     rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
     if len(rows) == 0:
         return None
-    box = region[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+    box = region[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1]
     h, w = box.shape
     m = int(margin)
-    inner = gain[m:gain.shape[0] - m, m:gain.shape[1] - m]
+    inner = gain[m : gain.shape[0] - m, m : gain.shape[1] - m]
     if inner.shape[0] < h or inner.shape[1] < w:
         return None
     # score[i, j] = sum of gain under the box placed with its corner at (m + i, m + j)

@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..levelset import extract_contours, reinitialise, sdf_from_mask
-from ..levelset import kernels
+from ..levelset import extract_contours, kernels, reinitialise, sdf_from_mask
 
 
 def mode_groups(regions, W, dice_same=0.9, areas=None):

@@ -161,6 +161,16 @@ class ShapeMemory:
         # out[x] = key(Ainv (x + origin - centre) + c_key)
         offset = self.centre + Ainv @ (np.asarray(origin, float) - centre)
         # distances scale with the map; sqrt(det A) keeps them close to pixels
-        moved = kernels.warp_affine(self.phi, Ainv[0, 0], Ainv[0, 1], Ainv[1, 0], Ainv[1, 1], offset[0], offset[1],
-                                    self.reach, int(shape[0]), int(shape[1]))
+        moved = kernels.warp_affine(
+            self.phi,
+            Ainv[0, 0],
+            Ainv[0, 1],
+            Ainv[1, 0],
+            Ainv[1, 1],
+            offset[0],
+            offset[1],
+            self.reach,
+            int(shape[0]),
+            int(shape[1]),
+        )
         return moved * np.sqrt(abs(np.linalg.det(A)))

@@ -44,10 +44,23 @@ class SingleTracker:
     def _result(self, index, image, phi, flow, is_key, edges):
         e = energy(image, phi, flow, edges=edges)
         mask = phi < 0
-        return FrameResult(index=index, mask=mask, energy=e["total"], is_key=is_key, source=None, seconds=0.0,
-                           extra={"ess": 1.0, "modes": 1, "c_in": e["c_in"], "c_out": e["c_out"],
-                                  "length": e["length"], "region_per_length": e["region"] / max(e["length"], 1.0)},
-                           probability=(mask * 255).astype(np.uint8))
+        return FrameResult(
+            index=index,
+            mask=mask,
+            energy=e["total"],
+            is_key=is_key,
+            source=None,
+            seconds=0.0,
+            extra={
+                "ess": 1.0,
+                "modes": 1,
+                "c_in": e["c_in"],
+                "c_out": e["c_out"],
+                "length": e["length"],
+                "region_per_length": e["region"] / max(e["length"], 1.0),
+            },
+            probability=(mask * 255).astype(np.uint8),
+        )
 
     def start(self, index, image, mask):
         flow = self.flow
@@ -63,6 +76,14 @@ class SingleTracker:
         prev_phi, flow = state
         ls = self.config.levelset
         edges = self._edges(image)
-        phi = evolve(prev_phi, image, flow, ls.iterations, band_width=ls.band_width, dt=ls.dt,
-                     reinit_every=ls.reinit_every, edges=edges)
+        phi = evolve(
+            prev_phi,
+            image,
+            flow,
+            ls.iterations,
+            band_width=ls.band_width,
+            dt=ls.dt,
+            reinit_every=ls.reinit_every,
+            edges=edges,
+        )
         return (phi, flow), self._result(index, image, phi, flow, False, edges)

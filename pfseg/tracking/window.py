@@ -53,8 +53,12 @@ class Window:
     def grown(self, margin, frame_shape):
         """This window grown by ``margin`` pixels on every side, clipped to the frame."""
         m = int(np.ceil(margin))
-        return Window(max(self.r0 - m, 0), min(self.r1 + m, int(frame_shape[0])),
-                      max(self.c0 - m, 0), min(self.c1 + m, int(frame_shape[1])))
+        return Window(
+            max(self.r0 - m, 0),
+            min(self.r1 + m, int(frame_shape[0])),
+            max(self.c0 - m, 0),
+            min(self.c1 + m, int(frame_shape[1])),
+        )
 
     def take(self, array, source, fill):
         """``array`` given on window ``source``, read on this window; pixels ``source`` lacks get ``fill``."""
@@ -64,8 +68,9 @@ class Window:
         r0, r1 = max(self.r0, source.r0), min(self.r1, source.r1)
         c0, c1 = max(self.c0, source.c0), min(self.c1, source.c1)
         if r0 < r1 and c0 < c1:
-            out[r0 - self.r0:r1 - self.r0, c0 - self.c0:c1 - self.c0] = \
-                array[r0 - source.r0:r1 - source.r0, c0 - source.c0:c1 - source.c0]
+            out[r0 - self.r0 : r1 - self.r0, c0 - self.c0 : c1 - self.c0] = array[
+                r0 - source.r0 : r1 - source.r0, c0 - source.c0 : c1 - source.c0
+            ]
         return out
 
     def paste(self, array, frame_shape, fill):

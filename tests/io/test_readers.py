@@ -112,6 +112,7 @@ def test_constant_sequence_normalises_without_division_by_zero():
 
 # --- bad input -----------------------------------------------------------------------------
 
+
 def test_missing_path(tmp_path):
     with pytest.raises(PfsegError, match="does not exist"):
         read_sequence(tmp_path / "nope")
@@ -207,7 +208,13 @@ def test_video_frames(tmp_path):
     iio = pytest.importorskip("imageio.v3")
     pytest.importorskip("imageio_ffmpeg")
     frames, _ = moving_disk_sequence(n_frames=6, shape=(48, 64))
-    iio.imwrite(tmp_path / "clip.mp4", np.repeat(to_uint8(frames)[..., None], 3, axis=-1), plugin="FFMPEG",
-                fps=5, codec="libx264", macro_block_size=16)
+    iio.imwrite(
+        tmp_path / "clip.mp4",
+        np.repeat(to_uint8(frames)[..., None], 3, axis=-1),
+        plugin="FFMPEG",
+        fps=5,
+        codec="libx264",
+        macro_block_size=16,
+    )
     seq = read_sequence(tmp_path / "clip.mp4")
     assert seq.kind == "video" and seq.frames.shape == (6, 48, 64)

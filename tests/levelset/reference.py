@@ -55,8 +55,25 @@ def _shift(a, dr, dc):
     return a[np.ix_(r, c)]
 
 
-def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_edge, mu, balloon,
-          anchor=None, anchor_weight=0.0, hold=None):
+def speed(
+    phi,
+    image,
+    g,
+    g_r,
+    g_c,
+    c_in,
+    c_out,
+    kind,
+    scale,
+    norm,
+    w_region,
+    w_edge,
+    mu,
+    balloon,
+    anchor=None,
+    anchor_weight=0.0,
+    hold=None,
+):
     """Dense d phi / dt of the same scheme as kernels.band_speed (only the pull where ``hold``)."""
     pr = 0.5 * (_shift(phi, 1, 0) - _shift(phi, -1, 0))
     pc = 0.5 * (_shift(phi, 0, 1) - _shift(phi, 0, -1))
@@ -67,7 +84,9 @@ def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_e
     kappa = np.clip((prr * pc**2 - 2 * pr * pc * prc + pcc * pr**2) / (g2 + 1e-10) ** 1.5, -1, 1)
     force = mu * kappa
     if w_region > 0:
-        force = force + w_region * np.clip((rho(image - c_in, kind, scale) - rho(image - c_out, kind, scale)) / norm, -1, 1)
+        force = force + w_region * np.clip(
+            (rho(image - c_in, kind, scale) - rho(image - c_out, kind, scale)) / norm, -1, 1
+        )
     advect = 0.0
     if w_edge > 0:
         force = force + w_edge * g * (kappa - balloon)
@@ -83,7 +102,9 @@ def speed(phi, image, g, g_r, g_c, c_in, c_out, kind, scale, norm, w_region, w_e
 def region_energy(image, phi, c_in, c_out, kind, scale, band):
     near = np.abs(phi) < band
     inside = phi < 0
-    return float(rho(image - c_in, kind, scale)[near & inside].sum() + rho(image - c_out, kind, scale)[near & ~inside].sum())
+    return float(
+        rho(image - c_in, kind, scale)[near & inside].sum() + rho(image - c_out, kind, scale)[near & ~inside].sum()
+    )
 
 
 def band_distance_values(segments, values, shape, width):
@@ -126,7 +147,7 @@ def zero_segments(phi, level):
             corners = {"ul": (i, j), "ur": (i, j + 1), "lr": (i + 1, j + 1), "ll": (i + 1, j)}
             high = {k: phi[p] >= level for k, p in corners.items()}
 
-            def cross(a, b):
+            def cross(a, b, corners=corners):
                 pa, pb = np.array(corners[a], float), np.array(corners[b], float)
                 t = (level - phi[corners[a]]) / (phi[corners[b]] - phi[corners[a]])
                 return tuple(pa + t * (pb - pa))

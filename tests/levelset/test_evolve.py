@@ -1,12 +1,11 @@
 import numpy as np
 import pytest
 
-from pfseg.levelset import Flow, edge_map, energy, evolve, sdf_from_mask, sdf_from_polygons
+from pfseg.levelset import Flow, edge_map, energy, evolve, kernels, sdf_from_mask, sdf_from_polygons
 from pfseg.levelset.energy import potential_scale, region_stats
-from pfseg.levelset import kernels
 
-from . import reference as ref
 from ..helpers import dice, disk
+from . import reference as ref
 
 
 def noisy_blob(shape=(64, 64), noise=0.15, seed=0):
@@ -83,8 +82,22 @@ def dense_reference_evolve(phi, image, flow, iterations, dt, reinit_every):
         c_in, c_out, spread = region_stats(image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         for _ in range(min(reinit_every, iterations - done)):
-            v = ref.speed(phi, image, np.zeros_like(phi), 0, 0, c_in, c_out, flow.potential, scale, norm,
-                          flow.w_region, 0.0, flow.mu, 0.0)
+            v = ref.speed(
+                phi,
+                image,
+                np.zeros_like(phi),
+                0,
+                0,
+                c_in,
+                c_out,
+                flow.potential,
+                scale,
+                norm,
+                flow.w_region,
+                0.0,
+                flow.mu,
+                0.0,
+            )
             phi = phi + dt * v
             done += 1
         phi = sdf_from_mask(phi < 0)
@@ -95,8 +108,11 @@ def dense_reference_evolve(phi, image, flow, iterations, dt, reinit_every):
 def test_narrow_band_matches_dense_reference(shape_id):
     shape = (56, 56)
     rr, cc = np.mgrid[:56, :56]
-    truths = [disk(shape, 28, 27, 14), (np.abs(rr - 28) < 12) & (np.abs(cc - 28) < 16),
-              disk(shape, 20, 20, 9) | disk(shape, 34, 34, 11)]
+    truths = [
+        disk(shape, 28, 27, 14),
+        (np.abs(rr - 28) < 12) & (np.abs(cc - 28) < 16),
+        disk(shape, 20, 20, 9) | disk(shape, 34, 34, 11),
+    ]
     truth = truths[shape_id]
     rng = np.random.default_rng(shape_id)
     image = np.clip(0.3 + 0.4 * truth + rng.normal(0, 0.05, shape), 0, 1)
@@ -158,16 +174,47 @@ def test_fixed_means_evolution_in_one_call_equals_the_step_by_step_loop():
     flow = Flow(stats="fixed", fixed_means=(0.7, 0.3), fixed_spread=0.1, potential="truncated", mu=0.2)
     start = reinitialise(sdf_from_mask(disk(image.shape, 30, 30, 10)), 7.0)
     anchor = reinitialise(sdf_from_mask(disk(image.shape, 31, 30, 11)), 7.0)
-    got = evolve(start, image, flow, 23, band_width=4.0, dt=0.4, reinit_every=5, anchor=anchor, anchor_weight=0.02,
-                 reinit_start=False)
+    got = evolve(
+        start,
+        image,
+        flow,
+        23,
+        band_width=4.0,
+        dt=0.4,
+        reinit_every=5,
+        anchor=anchor,
+        anchor_weight=0.02,
+        reinit_start=False,
+    )
     scale, norm = potential_scale(flow, 0.7, 0.3, 0.1)
     phi, done, empty = start.copy(), 0, np.zeros((1, 1))
     while done < 23:
         rows, cols = np.nonzero(np.abs(phi) < 4.0)
         steps = min(5, 23 - done)
-        kernels.band_steps(phi, image, empty, empty, empty, rows.astype(np.int64), cols.astype(np.int64), 0.7, 0.3,
-                           kernels.TRUNCATED, scale, norm, 1.0, 0.0, 0.2, 0.0, anchor, 0.02,
-                           np.zeros((1, 1), dtype=np.uint8), 0.4, 7.0, steps)
+        kernels.band_steps(
+            phi,
+            image,
+            empty,
+            empty,
+            empty,
+            rows.astype(np.int64),
+            cols.astype(np.int64),
+            0.7,
+            0.3,
+            kernels.TRUNCATED,
+            scale,
+            norm,
+            1.0,
+            0.0,
+            0.2,
+            0.0,
+            anchor,
+            0.02,
+            np.zeros((1, 1), dtype=np.uint8),
+            0.4,
+            7.0,
+            steps,
+        )
         done += steps
         phi = reinitialise(phi, 7.0)
     np.testing.assert_array_equal(got, phi)

@@ -9,8 +9,8 @@ from pfseg.levelset import kernels, sdf_from_polygons
 from pfseg.levelset.energy import edge_map
 from pfseg.levelset.sdf import contour_segments, sdf_from_mask
 
-from . import reference as ref
 from ..helpers import disk
+from . import reference as ref
 
 POTENTIALS = list(kernels.POTENTIAL_CODES)
 NO_HOLD = np.zeros((1, 1), dtype=np.uint8)  # a hold map of another shape than phi: held nowhere
@@ -30,8 +30,14 @@ def star_polygon(n, r0, c0, radius, wobble, phase):
 
 
 @settings(max_examples=15, deadline=None)
-@given(n=st.integers(3, 30), r0=st.floats(5, 20), c0=st.floats(5, 25), radius=st.floats(2, 10),
-       wobble=st.floats(0, 0.5), phase=st.floats(0, 6.28))
+@given(
+    n=st.integers(3, 30),
+    r0=st.floats(5, 20),
+    c0=st.floats(5, 25),
+    radius=st.floats(2, 10),
+    wobble=st.floats(0, 0.5),
+    phase=st.floats(0, 6.28),
+)
 def test_polygon_sdf_dense_matches_reference(n, r0, c0, radius, wobble, phase):
     poly = star_polygon(n, r0, c0, radius, wobble, phase)
     got = sdf_from_polygons([poly], (24, 30))
@@ -51,8 +57,9 @@ def test_polygon_sdf_hole_by_even_odd_rule():
 @given(seed=st.integers(0, 10**6), width=st.floats(1.5, 6))
 def test_band_distance_matches_reference(seed, width):
     rng = np.random.default_rng(seed)
-    segs = np.column_stack([rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1)),
-                            rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1))])
+    segs = np.column_stack(
+        [rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1)), rng.uniform(0, 20, (6, 1)), rng.uniform(0, 25, (6, 1))]
+    )
     got = kernels.band_distance(np.ascontiguousarray(segs), 20, 25, width)
     np.testing.assert_allclose(got, ref.band_distance(segs, (20, 25), width), atol=1e-9)
 
@@ -69,16 +76,71 @@ def test_band_speed_matches_dense_reference(kind, weights):
     rows, cols = (a.astype(np.int64) for a in np.nonzero(np.abs(phi) < 100))
     code = kernels.POTENTIAL_CODES[kind]
     anchor = phi + rng.normal(0, 0.5, shape)
-    got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
-                             w_region, w_edge, mu, balloon, anchor, 0.3, NO_HOLD)
+    got = kernels.band_speed(
+        phi,
+        image,
+        g,
+        g_r,
+        g_c,
+        rows,
+        cols,
+        0.75,
+        0.2,
+        code,
+        0.25,
+        0.3,
+        w_region,
+        w_edge,
+        mu,
+        balloon,
+        anchor,
+        0.3,
+        NO_HOLD,
+    )
     want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon, anchor, 0.3)
     np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
     # held pixels (no evidence there) move by the pull alone
     hold = (rng.random(shape) < 0.3).astype(np.uint8)
-    got = kernels.band_speed(phi, image, g, g_r, g_c, rows, cols, 0.75, 0.2, code, 0.25, 0.3,
-                             w_region, w_edge, mu, balloon, anchor, 0.3, hold)
-    want = ref.speed(phi, image, g, g_r, g_c, 0.75, 0.2, kind, 0.25, 0.3, w_region, w_edge, mu, balloon, anchor, 0.3,
-                     hold=hold.astype(bool))
+    got = kernels.band_speed(
+        phi,
+        image,
+        g,
+        g_r,
+        g_c,
+        rows,
+        cols,
+        0.75,
+        0.2,
+        code,
+        0.25,
+        0.3,
+        w_region,
+        w_edge,
+        mu,
+        balloon,
+        anchor,
+        0.3,
+        hold,
+    )
+    want = ref.speed(
+        phi,
+        image,
+        g,
+        g_r,
+        g_c,
+        0.75,
+        0.2,
+        kind,
+        0.25,
+        0.3,
+        w_region,
+        w_edge,
+        mu,
+        balloon,
+        anchor,
+        0.3,
+        hold=hold.astype(bool),
+    )
     np.testing.assert_allclose(got, want[rows, cols], rtol=1e-9, atol=1e-12)
 
 
@@ -110,7 +172,10 @@ def test_zero_segments_match_marching_squares_of_scikit_image(seed):
     phi = ndi_smooth(rng.normal(size=(18, 21)))
     segs = kernels.zero_segments(phi, 0.0)
     want = ref.zero_segments(phi, 0.0)
-    canon = lambda a: sorted(tuple(np.round(sorted([tuple(r[:2]), tuple(r[2:])]), 9).ravel()) for r in a)
+
+    def canon(a):
+        return sorted(tuple(np.round(sorted([tuple(r[:2]), tuple(r[2:])]), 9).ravel()) for r in a)
+
     assert canon(segs) == canon(want)
     # and the same crossing points as scikit-image's marching squares (saddles may pair them otherwise)
     ends = np.round(np.vstack([segs[:, :2], segs[:, 2:]]), 9)
@@ -150,15 +215,17 @@ def test_band_distance_values_matches_reference(seed, width):
 @pytest.mark.parametrize("matrix, offset", [(((1, 0), (0, 1)), (0.3, -1.7)), (((0.9, 0.2), (-0.1, 1.1)), (2.0, -3.0))])
 def test_warp_affine_matches_reference(matrix, offset):
     phi = sdf_from_mask(disk((30, 34), 15, 16, 8))
-    got = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], offset[0], offset[1], 6.0,
-                              30, 34)
+    got = kernels.warp_affine(
+        phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], offset[0], offset[1], 6.0, 30, 34
+    )
     want = ref.warp_affine(phi, matrix, offset, 6.0)
     np.testing.assert_allclose(got, want, atol=1e-9)
     # on a window of the grid: the window's origin folds into the offset
     origin = np.array([5.0, 7.0])
     off = np.asarray(matrix, float) @ origin + offset
-    window = kernels.warp_affine(phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], off[0], off[1], 6.0,
-                                 10, 12)
+    window = kernels.warp_affine(
+        phi, matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1], off[0], off[1], 6.0, 10, 12
+    )
     np.testing.assert_allclose(window, want[5:15, 7:19], atol=1e-9)
 
 

@@ -3,8 +3,18 @@
 import numpy as np
 
 from pfseg.levelset import kernels, sdf_from_mask
-from pfseg.levelset.energy import (EVIDENCE_SIGMA, UNEXPLAINED_REACH, Explained, Flow, energy, explained_range,
-                                   neutralised, potential_scale, smoothed_stats, unexplained)
+from pfseg.levelset.energy import (
+    EVIDENCE_SIGMA,
+    UNEXPLAINED_REACH,
+    Explained,
+    Flow,
+    energy,
+    explained_range,
+    neutralised,
+    potential_scale,
+    smoothed_stats,
+    unexplained,
+)
 
 from ..helpers import disk
 
@@ -37,6 +47,7 @@ def test_an_occluder_beyond_both_means_is_unexplained_and_a_blurred_edge_is_not(
         assert not found[:, : 44 - int(UNEXPLAINED_REACH + 3 * EVIDENCE_SIGMA)].any()
     # an object's blurred boundary lies between the means: nothing is unexplained
     from scipy import ndimage
+
     obj = disk(SHAPE, 30, 35, 12)
     blurred = ndimage.gaussian_filter(np.where(obj, 0.8, 0.2), 2.0) + np.random.default_rng(1).normal(0, 0.05, SHAPE)
     assert not unexplained(blurred, explained_range(blurred, obj)).any()
@@ -100,6 +111,7 @@ def test_energy_without_held_pixels_is_that_of_what_is_seen():
     assert np.isclose(seen["region"], full["region"] - n_held * per_pixel)
     window = (0, SHAPE[0], 0, SHAPE[1])
     moved = sdf_from_mask(disk(SHAPE, 30, 48, 9))
+
     # on a whole window the held pixels are a constant: they change no comparison of the region term
     def region(level_set, **kw):
         return energy(neutral, level_set, flow, window=window, **kw)["region"]

@@ -1,8 +1,15 @@
 import numpy as np
 import pytest
 
-from pfseg.levelset import (closed_length, mask_polygons, polygon_area, reinitialise, resample_closed,
-                            sdf_from_mask, sdf_from_polygons)
+from pfseg.levelset import (
+    closed_length,
+    mask_polygons,
+    polygon_area,
+    reinitialise,
+    resample_closed,
+    sdf_from_mask,
+    sdf_from_polygons,
+)
 
 from ..helpers import disk
 
@@ -21,7 +28,6 @@ def test_sdf_from_mask_empty_and_full():
 
 
 def test_reinitialise_gives_distance_to_circle():
-    shape = (60, 60)
     rr, cc = np.mgrid[:60, :60]
     true_sdf = np.hypot(rr - 30.2, cc - 29.7) - 15.0
     # a badly scaled but smooth function with the same zero level

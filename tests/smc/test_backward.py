@@ -67,8 +67,9 @@ def run(y, method, seed, N=500, R=200):
     def log_transition(t, j):
         return log_normal(xs[t + 1][j], A * xs[t], Q)
 
-    paths = BACKWARD[method](lws, log_transition, R, rng, log_bound=lambda t: -0.5 * np.log(2 * np.pi * Q),
-                             ancestors=ancestors)
+    paths = BACKWARD[method](
+        lws, log_transition, R, rng, log_bound=lambda t: -0.5 * np.log(2 * np.pi * Q), ancestors=ancestors
+    )
     return np.array([xs[t][paths[t]] for t in range(len(y))])
 
 
@@ -116,8 +117,9 @@ def test_smoother_differs_from_filter_where_later_data_tell():
 
 def test_backward_draws_are_reproducible_and_validated(observations):
     for method in BACKWARD:
-        np.testing.assert_array_equal(run(observations, method, 5, N=50, R=20),
-                                      run(observations, method, 5, N=50, R=20))
+        np.testing.assert_array_equal(
+            run(observations, method, 5, N=50, R=20), run(observations, method, 5, N=50, R=20)
+        )
     with pytest.raises(ValueError, match="R must be"):
         BACKWARD["ffbsi"]([np.zeros(3)], lambda t, j: np.zeros(3), 0, np.random.default_rng(0))
     with pytest.raises(ValueError, match="log_bound"):

@@ -19,8 +19,11 @@ def test_hessian_of_a_quadratic_is_recovered():
     steps = [0.5, 0.1, 1.0, 0.2, 0.7]
     np.testing.assert_allclose(hessian(cost, x0 + 0.3, steps), H_true, atol=1e-9)
     np.testing.assert_allclose(hessian(cost, x0 + 0.3, steps, "forward"), H_true, atol=1e-8)
+
     # and of a smooth non-quadratic cost, to the schemes' orders
-    smooth = lambda X: np.cos(X).sum(axis=1) + X[:, 0] * X[:, 1] ** 2
+    def smooth(X):
+        return np.cos(X).sum(axis=1) + X[:, 0] * X[:, 1] ** 2
+
     x = np.array([0.3, -0.5, 1.0])
     want = np.diag(-np.cos(x)) + np.array([[0, 2 * x[1], 0], [2 * x[1], 2 * x[0], 0], [0, 0, 0]])
     np.testing.assert_allclose(hessian(smooth, x, 1e-3), want, atol=1e-5)

@@ -93,8 +93,18 @@ def test_history_round_trip(tmp_path):
     for t, source in ((0, None), (1, 0)):
         polys = [[rng.normal(size=(5, 2)), rng.normal(size=(3, 2))], [rng.normal(size=(4, 2))]]
         pts, off, parts = pack_polygons(polys)
-        history.add(FrameParticles(t, source, pts, off, parts, rng.normal(size=(2, 4)), np.log([0.3, 0.7]),
-                                   np.array([-1, -1]) if source is None else np.array([1, 1])))
+        history.add(
+            FrameParticles(
+                t,
+                source,
+                pts,
+                off,
+                parts,
+                rng.normal(size=(2, 4)),
+                np.log([0.3, 0.7]),
+                np.array([-1, -1]) if source is None else np.array([1, 1]),
+            )
+        )
     history.save(tmp_path / "p.npz")
     back = ParticleHistory.load(tmp_path / "p.npz")
     assert sorted(back.frames) == [0, 1] and back.frames[0].source is None and back.frames[1].source == 0

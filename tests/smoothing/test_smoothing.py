@@ -37,9 +37,16 @@ def test_prepared_contour_area_normals_and_parameter():
 
 def frame_of(masks, states, index=1, source=0):
     pts, off, parts = pack_polygons([polygons_of(m) for m in masks])
-    return FrameParticles(index=index, source=source, points=pts, offsets=off, parts=parts,
-                          states=np.asarray(states, np.float32), log_weights=np.zeros(len(masks)),
-                          ancestors=np.arange(len(masks)))
+    return FrameParticles(
+        index=index,
+        source=source,
+        points=pts,
+        offsets=off,
+        parts=parts,
+        states=np.asarray(states, np.float32),
+        log_weights=np.zeros(len(masks)),
+        ancestors=np.arange(len(masks)),
+    )
 
 
 def test_transition_prefers_the_source_the_target_moved_from():
@@ -49,8 +56,14 @@ def test_transition_prefers_the_source_the_target_moved_from():
     moves = [(2.0, 1.0), (-1.0, 2.0), (1.5, -1.5)]
     targets = [np.roll(np.roll(m, int(dr), 0), int(dc), 1) for m, (dr, dc) in zip(sources, moves)]
     K = 6
-    model = {"basis": "deform", "K": K, "interpolation": "spline", "ar_coef": 0.7, "reach": 7.0,
-             "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}}}
+    model = {
+        "basis": "deform",
+        "K": K,
+        "interpolation": "spline",
+        "ar_coef": 0.7,
+        "reach": 7.0,
+        "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}},
+    }
     src = FrameContours(frame_of(sources, np.zeros((3, 2 + K)), index=0, source=None))
     tgt = FrameContours(frame_of(targets, [[int(dr), int(dc)] + [0.0] * K for dr, dc in moves]))
     L = transition_matrix(src, tgt, model, 0)
@@ -59,8 +72,9 @@ def test_transition_prefers_the_source_the_target_moved_from():
     # a normal displacement in the state: a disk grown by 2 px is best predicted by a 2 px displacement
     # (deformation noise large here, so the residual decides)
     model["keys"]["0"]["noise_std"] = [1.0, 1.0] + [50.0] * K
-    grown = FrameContours(frame_of([disk(shape, 30, 30, 12)] * 3,
-                                   [[0, 0] + [2.0] * K, [0, 0] + [0.0] * K, [0, 0] + [4.0] * K]))
+    grown = FrameContours(
+        frame_of([disk(shape, 30, 30, 12)] * 3, [[0, 0] + [2.0] * K, [0, 0] + [0.0] * K, [0, 0] + [4.0] * K])
+    )
     L = transition_matrix(FrameContours(frame_of([sources[0]], np.zeros((1, 2 + K)), 0, None)), grown, model, 0)
     assert L[0, 0] > L[0, 1] and L[0, 0] > L[0, 2]
 
@@ -69,8 +83,14 @@ def test_a_steps_own_noise_std_sets_its_velocity_term_and_the_bound_holds():
     """A step the filter drew with a smaller translation noise (an occluded stretch) is scored with it."""
     shape = (60, 60)
     K = 4
-    model = {"basis": "deform", "K": K, "interpolation": "spline", "ar_coef": 0.7, "reach": 7.0,
-             "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}}}
+    model = {
+        "basis": "deform",
+        "K": K,
+        "interpolation": "spline",
+        "ar_coef": 0.7,
+        "reach": 7.0,
+        "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}},
+    }
     src = FrameContours(frame_of([disk(shape, 30, 30, 10)], np.zeros((1, 2 + K)), index=0, source=None))
     tgt = FrameContours(frame_of([disk(shape, 30, 30, 10)] * 2, [[0.0, 0.0] + [0.0] * K, [0.6, 0.0] + [0.0] * K]))
     wide = transition_matrix(src, tgt, model, 0)

@@ -19,7 +19,7 @@ def star_masks(T, kmax, phi, shape=(256, 256), R0=60.0, speed=1.5, seed=0, kmin=
     harmonics go up to kmax2.
     """
     rng = np.random.default_rng(seed)
-    rr, cc = np.mgrid[:shape[0], :shape[1]].astype(float)
+    rr, cc = np.mgrid[: shape[0], : shape[1]].astype(float)
     y, x = rr - shape[0] / 2, cc - shape[1] / 2
     theta, rad = np.arctan2(y, x), np.hypot(y, x)
     top = max(kmax, switch[1] if switch else 0)

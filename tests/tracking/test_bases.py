@@ -24,7 +24,10 @@ def test_interpolation_is_periodic_and_interpolates_knots(kind, K):
 
 def test_fourier_reproduces_band_limited_signal():
     K = 9
-    f = lambda s: 1 + 0.5 * np.cos(2 * np.pi * s) - 0.3 * np.sin(4 * np.pi * s)
+
+    def f(s):
+        return 1 + 0.5 * np.cos(2 * np.pi * s) - 0.3 * np.sin(4 * np.pi * s)
+
     s = np.linspace(0, 1, 50, endpoint=False)
     got = periodic_basis_matrix(s, K, "fourier") @ f(np.arange(K) / K)
     np.testing.assert_allclose(got, f(s), atol=1e-12)
@@ -107,7 +110,10 @@ def test_shape_memory_keeps_the_believed_size_for_the_hidden_share():
     memory = ShapeMemory(sdf_from_mask(key), key, 7.0)
     seen = np.zeros_like(key)
     seen[35:55, 25:45] = True  # the left half is all that is still seen
-    area = lambda phi: int((phi < 0).sum())
+
+    def area(phi):
+        return int((phi < 0).sum())
+
     assert abs(area(memory.carried(seen)[0]) - 400) < 40  # alone, it carries the key shape at the seen size
     # half the outline hidden: the geometric mean of the seen size and the believed one
     assert abs(area(memory.carried(seen, prior_area=800, prior_share=0.5)[0]) - np.sqrt(400 * 800)) < 40
@@ -135,8 +141,7 @@ def test_periodic_values_equal_the_basis_matrix(kind, K):
     rng = np.random.default_rng(K)
     knots = rng.normal(size=K)
     s = rng.uniform(0, 1, 200)
-    np.testing.assert_allclose(periodic_values(s, knots, kind), periodic_basis_matrix(s, K, kind) @ knots,
-                               atol=1e-12)
+    np.testing.assert_allclose(periodic_values(s, knots, kind), periodic_basis_matrix(s, K, kind) @ knots, atol=1e-12)
 
 
 def test_contour_parametrisation_matches_reference_with_several_components():

@@ -125,8 +125,12 @@ def test_quality_flags_drift(sequence):
     # confidence but does not flag
     for f in result.frames[1:]:
         f.mask = result.frames[0].mask.copy()
-        f.extra.update(evidence_weight=1.0, shape_from_key=0.05, ess=0.5,
-                       region_per_length=3.0 * result.frames[0].extra["region_per_length"])
+        f.extra.update(
+            evidence_weight=1.0,
+            shape_from_key=0.05,
+            ess=0.5,
+            region_per_length=3.0 * result.frames[0].extra["region_per_length"],
+        )
     assess(result.frames, 16)
     assert not any(f.extra["suspect"] for f in result.frames)
     assert all(f.extra["confidence"] < 0.1 for f in result.frames[1:])
@@ -150,15 +154,13 @@ def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
 
 
 def test_area_preserving_mean_keeps_the_particles_size():
-    from pfseg.levelset import sdf_from_mask
-    from pfseg.levelset import area_preserving
+    from pfseg.levelset import area_preserving, sdf_from_mask
 
     from ..helpers import disk
 
     shape = (60, 60)
     # particles that disagree in position: the plain mean SDF erodes their region
-    phis = np.stack([sdf_from_mask(disk(shape, 30 + dr, 30 + dc, 8)) for dr, dc in
-                     ((-5, 0), (5, 0), (0, -5), (0, 5))])
+    phis = np.stack([sdf_from_mask(disk(shape, 30 + dr, 30 + dc, 8)) for dr, dc in ((-5, 0), (5, 0), (0, -5), (0, 5))])
     W = np.full(4, 0.25)
     mean = (W[:, None, None] * phis).sum(axis=0)
     areas = (phis < 0).sum(axis=(1, 2))
@@ -216,7 +218,7 @@ def turning_behind_a_bar(seed=0):
     rng = np.random.default_rng(seed)
     shape = (90, 110)
     rows, cols, r, c = [], [], 18.0, 12.0
-    for t in range(40):
+    for _ in range(40):
         rows.append(r)
         cols.append(c)
         hidden = 44 <= c <= 66
@@ -234,8 +236,10 @@ def with_and_without(frames, truth, start, monkeypatch, name, value):
     _, result = track("deform_pfmt", frames, truth)
     monkeypatch.setattr(particle, name, value)
     _, other = track("deform_pfmt", frames, truth)
-    return ([dice(m, t) for m, t in zip(result.masks[start:], truth[start:])],
-            [dice(m, t) for m, t in zip(other.masks[start:], truth[start:])])
+    return (
+        [dice(m, t) for m, t in zip(result.masks[start:], truth[start:])],
+        [dice(m, t) for m, t in zip(other.masks[start:], truth[start:])],
+    )
 
 
 def test_an_object_that_turned_behind_an_occluder_is_found_where_it_comes_out(monkeypatch):
@@ -252,7 +256,7 @@ def bouncing_off_the_edge(seed=0):
     rng = np.random.default_rng(seed)
     shape = (40, 90)
     cols, c, v = [], 50.0, -6.0
-    for t in range(16):
+    for _ in range(16):
         cols.append(c)
         if c + v < 8:  # reflected at the edge, as the robust benchmark's paths are
             v = -v

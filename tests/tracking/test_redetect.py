@@ -63,5 +63,5 @@ def test_detect_finds_nothing_where_everything_is_hidden_or_background():
 def test_valid_correlation_matches_the_direct_sum():
     rng = np.random.default_rng(3)
     image, kernel = rng.normal(size=(13, 17)), rng.normal(size=(4, 6))
-    direct = np.array([[np.sum(image[i:i + 4, j:j + 6] * kernel) for j in range(12)] for i in range(10)])
+    direct = np.array([[np.sum(image[i : i + 4, j : j + 6] * kernel) for j in range(12)] for i in range(10)])
     assert np.allclose(valid_correlation(image, kernel), direct)

@@ -1,0 +1,221 @@
+"""Distances and reinitialisation, compiled: exact distances to polygon segments (dense and in a band),
+the band's signed distance of a level set, and the scanline fill of polygons.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .contours import zero_segments
+
+
+@njit(cache=True, nogil=True)
+def _closest_on_segment(pr, pc, ar, ac, br, bc):
+    """Distance from (pr, pc) to segment a-b and the parameter t in [0, 1] of the closest point."""
+    dr = br - ar
+    dc = bc - ac
+    length2 = dr * dr + dc * dc
+    t = 0.0
+    if length2 > 0.0:
+        t = ((pr - ar) * dr + (pc - ac) * dc) / length2
+        t = min(1.0, max(0.0, t))
+    er = pr - (ar + t * dr)
+    ec = pc - (ac + t * dc)
+    return math.sqrt(er * er + ec * ec), t
+
+
+@njit(cache=True)
+def polygon_sdf_dense(points, starts, shape_r, shape_c):
+    """Signed distance to a set of closed polygons on a full grid.
+
+    ``points`` is (P, 2) row/column vertices of all polygons concatenated,
+    ``starts`` (n_polygons + 1,) the offsets of each polygon in ``points``.
+    Inside is decided by the even-odd rule over all polygons, so a polygon
+    inside another makes a hole.
+    """
+    out = np.empty((shape_r, shape_c))
+    n_poly = starts.shape[0] - 1
+    for i in range(shape_r):
+        for j in range(shape_c):
+            best = np.inf
+            inside = False
+            for p in range(n_poly):
+                a = starts[p]
+                b = starts[p + 1]
+                n = b - a
+                for k in range(n):
+                    ar = points[a + k, 0]
+                    ac = points[a + k, 1]
+                    br = points[a + (k + 1) % n, 0]
+                    bc = points[a + (k + 1) % n, 1]
+                    d = _closest_on_segment(i, j, ar, ac, br, bc)[0]
+                    if d < best:
+                        best = d
+                    # crossing number along +column from (i, j)
+                    if (ar > i) != (br > i):
+                        cross = ac + (i - ar) * (bc - ac) / (br - ar)
+                        if j < cross:
+                            inside = not inside
+            out[i, j] = -best if inside else best
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _segment_box(ar, ac, br, bc, w, shape_r, shape_c):
+    """Pixel rows and columns (inclusive) within ``w`` of a segment's bounding box, clipped to the grid."""
+    r_lo = max(0, int(math.floor(min(ar, br))) - w)
+    r_hi = min(shape_r - 1, int(math.ceil(max(ar, br))) + w)
+    c_lo = max(0, int(math.floor(min(ac, bc))) - w)
+    c_hi = min(shape_c - 1, int(math.ceil(max(ac, bc))) + w)
+    return r_lo, r_hi, c_lo, c_hi
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def band_distance(segments, shape_r, shape_c, width):
+    """Unsigned distance to line segments, exact within ``width``, ``width`` beyond.
+
+    ``segments`` is (S, 4) rows of (r0, c0, r1, c1).  Each segment only visits
+    the pixels of its bounding box grown by ``width``, so the cost scales
+    with contour length times band area, not with the image area.  The
+    inner loop keeps only a running minimum of squared distances, without
+    branches, so it vectorises (2x faster than tracking which segment is
+    nearest, as :func:`band_distance_values` must).
+    """
+    d2 = np.full((shape_r, shape_c), width * width)
+    w = int(math.ceil(width))
+    for s in range(segments.shape[0]):
+        ar = segments[s, 0]
+        ac = segments[s, 1]
+        dr = segments[s, 2] - ar
+        dc = segments[s, 3] - ac
+        length2 = dr * dr + dc * dc
+        inv = 1.0 / length2 if length2 > 0.0 else 0.0
+        r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, segments[s, 2], segments[s, 3], w, shape_r, shape_c)
+        for i in range(r_lo, r_hi + 1):
+            pr = i - ar
+            for j in range(c_lo, c_hi + 1):
+                pc = j - ac
+                t = min(1.0, max(0.0, (pr * dr + pc * dc) * inv))
+                er = pr - t * dr
+                ec = pc - t * dc
+                d2[i, j] = min(d2[i, j], er * er + ec * ec)
+    return np.sqrt(d2)
+
+
+@njit(cache=True, nogil=True)
+def band_distance_values(segments, values, shape_r, shape_c, width):
+    """Unsigned distance to segments (as :func:`band_distance`) and the value at the nearest point.
+
+    ``values`` (S, 2) are the values at each segment's two ends, interpolated
+    linearly along it; pixels farther than ``width`` get distance ``width``
+    and value 0.  Extends a quantity defined on the contour (a normal
+    displacement) to the band around it, by closest point.  Squared
+    distances are compared and one square root taken per pixel at the end
+    (the same minimum: the root is monotonic and correctly rounded).
+    """
+    dist = np.full((shape_r, shape_c), width * width)
+    val = np.zeros((shape_r, shape_c))
+    w = int(math.ceil(width))
+    for s in range(segments.shape[0]):
+        ar = segments[s, 0]
+        ac = segments[s, 1]
+        br = segments[s, 2]
+        bc = segments[s, 3]
+        dr = br - ar
+        dc = bc - ac
+        length2 = dr * dr + dc * dc
+        inv = 1.0 / length2 if length2 > 0.0 else 0.0
+        r_lo, r_hi, c_lo, c_hi = _segment_box(ar, ac, br, bc, w, shape_r, shape_c)
+        for i in range(r_lo, r_hi + 1):
+            for j in range(c_lo, c_hi + 1):
+                t = min(1.0, max(0.0, ((i - ar) * dr + (j - ac) * dc) * inv))
+                er = i - (ar + t * dr)
+                ec = j - (ac + t * dc)
+                d2 = er * er + ec * ec
+                if d2 < dist[i, j]:
+                    dist[i, j] = d2
+                    val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
+    return np.sqrt(dist), val
+
+
+@njit(cache=True, nogil=True)
+def signed_distance(phi, width):
+    """Signed distance to the zero level of ``phi`` (marching squares on ``phi``), exact within ``width``.
+
+    The sign is ``phi``'s own, so the zero level stays where it was; beyond
+    ``width`` the result is clamped to +-width.
+    """
+    m, n = phi.shape
+    segments = zero_segments(phi, 0.0)
+    if segments.shape[0] == 0:
+        out = np.full((m, n), width)
+    else:
+        out = band_distance(segments, m, n, width)
+    for i in range(m):
+        for j in range(n):
+            if phi[i, j] < 0.0:
+                out[i, j] = -out[i, j]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def band_of(phi, width):
+    """Row and column indices (int64) of the pixels with |phi| < width, in raster order."""
+    m, n = phi.shape
+    count = 0
+    for i in range(m):
+        for j in range(n):
+            if abs(phi[i, j]) < width:
+                count += 1
+    rows = np.empty(count, dtype=np.int64)
+    cols = np.empty(count, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        for j in range(n):
+            if abs(phi[i, j]) < width:
+                rows[k] = i
+                cols[k] = j
+                k += 1
+    return rows, cols
+
+
+@njit(cache=True, nogil=True)
+def fill_polygons(points, starts, shape_r, shape_c):
+    """Pixels whose centre lies inside closed polygons (even-odd rule: a polygon inside another is a hole).
+
+    ``points`` (P, 2) row/column vertices of all polygons concatenated,
+    ``starts`` (n_polygons + 1,) their offsets.  A scanline fill: for each
+    row, the crossings of its centre line with the edges, sorted, fill
+    between pairs.
+    """
+    inside = np.zeros((shape_r, shape_c), dtype=np.bool_)
+    P = points.shape[0]
+    crossings = np.empty(P)
+    for i in range(shape_r):
+        y = float(i)
+        count = 0
+        for p in range(starts.shape[0] - 1):
+            a, b = starts[p], starts[p + 1]
+            for k in range(a, b):
+                q = k + 1 if k + 1 < b else a
+                r0, c0 = points[k, 0], points[k, 1]
+                r1, c1 = points[q, 0], points[q, 1]
+                # half-open in rows, so a vertex on the line counts once
+                if (r0 <= y) != (r1 <= y):
+                    crossings[count] = c0 + (y - r0) * (c1 - c0) / (r1 - r0)
+                    count += 1
+        if count < 2:
+            continue
+        xs = np.sort(crossings[:count])
+        for k in range(0, count - 1, 2):
+            lo = max(int(math.ceil(xs[k])), 0)
+            hi = min(int(math.floor(xs[k + 1])), shape_c - 1)
+            # a centre exactly on the right crossing is outside, as on the left it is inside
+            if hi >= 0 and float(hi) == xs[k + 1]:
+                hi -= 1
+            for j in range(lo, hi + 1):
+                inside[i, j] = not inside[i, j]
+    return inside
