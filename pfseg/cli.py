@@ -7,6 +7,7 @@ Exit status: 0 success, 2 bad input/config/usage, 1 internal failure,
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import shlex
 import sys
 import traceback
@@ -23,15 +24,34 @@ from .tracking import TRACKERS
 
 def config_options(fn):
     """-c FILE and repeatable --set section.key=value, shared by every command that takes a config."""
-    fn = click.option("--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
-                      help="Override one config key, e.g. --set levelset.iterations=60 (repeatable).")(fn)
-    fn = click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
-                      help="YAML config file (see configs/); defaults apply to keys it leaves out.")(fn)
+    fn = click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="SECTION.KEY=VALUE",
+        help="Override one config key, e.g. --set levelset.iterations=60 (repeatable).",
+    )(fn)
+    fn = click.option(
+        "-c",
+        "--config",
+        "config_path",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="YAML config file (see configs/); defaults apply to keys it leaves out.",
+    )(fn)
     return fn
 
 
+def _remember_debug(ctx, param, value):
+    # read by main() when a command fails, after click has parsed the option (not searched for in argv)
+    if value and isinstance(ctx.obj, Invocation):
+        ctx.obj.debug = True
+
+
 def run_options(fn):
-    fn = click.option("--debug", is_flag=True, help="Show a traceback on errors.")(fn)
+    fn = click.option(
+        "--debug", is_flag=True, expose_value=False, callback=_remember_debug, help="Show a traceback on errors."
+    )(fn)
     fn = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(fn)
     return fn
 
@@ -40,8 +60,9 @@ def run_options(fn):
 def _progress(total, quiet):
     from tqdm import tqdm
 
-    with tqdm(total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(),
-              dynamic_ncols=True) as bar:
+    with tqdm(
+        total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True
+    ) as bar:
         yield bar
 
 
@@ -63,25 +84,38 @@ def cli():
 
 @cli.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path())
-@click.option("--init", "init", required=True, metavar="SPEC",
-              help="First contour: a mask image of the first frame (non-zero = inside), a label volume on the "
-                   "input's grid (each labelled slice is a key frame), circle:X,Y,R, box:X0,Y0,X1,Y1 "
-                   "(pixels, X = column, Y = row) or auto.")
+@click.option(
+    "--init",
+    "init",
+    required=True,
+    metavar="SPEC",
+    help="First contour: a mask image of the first frame (non-zero = inside), a label volume on the "
+    "input's grid (each labelled slice is a key frame), circle:X,Y,R, box:X0,Y0,X1,Y1 "
+    "(pixels, X = column, Y = row) or auto.",
+)
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
-@click.option("--method", type=click.Choice(list(TRACKERS)), default=None,
-              help="Tracking method (overrides tracker.method).")
-@click.option("--axis", type=click.Choice(["x", "y", "z"]), default=None,
-              help="Volume axis to slice along (default z, the first axis of SimpleITK's (z, y, x) array).")
+@click.option(
+    "--method", type=click.Choice(list(TRACKERS)), default=None, help="Tracking method (overrides tracker.method)."
+)
+@click.option(
+    "--axis",
+    type=click.Choice(["x", "y", "z"]),
+    default=None,
+    help="Volume axis to slice along (default z, the first axis of SimpleITK's (z, y, x) array).",
+)
 @click.option("--series", default=None, metavar="UID", help="DICOM SeriesInstanceUID when a folder holds several.")
-@click.option("--window", default=None, metavar="LO,HI",
-              help="Fixed intensity window mapped to [0, 1] (e.g. CT: --window -100,200); default robust percentiles.")
+@click.option(
+    "--window",
+    default=None,
+    metavar="LO,HI",
+    help="Fixed intensity window mapped to [0, 1] (e.g. CT: --window -100,200); default robust percentiles.",
+)
 @click.option("--point", default=None, metavar="X,Y", help="With --init auto: keep the region under this pixel.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
 @config_options
 @run_options
-def track(input_path, init, out, method, axis, series, window, point, seed, overwrite, config_path, overrides,
-          quiet, debug):
+def track(input_path, init, out, method, axis, series, window, point, seed, overwrite, config_path, overrides, quiet):
     """Track the region through INPUT and write masks, contours, report and overview to OUT.
 
     INPUT is a folder of images (PNG, TIFF, JPEG, BMP; natural order), a
@@ -106,31 +140,54 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
     if window:
         extra.append(f"input.window=[{window}]")
     config = load_config(config_path, extra)
-    report = run_track(input_path, init, out, config, seed=seed, point=point, overwrite=overwrite,
-                       progress_factory=lambda n: _progress(n, quiet), command=shlex.join(["pfseg"] + sys.argv[1:]))
+    report = run_track(
+        input_path,
+        init,
+        out,
+        config,
+        seed=seed,
+        point=point,
+        overwrite=overwrite,
+        progress_factory=lambda n: _progress(n, quiet),
+        command=_command_line(),
+    )
     for w in report["warnings"]:  # even with --quiet: a batch log must show them
         click.echo(f"warning: {w}", err=True)
     if not quiet:
-        click.echo(f"tracked {len(report['frames'])} frames with {report['method']} in "
-                   f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)")
+        click.echo(
+            f"tracked {len(report['frames'])} frames with {report['method']} in "
+            f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)"
+        )
         suspect = report["suspect_frames"]
         if suspect:
             shown = ", ".join(str(t) for t in suspect[:20]) + (", ..." if len(suspect) > 20 else "")
-            click.echo(f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {shown} "
-                       "(report.json: suspect_reasons)", err=True)
+            click.echo(
+                f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {shown} "
+                "(report.json: suspect_reasons)",
+                err=True,
+            )
 
 
 @cli.command()
 @click.argument("track_out", metavar="TRACK_OUT", type=click.Path())
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
-@click.option("--trajectories", "-R", type=click.IntRange(1, 100000), default=None,
-              help="Smoothed trajectories per run (overrides smoother.trajectories, default 100).")
-@click.option("--method", type=click.Choice(list(BACKWARD)), default=None,
-              help="Backward sampler (overrides smoother.method, default ffbsi).")
+@click.option(
+    "--trajectories",
+    "-R",
+    type=click.IntRange(1, 100000),
+    default=None,
+    help="Smoothed trajectories per run (overrides smoother.trajectories, default 100).",
+)
+@click.option(
+    "--method",
+    type=click.Choice(list(BACKWARD)),
+    default=None,
+    help="Backward sampler (overrides smoother.method, default ffbsi).",
+)
 @click.option("--seed", type=click.IntRange(0), default=None, help="Seed of the smoother's draws (default 0).")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
 @run_options
-def smooth(track_out, out, trajectories, method, seed, overwrite, quiet, debug):
+def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
     """Smooth a track offline: later frames correct earlier ones (outlier frames, hesitations between modes).
 
     TRACK_OUT is a folder `pfseg track` wrote with a particle method; its
@@ -146,17 +203,27 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet, debug):
     """
     from .pipeline import smooth as run_smooth
 
-    report = run_smooth(track_out, out, trajectories=trajectories, seed=seed, method=method, overwrite=overwrite,
-                        command=shlex.join(["pfseg"] + sys.argv[1:]))
+    report = run_smooth(
+        track_out,
+        out,
+        trajectories=trajectories,
+        seed=seed,
+        method=method,
+        overwrite=overwrite,
+        command=_command_line(),
+    )
     if not quiet:
         changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < 0.95]
-        click.echo(f"smoothed {len(report['frames'])} frames ({report['smoother']['method']}, "
-                   f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
-                   f"mean Dice tracked vs smoothed {report['mean_dice_tracked_vs_smoothed']:.3f}; outputs in {out}/")
+        click.echo(
+            f"smoothed {len(report['frames'])} frames ({report['smoother']['method']}, "
+            f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
+            f"mean Dice tracked vs smoothed {report['mean_dice_tracked_vs_smoothed']:.3f}; outputs in {out}/"
+        )
         if changed:
             shown = ", ".join(str(t) for t in changed[:20]) + (", ..." if len(changed) > 20 else "")
-            click.echo(f"note: smoothing changed {len(changed)} frame(s) by more than 5 % (Dice < 0.95): {shown}",
-                       err=True)
+            click.echo(
+                f"note: smoothing changed {len(changed)} frame(s) by more than 5 % (Dice < 0.95): {shown}", err=True
+            )
         for w in report["warnings"]:
             click.echo(f"warning: {w}", err=True)
 
@@ -164,21 +231,50 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet, debug):
 @cli.command()
 @click.argument("source", metavar="SOURCE", type=click.Path())
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
-@click.option("--residual", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=0.05,
-              show_default=True, help="Share of the deformation's power allowed above f_min.")
-@click.option("--points", "-M", type=click.IntRange(8, 100000), default=None,
-              help="Points per contour (default: the median perimeter in pixels, at least 64).")
-@click.option("--signal", type=click.Choice(["normal", "complex"]), default="normal", show_default=True,
-              help="Deformation as its normal component (tangential slippage is not deformation) or as x + iy.")
-@click.option("--max-order", type=click.IntRange(1, 20), default=3, show_default=True,
-              help="Largest AR order tried per harmonic (chosen by AIC).")
-@click.option("--window", type=click.IntRange(3, 100000), default=None,
-              help="Deformations per sliding window for K over time and change detection (default max(8, T/4)).")
-@click.option("--welch", type=click.IntRange(1, 64), default=1, show_default=True,
-              help="Welch segments of each contour (1: one periodogram per frame, averaged over frames).")
+@click.option(
+    "--residual",
+    type=click.FloatRange(0, 1, min_open=True, max_open=True),
+    default=0.05,
+    show_default=True,
+    help="Share of the deformation's power allowed above f_min.",
+)
+@click.option(
+    "--points",
+    "-M",
+    type=click.IntRange(8, 100000),
+    default=None,
+    help="Points per contour (default: the median perimeter in pixels, at least 64).",
+)
+@click.option(
+    "--signal",
+    type=click.Choice(["normal", "complex"]),
+    default="normal",
+    show_default=True,
+    help="Deformation as its normal component (tangential slippage is not deformation) or as x + iy.",
+)
+@click.option(
+    "--max-order",
+    type=click.IntRange(1, 20),
+    default=3,
+    show_default=True,
+    help="Largest AR order tried per harmonic (chosen by AIC).",
+)
+@click.option(
+    "--window",
+    type=click.IntRange(3, 100000),
+    default=None,
+    help="Deformations per sliding window for K over time and change detection (default max(8, T/4)).",
+)
+@click.option(
+    "--welch",
+    type=click.IntRange(1, 64),
+    default=1,
+    show_default=True,
+    help="Welch segments of each contour (1: one periodogram per frame, averaged over frames).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
 @run_options
-def sysid(source, out, residual, points, signal, max_order, window, welch, overwrite, quiet, debug):
+def sysid(source, out, residual, points, signal, max_order, window, welch, overwrite, quiet):
     """Estimate how many dimensions the deformation uses (K) and how it evolves.
 
     SOURCE is a folder `pfseg track` or `pfseg smooth` wrote, or a folder of
@@ -194,15 +290,25 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
     """
     from .pipeline import sysid as run_sysid
 
-    result = run_sysid(source, out, residual=residual, points=points, signal=signal, max_order=max_order,
-                       window=window, segments=welch, overwrite=overwrite,
-                       command=shlex.join(["pfseg"] + sys.argv[1:]))
+    result = run_sysid(
+        source,
+        out,
+        residual=residual,
+        points=points,
+        signal=signal,
+        max_order=max_order,
+        window=window,
+        segments=welch,
+        overwrite=overwrite,
+        command=_command_line(),
+    )
     if not quiet:
-        click.echo(f"K = {result['K']} (f_min = {result['f_min']:.4f}, M = {result['M']} points, "
-                   f"{result['frames']} frames); outputs in {out}/ (psd.png, k_over_time.png, sysid.json)")
+        click.echo(
+            f"K = {result['K']} (f_min = {result['f_min']:.4f}, M = {result['M']} points, "
+            f"{result['frames']} frames); outputs in {out}/ (psd.png, k_over_time.png, sysid.json)"
+        )
         if result["changes"]:
-            click.echo(f"note: the deformation changes at frame(s) {result['changes']} (see k_over_time.png)",
-                       err=True)
+            click.echo(f"note: the deformation changes at frame(s) {result['changes']} (see k_over_time.png)", err=True)
         several = result["components"]["frames_with_several"]
         if several:
             click.echo(f"note: {len(several)} frame(s) hold several components; the largest was used", err=True)
@@ -211,12 +317,16 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
 @cli.command("run")
 @click.argument("input_path", metavar="INPUT", type=click.Path())
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
-@click.option("--init", "init", default=None, metavar="SPEC", help="First contour, as for track (overrides pipeline.init).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the tracker's random draws.")
+@click.option(
+    "--init", "init", default=None, metavar="SPEC", help="First contour, as for track (overrides pipeline.init)."
+)
+@click.option(
+    "--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the tracker's random draws."
+)
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
 @config_options
 @run_options
-def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides, quiet, debug):
+def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides, quiet):
     """Track, smooth and identify in one go, as the config's pipeline section says.
 
     Writes OUT/track/, OUT/smooth/, OUT/sysid/ (the outputs of each command)
@@ -230,16 +340,29 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
     from .pipeline import run as run_all
 
     config = load_config(config_path, list(overrides))
-    report = run_all(input_path, out, config, init=init, seed=seed, overwrite=overwrite,
-                     progress_factory=lambda n: _progress(n, quiet), command=shlex.join(["pfseg"] + sys.argv[1:]))
+    report = run_all(
+        input_path,
+        out,
+        config,
+        init=init,
+        seed=seed,
+        overwrite=overwrite,
+        progress_factory=lambda n: _progress(n, quiet),
+        command=_command_line(),
+    )
     if not quiet:
         st = report["stages"]
-        parts = [f"tracked {st['track']['frames']} frames ({st['track']['method']}"
-                 + (f", K = {st['track']['K']}" if st["track"]["K"] is not None else "") + ")"]
+        parts = [
+            f"tracked {st['track']['frames']} frames ({st['track']['method']}"
+            + (f", K = {st['track']['K']}" if st["track"]["K"] is not None else "")
+            + ")"
+        ]
         if "first_pass" in st:
             parts.insert(0, f"first pass measured K = {st['first_pass']['K_measured']}")
         if "smooth" in st:
-            parts.append(f"smoothed (mean Dice tracked vs smoothed {st['smooth']['mean_dice_tracked_vs_smoothed']:.3f})")
+            parts.append(
+                f"smoothed (mean Dice tracked vs smoothed {st['smooth']['mean_dice_tracked_vs_smoothed']:.3f})"
+            )
         if "sysid" in st:
             parts.append(f"K = {st['sysid']['K']} on the {st['sysid']['source']} masks")
         click.echo("; ".join(parts) + f"; {report['timings']['total']:.1f} s; outputs in {out}/")
@@ -250,17 +373,34 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
 
 @cli.command()
 @click.argument("manifest", metavar="MANIFEST", type=click.Path())
-@click.option("-o", "--out", "out", required=True, type=click.Path(),
-              help="Output folder: one folder per case, batch.json and batch.csv.")
-@click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
-              help="Cases tracked at once, each in its own process.")
-@click.option("--only", type=click.IntRange(0), default=None, metavar="INDEX",
-              help="Track only case INDEX (0-based), e.g. --only $SLURM_ARRAY_TASK_ID.")
+@click.option(
+    "-o",
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(),
+    help="Output folder: one folder per case, batch.json and batch.csv.",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(1, 256),
+    default=1,
+    show_default=True,
+    help="Cases tracked at once, each in its own process.",
+)
+@click.option(
+    "--only",
+    type=click.IntRange(0),
+    default=None,
+    metavar="INDEX",
+    help="Track only case INDEX (0-based), e.g. --only $SLURM_ARRAY_TASK_ID.",
+)
 @click.option("--force", is_flag=True, help="Redo cases whose outputs are complete for the same config.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every case's random draws.")
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of every case's random draws.")
 @config_options
 @run_options
-def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet, debug):
+def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet):
     """Track every case of MANIFEST (CSV or YAML) into OUT, going on past failing cases.
 
     Each case (input, init, optional id and per-case `set` overrides) is
@@ -282,13 +422,24 @@ def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet,
             reason = f" ({row['reason']})" if row["reason"] else ""
             click.echo(f"[{row['index']}] {row['id']}: {row['status']}{reason}", err=row["status"] == "failed")
 
-    result = run_batch(manifest, out, jobs=jobs, config_path=config_path, overrides=overrides, seed=seed,
-                       force=force, only=only, progress=report_case)
+    result = run_batch(
+        manifest,
+        out,
+        jobs=jobs,
+        config_path=config_path,
+        overrides=overrides,
+        seed=seed,
+        force=force,
+        only=only,
+        progress=report_case,
+    )
     ran = [r for r in result["rows"] if r["index"] in set(result["ran"])]
     counts = {s: sum(r["status"] == s for r in ran) for s in ("ok", "skipped", "failed")}
     if not quiet:
-        click.echo(f"{len(ran)} case(s): {counts['ok']} tracked, {counts['skipped']} already complete, "
-                   f"{counts['failed']} failed; summary in {out}/batch.csv")
+        click.echo(
+            f"{len(ran)} case(s): {counts['ok']} tracked, {counts['skipped']} already complete, "
+            f"{counts['failed']} failed; summary in {out}/batch.csv"
+        )
     if result["failed"]:
         raise click.exceptions.Exit(1)
 
@@ -318,8 +469,20 @@ def one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
-def _wants_debug(argv) -> bool:
-    return "--debug" in argv
+@dataclasses.dataclass
+class Invocation:
+    """What main() was called with and what the parsed options asked of it (click's context object)."""
+
+    argv: list
+    debug: bool = False
+
+
+def _command_line() -> str:
+    """The command as the user typed it, for the reports (main's argv, not the process's)."""
+    ctx = click.get_current_context()
+    if isinstance(ctx.obj, Invocation):
+        return shlex.join(["pfseg", *ctx.obj.argv])
+    return ctx.command_path
 
 
 class Terminated(BaseException):
@@ -333,7 +496,7 @@ def _on_sigterm(signum, frame):
 def main(argv=None):
     """Console entry point: map every failure to an exit status and one line on stderr."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    debug = _wants_debug(argv)
+    invocation = Invocation(argv)
     import signal
 
     try:
@@ -342,7 +505,7 @@ def main(argv=None):
         previous = None
     try:
         # without standalone mode click returns a command's exit status (batch: 1 when a case failed)
-        status = cli.main(args=argv, prog_name="pfseg", standalone_mode=False)
+        status = cli.main(args=argv, prog_name="pfseg", standalone_mode=False, obj=invocation)
         if isinstance(status, int) and status:
             sys.exit(status)
     except click.exceptions.Exit as exc:
@@ -351,11 +514,15 @@ def main(argv=None):
         click.echo("error: interrupted; no output was written", err=True)
         sys.exit(130)
     except click.UsageError as exc:
-        hint = f" (see pfseg {exc.ctx.command_path.split(' ', 1)[1]} --help)" if exc.ctx and " " in exc.ctx.command_path else " (see pfseg --help)"
+        hint = (
+            f" (see pfseg {exc.ctx.command_path.split(' ', 1)[1]} --help)"
+            if exc.ctx and " " in exc.ctx.command_path
+            else " (see pfseg --help)"
+        )
         click.echo(f"error: {one_line(exc.format_message())}{hint}", err=True)
         sys.exit(2)
     except PfsegError as exc:
-        if debug:
+        if invocation.debug:
             traceback.print_exc()
         click.echo(f"error: {one_line(exc)}", err=True)
         sys.exit(2)
@@ -366,9 +533,11 @@ def main(argv=None):
         click.echo("error: terminated; no output was written", err=True)
         sys.exit(143)
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
-        if debug:
+        if invocation.debug:
             traceback.print_exc()
-        click.echo(f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with --debug for a traceback)", err=True)
+        click.echo(
+            f"internal error: {type(exc).__name__}: {one_line(exc)} (rerun with --debug for a traceback)", err=True
+        )
         sys.exit(1)
     finally:
         if previous is not None:

@@ -2,6 +2,7 @@
 
 import json
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -117,8 +118,9 @@ def test_label_volume_key_slice_in_the_middle(tmp_path, capsys):
     labels = np.zeros(truth.shape, np.uint8)
     labels[4] = truth[4]
     write_volume(tmp_path / "labels.nii.gz", labels)
-    code, _, err = run(["track", tmp_path / "v.nii.gz", "--init", tmp_path / "labels.nii.gz", "-o", tmp_path / "o"],
-                       capsys)
+    code, _, err = run(
+        ["track", tmp_path / "v.nii.gz", "--init", tmp_path / "labels.nii.gz", "-o", tmp_path / "o"], capsys
+    )
     assert code == 0, err
     masks, report, _ = check_outputs(tmp_path / "o", 9)
     assert report["init"]["key_frames"] == [4]
@@ -130,18 +132,47 @@ def test_video(tmp_path, capsys):
     iio = pytest.importorskip("imageio.v3")
     pytest.importorskip("imageio_ffmpeg")
     frames, truth = moving_disk_sequence(n_frames=6, shape=(48, 64), noise=0.02)
-    iio.imwrite(tmp_path / "c.mp4", np.repeat(to_uint8(frames)[..., None], 3, -1), plugin="FFMPEG", fps=5,
-                codec="libx264", macro_block_size=16)
-    code, _, err = run(["track", tmp_path / "c.mp4", "--init", "auto", "-o", tmp_path / "o", "-c",
-                        SAMPLE.parent / "configs" / "video.yaml"], capsys)
+    iio.imwrite(
+        tmp_path / "c.mp4",
+        np.repeat(to_uint8(frames)[..., None], 3, -1),
+        plugin="FFMPEG",
+        fps=5,
+        codec="libx264",
+        macro_block_size=16,
+    )
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "c.mp4",
+            "--init",
+            "auto",
+            "-o",
+            tmp_path / "o",
+            "-c",
+            SAMPLE.parent / "configs" / "video.yaml",
+        ],
+        capsys,
+    )
     assert code == 0, err
     masks, _, _ = check_outputs(tmp_path / "o", 6)
     assert dice(masks[-1], truth[-1]) > 0.85
 
 
 def test_sample_mri_reaches_reference(tmp_path, capsys):
-    code, _, err = run(["track", SAMPLE / "colin27_ventricles.nii.gz", "--init", SAMPLE / "colin27_ventricles_init.png",
-                        "-c", SAMPLE.parent / "configs" / "mri.yaml", "-o", tmp_path / "o", "-q"], capsys)
+    code, _, err = run(
+        [
+            "track",
+            SAMPLE / "colin27_ventricles.nii.gz",
+            "--init",
+            SAMPLE / "colin27_ventricles_init.png",
+            "-c",
+            SAMPLE.parent / "configs" / "mri.yaml",
+            "-o",
+            tmp_path / "o",
+            "-q",
+        ],
+        capsys,
+    )
     assert code == 0, err
     ref = sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / "colin27_ventricles_reference.nii.gz"))) > 0
     masks, _, _ = check_outputs(tmp_path / "o", len(ref))
@@ -150,8 +181,17 @@ def test_sample_mri_reaches_reference(tmp_path, capsys):
 
 
 def test_synthetic_sample_folder(tmp_path, capsys):
-    code, _, err = run(["track", SAMPLE / "synthetic" / "frames", "--init", SAMPLE / "synthetic" / "truth" / "0.png",
-                        "-o", tmp_path / "o"], capsys)
+    code, _, err = run(
+        [
+            "track",
+            SAMPLE / "synthetic" / "frames",
+            "--init",
+            SAMPLE / "synthetic" / "truth" / "0.png",
+            "-o",
+            tmp_path / "o",
+        ],
+        capsys,
+    )
     assert code == 0, err
     masks, _, _ = check_outputs(tmp_path / "o", 10)
     truth = np.stack([skio.imread(SAMPLE / "synthetic" / "truth" / f"{t}.png") > 0 for t in range(10)])
@@ -162,8 +202,19 @@ def test_suspect_frames_are_named_on_stderr(tmp_path, capsys):
     frames, truth = moving_disk_sequence(n_frames=5, shape=(40, 48), noise=0.05)
     frames[3] = 0.2  # the object vanishes from one frame
     write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,8", "-o", tmp_path / "out",
-                        "--set", "tracker.n_particles=12"], capsys)
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "in",
+            "--init",
+            "circle:16,15,8",
+            "-o",
+            tmp_path / "out",
+            "--set",
+            "tracker.n_particles=12",
+        ],
+        capsys,
+    )
     assert code == 0
     report = json.loads((tmp_path / "out" / "report.json").read_text())
     assert 3 in report["suspect_frames"] and report["frames"][3]["suspect_reasons"]
@@ -186,9 +237,24 @@ def test_overwrite_and_refusal(tmp_path, capsys, disk_seq):
 def test_every_method_and_probability_maps(tmp_path, capsys, disk_seq, method):
     frames, truth = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q",
-                        "--method", method, "--set", "output.probability=true", "--set", "tracker.n_particles=12"],
-                       capsys)
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "in",
+            "--init",
+            "circle:16,15,7",
+            "-o",
+            tmp_path / "out",
+            "-q",
+            "--method",
+            method,
+            "--set",
+            "output.probability=true",
+            "--set",
+            "tracker.n_particles=12",
+        ],
+        capsys,
+    )
     assert code == 0, err
     masks, report, _ = check_outputs(tmp_path / "out", 6)
     probs = sorted((tmp_path / "out" / "probability").glob("*.png"))
@@ -210,12 +276,17 @@ def test_same_seed_same_output(tmp_path, capsys, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
     for name in ("a", "b"):
-        assert run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / name, "--seed", 5, "-q"],
-                   capsys)[0] == 0
+        assert (
+            run(
+                ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / name, "--seed", 5, "-q"], capsys
+            )[0]
+            == 0
+        )
     assert np.array_equal(read_masks(tmp_path / "a")[0], read_masks(tmp_path / "b")[0])
 
 
 # --- bad input: exit 2, one error line, no report ------------------------------------------
+
 
 def _bad_inputs(tmp_path):
     frames, truth = moving_disk_sequence(n_frames=3)
@@ -263,13 +334,33 @@ def _bad_inputs(tmp_path):
     }
 
 
-
-
-@pytest.mark.parametrize("case", ["missing path", "empty folder", "corrupt image", "frame sizes", "init wrong size",
-                                  "init empty", "init outside", "box outside", "unknown init", "broken yaml",
-                                  "missing yaml", "unknown key", "wrong type", "out of range", "bad --set",
-                                  "bad --set value", "nan mha", "nan nrrd", "bad window", "bad method", "no init",
-                                  "unknown option"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing path",
+        "empty folder",
+        "corrupt image",
+        "frame sizes",
+        "init wrong size",
+        "init empty",
+        "init outside",
+        "box outside",
+        "unknown init",
+        "broken yaml",
+        "missing yaml",
+        "unknown key",
+        "wrong type",
+        "out of range",
+        "bad --set",
+        "bad --set value",
+        "nan mha",
+        "nan nrrd",
+        "bad window",
+        "bad method",
+        "no init",
+        "unknown option",
+    ],
+)
 def test_bad_input_exits_2_with_one_error_line(tmp_path, capsys, case):
     args, message = _bad_inputs(tmp_path)[case]
     out_dir = tmp_path / "out"
@@ -308,9 +399,45 @@ def test_internal_error_exit_1(tmp_path, capsys, monkeypatch, disk_seq):
     monkeypatch.setattr(pfseg.pipeline, "run_schedule", broken)
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
     assert code == 1 and "internal error: RuntimeError: boom" in err and "Traceback" not in err
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "--debug"],
-                       capsys)
+    code, _, err = run(
+        ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "--debug"], capsys
+    )
     assert code == 1 and "Traceback" in err
+
+
+@pytest.mark.parametrize("command", ["track", "run"])
+def test_negative_seed_is_a_usage_error(tmp_path, capsys, command):
+    # refused by the option itself, before any input is read (the input does not even exist)
+    code, _, err = run(
+        [command, tmp_path / "missing", "--init", "circle:16,15,7", "-o", tmp_path / "o", "--seed", -1], capsys
+    )
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error:") and "--seed" in lines[0]
+
+
+def test_debug_is_the_option_not_a_word_in_argv(tmp_path, capsys, monkeypatch, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    import pfseg.pipeline
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(pfseg.pipeline, "run_schedule", broken)
+    # an output folder named --debug is a value, not the flag
+    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", "--debug"]
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(argv, capsys)
+    assert code == 1 and "Traceback" not in err
+
+
+def test_report_names_the_command_main_was_given(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
+    code, _, _ = run(argv, capsys)
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert code == 0 and report["command"] == shlex.join(["pfseg", *map(str, argv)])
 
 
 def test_help_explains_options_with_examples(capsys):
@@ -333,8 +460,11 @@ def test_config_show(capsys, tmp_path):
 
 def test_console_script_prints_no_traceback(tmp_path):
     exe = Path(sys.executable).with_name("pfseg")
-    proc = subprocess.run([str(exe), "track", str(tmp_path / "missing"), "--init", "auto", "-o", str(tmp_path / "o")],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [str(exe), "track", str(tmp_path / "missing"), "--init", "auto", "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"error: input {str(tmp_path / 'missing')!r} does not exist"]
 
@@ -342,11 +472,24 @@ def test_console_script_prints_no_traceback(tmp_path):
 def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, disk_seq):
     frames, truth = disk_seq
     write_volume(tmp_path / "in.nii.gz", frames)
-    code, _, err = run(["track", tmp_path / "in.nii.gz", "--init", "circle:16,15,7", "-o", tmp_path / "t",
-                        "--set", "tracker.n_particles=16", "-q"], capsys)
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "in.nii.gz",
+            "--init",
+            "circle:16,15,7",
+            "-o",
+            tmp_path / "t",
+            "--set",
+            "tracker.n_particles=16",
+            "-q",
+        ],
+        capsys,
+    )
     assert code == 0, err
-    code, out, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "--trajectories", "20", "--seed", "3"],
-                         capsys)
+    code, out, err = run(
+        ["smooth", tmp_path / "t", "-o", tmp_path / "s", "--trajectories", "20", "--seed", "3"], capsys
+    )
     assert code == 0, err
     assert "smoothed 6 frames" in out and "mean Dice tracked vs smoothed" in out
     masks, report, _ = check_outputs(tmp_path / "s", 6)
@@ -359,8 +502,9 @@ def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, 
     code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s2", "-R", "20", "--seed", "3", "-q"], capsys)
     assert code == 0 and np.array_equal(read_masks(tmp_path / "s2")[0], masks)
     for method in ("rejection", "mcmc"):
-        code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / method, "-R", "10", "--method", method, "-q"],
-                           capsys)
+        code, _, err = run(
+            ["smooth", tmp_path / "t", "-o", tmp_path / method, "-R", "10", "--method", method, "-q"], capsys
+        )
         assert code == 0, err
 
 
@@ -368,8 +512,22 @@ def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
     for name, method in (("t", "deform_pfmt"), ("single", "single")):
-        code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / name, "--method",
-                            method, "--set", "tracker.n_particles=8", "-q"], capsys)
+        code, _, err = run(
+            [
+                "track",
+                tmp_path / "in",
+                "--init",
+                "circle:16,15,7",
+                "-o",
+                tmp_path / name,
+                "--method",
+                method,
+                "--set",
+                "tracker.n_particles=8",
+                "-q",
+            ],
+            capsys,
+        )
         assert code == 0, err
     cases = [
         (tmp_path / "nowhere", "is not a pfseg track output"),
@@ -411,11 +569,13 @@ def test_sysid_on_a_mask_folder_and_on_a_track_output(tmp_path, capsys, disk_seq
     # a track output: its masks/
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "t", "--method",
-                        "single", "-q"], capsys)
+    code, _, err = run(
+        ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "t", "--method", "single", "-q"], capsys
+    )
     assert code == 0, err
-    code, _, err = run(["sysid", tmp_path / "t", "-o", tmp_path / "s2", "--signal", "complex", "-M", "64", "-q"],
-                       capsys)
+    code, _, err = run(
+        ["sysid", tmp_path / "t", "-o", tmp_path / "s2", "--signal", "complex", "-M", "64", "-q"], capsys
+    )
     assert code == 0, err
     doc = json.loads((tmp_path / "s2" / "sysid.json").read_text())
     assert doc["source"]["kind"] == "track output" and doc["M"] == 64 and doc["signal"] == "complex"
@@ -430,8 +590,11 @@ def test_sysid_bad_input_exits_2(tmp_path, capsys):
         if t != 2:
             m[10:20, 10:20] = 255
         skio.imsave(tmp_path / "empty_frame" / f"{t}.png", m, check_contrast=False)
-    for source, message in ((tmp_path / "nope", "is not a folder"), (tmp_path / "few", "at least 3 frames"),
-                            (tmp_path / "empty_frame", "frame 2 has an empty mask")):
+    for source, message in (
+        (tmp_path / "nope", "is not a folder"),
+        (tmp_path / "few", "at least 3 frames"),
+        (tmp_path / "empty_frame", "frame 2 has an empty mask"),
+    ):
         code, _, err = run(["sysid", source, "-o", tmp_path / "x"], capsys)
         assert code == 2 and err.startswith("error: ") and message in err, err
     code, _, err = run(["sysid", tmp_path / "empty_frame", "-o", tmp_path / "x", "--residual", "1.5"], capsys)
@@ -441,9 +604,23 @@ def test_sysid_bad_input_exits_2(tmp_path, capsys):
 def test_run_pipeline_with_k_auto(tmp_path, capsys):
     frames, truth = moving_disk_sequence(n_frames=8, shape=(48, 56), noise=0.05)
     write_volume(tmp_path / "in.nii.gz", frames)
-    code, out, err = run(["run", tmp_path / "in.nii.gz", "-c", SAMPLE.parent / "configs" / "pipeline.yaml",
-                          "--init", "circle:16,15,7", "-o", tmp_path / "r", "--set", "tracker.n_particles=8",
-                          "--set", "smoother.trajectories=10"], capsys)
+    code, out, err = run(
+        [
+            "run",
+            tmp_path / "in.nii.gz",
+            "-c",
+            SAMPLE.parent / "configs" / "pipeline.yaml",
+            "--init",
+            "circle:16,15,7",
+            "-o",
+            tmp_path / "r",
+            "--set",
+            "tracker.n_particles=8",
+            "--set",
+            "smoother.trajectories=10",
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert "first pass measured K" in out
     report = json.loads((tmp_path / "r" / "report.json").read_text())
@@ -462,24 +639,42 @@ def test_run_pipeline_with_k_auto(tmp_path, capsys):
 def test_run_pipeline_stages_and_refusals(tmp_path, capsys, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["run", tmp_path / "in", "-o", tmp_path / "r", "--init", "circle:16,15,7", "--set",
-                        "tracker.method=single", "--set", "pipeline.smooth=false", "--set",
-                        "pipeline.sysid_source=track", "-q"], capsys)
+    code, _, err = run(
+        [
+            "run",
+            tmp_path / "in",
+            "-o",
+            tmp_path / "r",
+            "--init",
+            "circle:16,15,7",
+            "--set",
+            "tracker.method=single",
+            "--set",
+            "pipeline.smooth=false",
+            "--set",
+            "pipeline.sysid_source=track",
+            "-q",
+        ],
+        capsys,
+    )
     assert code == 0, err
     assert set(json.loads((tmp_path / "r" / "report.json").read_text())["stages"]) == {"track", "sysid"}
     refusals = [
         ([], "needs the first contour"),
         (["--init", "circle:16,15,7", "--set", "tracker.method=single"], "pipeline.smooth: true needs a particle"),
         (["--init", "circle:16,15,7", "--set", "pipeline.smooth=false"], "sysid_source: smooth needs"),
-        (["--init", "circle:16,15,7", "--set", "tracker.K=auto", "--set", "tracker.method=affine_pfmt"],
-         "tracker.K: auto needs"),
+        (
+            ["--init", "circle:16,15,7", "--set", "tracker.K=auto", "--set", "tracker.method=affine_pfmt"],
+            "tracker.K: auto needs",
+        ),
     ]
     for extra, message in refusals:
         code, _, err = run(["run", tmp_path / "in", "-o", tmp_path / "x", *extra], capsys)
         assert code == 2 and message in err and err.startswith("error: "), err
     assert not (tmp_path / "x").exists()
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "x", "--set",
-                        "tracker.K=auto"], capsys)
+    code, _, err = run(
+        ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "x", "--set", "tracker.K=auto"], capsys
+    )
     assert code == 2 and "tracker.K: auto is for pfseg run" in err
 
 
@@ -493,10 +688,11 @@ def test_batch_of_20_with_2_broken_cases_then_resumed(tmp_path, capsys):
         elif k == 12:
             rows.append('data/seq,"circle:500,500,3",broken_init,')  # the circle lies outside the frame
         else:
-            rows.append(f"data/seq,\"circle:16,15,7\",case{k:02d},tracker.n_particles=4;output.overview_frames=2")
+            rows.append(f'data/seq,"circle:16,15,7",case{k:02d},tracker.n_particles=4;output.overview_frames=2')
     (tmp_path / "m.csv").write_text("\n".join(rows) + "\n")
-    code, out, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"],
-                         capsys)
+    code, out, err = run(
+        ["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"], capsys
+    )
     assert code == 1, err
     import csv
 
@@ -513,13 +709,27 @@ def test_batch_of_20_with_2_broken_cases_then_resumed(tmp_path, capsys):
     assert doc["counts"] == {"ok": 18, "skipped": 0, "failed": 2, "not run": 0}
     stamp = (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns
     # again: no work for the 18, the 2 retried (and still failing)
-    code, out, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"],
-                         capsys)
+    code, out, err = run(
+        ["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--set", "tracker.method=single"], capsys
+    )
     assert code == 1 and "0 tracked, 18 already complete, 2 failed" in out
     assert (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns == stamp
     # a changed config redoes the case; --only runs one case
-    code, out, _ = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--only", "0", "--set",
-                        "tracker.method=single", "--set", "levelset.iterations=7"], capsys)
+    code, out, _ = run(
+        [
+            "batch",
+            tmp_path / "m.csv",
+            "-o",
+            tmp_path / "out",
+            "--only",
+            "0",
+            "--set",
+            "tracker.method=single",
+            "--set",
+            "levelset.iterations=7",
+        ],
+        capsys,
+    )
     assert code == 0 and "1 tracked" in out
     assert (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns != stamp
     code, _, err = run(["batch", tmp_path / "m.csv", "-o", tmp_path / "out", "--only", "20"], capsys)
@@ -529,16 +739,23 @@ def test_batch_of_20_with_2_broken_cases_then_resumed(tmp_path, capsys):
 def test_batch_yaml_manifest_with_two_jobs(tmp_path, capsys, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "seq", frames)
-    (tmp_path / "m.yaml").write_text("- {input: seq, init: 'circle:16,15,7', id: a}\n"
-                                     "- {input: seq, init: 'circle:16,15,7', id: b, set: {tracker.method: single}}\n")
-    code, out, err = run(["batch", tmp_path / "m.yaml", "-o", tmp_path / "out", "--jobs", "2", "--set",
-                          "tracker.n_particles=4"], capsys)
+    (tmp_path / "m.yaml").write_text(
+        "- {input: seq, init: 'circle:16,15,7', id: a}\n"
+        "- {input: seq, init: 'circle:16,15,7', id: b, set: {tracker.method: single}}\n"
+    )
+    code, out, err = run(
+        ["batch", tmp_path / "m.yaml", "-o", tmp_path / "out", "--jobs", "2", "--set", "tracker.n_particles=4"], capsys
+    )
     assert code == 0, err
     doc = json.loads((tmp_path / "out" / "batch.json").read_text())
     assert [c["status"] for c in doc["cases"]] == ["ok", "ok"]
     assert json.loads((tmp_path / "out" / "b" / "report.json").read_text())["method"] == "single"
-    for text, message in (("[1, 2]\n", "expected a mapping"), ("- {input: seq}\n", "needs both input and init"),
-                          ("- {input: seq, init: auto, colour: red}\n", "unknown field"), ("{}\n", "expected a list")):
+    for text, message in (
+        ("[1, 2]\n", "expected a mapping"),
+        ("- {input: seq}\n", "needs both input and init"),
+        ("- {input: seq, init: auto, colour: red}\n", "unknown field"),
+        ("{}\n", "expected a list"),
+    ):
         (tmp_path / "bad.yaml").write_text(text)
         code, _, err = run(["batch", tmp_path / "bad.yaml", "-o", tmp_path / "o2"], capsys)
         assert code == 2 and message in err, err
@@ -579,8 +796,13 @@ class _Terminal:
         # a new pty is 0 x 0 characters, where the progress bar draws nothing: give it a terminal's size
         fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
         exe = Path(sys.executable).with_name("pfseg")
-        self.proc = subprocess.Popen([str(exe), *map(str, args)], stdin=subprocess.DEVNULL,
-                                     stdout=subprocess.DEVNULL, stderr=slave, preexec_fn=_default_sigint)
+        self.proc = subprocess.Popen(
+            [str(exe), *map(str, args)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=slave,
+            preexec_fn=_default_sigint,
+        )
         os.close(slave)
         self.text, self._lock = "", threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -656,8 +878,13 @@ def test_signals_during_start_up_give_one_line(sig, status):
     import time
 
     exe = Path(sys.executable).with_name("pfseg")
-    proc = subprocess.Popen([str(exe), "config", "show"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [str(exe), "config", "show"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     time.sleep(0.3)  # any moment of start-up will do: the interpreter is starting or importing
     proc.send_signal(getattr(signal, sig))
     out, err = proc.communicate(timeout=60)
@@ -667,8 +894,9 @@ def test_signals_during_start_up_give_one_line(sig, status):
     assert proc.returncode in (status, -getattr(signal, sig)), err
     assert "Traceback" not in err
     if proc.returncode == status:
-        assert err.strip().splitlines() == [f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; "
-                                            "no output was written"]
+        assert err.strip().splitlines() == [
+            f"error: {'terminated' if sig == 'SIGTERM' else 'interrupted'}; no output was written"
+        ]
 
 
 def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
@@ -684,8 +912,7 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     (stale / "masks").mkdir(parents=True)
     (stale / "report.json").write_text("{}")
     assert not (tmp_path / "out" / "report.json").exists()  # nothing that looks complete
-    code, _, err = run(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"],
-                       capsys)
+    code, _, err = run(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"], capsys)
     assert code == 0, err
     check_outputs(tmp_path / "out", 120)
     assert not stale.exists() and not list(tmp_path.glob(".out.partial-*"))
@@ -694,8 +921,20 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
 def test_object_leaving_the_image_ends_lost_with_a_warning(tmp_path, capsys):
     frames, _ = moving_disk_sequence(n_frames=12, shape=(40, 48), noise=0.05, dr=0.0, dc=5.0)
     write_png_folder(tmp_path / "in", frames)
-    code, out, err = run(["track", tmp_path / "in", "--init", "circle:16,15,8", "-o", tmp_path / "out", "-q",
-                          "--set", "tracker.n_particles=8"], capsys)
+    code, out, err = run(
+        [
+            "track",
+            tmp_path / "in",
+            "--init",
+            "circle:16,15,8",
+            "-o",
+            tmp_path / "out",
+            "-q",
+            "--set",
+            "tracker.n_particles=8",
+        ],
+        capsys,
+    )
     assert code == 0 and out == ""
     assert err.strip().splitlines()[0].startswith("warning: region lost (empty mask) in 3 frame(s): 9, 10, 11")
     report = json.loads((tmp_path / "out" / "report.json").read_text())
@@ -706,8 +945,20 @@ def test_object_leaving_the_image_ends_lost_with_a_warning(tmp_path, capsys):
     rr, cc = np.mgrid[:40, :40]
     shrinking = np.array([0.2 + 0.6 * ((rr - 20) ** 2 + (cc - 20) ** 2 <= max(0, 10 - 2 * t) ** 2) for t in range(8)])
     write_png_folder(tmp_path / "shrink", shrinking)
-    code, _, err = run(["track", tmp_path / "shrink", "--init", "circle:20,20,10", "-o", tmp_path / "o2", "-q",
-                        "--set", "tracker.n_particles=8"], capsys)
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "shrink",
+            "--init",
+            "circle:20,20,10",
+            "-o",
+            tmp_path / "o2",
+            "-q",
+            "--set",
+            "tracker.n_particles=8",
+        ],
+        capsys,
+    )
     report = json.loads((tmp_path / "o2" / "report.json").read_text())
     assert code == 0 and "warning: region lost" in err and report["status"] == "lost"
     assert report["lost_frames"] == list(range(report["lost_frames"][0], 8))  # once lost, every later frame is empty
@@ -722,16 +973,33 @@ def test_a_splitting_object_and_degenerate_frames(tmp_path, capsys):
         m |= (np.abs(rr - 20) < neck) & (cc > 15) & (cc < 45)
         frames.append(np.clip(0.2 + 0.6 * m + np.random.default_rng(t).normal(0, 0.03, m.shape), 0, 1))
     write_png_folder(tmp_path / "split", np.array(frames))
-    code, _, err = run(["track", tmp_path / "split", "--init", "box:6,16,54,24", "-o", tmp_path / "o1", "-q",
-                        "--method", "single"], capsys)
+    code, _, err = run(
+        ["track", tmp_path / "split", "--init", "box:6,16,54,24", "-o", tmp_path / "o1", "-q", "--method", "single"],
+        capsys,
+    )
     assert code == 0, err
     report = json.loads((tmp_path / "o1" / "report.json").read_text())
     assert report["frames"][0]["components"] == 1 and report["frames"][-1]["components"] == 2
-    for name, seq in (("constant", np.full((5, 30, 30), 0.5)), ("zero", np.zeros((5, 30, 30))),
-                      ("saturated", np.ones((5, 30, 30)))):
+    for name, seq in (
+        ("constant", np.full((5, 30, 30), 0.5)),
+        ("zero", np.zeros((5, 30, 30))),
+        ("saturated", np.ones((5, 30, 30))),
+    ):
         write_png_folder(tmp_path / name, seq)
-        code, _, err = run(["track", tmp_path / name, "--init", "circle:15,15,5", "-o", tmp_path / f"o_{name}", "-q",
-                            "--set", "tracker.n_particles=8"], capsys)
+        code, _, err = run(
+            [
+                "track",
+                tmp_path / name,
+                "--init",
+                "circle:15,15,5",
+                "-o",
+                tmp_path / f"o_{name}",
+                "-q",
+                "--set",
+                "tracker.n_particles=8",
+            ],
+            capsys,
+        )
         assert code == 0 and "Traceback" not in err and "internal error" not in err, err
         assert json.loads((tmp_path / f"o_{name}" / "report.json").read_text())["status"] in ("complete", "lost")
 
@@ -743,8 +1011,13 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     vol = _long_volume(tmp_path, 150)
     (tmp_path / "m.csv").write_text("input,init\n" + "".join(f'{vol.name},"circle:16,15,10"\n' for _ in range(4)))
     exe = Path(sys.executable).with_name("pfseg")
-    proc = subprocess.Popen([str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
+    )
     # the workers exist (spawned): from then on the main process owns them and must stop them
     deadline = time.monotonic() + STARTUP_TIMEOUT
     workers = []
