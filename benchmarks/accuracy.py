@@ -36,7 +36,7 @@ def run_pfseg(method, frames, first_mask, seed, overrides=()):
     try:
         return run_schedule(tracker, frames, {0: first_mask}).masks, tracker
     finally:
-        getattr(tracker, "close", lambda: None)()
+        tracker.close()
 
 
 def run_smoother(tracker, frames, first_mask, seed, overrides=()):

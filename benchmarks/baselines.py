@@ -9,6 +9,8 @@ from skimage.segmentation import (
     morphological_geodesic_active_contour,
 )
 
+from pfseg.metrics import dice  # noqa: F401  (the benchmarks import it from here)
+
 NUM_ITER = 50
 WINDOW_MARGIN = 12
 
@@ -48,11 +50,6 @@ BASELINES = {
     "skimage_mcv_window": mcv_window,
     "keep_first_mask": keep_first,
 }
-
-
-def dice(a, b):
-    total = int(a.sum()) + int(b.sum())
-    return 1.0 if total == 0 else 2.0 * int(np.logical_and(a, b).sum()) / total
 
 
 def run_baseline(fn, frames, keys):

@@ -72,9 +72,9 @@ def run_pfseg(method, frames, keys, seed, overrides=()):
     try:
         result = run_schedule(tracker, frames, keys)
     finally:
-        getattr(tracker, "close", lambda: None)()
+        tracker.close()
     seconds = (time.perf_counter() - t0) / max(len(frames) - len(keys), 1)
-    assess(result.frames, getattr(tracker, "n", 1))
+    assess(result.frames, tracker.n)
     suspect = np.array([bool(r.extra.get("suspect")) for r in result.frames])
     features = [{k: r.extra.get(k) for k in FEATURES} for r in result.frames]
     for f, r in zip(features, result.frames):

@@ -31,7 +31,7 @@ import yaml
 
 from .config import load_config
 from .errors import PfsegError
-from .pipeline import config_hash
+from .reports import config_hash
 
 SUMMARY_FIELDS = (
     "index",

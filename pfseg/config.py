@@ -247,7 +247,7 @@ def _type_name(tp) -> str:
     return {int: "an integer", float: "a number", str: "a string", bool: "true/false"}.get(tp, str(tp))
 
 
-def _coerce_field(section_cls, fld, value, path: str):
+def coerce_field(section_cls, fld, value, path: str):
     """Check one value against its field's type, choices and range; return the stored value."""
     hints = get_type_hints(section_cls)
     tp = hints[fld.name]
@@ -315,7 +315,7 @@ def _build_section(name: str, values: dict) -> Any:
     for key, value in values.items():
         if key not in fields:
             raise PfsegError(f"{name}.{key}: unknown key; allowed keys are {', '.join(fields)}")
-        kwargs[key] = _coerce_field(cls, fields[key], value, f"{name}.{key}")
+        kwargs[key] = coerce_field(cls, fields[key], value, f"{name}.{key}")
     return cls(**kwargs)
 
 

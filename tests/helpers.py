@@ -8,11 +8,7 @@ import numpy as np
 import SimpleITK as sitk
 from skimage import io as skio
 
-
-def dice(a, b):
-    a, b = np.asarray(a, bool), np.asarray(b, bool)
-    total = a.sum() + b.sum()
-    return 1.0 if total == 0 else 2.0 * (a & b).sum() / total
+from pfseg.metrics import dice  # noqa: F401  (the tests import it from here: one Dice)
 
 
 def disk(shape, row, col, radius):

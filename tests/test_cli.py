@@ -391,12 +391,12 @@ def test_interrupt_leaves_no_output(tmp_path, capsys, monkeypatch, disk_seq):
 def test_internal_error_exit_1(tmp_path, capsys, monkeypatch, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    import pfseg.pipeline
+    import pfseg.stages
 
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(pfseg.pipeline, "run_schedule", broken)
+    monkeypatch.setattr(pfseg.stages, "run_schedule", broken)
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
     assert code == 1 and "internal error: RuntimeError: boom" in err and "Traceback" not in err
     code, _, err = run(
@@ -418,12 +418,12 @@ def test_negative_seed_is_a_usage_error(tmp_path, capsys, command):
 def test_debug_is_the_option_not_a_word_in_argv(tmp_path, capsys, monkeypatch, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    import pfseg.pipeline
+    import pfseg.stages
 
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(pfseg.pipeline, "run_schedule", broken)
+    monkeypatch.setattr(pfseg.stages, "run_schedule", broken)
     # an output folder named --debug is a value, not the flag
     argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", "--debug"]
     monkeypatch.chdir(tmp_path)

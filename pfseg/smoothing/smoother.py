@@ -17,7 +17,8 @@ import numpy as np
 
 from ..levelset import area_preserving, band_sdf_from_polygons
 from ..smc import BACKWARD, ParticleHistory
-from .transition import FrameContours, log_bound, transition_matrix
+from ..tracking.dynamics import GaussMarkovModel
+from .transition import FrameContours, transition_matrix
 
 
 @dataclass
@@ -122,14 +123,13 @@ def smooth_history(
         raise ValueError(f"method must be one of {list(BACKWARD)}, got {method!r}")
     if trajectories < 1:
         raise ValueError(f"trajectories must be >= 1, got {trajectories}")
-    if not history.model.get("keys"):
-        raise ValueError("the particle history holds no transition model (written by an older pfseg?)")
+    model = GaussMarkovModel.from_dict(history.model)
     rng = np.random.default_rng() if rng is None else rng
     T = max(history.frames) + 1
     masks = np.zeros((T, *shape), dtype=bool)
     probability = np.zeros((T, *shape), dtype=np.uint8)
     report = [None] * T
-    reach = float(history.model.get("reach", 7.0))
+    reach = model.reach
     for run in chains(history):
         key = run[0]
         masks[key] = key_masks[key]
@@ -142,10 +142,10 @@ def smooth_history(
         ancestors = [None] + [np.asarray(history.frames[t].ancestors) for t in run[1:]]
         paths = BACKWARD[method](
             log_weights,
-            _ChainModel(contours, history.model, key),
+            _ChainModel(contours, model, key),
             trajectories,
             rng,
-            log_bound=lambda t, key=key: log_bound(history.model, key),
+            log_bound=lambda t, key=key: model.log_bound(key),
             ancestors=ancestors,
         )
         for step, t in enumerate(run[1:], start=1):

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..levelset import kernels
 from ..smc.history import FrameParticles
-from ..tracking.bases import interpolant
+from ..tracking.dynamics import GaussMarkovModel
 from .kernels import predicted_residuals
 
 # distances to a target contour beyond this many pixels all count the same: a contour that far off along
@@ -133,35 +133,13 @@ class FrameContours:
         return maps, lo
 
 
-def transition_matrix(source: FrameContours, target: FrameContours, model: dict, key: int):
+def transition_matrix(source: FrameContours, target: FrameContours, model: GaussMarkovModel, key: int):
     """(N_source, N_target) matrix of ``log p(x_target^j | x_source^i)`` for one step of a run from ``key``."""
-    run = model["keys"][str(int(key))]
-    # the AR coefficients and noise std the filter used for this step (the translation's are measured per
-    # frame), or the run's
-    std = np.asarray(model.get("std", {}).get(str(target.index), run["noise_std"]), dtype=float)
-    a = np.asarray(model.get("ar", {}).get(str(target.index), model["ar_coef"]), dtype=float)
-    # the Gauss-Markov velocity term
-    diff = (target.states[None, :, :] - a * source.states[:, None, :]) / std
-    log_velocity = -0.5 * (diff**2).sum(axis=2) - np.log(std).sum() - 0.5 * len(std) * np.log(2 * np.pi)
+    # the Gauss-Markov velocity term, with the dynamics the filter used for this step
+    log_velocity = model.step(target.index, key).log_density(target.states, source.states)
     # the residual term
     maps, origin = target.distance_maps(DISTANCE_CAP + max(float(np.abs(target.states).max(initial=0.0)), 1.0))
-    Nj = target.n
-    if model["basis"] == "affine":
-        kind = 2
-        translations = np.ascontiguousarray(target.states[:, 4:6])
-        linear = np.eye(2)[None] + target.states[:, :4].reshape(-1, 2, 2)
-        y = second = a_coef = b_coef = np.zeros((Nj, 1))
-        freq = np.zeros(1)
-    else:
-        translations = np.ascontiguousarray(target.states[:, 0:2])
-        linear = np.zeros((Nj, 2, 2))
-        coefficients = [interpolant(v[2:], model["interpolation"]) for v in target.states]
-        kind = 0 if coefficients[0][0] else 1
-        y = np.array([c[1] for c in coefficients])
-        second = np.array([c[2] for c in coefficients])
-        freq = coefficients[0][3] if kind == 1 else np.zeros(1)
-        a_coef = np.array([c[4] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
-        b_coef = np.array([c[5] for c in coefficients]) if kind == 1 else np.zeros((Nj, 1))
+    moves = model.basis.contour_moves(target.states)
     d2 = predicted_residuals(
         source.points,
         source.normals,
@@ -170,23 +148,17 @@ def transition_matrix(source: FrameContours, target: FrameContours, model: dict,
         source.following,
         source.offsets,
         np.ascontiguousarray(source.centres, dtype=float),
-        kind,
-        translations,
-        np.ascontiguousarray(y),
-        np.ascontiguousarray(second),
-        np.ascontiguousarray(freq, dtype=float),
-        np.ascontiguousarray(a_coef),
-        np.ascontiguousarray(b_coef),
-        np.ascontiguousarray(linear),
+        moves.kind,
+        moves.translations,
+        moves.y,
+        moves.second,
+        moves.freq,
+        moves.a,
+        moves.b,
+        moves.linear,
         maps,
         float(origin[0]),
         float(origin[1]),
         np.ascontiguousarray(target.areas),
     )
-    return log_velocity - d2 / float(run["scale"])
-
-
-def log_bound(model: dict, key: int) -> float:
-    """An upper bound of every log transition density of a run: the highest of its steps' Gaussian peaks (d^2 >= 0)."""
-    stds = [model["keys"][str(int(key))]["noise_std"], *model.get("std", {}).values()]
-    return max(float(-np.log(np.asarray(std, dtype=float)).sum() - 0.5 * len(std) * np.log(2 * np.pi)) for std in stds)
+    return log_velocity - d2 / model.runs[int(key)].scale

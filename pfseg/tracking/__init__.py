@@ -1,6 +1,6 @@
 """Trackers behind one interface: ``start(index, image, mask)`` and ``step(index, image, state)``."""
 
-from .base import FrameResult, TrackResult, flow_from_config, run_schedule, schedule, warm_up
+from .base import FrameResult, Tracker, TrackResult, flow_from_config, run_schedule, schedule, warm_up
 from .particle import AffinePFMT, Condensation, DeformPFMT
 from .quality import assess
 from .single import SingleTracker
@@ -11,6 +11,7 @@ __all__ = [
     "TRACKERS",
     "FrameResult",
     "TrackResult",
+    "Tracker",
     "assess",
     "flow_from_config",
     "run_schedule",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 import time
 from collections import Counter, defaultdict
 from contextlib import contextmanager
@@ -11,6 +12,7 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import Flow
+from ..smc import ParticleHistory
 
 
 @dataclass
@@ -53,6 +55,40 @@ class PhaseTimer:
             yield
         finally:
             self.seconds[phase] += time.perf_counter() - t0
+
+
+class Tracker(abc.ABC):
+    """The interface every tracker offers to :func:`run_schedule` and the pipeline.
+
+    ``start`` begins a run at a key frame, ``step`` moves a state to the next
+    frame; both return ``(state, FrameResult)``.  ``n`` is the number of
+    contours it carries (particles; 1 for a single contour), ``timer`` the
+    seconds per phase, ``history`` the stored particles for the smoother
+    (None for a tracker without particles), ``close`` frees its workers.
+    """
+
+    name: str = "tracker"
+    n: int = 1
+
+    def __init__(self, config: Config, rng: np.random.Generator):
+        self.config = config
+        self.rng = rng
+        self.timer = PhaseTimer()
+
+    @abc.abstractmethod
+    def start(self, index: int, image: np.ndarray, mask: np.ndarray) -> tuple:
+        """The state and result at key frame ``index`` from the given outline ``mask``."""
+
+    @abc.abstractmethod
+    def step(self, index: int, image: np.ndarray, state) -> tuple:
+        """The state and result at frame ``index`` from the previous frame's ``state``."""
+
+    @property
+    def history(self) -> ParticleHistory | None:
+        return None
+
+    def close(self) -> None:  # noqa: B027 (an optional hook: most trackers hold nothing)
+        """Free what the tracker holds (worker threads); a tracker without any does nothing."""
 
 
 def schedule(n_frames: int, keys) -> list:
@@ -141,5 +177,5 @@ def warm_up(tracker_cls, config: Config) -> float:
     try:
         run_schedule(tracker, frames, {0: disk})
     finally:
-        getattr(tracker, "close", lambda: None)()
+        tracker.close()
     return time.perf_counter() - t0

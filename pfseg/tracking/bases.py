@@ -11,6 +11,7 @@ the velocity of the Gauss-Markov dynamics) and returns a signed distance.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -19,6 +20,28 @@ from scipy.interpolate import CubicSpline
 from ..levelset import kernels
 
 INTERPOLATIONS = ("spline", "fourier")
+# how pfseg.smoothing.kernels.predicted_residuals moves a contour point by a state
+MOVE_SPLINE, MOVE_FOURIER, MOVE_AFFINE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ContourMoves:
+    """Many states as the arrays a compiled contour move reads (N states; unused parts are placeholders).
+
+    ``kind`` one of ``MOVE_SPLINE``, ``MOVE_FOURIER``, ``MOVE_AFFINE``;
+    ``translations`` (N, 2); for the deformation bases the interpolants'
+    ``y``, ``second`` (N, K), ``freq`` (F,), ``a``, ``b`` (N, F); for the
+    affine basis ``linear`` (N, 2, 2), the map ``I + [[a, b], [c, d]]``.
+    """
+
+    kind: int
+    translations: np.ndarray
+    y: np.ndarray
+    second: np.ndarray
+    freq: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    linear: np.ndarray
 
 
 def periodic_basis_matrix(s, K, kind="spline"):
@@ -149,6 +172,31 @@ class DeformBasis:
             phi, float(reach), float(v[0]), float(v[1]), bool(np.any(v[2:])), *interpolant(v[2:], self.interpolation)
         )
 
+    def contour_moves(self, states) -> ContourMoves:
+        """The states ``(N, dim)`` as :class:`ContourMoves` (translation and each one's interpolant)."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        n = len(states)
+        coefficients = [interpolant(v[2:], self.interpolation) for v in states]
+        spline = self.interpolation == "spline"
+        y = np.array([c[1] for c in coefficients]).reshape(n, -1)
+        second = np.array([c[2] for c in coefficients]).reshape(n, -1)
+        if spline:
+            freq, a, b = np.zeros(1), np.zeros((n, 1)), np.zeros((n, 1))
+        else:
+            freq = coefficients[0][3] if n else np.zeros(1)
+            a = np.array([c[4] for c in coefficients]).reshape(n, -1)
+            b = np.array([c[5] for c in coefficients]).reshape(n, -1)
+        return ContourMoves(
+            MOVE_SPLINE if spline else MOVE_FOURIER,
+            np.ascontiguousarray(states[:, self.translation]),
+            np.ascontiguousarray(y),
+            np.ascontiguousarray(second),
+            np.ascontiguousarray(freq, dtype=float),
+            np.ascontiguousarray(a),
+            np.ascontiguousarray(b),
+            np.zeros((n, 2, 2)),
+        )
+
 
 class AffineBasis:
     """x' = c + (I + [[a, b], [c, d]]) (x - c) + t about the region's centroid c; state (a, b, c, d, t_r, t_c)."""
@@ -179,4 +227,21 @@ class AffineBasis:
             float(v[4]),
             float(v[5]),
             float(reach),
+        )
+
+    def contour_moves(self, states) -> ContourMoves:
+        """The states ``(N, 6)`` as :class:`ContourMoves` (translation and linear map)."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        n = len(states)
+        none = np.zeros((n, 1))
+        linear = np.eye(2)[None] + states[:, :4].reshape(-1, 2, 2)
+        return ContourMoves(
+            MOVE_AFFINE,
+            np.ascontiguousarray(states[:, self.translation]),
+            none,
+            none,
+            np.zeros(1),
+            none,
+            none,
+            np.ascontiguousarray(linear),
         )

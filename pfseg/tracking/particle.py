@@ -56,8 +56,10 @@ from ..levelset.energy import (
 )
 from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
-from .base import FrameResult, PhaseTimer, flow_from_config
+from ..smc.gaussian import log_diagonal_normal
+from .base import FrameResult, Tracker, flow_from_config
 from .bases import AffineBasis, DeformBasis
+from .dynamics import GaussMarkovModel, StepDynamics
 from .motion import MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
 from .quality import SHAPE_SUSPECT
 from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
@@ -107,15 +109,14 @@ class FilterState:
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
 
 
-class ParticleTracker:
+class ParticleTracker(Tracker):
     """The shared particle-filter loop; subclasses choose the basis and whether to mode-track."""
 
     name = "particle"
     mode_tracking = True
 
     def __init__(self, config: Config, rng: np.random.Generator):
-        self.config = config
-        self.rng = rng
+        super().__init__(config, rng)
         tc = config.tracker
         self.n = tc.n_particles
         self.basis = self.make_basis()
@@ -124,8 +125,8 @@ class ParticleTracker:
         self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
         workers = tc.workers or os.cpu_count() or 1
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
-        self.history = ParticleHistory()
-        self.timer = PhaseTimer()
+        self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.mode_tracking)
+        self._history = ParticleHistory()
 
     def make_basis(self):
         raise NotImplementedError
@@ -151,7 +152,7 @@ class ParticleTracker:
     def _record(self, index, source, polygons, v, weights, ancestors):
         """Store a frame's particles: ``polygons`` holds each particle's list of polygons (frame coordinates)."""
         pts, off, parts = pack_polygons(polygons)
-        self.history.add(
+        self._history.add(
             FrameParticles(
                 index=index,
                 source=source,
@@ -193,7 +194,7 @@ class ParticleTracker:
         weights = Weights.uniform(self.n)
         ancestors = np.full(self.n, -1)
         shape = ShapeMemory(phi, mask, self.reach)
-        self._describe_model(index, shape, scale)
+        self.dynamics.add_run(index, self._noise_std(shape), scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(
             index,
@@ -253,29 +254,16 @@ class ParticleTracker:
         radius = np.sqrt(shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
-    def _describe_model(self, key, shape, scale):
-        """What the smoother needs to evaluate this run's transition density, in the history."""
-        tc = self.config.tracker
-        self.history.model.update(
-            {
-                "basis": self.basis.name,
-                "K": getattr(self.basis, "K", None),
-                "interpolation": getattr(self.basis, "interpolation", None),
-                "ar_coef": tc.ar_coef,
-                "reach": self.reach,
-                "mode_tracking": self.mode_tracking,
-            }
-        )
-        self.history.model.setdefault("keys", {})[str(int(key))] = {
-            "noise_std": [float(x) for x in self._noise_std(shape)],
-            "scale": float(scale),
-        }
+    @property
+    def history(self) -> ParticleHistory:
+        """Every frame's particles so far, with the dynamics that moved them (saved as plain values)."""
+        self._history.model = self.dynamics.to_dict()
+        return self._history
 
-    def _propose(self, state, a, std):
+    def _propose(self, state, step: StepDynamics):
         """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
 
-        ``a`` and ``std`` are this step's AR coefficients and noise std
-        (:meth:`_ar`, :meth:`_step_std`).  ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
+        ``step`` is this step's dynamics (:meth:`_step_dynamics`).  ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
         every particle.  ``css`` samples the mixture of the last frame's
         modes, covariances inflated by ``css_scale^2``: a (mode, v) pair has
         prior density ``W_m N(v; A v_m, Sigma_s)`` and proposal density
@@ -287,15 +275,14 @@ class ParticleTracker:
             v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
             mean = state.mixture.means[modes]
             run_std = self._noise_std(state.shape)
-            log_prior = (
-                np.log(state.mixture.weights[modes])
-                - 0.5 * (((v - mean) / run_std) ** 2).sum(axis=1)
-                - np.log(run_std).sum()
-                - 0.5 * len(run_std) * np.log(2 * np.pi)
-            )
+            log_prior = np.log(state.mixture.weights[modes]) + log_diagonal_normal(v, mean, run_std)
             return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
-        noise = self.rng.normal(size=(self.n, self.basis.dim)) * std
-        return a * state.v + noise, np.arange(self.n), None
+        return step.sample(state.v, self.rng), np.arange(self.n), None
+
+    def _step_dynamics(self, state) -> StepDynamics:
+        """This step's dynamics: AR coefficients (:meth:`_ar`) and noise std (:meth:`_step_std`)."""
+        a = self._ar(state)
+        return StepDynamics(a, self._step_std(state, a))
 
     def _step_std(self, state, a):
         """(d,) noise std of this step's dynamics (``a`` its AR coefficients): the run's, the translation's
@@ -527,12 +514,10 @@ class ParticleTracker:
             full_edges = self._edges(image)
             flow = self._frame_flow(image, state.flow, state.estimate)
             # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
-            a = self._ar(state)
-            std = self._step_std(state, a)
-            v, parents, correction = self._propose(state, a, std)
+            step = self._step_dynamics(state)
+            v, parents, correction = self._propose(state, step)
             if correction is None:  # what the smoother's transition density needs of this step
-                self.history.model.setdefault("ar", {})[str(int(index))] = [float(x) for x in a]
-                self.history.model.setdefault("std", {})[str(int(index))] = [float(x) for x in std]
+                self.dynamics.record(index, step)
             window = self._window(state, v, image.shape)
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)

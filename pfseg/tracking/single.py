@@ -8,7 +8,7 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import edge_map, energy, evolve, means_and_spread, sdf_from_mask
-from .base import FrameResult, flow_from_config
+from .base import FrameResult, Tracker, flow_from_config
 
 
 def key_stats(image, mask, band):
@@ -26,14 +26,13 @@ def fixed_flow(flow, image, mask, band):
     return replace(flow, fixed_means=(c_in, c_out), fixed_spread=spread)
 
 
-class SingleTracker:
+class SingleTracker(Tracker):
     """Evolve the previous frame's level set on the current frame for ``levelset.iterations`` steps."""
 
     name = "single"
 
     def __init__(self, config: Config, rng: np.random.Generator):
-        self.config = config
-        self.rng = rng  # unused: the single tracker draws nothing, kept for the common interface
+        super().__init__(config, rng)  # rng unused: the single tracker draws nothing
         # placeholder means: start() fixes them from each key frame
         self.flow = flow_from_config(config, fixed_means=(0.0, 1.0))
 

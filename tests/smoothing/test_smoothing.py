@@ -5,8 +5,9 @@ from pfseg.config import load_config
 from pfseg.levelset import band_sdf_from_polygons, extract_contours, kernels, sdf_from_mask
 from pfseg.smc import FrameParticles, ParticleHistory, pack_polygons
 from pfseg.smoothing import FrameContours, chains, prepared_contour, smooth_history, transition_matrix
-from pfseg.smoothing.transition import log_bound
 from pfseg.tracking import TRACKERS, run_schedule
+from pfseg.tracking.bases import DeformBasis
+from pfseg.tracking.dynamics import GaussMarkovModel
 
 from ..helpers import dice, disk, moving_disk_sequence
 
@@ -56,14 +57,8 @@ def test_transition_prefers_the_source_the_target_moved_from():
     moves = [(2.0, 1.0), (-1.0, 2.0), (1.5, -1.5)]
     targets = [np.roll(np.roll(m, int(dr), 0), int(dc), 1) for m, (dr, dc) in zip(sources, moves)]
     K = 6
-    model = {
-        "basis": "deform",
-        "K": K,
-        "interpolation": "spline",
-        "ar_coef": 0.7,
-        "reach": 7.0,
-        "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}},
-    }
+    model = GaussMarkovModel(DeformBasis(K, "spline"), ar_coef=0.7, reach=7.0)
+    model.add_run(0, [1.0, 1.0] + [0.5] * K, 30.0)
     src = FrameContours(frame_of(sources, np.zeros((3, 2 + K)), index=0, source=None))
     tgt = FrameContours(frame_of(targets, [[int(dr), int(dc)] + [0.0] * K for dr, dc in moves]))
     L = transition_matrix(src, tgt, model, 0)
@@ -71,7 +66,7 @@ def test_transition_prefers_the_source_the_target_moved_from():
     assert list(np.argmax(L, axis=0)) == [0, 1, 2]
     # a normal displacement in the state: a disk grown by 2 px is best predicted by a 2 px displacement
     # (deformation noise large here, so the residual decides)
-    model["keys"]["0"]["noise_std"] = [1.0, 1.0] + [50.0] * K
+    model.add_run(0, [1.0, 1.0] + [50.0] * K, 30.0)
     grown = FrameContours(
         frame_of([disk(shape, 30, 30, 12)] * 3, [[0, 0] + [2.0] * K, [0, 0] + [0.0] * K, [0, 0] + [4.0] * K])
     )
@@ -83,24 +78,19 @@ def test_a_steps_own_noise_std_sets_its_velocity_term_and_the_bound_holds():
     """A step the filter drew with a smaller translation noise (an occluded stretch) is scored with it."""
     shape = (60, 60)
     K = 4
-    model = {
-        "basis": "deform",
-        "K": K,
-        "interpolation": "spline",
-        "ar_coef": 0.7,
-        "reach": 7.0,
-        "keys": {"0": {"noise_std": [1.0, 1.0] + [0.5] * K, "scale": 30.0}},
-    }
+    model = GaussMarkovModel(DeformBasis(K, "spline"), ar_coef=0.7, reach=7.0)
+    model.add_run(0, [1.0, 1.0] + [0.5] * K, 30.0)
+    run_bound = model.log_bound(0)
     src = FrameContours(frame_of([disk(shape, 30, 30, 10)], np.zeros((1, 2 + K)), index=0, source=None))
     tgt = FrameContours(frame_of([disk(shape, 30, 30, 10)] * 2, [[0.0, 0.0] + [0.0] * K, [0.6, 0.0] + [0.0] * K]))
     wide = transition_matrix(src, tgt, model, 0)
-    model["std"] = {"1": [0.2, 0.2] + [0.5] * K}
+    model.std[1] = np.array([0.2, 0.2] + [0.5] * K)
     narrow = transition_matrix(src, tgt, model, 0)
     # the still target's density rises by the ratio of the translation stds; the moved one's falls
     assert narrow[0, 0] - wide[0, 0] == pytest.approx(2 * np.log(1.0 / 0.2), rel=1e-6)
     assert narrow[0, 1] < wide[0, 1]
-    assert np.all(narrow <= log_bound(model, 0) + 1e-9)
-    assert log_bound(model, 0) > log_bound({"keys": model["keys"]}, 0)
+    assert np.all(narrow <= model.log_bound(0) + 1e-9)
+    assert model.log_bound(0) > run_bound
 
 
 def test_fill_polygons_and_band_sdf_match_the_mask():

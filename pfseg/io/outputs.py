@@ -1,0 +1,80 @@
+"""Readers of pfseg's own outputs, for ``pfseg smooth`` and ``pfseg sysid`` on a folder.
+
+``pfseg run`` hands these things from stage to stage in memory; a stage
+run on its own rebuilds them from the files another one wrote.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PfsegError
+from ..smc import ParticleHistory
+from .readers import IMAGE_EXTS, file_ext, read_image_folder
+
+# sysid needs this many frames at least
+MIN_SYSID_FRAMES = 3
+
+
+def read_track_report(track_out: Path):
+    """(report, particle history) of a ``pfseg track`` output folder, or a PfsegError saying what is wrong."""
+    report_path = track_out / "report.json"
+    if not track_out.is_dir() or not report_path.is_file():
+        raise PfsegError(
+            f"{str(track_out)!r} is not a pfseg track output (no report.json); give the folder `pfseg track -o` wrote"
+        )
+    try:
+        report = json.loads(report_path.read_text())
+        particles = (report.get("outputs") or {}).get("particles")
+        method = report["method"]
+    except (ValueError, KeyError, AttributeError) as exc:
+        raise PfsegError(f"{str(report_path)!r} is not a pfseg track report ({exc})") from None
+    if report.get("stage", "track") != "track":
+        raise PfsegError(f"{str(track_out)!r} is a {report['stage']} output; smooth the track output it came from")
+    if not particles or not (track_out / particles).is_file():
+        raise PfsegError(
+            f"{str(track_out)!r} holds no particle history: it was tracked with {method!r}; "
+            "track with a particle method (deform_pfmt, affine_pfmt, condensation) to smooth"
+        )
+    try:
+        history = ParticleHistory.load(track_out / particles)
+    except (OSError, ValueError, KeyError) as exc:
+        raise PfsegError(f"cannot read {str(track_out / particles)!r}: {exc}") from None
+    if not history.model.get("keys"):
+        raise PfsegError(
+            f"{str(track_out / particles)!r} holds no transition model (written by an older pfseg); track again to smooth"
+        )
+    return report, history
+
+
+def tracked_masks(track_out: Path, n_frames: int, shape) -> np.ndarray:
+    """The (n_frames, *shape) masks a track output's ``masks/`` holds; a PfsegError names a missing one."""
+    from skimage import io as skio
+
+    masks = np.zeros((n_frames, *shape), dtype=bool)
+    for t in range(n_frames):
+        path = track_out / "masks" / f"{t:04d}.png"
+        if not path.is_file():
+            raise PfsegError(f"{str(path)!r} is missing: the track output is incomplete; track again")
+        masks[t] = skio.imread(path) > 0
+    return masks
+
+
+def read_mask_folder(source: Path):
+    """Masks of a track/smooth output (its masks/) or of a folder of mask images, and what was read.
+
+    Read by the input reader's own folder reader (:func:`~pfseg.io.readers.read_image_folder`):
+    any non-zero pixel is inside.
+    """
+    if not source.is_dir():
+        raise PfsegError(f"{str(source)!r} is not a folder: give a track or smooth output, or a folder of masks")
+    folder = source / "masks" if (source / "report.json").is_file() and (source / "masks").is_dir() else source
+    n = sum(1 for f in folder.iterdir() if f.is_file() and file_ext(f) in IMAGE_EXTS)
+    if n < MIN_SYSID_FRAMES:
+        raise PfsegError(f"{str(folder)!r} holds {n} mask image(s); sysid needs at least {MIN_SYSID_FRAMES} frames")
+    frames, _ = read_image_folder(folder)
+    kind = "track output" if folder != source else "mask folder"
+    return frames > 0, {"path": str(source), "kind": kind, "frames": n}

@@ -1,0 +1,127 @@
+"""The JSON reports of every stage: one header, and what each stage's report holds.
+
+A report is what a script reads after a run (``report.json``, ``sysid.json``);
+every one starts with :func:`report_header`.  They are built from the
+stages' results in memory (:mod:`pfseg.stages`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .config import Config, config_to_dict
+from .io.readers import AXES
+from .io.writers import REPORT_SCHEMA_VERSION
+from .stages import Smoothed, Tracked
+
+# a lost-frames warning lists at most this many frame indices
+LOST_SHOWN = 20
+
+
+def report_header(stage: str, command: str) -> dict:
+    """What every report starts with: schema and pfseg versions, the stage, the command, Python and platform."""
+    return {
+        "schema_version": REPORT_SCHEMA_VERSION,
+        "pfseg_version": __version__,
+        "stage": stage,
+        "command": command,
+        "python": platform.python_version(),
+        "platform": sys.platform,
+    }
+
+
+def components(mask) -> int:
+    """Number of 4-connected regions of a mask: a contour that split into two shows here."""
+    from scipy import ndimage
+
+    return int(ndimage.label(mask)[1])
+
+
+def frame_report(result, geometry) -> dict:
+    """One frame of a track report: index, key, source, area (px, and mm^2 for volumes), components, energy, extras."""
+    entry = {
+        "index": result.index,
+        "key": result.is_key,
+        "source": result.source,
+        "area_px": result.area,
+        "components": components(result.mask),
+        "energy": round(result.energy, 6),
+        "seconds": round(result.seconds, 5),
+    }
+    if geometry.is_volume:
+        other = [a for a in range(3) if a != AXES[geometry.axis]]
+        # (z, y, x) array axes map to ITK spacing (x, y, z) reversed
+        sp = geometry.spacing[::-1]
+        entry["area_mm2"] = round(result.area * sp[other[0]] * sp[other[1]], 4)
+    entry.update({k: round(v, 6) if isinstance(v, float) else v for k, v in result.extra.items()})
+    return entry
+
+
+def config_hash(config: Config, input_path, init, seed) -> str:
+    """What makes a track what it is: the resolved config, the input, the init spec and the seed (16 hex digits)."""
+    doc = {"config": config_to_dict(config), "input": str(Path(str(input_path)).resolve()), "init": init, "seed": seed}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def lost_frames(masks) -> list:
+    """Frames whose mask is empty."""
+    return [int(t) for t in np.flatnonzero(~np.asarray(masks).any(axis=(1, 2)))]
+
+
+def lost_frames_note(masks):
+    """A warning naming the frames whose mask is empty (the object left the image or shrank away), or None."""
+    lost = lost_frames(masks)
+    if not lost:
+        return None
+    shown = ", ".join(str(t) for t in lost[:LOST_SHOWN]) + (", ..." if len(lost) > LOST_SHOWN else "")
+    return f"region lost (empty mask) in {len(lost)} frame(s): {shown}"
+
+
+def track_report(tracked: Tracked, input_path, command: str) -> dict:
+    """The track stage's report (its outputs, suspect frames and timings are added as they are written)."""
+    masks = tracked.masks
+    note = lost_frames_note(masks)
+    return {
+        **report_header("track", command),
+        "input": tracked.sequence.describe(),
+        "init": tracked.init,
+        "config": config_to_dict(tracked.config),
+        "config_hash": config_hash(tracked.config, input_path, tracked.init["spec"], tracked.seed),
+        "seed": tracked.seed,
+        "method": tracked.method,
+        "status": "lost" if note else "complete",
+        "lost_frames": lost_frames(masks),
+        "warnings": [note] if note else [],
+        "frames": [frame_report(r, tracked.sequence.geometry) for r in tracked.frames],
+    }
+
+
+def smooth_report(
+    smoothed: Smoothed, config: Config, sequence, init: dict, method: str, smoothed_from: str, command: str
+) -> dict:
+    """The smooth stage's report: per frame the smoothed area, the draws' distinct particles, Dice with the track."""
+    return {
+        **report_header("smooth", command),
+        "smoothed_from": smoothed_from,
+        "input": sequence.describe(),
+        "init": init,
+        "config": config_to_dict(config),
+        "seed": smoothed.smoother.seed,
+        "method": method,
+        "smoother": {"method": smoothed.smoother.method, "trajectories": smoothed.smoother.trajectories},
+        "warnings": [w for w in [lost_frames_note(smoothed.masks)] if w],
+        "frames": smoothed.frames,
+        "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
+    }
+
+
+def sysid_report(result: dict, described: dict, command: str) -> dict:
+    """The sysid stage's report: what was read (``described``) and what :func:`pfseg.sysid.identify` found."""
+    return {**report_header("sysid", command), "source": described, **result}

@@ -1,0 +1,196 @@
+"""pfseg's stages in memory: track -> smooth -> sysid, each a function of the one before's result.
+
+Files are outputs, not the way stages talk: :mod:`pfseg.pipeline` reads the
+input once, calls these and writes what each returns.  ``pfseg smooth`` and
+``pfseg sysid`` on an output folder go through the same functions, with a
+loader in front that rebuilds their inputs from the files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .config import Config, SmootherConfig, coerce_field
+from .errors import PfsegError
+from .init import initial_masks
+from .io.readers import Sequence
+from .metrics import dice
+from .smc import ParticleHistory
+from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
+
+# a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
+CHANGED_DICE = 0.95
+
+
+@dataclass
+class Tracked:
+    """What the track stage made of a sequence.
+
+    ``keys`` maps each key frame to its given outline; ``frames`` holds the
+    per-frame results (masks, probabilities, report numbers); ``history``
+    the particles for the smoother (None for the single tracker).
+    """
+
+    sequence: Sequence
+    config: Config
+    seed: int
+    init: dict  # the --init spec, the point and the key frames, as the report shows them
+    keys: dict
+    frames: list[FrameResult]
+    history: ParticleHistory | None
+    method: str
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def masks(self) -> np.ndarray:
+        return np.stack([f.mask for f in self.frames])
+
+    @property
+    def probability(self) -> list | None:
+        return [f.probability for f in self.frames] if self.config.output.probability else None
+
+
+@dataclass
+class Smoothed:
+    """What the smooth stage made of a track: masks (T, M, N), probabilities and per-frame numbers."""
+
+    masks: np.ndarray
+    probability: np.ndarray
+    frames: list[dict]
+    smoother: SmootherConfig
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def mean_dice(self) -> float:
+        """Mean Dice between the tracked and the smoothed masks."""
+        return float(np.mean([f["dice_tracked_vs_smoothed"] for f in self.frames]))
+
+    @property
+    def changed(self) -> list[int]:
+        """Frames the smoother changed: Dice with the tracked mask below ``CHANGED_DICE``."""
+        return [f["index"] for f in self.frames if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
+
+
+def track_sequence(
+    sequence: Sequence, init: str, config: Config, seed: int = 0, point: str | None = None, progress_factory=None
+) -> Tracked:
+    """Track the region from the outline(s) ``init`` gives through every frame of ``sequence``.
+
+    Parameters
+    ----------
+    sequence : Sequence
+    init : str
+        ``--init`` spec (mask image, label volume, circle:X,Y,R, box:X0,Y0,X1,Y1, auto).
+    config : Config
+        With a number for ``tracker.K`` (``auto`` is resolved by :func:`pfseg.pipeline.run`).
+    seed : int
+        Seed of the one ``numpy.random.Generator`` every random draw comes from.
+    point : str, optional
+        ``X,Y`` pixel whose region ``init: auto`` keeps.
+    progress_factory : callable(total) -> context manager with ``update(n)``, optional
+
+    Returns
+    -------
+    Tracked
+    """
+    if config.tracker.K == "auto":
+        raise PfsegError(
+            "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
+        )
+    timings = {}
+    t0 = time.perf_counter()
+    keys = initial_masks(
+        init, sequence, point=point, auto_iterations=config.init.auto_iterations, min_area=config.init.min_area
+    )
+    timings["init"] = time.perf_counter() - t0
+
+    tracker_cls = TRACKERS[config.tracker.method]
+    # numba compiles on a first run (later runs load its cache): timed apart from tracking
+    timings["compile"] = warm_up(tracker_cls, config)
+    tracker = tracker_cls(config, np.random.default_rng(seed))
+    t1 = time.perf_counter()
+    try:
+        if progress_factory is None:
+            result = run_schedule(tracker, sequence.frames, keys)
+        else:
+            with progress_factory(len(sequence)) as bar:
+                result = run_schedule(tracker, sequence.frames, keys, progress=bar.update)
+    finally:
+        tracker.close()
+    timings["track"] = time.perf_counter() - t1
+    if tracker.timer.seconds:
+        timings["track_phases"] = {k: round(v, 4) for k, v in tracker.timer.seconds.items()}
+    assess(result.frames, tracker.n)
+    return Tracked(
+        sequence=sequence,
+        config=config,
+        seed=seed,
+        init={"spec": init, "point": point, "key_frames": sorted(int(k) for k in keys)},
+        keys=keys,
+        frames=result.frames,
+        history=tracker.history,
+        method=tracker.name,
+        timings=timings,
+    )
+
+
+def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig) -> Smoothed:
+    """Smooth a track: ``smoother.trajectories`` backward trajectories per run, drawn with ``smoother.method``.
+
+    Parameters
+    ----------
+    history : ParticleHistory
+        The track's particles and the dynamics that moved them.
+    tracked_masks : (T, M, N) bool ndarray
+        The track's masks (the key frames' outlines are kept; the rest is
+        compared with the smoothed masks).
+    key_frames : iterable of int
+    smoother : SmootherConfig
+
+    Returns
+    -------
+    Smoothed
+    """
+    from .smoothing import smooth_history
+
+    tracked_masks = np.asarray(tracked_masks, dtype=bool)
+    t0 = time.perf_counter()
+    try:
+        result = smooth_history(
+            history,
+            tracked_masks.shape[1:],
+            {int(k): tracked_masks[int(k)] for k in key_frames},
+            trajectories=smoother.trajectories,
+            method=smoother.method,
+            rng=np.random.default_rng(smoother.seed),
+        )
+    except ValueError as exc:  # a history without a transition model, or one this pfseg cannot read
+        raise PfsegError(f"cannot smooth this track: {exc}") from None
+    frames = []
+    for t, info in enumerate(result.frames):
+        a, b = tracked_masks[t], result.masks[t]
+        frames.append(
+            {
+                "index": t,
+                "key": bool(info["key"]) if info else False,
+                "area_px": int(b.sum()),
+                "tracked_area_px": int(a.sum()),
+                "dice_tracked_vs_smoothed": round(float(dice(a, b)), 6),
+                "distinct_particles": info["distinct"] if info else 0,
+            }
+        )
+    return Smoothed(result.masks, result.probability, frames, smoother, {"smooth": time.perf_counter() - t0})
+
+
+def with_smoother(config: Config, trajectories=None, seed=None, method=None) -> Config:
+    """``config`` with the given smoother settings (None keeps the config's); values checked as the config's are."""
+    fields = {f.name: f for f in dataclasses.fields(SmootherConfig)}
+    changes = {}
+    for name, value in (("trajectories", trajectories), ("seed", seed), ("method", method)):
+        if value is not None:
+            changes[name] = coerce_field(SmootherConfig, fields[name], value, f"smoother.{name}")
+    return replace(config, smoother=replace(config.smoother, **changes))
