@@ -31,6 +31,21 @@ class FrameParticles:
     log_weights: np.ndarray
     ancestors: np.ndarray
 
+    @classmethod
+    def of(cls, index, source, polygons, states, log_weights, ancestors) -> FrameParticles:
+        """A frame's particles from each particle's list of polygons (P, 2) and its state, log-weight, ancestor."""
+        pts, off, parts = pack_polygons(polygons)
+        return cls(
+            index=index,
+            source=source,
+            points=pts,
+            offsets=off,
+            parts=parts,
+            states=np.asarray(states).astype(np.float32),
+            log_weights=np.array(log_weights, dtype=float),
+            ancestors=np.asarray(ancestors).astype(np.int32),
+        )
+
     def polygons(self, i):
         """The polygons of particle i, each (P, 2)."""
         pts = self.points[self.offsets[i] : self.offsets[i + 1]]

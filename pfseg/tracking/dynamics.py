@@ -23,6 +23,7 @@ import numpy as np
 
 from ..smc.gaussian import log_diagonal_normal, log_diagonal_peak
 from .bases import AffineBasis, DeformBasis
+from .motion import MAX_HIDDEN, Persistence
 
 BASES = {"deform": DeformBasis, "affine": AffineBasis}
 
@@ -103,6 +104,29 @@ class GaussMarkovModel:
         """The dynamics into frame ``index`` of the run from ``key``: recorded, or the run's."""
         run = self.run_step(key)
         return StepDynamics(self.ar.get(int(index), run.a), self.std.get(int(index), run.std))
+
+    def measured_step(self, noise_std, motion: Persistence, hidden: float, translation_noise: float) -> StepDynamics:
+        """The step's dynamics with the translation's persistence and, while the object is hidden, its noise measured.
+
+        ``motion`` is what the estimates showed of the translation
+        (:class:`~pfseg.tracking.motion.Persistence`); ``hidden`` the share of
+        the last estimate's outline an occluder hid.  Where the image shows
+        the object, mode tracking corrects the pose and the configured
+        translation noise covers sudden turns.  Where an occluder hides it,
+        nothing corrects the cloud: drawn with that noise it spreads along
+        the occluder, the particles that stray out of it are the only ones
+        charged, and the cloud's velocity is shaped by that alone (the
+        occluder kind's development seeds lost the object behind the bar this
+        way).  There the translation's innovation is the one measured from
+        the seen track.
+        """
+        a = np.full(self.dim, self.ar_coef)
+        a[self.translation] = motion.coefficient(self.ar_coef, translation_noise)
+        std = np.asarray(noise_std, dtype=float)
+        if hidden > MAX_HIDDEN:
+            std = std.copy()
+            std[self.translation] = motion.innovation_std(a[self.translation][0], translation_noise)
+        return StepDynamics(a, std)
 
     def log_bound(self, key: int) -> float:
         """An upper bound of the dynamics' density over a run: the highest of its steps' Gaussian peaks."""

@@ -39,74 +39,52 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from ..config import Config
-from ..levelset import area_preserving, edge_map, energy, evolve, kernels, region_stats, reinitialise, sdf_from_mask
+from ..levelset import area_preserving, edge_map, energy, kernels, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import (
     UNEXPLAINED_REACH,
-    Explained,
     evidence,
     evidence_weight,
     explained_range,
     neutralised,
     region_gain,
 )
-from ..smc import FrameParticles, ParticleHistory, Weights, pack_polygons, resample_if_needed
-from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
+from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
 from ..smc.gaussian import log_diagonal_normal
 from .base import FrameResult, Tracker, flow_from_config
 from .bases import AffineBasis, DeformBasis
+from .css_proposal import CssSettings, posterior_mixture
 from .dynamics import GaussMarkovModel, StepDynamics
-from .motion import MAX_AREA_CHANGE, MAX_HIDDEN, Persistence
+from .filter_state import (
+    MIN_SPECK_PX,
+    SPECK_SHARE,
+    Estimate,
+    FilterState,
+    KeyFlow,
+    Proposal,
+    after_estimate,
+    step_result,
+)
+from .motion import MAX_AREA_CHANGE, Persistence
+from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
 from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .regions import (
-    centroid,
     distinct_modes,
-    drop_unsupported,
     held_share,
-    mode_groups,
     moved_without_specks,
     particle_polygons,
     presmooth_sigma,
     presmoothed,
-    remembered_size,
-    symmetric_difference,
     weighted_median,
 )
 from .shape import ShapeMemory
 from .single import fixed_flow
-from .window import Window
-
-
-@dataclass
-class FilterState:
-    index: int  # the frame these particles belong to
-    phis: list  # N signed distances of the current particles, on ``window``
-    window: Window  # the part of the frame the particles' level sets cover
-    v: np.ndarray  # (N, d) effective-basis velocities
-    weights: Weights
-    ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
-    flow: object  # the key frame's flow (fixed means when configured)
-    estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
-    scale: float  # sigma_obs^2: the energy scale of the likelihood
-    shape: ShapeMemory  # the key frame's shape, carried to each particle's pose
-    rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
-    centres: np.ndarray  # (N, 2) centroid of each particle's region, in frame coordinates
-    boxes: np.ndarray  # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
-    mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
-    reps: np.ndarray | None = None  # css: the particle (index into phis) each mode's contour is
-    evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
-    presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
-    explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
-    size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
-    motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
-    hidden: float = 0.0  # share of the estimate's outline an occluder hid
-    slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
-    areas: np.ndarray | None = None  # (N,) each particle's region in pixels
+from .window import Window, step_window
 
 
 class ParticleTracker(Tracker):
@@ -151,38 +129,37 @@ class ParticleTracker(Tracker):
 
     def _record(self, index, source, polygons, v, weights, ancestors):
         """Store a frame's particles: ``polygons`` holds each particle's list of polygons (frame coordinates)."""
-        pts, off, parts = pack_polygons(polygons)
-        self._history.add(
-            FrameParticles(
-                index=index,
-                source=source,
-                points=pts,
-                offsets=off,
-                parts=parts,
-                states=v.astype(np.float32),
-                log_weights=weights.lw.copy(),
-                ancestors=ancestors.astype(np.int32),
-            )
-        )
+        self._history.add(FrameParticles.of(index, source, polygons, v, weights.lw, ancestors))
 
     # --- the tracker interface -----------------------------------------------------------
 
-    def start(self, index, image, mask):
-        cnr = evidence(image, mask, self.config.energy.stats_band)
-        sigma = presmooth_sigma(mask, self.config.energy.presmooth)
+    def _key_flow(self, image, mask):
+        """What a key frame fixes of the image (:class:`~pfseg.tracking.filter_state.KeyFlow`).
+
+        ``image`` is the key frame before presmoothing.
+        """
+        ec = self.config.energy
+        cnr = evidence(image, mask, ec.stats_band)
+        sigma = presmooth_sigma(mask, ec.presmooth)
         image = presmoothed(image, sigma)
         explained = None
-        if self.config.energy.occlusion == "neutral":
+        if ec.occlusion == "neutral":
             # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
             # lie past it
             beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
-            explained = explained_range(image, mask, self.config.energy.stats_band, beyond_inside)
+            explained = explained_range(image, mask, ec.stats_band, beyond_inside)
         flow = self.base_flow
         if flow.stats == "fixed":
-            flow = fixed_flow(flow, image, mask, self.config.energy.stats_band)
+            flow = fixed_flow(flow, image, mask, ec.stats_band)
         # where the image says little, its energy counts little against the prior (dynamics, shape memory)
-        w = evidence_weight(cnr) if self.config.energy.evidence == "measured" else 1.0
+        w = evidence_weight(cnr) if ec.evidence == "measured" else 1.0
         flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
+        return KeyFlow(flow, w, cnr, sigma, explained)
+
+    def start(self, index, image, mask):
+        key = self._key_flow(image, mask)
+        flow, w, cnr, sigma = key.flow, key.weight, key.cnr, key.presmooth
+        image = presmoothed(image, sigma)
         phi = reinitialise(sdf_from_mask(mask), self.reach)
         e = energy(image, phi, flow, edges=self._edges(image))
         length = max(e["length"], 1.0)
@@ -197,22 +174,22 @@ class ParticleTracker(Tracker):
         self.dynamics.add_run(index, self._noise_std(shape), scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
         state = FilterState(
-            index,
-            phis,
-            window,
-            v,
-            weights,
-            np.arange(self.n),
-            flow,
-            phi,
-            scale,
-            shape,
-            np.zeros(self.n),
-            np.tile(shape.centre, (self.n, 1)),
-            np.tile(box, (self.n, 1)),
+            index=index,
+            phis=phis,
+            window=window,
+            v=v,
+            weights=weights,
+            ancestors=np.arange(self.n),
+            flow=flow,
+            estimate=phi,
+            scale=scale,
+            shape=shape,
+            rotations=np.zeros(self.n),
+            centres=np.tile(shape.centre, (self.n, 1)),
+            boxes=np.tile(box, (self.n, 1)),
             evidence=w,
             presmooth=sigma,
-            explained=explained,
+            explained=key.explained,
             size=float(shape.area),
             motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
@@ -254,6 +231,20 @@ class ParticleTracker(Tracker):
         radius = np.sqrt(shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
+    def _mode_tracking(self) -> ModeTracking:
+        tc, ls = self.config.tracker, self.config.levelset
+        return ModeTracking(
+            self.mode_tracking, tc.mt_iterations, tc.residual_var, tc.shape_weight, self.reach,
+            ls.band_width, ls.dt, ls.reinit_every,
+        )  # fmt: skip
+
+    def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
+        """css: the posterior's modes as the next proposal (:func:`~pfseg.tracking.css_proposal.posterior_mixture`)."""
+        tc = self.config.tracker
+        css = CssSettings(tc.css_scale, tc.css_max_spread, tc.css_max_modes, tc.ar_coef)
+        std = self._noise_std(shape)
+        return posterior_mixture(frame, flow, edges, phis, v, W, std, scale, self.basis, self.reach, css, self._map)
+
     @property
     def history(self) -> ParticleHistory:
         """Every frame's particles so far, with the dynamics that moved them (saved as plain values)."""
@@ -263,8 +254,9 @@ class ParticleTracker(Tracker):
     def _propose(self, state, step: StepDynamics):
         """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
 
-        ``step`` is this step's dynamics (:meth:`_step_dynamics`).  ``stp`` samples the state-transition prior ``v = A v_prev + n`` from
-        every particle.  ``css`` samples the mixture of the last frame's
+        ``step`` is this step's dynamics (:meth:`_step_dynamics`).  ``stp``
+        samples the state-transition prior ``v = A v_prev + n`` from every
+        particle.  ``css`` samples the mixture of the last frame's
         modes, covariances inflated by ``css_scale^2``: a (mode, v) pair has
         prior density ``W_m N(v; A v_m, Sigma_s)`` and proposal density
         ``W_m N(v; A v_m, s^2 Sigma_m)``, whose ratio corrects the weights
@@ -280,85 +272,12 @@ class ParticleTracker(Tracker):
         return step.sample(state.v, self.rng), np.arange(self.n), None
 
     def _step_dynamics(self, state) -> StepDynamics:
-        """This step's dynamics: AR coefficients (:meth:`_ar`) and noise std (:meth:`_step_std`)."""
-        a = self._ar(state)
-        return StepDynamics(a, self._step_std(state, a))
-
-    def _step_std(self, state, a):
-        """(d,) noise std of this step's dynamics (``a`` its AR coefficients): the run's, the translation's
-        measured while the object is hidden.
-
-        Where the image shows the object, mode tracking corrects the pose and
-        the configured translation noise covers sudden turns.  Where an
-        occluder hides it, nothing corrects the cloud: drawn with that noise
-        it spreads along the occluder, the particles that stray out of it
-        are the only ones charged, and the cloud's velocity is shaped by
-        that alone (the occluder kind's development seeds lost the object
-        behind the bar this way).  There the translation's innovation is the
-        one measured from the seen track (``tracker.motion: measured``).
-        """
+        """This step's dynamics: the run's, or with the translation's measured (``tracker.motion: measured``)."""
         tc = self.config.tracker
-        std = self._noise_std(state.shape)
-        if tc.motion == "measured" and state.hidden > MAX_HIDDEN:
-            std = std.copy()
-            std[self.basis.translation] = state.motion.innovation_std(
-                a[self.basis.translation][0], tc.translation_noise
-            )
-        return std
-
-    def _ar(self, state):
-        """(d,) AR coefficients of the dynamics: ``ar_coef``, the translation's measured (``tracker.motion``)."""
-        tc = self.config.tracker
-        a = np.full(self.basis.dim, tc.ar_coef)
-        if tc.motion == "measured":
-            a[self.basis.translation] = state.motion.coefficient(tc.ar_coef, tc.translation_noise)
-        return a
-
-    def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
-        """css: the heaviest modes of this frame's particles as a Gaussian mixture over the next basis state.
-
-        Each mode's posterior covariance is the inverse of the cost's Hessian
-        (energy / sigma_obs^2 of the mode's contour moved by a basis state,
-        forward finite differences with the dynamics' noise std as steps)
-        plus the dynamics' prior precision, its eigenvalues floored so that,
-        inflated by ``css_scale``, no direction's std exceeds
-        ``css_max_spread`` noise std; the proposal's covariance is that
-        carried one step by the dynamics (``a^2 Sigma_post + Sigma_s``).
-        Returns (mixture, representative particles).
-        """
-        tc = self.config.tracker
-        std = self._noise_std(shape)
-        # inflated by css_scale, no direction may spread wider than css_max_spread noise std
-        floor = (tc.css_scale / (tc.css_max_spread * float(std.max()))) ** 2
-        window = (0, frame.shape[0], 0, frame.shape[1])
-        groups = mode_groups(np.asarray(phis), W)[: tc.css_max_modes]
-        means, covs, masses, reps = [], [], [], []
-        for rep, members in groups:
-
-            def cost(points, rep=rep):
-                return np.array(
-                    self._map(
-                        lambda x: (
-                            energy(frame, self.basis.apply(phis[rep], x, self.reach), flow, edges=edges, window=window)[
-                                "total"
-                            ]
-                            / scale
-                        ),
-                        points,
-                    )
-                )
-
-            H = hessian(cost, np.zeros(self.basis.dim), std, scheme="forward")
-            w = W[members]
-            means.append(tc.ar_coef * (w @ v[members]) / max(w.sum(), 1e-300))
-            # the mode's posterior covariance (the cost's Hessian and the dynamics' prior together), carried
-            # one step by the dynamics: a^2 Sigma_post + Sigma_s
-            posterior = covariance_from_hessian(H + np.diag(1.0 / std**2), floor)
-            covs.append(tc.ar_coef**2 * posterior + np.diag(std**2))
-            masses.append(max(w.sum(), 1e-300))
-            reps.append(rep)
-        mixture = GaussianMixture(np.array(means), np.array(covs), np.log(np.array(masses) / np.sum(masses)))
-        return mixture, np.array(reps)
+        noise_std = self._noise_std(state.shape)
+        if tc.motion != "measured":
+            return StepDynamics(np.full(self.basis.dim, tc.ar_coef), noise_std)
+        return self.dynamics.measured_step(noise_std, state.motion, state.hidden, tc.translation_noise)
 
     def _redetected(self, frame, flow, state, window, v, parents):
         """Basis states with a share of the particles moved to where the seen frame shows the object.
@@ -386,96 +305,13 @@ class ParticleTracker(Tracker):
     def _window(self, state, v, frame_shape):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
         tc, ls = self.config.tracker, self.config.levelset
-        boxes = state.boxes[state.boxes[:, 1] > state.boxes[:, 0]]  # particles whose region is not empty
-        if len(boxes) == 0:
-            return state.window
-        union = Window(int(boxes[:, 0].min()), int(boxes[:, 1].max()), int(boxes[:, 2].min()), int(boxes[:, 3].max()))
-        extent = 0.5 * float(np.hypot(union.r1 - 1 - union.r0, union.c1 - 1 - union.c0))  # half the regions' diagonal
-        moved = self.basis.max_displacement(v, extent)
-        if self.mode_tracking:
-            moved += 2.0 * tc.mt_iterations * ls.dt  # level-set speeds stay near a pixel per unit time
-        return union.grown(self.reach + moved + 2.0, frame_shape)
+        # level-set speeds stay near a pixel per unit time
+        evolved = 2.0 * tc.mt_iterations * ls.dt if self.mode_tracking else 0.0
 
-    def _track_particle(
-        self,
-        parent,
-        frame,
-        flow,
-        edges,
-        sampled,
-        window,
-        state,
-        speck_area,
-        last_estimate=None,
-        hold=None,
-        prior=(None, 0.0),
-    ):
-        """Mode-track a particle from its sampled level set and measure its cost; runs in a worker thread.
+        def margin(extent):
+            return self.reach + (self.basis.max_displacement(v, extent) + evolved) + 2.0
 
-        ``parent`` is the index in ``state`` of the particle it was moved from.
-
-        The key shape is carried to the sampled contour's pose; a few
-        narrow-band steps go towards the data, the sampled contour and the
-        carried shape (two quadratic pulls make one, towards their weighted
-        mean); then ``E + d^2(C, C_hat) + lambda d^2(C, T C_key)``, the d^2
-        terms as areas of symmetric difference, in the pixel units of the
-        region energy, so a local leak or cut costs what it gains (a
-        band-averaged SDF gap would dilute it).  The region energy is summed
-        over the whole window: every particle's, so they compare fairly (a
-        band sum favours shorter contours).  ``last_estimate`` (the last estimate
-        on the window, given where the evidence weight is below 1) adds
-        ``(1 - evidence) d^2(C, C_prev)``: with little evidence the particles'
-        weights are flat, and a cloud free in pose wandered off.
-
-        Returns (level set, rotation of the pose, centroid or None, cost, polygons, bounding box in the
-        frame).
-        """
-        tc, ls = self.config.tracker, self.config.levelset
-        rotation, shape_phi, carried = state.rotations[parent], sampled, None
-        if tc.shape_weight > 0:
-            carried, rotation = state.shape.carried(sampled, rotation, window, *prior)
-            shape_phi = sampled if carried is None else carried
-        phi = sampled
-        if self.mode_tracking and tc.mt_iterations > 0:
-            pull = 1.0 / (tc.residual_var * self.reach)
-            anchor = (sampled + tc.shape_weight * shape_phi) / (1.0 + tc.shape_weight)
-            phi = evolve(
-                sampled,
-                frame,
-                flow,
-                tc.mt_iterations,
-                band_width=ls.band_width,
-                dt=ls.dt,
-                reinit_every=ls.reinit_every,
-                edges=edges,
-                anchor=anchor,
-                anchor_weight=pull * (1.0 + tc.shape_weight),
-                reinit_start=False,
-                speck_area=speck_area,
-                hold=hold,
-            )
-            if hold is not None and prior[1] > 0 and tc.shape_weight > 0:
-                # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
-                fitted = state.shape.fitted_to_seen(phi, hold, rotation, window, *prior)
-                if fitted is not None:
-                    phi = reinitialise(np.where(hold > 0, fitted, phi), self.reach)
-            phi = drop_unsupported(phi, sampled, self.reach)
-        window_box = (0, frame.shape[0], 0, frame.shape[1])
-        cost = energy(frame, phi, flow, edges=edges, window=window_box, hold=hold)["total"]
-        if self.mode_tracking:
-            cost += symmetric_difference(phi, sampled, hold)
-        if tc.shape_weight > 0:
-            # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
-            # size the object was believed to have: left free, an empty particle cost less than one that had
-            # to move to the object
-            lost = tc.shape_weight * state.size if carried is None else 0.0
-            cost += tc.shape_weight * symmetric_difference(phi, shape_phi, hold) + lost
-        if last_estimate is not None:
-            # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
-            cost += (1.0 - state.evidence) * symmetric_difference(phi, last_estimate)
-        r0, r1, c0, c1 = kernels.region_box(phi)
-        box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
-        return phi, rotation, centroid(phi), cost, particle_polygons(phi, window.origin), box
+        return step_window(state.boxes, state.window, margin, frame_shape)
 
     def _neutral(self, frame, flow, state):
         """The frame with what the key frame did not show (an occluder) made neutral, and those pixels (uint8 or None).
@@ -487,207 +323,137 @@ class ParticleTracker(Tracker):
         frame, hold = neutralised(frame, *flow.fixed_means, state.explained)
         return frame, (hold.astype(np.uint8) if hold.any() else None)
 
-    def _after_estimate(self, state, est_phi, estimate, window, hold, rotation):
-        """What a new estimate tells the next step: (hidden share, believed size, motion, shape_from_key).
-
-        The believed size follows the estimate where the image shows the
-        outline and keeps where it does not; the motion persistence is
-        measured where it was seen; ``shape_from_key`` (for the suspect
-        flags) is how far the estimate is from the key shape at its own
-        affine pose: a scale or viewpoint change is not, a glued neighbour
-        or a lost part is.
-        """
-        hidden = held_share(estimate, window, hold)
-        area = float((estimate < 0).sum())
-        size = remembered_size(state.size, area, hidden)
-        centre = centroid(est_phi)
-        motion = state.motion.updated(None if centre is None else centre + window.origin, hidden, area)
-        carried, _ = state.shape.carried(est_phi, rotation, window)
-        shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
-        return hidden, size, motion, shape_from_key
-
     def step(self, index, image, state: FilterState):
         image = presmoothed(image, state.presmooth)
-        tc = self.config.tracker
-        timer = self.timer
-        with timer("propose"):
-            full_edges = self._edges(image)
-            flow = self._frame_flow(image, state.flow, state.estimate)
-            # 1. propose (all draws here, in the calling thread, so threads never touch the generator)
-            step = self._step_dynamics(state)
-            v, parents, correction = self._propose(state, step)
-            if correction is None:  # what the smoother's transition density needs of this step
-                self.dynamics.record(index, step)
-            window = self._window(state, v, image.shape)
-            rows, cols = window.slices
-            frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-            frame, hold = self._neutral(frame, flow, state)
-            share = held_share(state.estimate, window, hold)
-            prior = (state.size, share)
-            # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
-            # particles go where the seen part of the frame shows the object (one hidden frame alone is an
-            # outlier frame more often than an occluder)
-            hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-            moved, redetected = (
-                self._redetected(frame, flow, state, window, v, parents)
-                if (hidden_on or state.slipped) and correction is None
-                else (v, None)
-            )
-            edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
-            # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
-            previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
-            # islands and holes below 0.5 % of the key region are noise
-            speck_area = max(3.0, 0.005 * state.shape.area)
-            sampled = self._map(
-                lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area), range(self.n)
-            )
-
-        with timer("mode_track"):
-            # 2. mode-track, and each particle's cost (both in the worker threads)
-            # where the evidence is weak, particles are also measured against the last estimate (its weight
-            # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
-            last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
-            # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
-            stack = np.empty((self.n,) + frame.shape)
-
-            def track(i):
-                out = self._track_particle(
-                    parents[i], frame, flow, edges, sampled[i], window, state, speck_area, last_estimate, hold, prior
-                )
-                stack[i] = out[0]
-                return out
-
-            tracked = self._map(track, range(self.n))
-            phis = list(stack)
-            rotations = np.array([t[1] for t in tracked])
-            before = state.centres[parents]
-            centres = np.array([t[2] + window.origin if t[2] is not None else p for t, p in zip(tracked, before)])
-            boxes = np.array([t[5] for t in tracked], dtype=np.int64)
-
-        with timer("weight"):
+        with self.timer("propose"):
+            p = self._proposed(index, image, state)
+        with self.timer("mode_track"):
+            stack, tracked = self._mode_tracked(p)
+        with self.timer("weight"):
             # 3. reweight: log of exp(-cost / sigma_obs^2)
-            delta = -np.array([t[3] for t in tracked]) / state.scale
-            if correction is None:
+            delta = -np.array([t.cost for t in tracked]) / state.scale
+            if p.correction is None:
                 weights = state.weights.add(delta - delta.max())
             else:  # css: the mixture carries the previous weights; p/q corrects for sampling from it
-                weights = Weights(delta + correction - np.max(delta + correction))
-            W = weights.W
-
-        with timer("estimate"):
-            # 4. estimate
-            mean, prob, areas = kernels.weighted_mean_probability(stack, W)
-            # the state's translation is the motion the particle really made, mode tracking included, unless its
-            # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
-            # and carried on by the dynamics it threw the particle off
-            was = state.areas[parents].astype(float)
-            steady = np.abs(areas - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
-            drawn = v[:, self.basis.translation].copy()
-            v = moved.copy()
-            v[steady, self.basis.translation] = (centres - before)[steady]
-            if tc.estimate == "map":
-                est_phi = phis[int(np.argmax(W))]
-            else:
-                est_phi = area_preserving(mean, weighted_median(areas, W))
-            e = energy(frame, est_phi, flow, edges=edges, hold=hold)
-            probability = np.clip(np.round(prob * 255), 0, 255).astype(np.uint8)
-            ess = weights.ESS
-            estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
-            modes = distinct_modes(stack, W, areas=areas)
-            hidden, size, motion, shape_from_key = self._after_estimate(
-                state, est_phi, estimate, window, hold, float(rotations[int(np.argmax(W))])
-            )
-            # shrank suddenly and lost the key's shape (cut off at the frame's edge after a turn the dynamics did
-            # not foresee, a part left behind): the next step searches for the object too
-            slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
-
-        with timer("history"):
-            self._record(index, state.index, [t[4] for t in tracked], v, weights, state.ancestors[parents])
-        if redetected is not None:
+                weights = Weights(delta + p.correction - np.max(delta + p.correction))
+        with self.timer("estimate"):
+            est = self._estimated(image, state, p, stack, tracked, weights.W)
+        with self.timer("history"):
+            self._record(index, state.index, [t.polygons for t in tracked], est.v, weights, state.ancestors[p.parents])
+        if p.redetected is not None:
             # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
             # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
-            v[redetected, self.basis.translation] = drawn[redetected] if hidden_on else 0.0
+            est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
+        new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
+        return new_state, step_result(index, image.shape, p, est, weights.ESS, resampled)
 
-        if tc.proposal == "css":
-            with timer("css"):
-                # 5. css: the next proposal is the posterior's modes; it replaces resampling
-                mixture, reps = self._posterior_mixture(frame, flow, edges, phis, v, W, state.shape, state.scale)
-                resampled = False
-                new_state = FilterState(
-                    index,
-                    phis,
-                    window,
-                    v,
-                    weights,
-                    np.arange(self.n),
-                    state.flow,
-                    estimate,
-                    state.scale,
-                    state.shape,
-                    rotations,
-                    centres,
-                    boxes,
-                    mixture,
-                    reps,
-                    evidence=state.evidence,
-                    presmooth=state.presmooth,
-                    explained=state.explained,
-                    size=size,
-                    motion=motion,
-                    areas=areas,
-                    hidden=hidden,
-                    slipped=slipped,
-                )
-        else:
-            with timer("resample"):
-                # 5. resample
-                ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-                new_state = FilterState(
-                    index,
-                    [phis[a] for a in ancestors],
-                    window,
-                    v[ancestors],
-                    weights,
-                    ancestors,
-                    state.flow,
-                    estimate,
-                    state.scale,
-                    state.shape,
-                    rotations[ancestors],
-                    centres[ancestors],
-                    boxes[ancestors],
-                    evidence=state.evidence,
-                    presmooth=state.presmooth,
-                    explained=state.explained,
-                    size=size,
-                    motion=motion,
-                    areas=areas[ancestors],
-                    hidden=hidden,
-                    slipped=slipped,
-                )
-        result = FrameResult(
-            index=index,
-            mask=estimate < 0,
-            energy=e["total"],
-            is_key=False,
-            source=None,
-            seconds=0.0,
-            probability=window.paste(probability, image.shape, 0),
-            extra={
-                "ess": round(ess, 3),
-                "modes": modes,
-                "resampled": resampled,
-                "evidence_weight": round(state.evidence, 4),
-                "c_in": e["c_in"],
-                "c_out": e["c_out"],
-                "length": e["length"],
-                "region_per_length": e["region"] / max(e["length"], 1.0),
-                "window_px": int(frame.size),
-                "unexplained_px": 0 if hold is None else int(hold.sum()),
-                "hidden_share": round(hidden, 3),
-                "shape_from_key": round(shape_from_key, 3),
-            },
+    def _proposed(self, index, image, state) -> Proposal:
+        """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it."""
+        full_edges = self._edges(image)
+        flow = self._frame_flow(image, state.flow, state.estimate)
+        step = self._step_dynamics(state)
+        v, parents, correction = self._propose(state, step)
+        if correction is None:  # what the smoother's transition density needs of this step
+            self.dynamics.record(index, step)
+        window = self._window(state, v, image.shape)
+        rows, cols = window.slices
+        frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
+        frame, hold = self._neutral(frame, flow, state)
+        share = held_share(state.estimate, window, hold)
+        # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
+        # particles go where the seen part of the frame shows the object (one hidden frame alone is an
+        # outlier frame more often than an occluder)
+        hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
+        searching = (hidden_on or state.slipped) and correction is None
+        moved, redetected = self._redetected(frame, flow, state, window, v, parents) if searching else (v, None)
+        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
+        # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
+        previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
+        speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.shape.area)
+        sampled = self._map(
+            lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area), range(self.n)
         )
-        return new_state, result
+        # where the evidence is weak, particles are also measured against the last estimate (its weight
+        # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
+        last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
+        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, (state.size, share))
+        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled)
+
+    def _mode_tracked(self, p: Proposal):
+        """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
+        mt = self._mode_tracking()
+        # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
+        stack = np.empty((self.n,) + p.work.frame.shape)
+
+        def track(i):
+            out = track_particle(p.work, mt, p.parents[i], p.sampled[i])
+            stack[i] = out.phi
+            return out
+
+        return stack, self._map(track, range(self.n))
+
+    def _estimated(self, image, state, p: Proposal, stack, tracked, W) -> Estimate:
+        """4. estimate: the weighted mean at the median area, its probability map and what the next step reads."""
+        window, hold = p.work.window, p.work.hold
+        mean, prob, areas = kernels.weighted_mean_probability(stack, W)
+        before = state.centres[p.parents]
+        centres = np.array([t.centre + window.origin if t.centre is not None else c for t, c in zip(tracked, before)])
+        # the state's translation is the motion the particle really made, mode tracking included, unless its
+        # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
+        # and carried on by the dynamics it threw the particle off
+        was = state.areas[p.parents].astype(float)
+        steady = np.abs(areas - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
+        drawn = p.v[:, self.basis.translation].copy()
+        v = p.moved.copy()
+        v[steady, self.basis.translation] = (centres - before)[steady]
+        if self.config.tracker.estimate == "map":
+            est_phi = stack[int(np.argmax(W))]
+        else:
+            est_phi = area_preserving(mean, weighted_median(areas, W))
+        e = energy(p.work.frame, est_phi, p.work.flow, edges=p.work.edges, hold=hold)
+        estimate = window.paste(reinitialise(est_phi, self.reach), image.shape, self.reach)
+        rotations = np.array([t.rotation for t in tracked])
+        hidden, size, motion, shape_from_key = after_estimate(
+            state, est_phi, estimate, window, hold, float(rotations[int(np.argmax(W))])
+        )
+        # shrank suddenly and lost the key's shape (cut off at the frame's edge after a turn the dynamics did
+        # not foresee, a part left behind): the next step searches for the object too
+        slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
+        return Estimate(
+            v=v, drawn=drawn, areas=areas, centres=centres, rotations=rotations, est_phi=est_phi, energy=e,
+            estimate=estimate, probability=np.clip(np.round(prob * 255), 0, 255).astype(np.uint8),
+            modes=distinct_modes(stack, W, areas=areas), hidden=hidden, size=size, motion=motion,
+            shape_from_key=shape_from_key, slipped=slipped,
+        )  # fmt: skip
+
+    def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights):
+        """5. resample (or, under css, the posterior's modes as the next proposal); (FilterState, resampled)."""
+        tc = self.config.tracker
+        boxes = np.array([t.box for t in tracked], dtype=np.int64)
+        common = dict(
+            index=index, window=p.work.window, estimate=est.estimate, size=est.size, motion=est.motion,
+            hidden=est.hidden, slipped=est.slipped,
+        )  # fmt: skip
+        if tc.proposal == "css":
+            with self.timer("css"):
+                w = p.work
+                mixture, reps = self._posterior_mixture(
+                    w.frame, w.flow, w.edges, phis, est.v, weights.W, state.shape, state.scale
+                )
+                new = replace(
+                    state, **common, phis=phis, v=est.v, weights=weights, ancestors=np.arange(self.n),
+                    rotations=est.rotations, centres=est.centres, boxes=boxes, mixture=mixture, reps=reps,
+                    areas=est.areas,
+                )  # fmt: skip
+            return new, False
+        with self.timer("resample"):
+            ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
+            new = replace(
+                state, **common, phis=[phis[a] for a in ancestors], v=est.v[ancestors], weights=weights,
+                ancestors=ancestors, rotations=est.rotations[ancestors], centres=est.centres[ancestors],
+                boxes=boxes[ancestors], mixture=None, reps=None, areas=est.areas[ancestors],
+            )  # fmt: skip
+        return new, resampled
 
     def close(self):
         if self.pool is not None:

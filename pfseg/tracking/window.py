@@ -76,3 +76,21 @@ class Window:
     def paste(self, array, frame_shape, fill):
         """``array`` given on this window, on the whole frame; the rest is ``fill``."""
         return Window.full(frame_shape).take(array, self, fill)
+
+
+def step_window(boxes, last: Window, margin, frame_shape) -> Window:
+    """The window of a filter step: the union of the particles' regions grown by how far the step moves them.
+
+    ``boxes`` (N, 4) are the particles' (r0, r1, c0, c1) in frame
+    coordinates (empty regions have r1 <= r0); ``margin(extent)`` is how
+    far the step can move a contour point within ``extent`` pixels of the
+    regions' centre, plus the level sets' reach.  Without any region the
+    last window ``last`` is kept.
+    """
+    boxes = np.asarray(boxes)
+    boxes = boxes[boxes[:, 1] > boxes[:, 0]]  # particles whose region is not empty
+    if len(boxes) == 0:
+        return last
+    union = Window(int(boxes[:, 0].min()), int(boxes[:, 1].max()), int(boxes[:, 2].min()), int(boxes[:, 3].max()))
+    extent = 0.5 * float(np.hypot(union.r1 - 1 - union.r0, union.c1 - 1 - union.c0))  # half the regions' diagonal
+    return union.grown(margin(extent), frame_shape)

@@ -1,0 +1,149 @@
+"""The state a particle filter step reads and the intermediate results of a step (propose, estimate).
+
+:class:`FilterState` is what :meth:`~pfseg.tracking.particle.ParticleTracker.step`
+moves from frame to frame; the next state is the last one with the step's
+fields replaced (``dataclasses.replace``), so what a key frame fixed (its
+flow, scale, shape memory, evidence weight) is carried without naming it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..levelset.energy import Explained
+from ..smc import Weights
+from ..smc.css import GaussianMixture
+from .base import FrameResult
+from .motion import Persistence
+from .particle_work import FrameWork
+from .regions import centroid, held_share, remembered_size, symmetric_difference
+from .shape import ShapeMemory
+from .window import Window
+
+
+@dataclass(frozen=True)
+class KeyFlow:
+    """What a key frame fixes of the image for its run."""
+
+    flow: object  # the level-set flow: region means fixed at the key frame when configured, evidence-weighted
+    weight: float  # the evidence weight of the image energy (energy.evidence)
+    cnr: float  # the smoothed contrast-to-noise ratio it comes from
+    presmooth: float  # Gaussian std (pixels) of the frames the particles see
+    explained: Explained | None  # energy.occlusion: the intensities the key frame showed (None: off)
+
+
+@dataclass
+class FilterState:
+    index: int  # the frame these particles belong to
+    phis: list  # N signed distances of the current particles, on ``window``
+    window: Window  # the part of the frame the particles' level sets cover
+    v: np.ndarray  # (N, d) effective-basis velocities
+    weights: Weights
+    ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
+    flow: object  # the key frame's flow (fixed means when configured)
+    estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
+    scale: float  # sigma_obs^2: the energy scale of the likelihood
+    shape: ShapeMemory  # the key frame's shape, carried to each particle's pose
+    rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
+    centres: np.ndarray  # (N, 2) centroid of each particle's region, in frame coordinates
+    boxes: np.ndarray  # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
+    mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
+    reps: np.ndarray | None = None  # css: the particle (index into phis) each mode's contour is
+    evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
+    presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
+    explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
+    size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
+    motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
+    hidden: float = 0.0  # share of the estimate's outline an occluder hid
+    slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
+    areas: np.ndarray | None = None  # (N,) each particle's region in pixels
+
+
+# islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
+SPECK_SHARE = 0.005
+MIN_SPECK_PX = 3.0
+
+
+@dataclass
+class Proposal:
+    """What step 1 (propose) hands on: the drawn and the moved states, the parents, the frame's shared work."""
+
+    v: np.ndarray  # (N, d) states drawn from the dynamics (or the css mixture)
+    moved: np.ndarray  # (N, d) the same with the re-detected particles' jump
+    parents: np.ndarray  # (N,) the particle of the last state each one was moved from
+    correction: np.ndarray | None  # css: log p/q of each draw; None for the prior
+    redetected: np.ndarray | None  # the particles sent to a detection, or None
+    hidden_on: bool  # the search ran because an occluder hides the object (not after a slip)
+    work: FrameWork
+    sampled: list  # N moved level sets on the window
+
+
+@dataclass
+class Estimate:
+    """What step 4 (estimate) found: the estimate, the states the next step carries on, and what it measured."""
+
+    v: np.ndarray
+    drawn: np.ndarray  # (N, 2) the drawn translations (kept by re-detected particles behind an occluder)
+    areas: np.ndarray
+    centres: np.ndarray
+    rotations: np.ndarray
+    est_phi: np.ndarray
+    energy: dict
+    estimate: np.ndarray
+    probability: np.ndarray
+    modes: int
+    hidden: float
+    size: float
+    motion: Persistence
+    shape_from_key: float
+    slipped: bool
+
+
+def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, rotation: float):
+    """What a new estimate tells the next step: (hidden share, believed size, motion, shape_from_key).
+
+    The believed size follows the estimate where the image shows the
+    outline and keeps where it does not; the motion persistence is
+    measured where it was seen; ``shape_from_key`` (for the suspect
+    flags) is how far the estimate is from the key shape at its own
+    affine pose: a scale or viewpoint change is not, a glued neighbour
+    or a lost part is.
+    """
+    hidden = held_share(estimate, window, hold)
+    area = float((estimate < 0).sum())
+    size = remembered_size(state.size, area, hidden)
+    centre = centroid(est_phi)
+    motion = state.motion.updated(None if centre is None else centre + window.origin, hidden, area)
+    carried, _ = state.shape.carried(est_phi, rotation, window)
+    shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
+    return hidden, size, motion, shape_from_key
+
+
+def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float, resampled: bool) -> FrameResult:
+    """The :class:`~pfseg.tracking.base.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
+    e, hold = est.energy, p.work.hold
+    return FrameResult(
+        index=index,
+        mask=est.estimate < 0,
+        energy=e["total"],
+        is_key=False,
+        source=None,
+        seconds=0.0,
+        probability=p.work.window.paste(est.probability, frame_shape, 0),
+        extra={
+            "ess": round(ess, 3),
+            "modes": est.modes,
+            "resampled": resampled,
+            "evidence_weight": round(p.work.state.evidence, 4),
+            "c_in": e["c_in"],
+            "c_out": e["c_out"],
+            "length": e["length"],
+            "region_per_length": e["region"] / max(e["length"], 1.0),
+            "window_px": int(p.work.frame.size),
+            "unexplained_px": 0 if hold is None else int(hold.sum()),
+            "hidden_share": round(est.hidden, 3),
+            "shape_from_key": round(est.shape_from_key, 3),
+        },
+    )

@@ -1,0 +1,141 @@
+"""One particle's work in a filter step: mode tracking and the cost, run in a worker thread.
+
+The tracker (:mod:`pfseg.tracking.particle`) makes every random draw and
+every copy that holds the GIL in the calling thread, then hands each
+particle's sampled level set to :func:`track_particle` with the frame's
+:class:`FrameWork`; what comes back is a :class:`TrackedParticle`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..levelset import energy, evolve, kernels, reinitialise
+from .regions import centroid, drop_unsupported, particle_polygons, symmetric_difference
+from .window import Window
+
+
+@dataclass(frozen=True)
+class ModeTracking:
+    """The numbers of mode tracking and of the cost's prior terms (from ``tracker`` and ``levelset``)."""
+
+    enabled: bool  # the method mode-tracks (Condensation does not)
+    iterations: int  # tracker.mt_iterations
+    residual_var: float  # tracker.residual_var: Delta_r, the residual prior's variance per pixel of reach
+    shape_weight: float  # tracker.shape_weight: lambda of the shape memory
+    reach: float  # how far the level sets extend (pixels)
+    band_width: float
+    dt: float
+    reinit_every: int
+
+
+@dataclass(frozen=True)
+class FrameWork:
+    """What every particle of one step shares: the frame on the step's window and the priors' inputs.
+
+    ``hold`` marks the pixels an occluder hides (or None); ``prior`` is
+    (believed size, hidden share of the last estimate's outline);
+    ``last_estimate`` the last estimate on the window where the evidence
+    weight is below 1 (else None); ``speck_area`` the islands and holes
+    below which a contour's parts are noise.
+    """
+
+    frame: np.ndarray
+    flow: object
+    edges: tuple | None
+    window: Window
+    state: object  # the FilterState the particles are moved from
+    speck_area: float
+    last_estimate: np.ndarray | None = None
+    hold: np.ndarray | None = None
+    prior: tuple = (None, 0.0)
+
+
+@dataclass(frozen=True)
+class TrackedParticle:
+    """A particle after mode tracking: its level set (on the window), pose rotation, centroid, cost, polygons, box.
+
+    ``centre`` is in window coordinates, None for an empty region; ``box``
+    (r0, r1, c0, c1) in frame coordinates, all zeros for an empty region.
+    """
+
+    phi: np.ndarray
+    rotation: float
+    centre: np.ndarray | None
+    cost: float
+    polygons: list
+    box: tuple
+
+
+def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray) -> TrackedParticle:
+    """Mode-track a particle from its sampled level set and measure its cost.
+
+    ``parent`` is the index in ``work.state`` of the particle it was moved from.
+
+    The key shape is carried to the sampled contour's pose; a few
+    narrow-band steps go towards the data, the sampled contour and the
+    carried shape (two quadratic pulls make one, towards their weighted
+    mean); then ``E + d^2(C, C_hat) + lambda d^2(C, T C_key)``, the d^2
+    terms as areas of symmetric difference, in the pixel units of the
+    region energy, so a local leak or cut costs what it gains (a
+    band-averaged SDF gap would dilute it).  The region energy is summed
+    over the whole window: every particle's, so they compare fairly (a
+    band sum favours shorter contours).  ``work.last_estimate`` adds
+    ``(1 - evidence) d^2(C, C_prev)``: with little evidence the particles'
+    weights are flat, and a cloud free in pose wandered off.
+    """
+    state, hold, prior = work.state, work.hold, work.prior
+    rotation, shape_phi, carried = state.rotations[parent], sampled, None
+    if mt.shape_weight > 0:
+        carried, rotation = state.shape.carried(sampled, rotation, work.window, *prior)
+        shape_phi = sampled if carried is None else carried
+    phi = sampled
+    if mt.enabled and mt.iterations > 0:
+        phi = _mode_tracked(work, mt, sampled, shape_phi, rotation)
+    window_box = (0, work.frame.shape[0], 0, work.frame.shape[1])
+    cost = energy(work.frame, phi, work.flow, edges=work.edges, window=window_box, hold=hold)["total"]
+    if mt.enabled:
+        cost += symmetric_difference(phi, sampled, hold)
+    if mt.shape_weight > 0:
+        # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
+        # size the object was believed to have: left free, an empty particle cost less than one that had
+        # to move to the object
+        lost = mt.shape_weight * state.size if carried is None else 0.0
+        cost += mt.shape_weight * symmetric_difference(phi, shape_phi, hold) + lost
+    if work.last_estimate is not None:
+        # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
+        cost += (1.0 - state.evidence) * symmetric_difference(phi, work.last_estimate)
+    r0, r1, c0, c1 = kernels.region_box(phi)
+    w = work.window
+    box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
+    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), particle_polygons(phi, w.origin), box)
+
+
+def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):
+    """A few narrow-band steps from ``sampled`` towards the data and the pull of the sampled and carried shapes."""
+    pull = 1.0 / (mt.residual_var * mt.reach)
+    anchor = (sampled + mt.shape_weight * shape_phi) / (1.0 + mt.shape_weight)
+    hold, prior = work.hold, work.prior
+    phi = evolve(
+        sampled,
+        work.frame,
+        work.flow,
+        mt.iterations,
+        band_width=mt.band_width,
+        dt=mt.dt,
+        reinit_every=mt.reinit_every,
+        edges=work.edges,
+        anchor=anchor,
+        anchor_weight=pull * (1.0 + mt.shape_weight),
+        reinit_start=False,
+        speck_area=work.speck_area,
+        hold=hold,
+    )
+    if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
+        # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
+        fitted = work.state.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)
+        if fitted is not None:
+            phi = reinitialise(np.where(hold > 0, fitted, phi), mt.reach)
+    return drop_unsupported(phi, sampled, mt.reach)
