@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,14 @@ bench: $(VENV)/.installed-test
 # held-out seeds only: the development seeds (--split dev) are for tuning; see benchmarks/robust.py
 bench-robust: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.robust --split heldout --markdown benchmarks/robust.md --json benchmarks/robust.json
+
+# K and AR(1) recovered from known deformations, over seeds (the README's sysid figures)
+bench-sysid: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.sysid_recovery --markdown benchmarks/sysid.md
+
+# the configuration reference, generated from the schema (tests/test_docs.py fails when it is stale)
+docs: $(VENV)/.installed
+	$(BIN)/pfseg config show --schema --markdown > docs/configuration.md
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md

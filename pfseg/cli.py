@@ -16,7 +16,7 @@ import click
 import yaml
 
 from . import __version__
-from .config import SECTIONS, config_to_dict, describe_schema, load_config
+from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown
 from .errors import PfsegError
 from .smc import BACKWARD
 from .tracking import TRACKERS
@@ -452,7 +452,8 @@ def config():
 @config.command("show")
 @config_options
 @click.option("--schema", is_flag=True, help="List every key with its default and allowed values instead.")
-def config_show(config_path, overrides, schema):
+@click.option("--markdown", is_flag=True, help="With --schema: as the Markdown reference of docs/configuration.md.")
+def config_show(config_path, overrides, schema, markdown):
     """Print the resolved config (defaults <- -c FILE <- --set) as YAML.
 
     \b
@@ -460,7 +461,7 @@ def config_show(config_path, overrides, schema):
       pfseg config show -c configs/mri.yaml --set levelset.iterations=60
     """
     if schema:
-        click.echo(describe_schema())
+        click.echo(schema_markdown() if markdown else describe_schema())
         return
     click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
 

@@ -33,7 +33,7 @@ on the development seeds of ``benchmarks/robust.py`` and its real structures
 (recall and precision of the flag for frames with Dice < 0.8, synthetic
 frames counted twice as in the held-out set's 20 seeds per kind): the shape
 condition on the fit and no ESS reason took them from 0.87 / 0.43 to
-0.85 / 0.55.  The held-out figures are in the README.
+0.85 / 0.55.  The held-out figures are in docs/benchmarks.md.
 """
 
 from __future__ import annotations

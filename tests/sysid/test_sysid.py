@@ -3,40 +3,12 @@
 import numpy as np
 import pytest
 
+from benchmarks.sysid_recovery import star_masks
 from pfseg.sysid import effective_dimension, identify, k_from_fmin
 from pfseg.sysid.contours import contour_sequence, deformation_signal
 from pfseg.sysid.dynamics import fit_ar
 
 from ..helpers import disk
-
-
-def star_masks(T, kmax, phi, shape=(256, 256), R0=60.0, speed=1.5, seed=0, kmin=2, switch=None):
-    """Radius R0 + sum_k Re(a_k e^{-ik theta}); the velocity of every a_k in kmin..kmax is AR(1) with ``phi``.
-
-    ``speed`` is the RMS deformation velocity in pixels per frame (shared by
-    the harmonics); a weak pull back (0.9) keeps the shape near a disk over
-    long sequences.  ``switch=(frame, kmax2)``: from that frame on the
-    harmonics go up to kmax2.
-    """
-    rng = np.random.default_rng(seed)
-    rr, cc = np.mgrid[: shape[0], : shape[1]].astype(float)
-    y, x = rr - shape[0] / 2, cc - shape[1] / 2
-    theta, rad = np.arctan2(y, x), np.hypot(y, x)
-    top = max(kmax, switch[1] if switch else 0)
-    a = np.zeros(top + 1, complex)
-    u = np.zeros(top + 1, complex)
-    masks = []
-    for t in range(T):
-        km = kmax if switch is None or t < switch[0] else switch[1]
-        k = np.arange(top + 1)
-        band = (k >= kmin) & (k <= km)
-        sigma = speed * np.sqrt(1 - phi**2) / np.sqrt(band.sum())  # stationary RMS velocity = speed
-        noise = (rng.normal(size=top + 1) + 1j * rng.normal(size=top + 1)) * sigma / np.sqrt(2)
-        u = phi * u + np.where(band, noise, 0)
-        a = 0.9 * a + u
-        r = R0 + sum((a[j] * np.exp(-1j * j * theta)).real for j in range(kmin, top + 1))
-        masks.append(rad <= r)
-    return np.array(masks)
 
 
 def test_worked_example_of_the_sources():
