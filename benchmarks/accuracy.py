@@ -118,7 +118,7 @@ def main(argv=None):
     print("\nmean Dice / min Dice / lost frames (Dice < 0.5) over every frame but the first (the given outline)\n")
     print(table)
     if args.markdown:
-        args.markdown.write_text(table + "\n")
+        args.markdown.write_text(table + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":

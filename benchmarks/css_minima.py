@@ -143,7 +143,7 @@ def main(argv=None):
     text = "\n".join([f"{args.samples} samples per row; costs are the tracker's (energy / sigma_obs^2).", "", *lines])
     print("\n" + text)
     if args.markdown:
-        args.markdown.write_text(text + "\n")
+        args.markdown.write_text(text + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":

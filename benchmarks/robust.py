@@ -246,7 +246,7 @@ def main(argv=None):
     )
     print("\n" + header + "\n\n" + table)
     if args.markdown:
-        args.markdown.write_text(header + "\n\n" + table + "\n")
+        args.markdown.write_text(header + "\n\n" + table + "\n", encoding="utf-8")
     if args.json:
         args.json.write_text(
             json.dumps({"split": args.split, "seeds": seeds, "overrides": args.overrides, "rows": rows}, indent=1)

@@ -70,7 +70,7 @@ def read_manifest(path) -> list:
     if not path.is_file():
         raise PfsegError(f"manifest {str(path)!r} does not exist")
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise PfsegError(f"cannot read manifest {str(path)!r}: {exc}") from None
     if path.suffix.lower() in (".yaml", ".yml"):
@@ -122,7 +122,7 @@ def _complete(out: Path, digest: str) -> bool:
     if not report.is_file():
         return False
     try:
-        doc = json.loads(report.read_text())
+        doc = json.loads(report.read_text(encoding="utf-8"))
     except ValueError:
         return False
     return doc.get("config_hash") == digest and (out / "masks").is_dir()
@@ -150,7 +150,7 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> 
         config = load_config(config_path, [*overrides, *case.overrides])
         digest = config_hash(config, case.input, case.init, seed)
         if not force and _complete(out, digest):
-            doc = json.loads((out / "report.json").read_text())
+            doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
             row.update(_summary(doc), status="skipped", reason="complete for this config")
             return row
         report = track(
@@ -177,7 +177,7 @@ def _summary(report: dict) -> dict:
 
 def _write_atomic(path: Path, text: str):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
     os.replace(tmp, path)
 
@@ -187,7 +187,7 @@ def _write_summary(out: Path, cases: list) -> list:
     for case in cases:
         status = out / ".status" / f"{case.index}.json"
         if status.is_file():
-            rows.append(json.loads(status.read_text()))
+            rows.append(json.loads(status.read_text(encoding="utf-8")))
         else:
             rows.append(
                 {

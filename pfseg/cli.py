@@ -6,9 +6,6 @@ Exit status: 0 success, 2 bad input/config/usage, 1 internal failure,
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-import shlex
 import sys
 import traceback
 
@@ -16,54 +13,11 @@ import click
 import yaml
 
 from . import __version__
+from .cli_options import Invocation, command_line, config_options, progress, run_options
 from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown
 from .errors import PfsegError
 from .smc import BACKWARD
 from .tracking import TRACKERS
-
-
-def config_options(fn):
-    """-c FILE and repeatable --set section.key=value, shared by every command that takes a config."""
-    fn = click.option(
-        "--set",
-        "overrides",
-        multiple=True,
-        metavar="SECTION.KEY=VALUE",
-        help="Override one config key, e.g. --set levelset.iterations=60 (repeatable).",
-    )(fn)
-    fn = click.option(
-        "-c",
-        "--config",
-        "config_path",
-        type=click.Path(dir_okay=False),
-        default=None,
-        help="YAML config file (see configs/); defaults apply to keys it leaves out.",
-    )(fn)
-    return fn
-
-
-def _remember_debug(ctx, param, value):
-    # read by main() when a command fails, after click has parsed the option (not searched for in argv)
-    if value and isinstance(ctx.obj, Invocation):
-        ctx.obj.debug = True
-
-
-def run_options(fn):
-    fn = click.option(
-        "--debug", is_flag=True, expose_value=False, callback=_remember_debug, help="Show a traceback on errors."
-    )(fn)
-    fn = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(fn)
-    return fn
-
-
-@contextlib.contextmanager
-def _progress(total, quiet):
-    from tqdm import tqdm
-
-    with tqdm(
-        total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True
-    ) as bar:
-        yield bar
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -148,8 +102,8 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
         seed=seed,
         point=point,
         overwrite=overwrite,
-        progress_factory=lambda n: _progress(n, quiet),
-        command=_command_line(),
+        progress_factory=lambda n: progress(n, quiet),
+        command=command_line(),
     )
     for w in report["warnings"]:  # even with --quiet: a batch log must show them
         click.echo(f"warning: {w}", err=True)
@@ -210,7 +164,7 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
         seed=seed,
         method=method,
         overwrite=overwrite,
-        command=_command_line(),
+        command=command_line(),
     )
     if not quiet:
         changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < 0.95]
@@ -300,7 +254,7 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
         window=window,
         segments=welch,
         overwrite=overwrite,
-        command=_command_line(),
+        command=command_line(),
     )
     if not quiet:
         click.echo(
@@ -347,8 +301,8 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
         init=init,
         seed=seed,
         overwrite=overwrite,
-        progress_factory=lambda n: _progress(n, quiet),
-        command=_command_line(),
+        progress_factory=lambda n: progress(n, quiet),
+        command=command_line(),
     )
     if not quiet:
         st = report["stages"]
@@ -468,22 +422,6 @@ def config_show(config_path, overrides, schema, markdown):
 
 def one_line(exc) -> str:
     return " ".join(str(exc).split())
-
-
-@dataclasses.dataclass
-class Invocation:
-    """What main() was called with and what the parsed options asked of it (click's context object)."""
-
-    argv: list
-    debug: bool = False
-
-
-def _command_line() -> str:
-    """The command as the user typed it, for the reports (main's argv, not the process's)."""
-    ctx = click.get_current_context()
-    if isinstance(ctx.obj, Invocation):
-        return shlex.join(["pfseg", *ctx.obj.argv])
-    return ctx.command_path
 
 
 class Terminated(BaseException):

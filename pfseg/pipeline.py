@@ -351,33 +351,13 @@ def run(
 
         used = config
         if config.tracker.K == "auto":
-            first = replace(config, tracker=replace(config.tracker, K=pc.first_pass_K))
-            t1, _ = track_stage("first_pass/track", first)
-            described = {"path": str(out / "first_pass" / "track"), "kind": "track output", "frames": len(t1.frames)}
-            s1 = timed("first_pass_sysid", identify_masks, t1.masks, described, residual=pc.residual)
-            write_sysid(tmp / "first_pass" / "sysid", s1)
-            K = int(min(max(s1["K"], AUTO_K_RANGE[0]), AUTO_K_RANGE[1]))
-            used = replace(config, tracker=replace(config.tracker, K=K))
-            stages["first_pass"] = {
-                "K_tracked": pc.first_pass_K,
-                "K_measured": s1["K"],
-                "K_used": K,
-                "f_min": s1["f_min"],
-                "frames": len(t1.frames),
-                "outputs": "first_pass/",
-            }
+            used, stages["first_pass"] = _first_pass(tmp, out, config, track_stage, timed)
         tracked, rt = track_stage("track", used)
         stages["track"] = _track_summary(rt, used)
         sysid_masks = tracked.masks
         if pc.smooth:
             smoothed = timed("smooth", _smooth_stage, tmp, out, tracked, used, command)
-            stages["smooth"] = {
-                "method": smoothed.smoother.method,
-                "trajectories": smoothed.smoother.trajectories,
-                "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
-                "frames_changed": smoothed.changed,
-                "outputs": "smooth/",
-            }
+            stages["smooth"] = _smooth_summary(smoothed)
             if pc.sysid_source == "smooth":
                 sysid_masks = smoothed.masks
         if pc.sysid:
@@ -385,15 +365,7 @@ def run(
             described = {"path": str(out / name), "kind": f"{name} output", "frames": len(sysid_masks)}
             ry = timed("sysid", identify_masks, sysid_masks, described, command, residual=pc.residual)
             write_sysid(tmp / "sysid", ry)
-            stages["sysid"] = {
-                "source": pc.sysid_source,
-                "K": ry["K"],
-                "f_min": ry["f_min"],
-                "M": ry["M"],
-                "changes": ry["changes"],
-                "ar_coef": ry["spatial_model"]["ar_coef"],
-                "outputs": "sysid/",
-            }
+            stages["sysid"] = _sysid_summary(ry, pc.sysid_source)
         timings["total"] = round(time.perf_counter() - t0, 4)
         report = {
             **report_header("run", command),
@@ -406,6 +378,48 @@ def run(
         }
         write_json(tmp / "report.json", report)
     return report
+
+
+def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timed):
+    """``tracker.K: auto``: a pass with ``pipeline.first_pass_K``, sysid on it; (config with the K found, summary)."""
+    pc = config.pipeline
+    first = replace(config, tracker=replace(config.tracker, K=pc.first_pass_K))
+    t1, _ = track_stage("first_pass/track", first)
+    described = {"path": str(out / "first_pass" / "track"), "kind": "track output", "frames": len(t1.frames)}
+    s1 = timed("first_pass_sysid", identify_masks, t1.masks, described, residual=pc.residual)
+    write_sysid(tmp / "first_pass" / "sysid", s1)
+    K = int(min(max(s1["K"], AUTO_K_RANGE[0]), AUTO_K_RANGE[1]))
+    summary = {
+        "K_tracked": pc.first_pass_K,
+        "K_measured": s1["K"],
+        "K_used": K,
+        "f_min": s1["f_min"],
+        "frames": len(t1.frames),
+        "outputs": "first_pass/",
+    }
+    return replace(config, tracker=replace(config.tracker, K=K)), summary
+
+
+def _smooth_summary(smoothed: Smoothed) -> dict:
+    return {
+        "method": smoothed.smoother.method,
+        "trajectories": smoothed.smoother.trajectories,
+        "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
+        "frames_changed": smoothed.changed,
+        "outputs": "smooth/",
+    }
+
+
+def _sysid_summary(ry: dict, source: str) -> dict:
+    return {
+        "source": source,
+        "K": ry["K"],
+        "f_min": ry["f_min"],
+        "M": ry["M"],
+        "changes": ry["changes"],
+        "ar_coef": ry["spatial_model"]["ar_coef"],
+        "outputs": "sysid/",
+    }
 
 
 def _track_summary(rt: dict, used: Config) -> dict:

@@ -101,7 +101,7 @@ def track_sequence(
         raise PfsegError(
             "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
         )
-    timings = {}
+    timings: dict[str, float | dict] = {}
     t0 = time.perf_counter()
     keys = initial_masks(
         init, sequence, point=point, auto_iterations=config.init.auto_iterations, min_area=config.init.min_area

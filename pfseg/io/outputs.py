@@ -27,7 +27,7 @@ def read_track_report(track_out: Path):
             f"{str(track_out)!r} is not a pfseg track output (no report.json); give the folder `pfseg track -o` wrote"
         )
     try:
-        report = json.loads(report_path.read_text())
+        report = json.loads(report_path.read_text(encoding="utf-8"))
         particles = (report.get("outputs") or {}).get("particles")
         method = report["method"]
     except (ValueError, KeyError, AttributeError) as exc:

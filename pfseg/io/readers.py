@@ -137,7 +137,10 @@ def to_grey(arr: np.ndarray, name: str) -> np.ndarray:
         channels = arr.shape[-1]
         arr = arr.astype(np.float64)
         if channels in (3, 4):
-            arr = arr[..., 0] * 0.2125 + arr[..., 1] * 0.7154 + arr[..., 2] * 0.0721
+            from skimage.color import rgb2gray
+
+            # float input keeps its intensity units (an integer image would be rescaled to [0, 1]); alpha ignored
+            arr = rgb2gray(arr[..., :3])
         else:
             arr = arr[..., 0]
     if arr.ndim != 2:

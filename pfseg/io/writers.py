@@ -130,6 +130,6 @@ def contours_document(masks, geometry: Geometry, n_points=0) -> dict:
 
 def write_json(path: Path, doc: dict):
     """``doc`` as indented JSON, streamed to the file (a long sequence's contours would be a string of 100s of MB)."""
-    with open(path, "w") as f:
+    with open(path, "w", encoding="utf-8") as f:
         json.dump(doc, f, indent=1, allow_nan=False)
         f.write("\n")

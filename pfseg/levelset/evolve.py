@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from . import kernels
@@ -70,6 +72,57 @@ def evolve(
         The evolved level set, a signed distance within ``max(band_width, flow.stats_band + 1)``
         of its zero level and clamped beyond.
     """
+    a = _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
+                  reinit_start, hold)  # fmt: skip
+    if flow.stats == "fixed":
+        # the means never change: the whole evolution is one compiled call, free of the GIL
+        c_in, c_out, spread = region_stats(a.image, a.phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
+        return kernels.evolve_fixed(
+            a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
+            flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
+            int(iterations), int(reinit_every), float(speck_area),
+        )  # fmt: skip
+    return _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area)
+
+
+def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area):
+    """:func:`evolve` with region means measured again at every reinitialisation."""
+    phi = a.phi
+    done = 0
+    while done < iterations:
+        rows, cols = band_indices(phi, band_width)
+        if len(rows) == 0:
+            break
+        c_in, c_out, spread = region_stats(a.image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
+        steps = min(reinit_every, iterations - done)
+        kernels.band_steps(
+            phi, a.image, *a.edges, rows, cols, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge,
+            flow.mu, flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, a.reach, steps,
+        )  # fmt: skip
+        done += steps
+        phi = np.ascontiguousarray(reinitialise(phi, a.reach))
+    return drop_specks(phi, speck_area, a.reach) if speck_area > 0 else phi
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """An evolution's arrays as the kernels take them, checked, and its effective time step and reach."""
+
+    image: np.ndarray
+    phi: np.ndarray  # a C-contiguous copy: the caller's array is never changed
+    edges: tuple  # (g, g_r, g_c), placeholders without an edge term
+    code: int  # the potential's kernel code
+    dt: float
+    reach: float
+    anchor: np.ndarray
+    hold: np.ndarray
+
+
+def _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
+              reinit_start, hold) -> _Inputs:  # fmt: skip
+    """Validate :func:`evolve`'s arguments and put them in the form its kernels take."""
     image = np.ascontiguousarray(image, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     if image.ndim != 2 or image.shape != phi.shape:
@@ -83,7 +136,6 @@ def evolve(
         g, g_r, g_c = edges if edges is not None else edge_map(image, flow.edge_sigma, flow.edge_lambda)
     else:
         g = g_r = g_c = np.zeros((1, 1))
-    code = kernels.POTENTIAL_CODES[flow.potential]
     # The curvature term is a diffusion: keep dt * weight under the explicit-scheme limit.
     diffusion = flow.mu + flow.w_edge
     dt = min(dt, 0.25 / diffusion) if diffusion > 0 else dt
@@ -91,7 +143,7 @@ def evolve(
     reach = max(band_width, flow.stats_band + 1.0)
     if reinit_start:
         phi = reinitialise(phi, reach)
-    phi = np.array(phi, dtype=np.float64, order="C")  # a copy: the caller's array is never changed
+    phi = np.array(phi, dtype=np.float64, order="C")
     if anchor_weight <= 0:
         anchor = np.zeros((1, 1))
     elif anchor is None:
@@ -106,67 +158,4 @@ def evolve(
         hold = np.ascontiguousarray(hold, dtype=np.uint8)
         if hold.shape != phi.shape:
             raise ValueError(f"hold must have the shape of phi {phi.shape}, got {hold.shape}")
-    if flow.stats == "fixed":
-        # the means never change: the whole evolution is one compiled call, free of the GIL
-        c_in, c_out, spread = region_stats(image, phi, flow)
-        scale, norm = potential_scale(flow, c_in, c_out, spread)
-        return kernels.evolve_fixed(
-            phi,
-            image,
-            g,
-            g_r,
-            g_c,
-            c_in,
-            c_out,
-            code,
-            scale,
-            norm,
-            flow.w_region,
-            flow.w_edge,
-            flow.mu,
-            flow.balloon,
-            anchor,
-            float(anchor_weight),
-            hold,
-            dt,
-            float(band_width),
-            float(reach),
-            int(iterations),
-            int(reinit_every),
-            float(speck_area),
-        )
-    done = 0
-    while done < iterations:
-        rows, cols = band_indices(phi, band_width)
-        if len(rows) == 0:
-            break
-        c_in, c_out, spread = region_stats(image, phi, flow)
-        scale, norm = potential_scale(flow, c_in, c_out, spread)
-        steps = min(reinit_every, iterations - done)
-        kernels.band_steps(
-            phi,
-            image,
-            g,
-            g_r,
-            g_c,
-            rows,
-            cols,
-            c_in,
-            c_out,
-            code,
-            scale,
-            norm,
-            flow.w_region,
-            flow.w_edge,
-            flow.mu,
-            flow.balloon,
-            anchor,
-            float(anchor_weight),
-            hold,
-            dt,
-            reach,
-            steps,
-        )
-        done += steps
-        phi = np.ascontiguousarray(reinitialise(phi, reach))
-    return drop_specks(phi, speck_area, reach) if speck_area > 0 else phi
+    return _Inputs(image, phi, (g, g_r, g_c), kernels.POTENTIAL_CODES[flow.potential], dt, reach, anchor, hold)

@@ -31,15 +31,6 @@ def sdf_from_mask(mask):
     return np.where(mask, -(inside - 0.5), outside - 0.5)
 
 
-def _pack_polygons(polygons):
-    polys = [np.asarray(p, dtype=np.float64) for p in polygons]
-    for p in polys:
-        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3:
-            raise ValueError(f"each polygon must be (P, 2) with P >= 3, got shape {p.shape}")
-    starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
-    return np.ascontiguousarray(np.vstack(polys)), starts
-
-
 def sdf_from_polygons(polygons, shape):
     """Signed distance to closed polygons on a full grid (even-odd inside rule).
 
@@ -55,8 +46,8 @@ def sdf_from_polygons(polygons, shape):
     """
     if len(polygons) == 0:
         raise ValueError("need at least one polygon")
-    points, starts = _pack_polygons(polygons)
-    return kernels.polygon_sdf_dense(points, starts, int(shape[0]), int(shape[1]))
+    # exact everywhere: the band's distance out to the frame's diagonal
+    return band_sdf_from_polygons(polygons, shape, float(np.hypot(*shape)) + 1.0)
 
 
 def band_sdf_from_polygons(polygons, shape, width, origin=(0.0, 0.0)):

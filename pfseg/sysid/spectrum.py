@@ -28,6 +28,11 @@ def power_spectrum(signal, segments=1):
     ``segments`` > 1 averages Welch periodograms of that many half-overlapping
     Hann-windowed pieces of each contour instead (smoother, coarser).
     Returns (freq (H,) cycles per point, power (H,)) with power summed over +k and -k.
+
+    Written with NumPy's FFT rather than ``scipy.signal``: a contour is
+    periodic, so its Welch pieces wrap around its start (``scipy.signal.welch``
+    does not wrap), the plain periodogram is one FFT line, and importing
+    ``scipy.signal`` costs 0.3-1.0 s (``python -X importtime``).
     """
     signal = np.atleast_2d(signal)
     T, M = signal.shape

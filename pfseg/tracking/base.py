@@ -23,8 +23,8 @@ class FrameResult:
     mask: np.ndarray
     energy: float
     is_key: bool
-    source: int | None
-    seconds: float
+    source: int | None = None  # the frame it was tracked from; set by run_schedule
+    seconds: float = 0.0  # time of its step; set by run_schedule
     extra: dict = field(default_factory=dict)
     probability: np.ndarray | None = None  # (M, N) uint8, 0-255: the weighted share of particles covering a pixel
 

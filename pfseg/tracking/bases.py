@@ -92,14 +92,8 @@ def contour_parametrisation(phi, reach):
 
 @lru_cache(maxsize=32)
 def _periodic_second_derivatives(K):
-    """(K, K) matrix taking knot values to the second derivatives of their periodic cubic spline."""
-    h = 1.0 / K
-    A = np.zeros((K, K))
-    D = np.zeros((K, K))
-    for k in range(K):
-        A[k, [k - 1, k, (k + 1) % K]] += [h / 6, 2 * h / 3, h / 6]
-        D[k, [k - 1, k, (k + 1) % K]] += [1 / h, -2 / h, 1 / h]
-    return np.linalg.solve(A, D)
+    """(K, K) matrix taking knot values to the second derivatives of their periodic cubic spline (scipy's)."""
+    return np.ascontiguousarray(_spline_matrix(K).derivative(2)(np.arange(K) / K))
 
 
 def interpolant(knots, kind="spline"):

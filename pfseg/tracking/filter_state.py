@@ -129,8 +129,6 @@ def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float,
         mask=est.estimate < 0,
         energy=e["total"],
         is_key=False,
-        source=None,
-        seconds=0.0,
         probability=p.work.window.paste(est.probability, frame_shape, 0),
         extra={
             "ess": round(ess, 3),

@@ -209,8 +209,6 @@ class ParticleTracker(Tracker):
             mask=key_mask,
             energy=e["total"],
             is_key=True,
-            source=None,
-            seconds=0.0,
             extra={
                 "ess": float(self.n),
                 "modes": 1,

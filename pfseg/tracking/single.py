@@ -48,8 +48,6 @@ class SingleTracker(Tracker):
             mask=mask,
             energy=e["total"],
             is_key=is_key,
-            source=None,
-            seconds=0.0,
             extra={
                 "ess": 1.0,
                 "modes": 1,

@@ -17,7 +17,7 @@ Grouped by concern: :mod:`.measures`, :mod:`.distance`, :mod:`.contours`, :mod:`
 from .band import apply_update, band_speed, band_steps, curvature_at, evolve_fixed
 from .components import fill_isolated, flip_specks, speck_pixels, unsupported_components
 from .contours import arclength_segments, zero_contours, zero_segments
-from .distance import band_distance, band_distance_values, band_of, fill_polygons, polygon_sdf_dense, signed_distance
+from .distance import band_distance, band_distance_values, band_of, fill_polygons, signed_distance
 from .interpolants import interpolant_values, periodic_spline_values, trigonometric_values
 from .measures import (
     LECLERC,
@@ -61,7 +61,6 @@ __all__ = [
     "length_and_edge",
     "moved_level_set",
     "periodic_spline_values",
-    "polygon_sdf_dense",
     "region_box",
     "region_energy",
     "region_moments",

@@ -103,29 +103,9 @@ def apply_update(phi, rows, cols, speed, dt, clamp):
 
 @njit(cache=True, nogil=True)
 def band_steps(
-    phi,
-    image,
-    g,
-    g_r,
-    g_c,
-    rows,
-    cols,
-    c_in,
-    c_out,
-    potential,
-    scale,
-    norm,
-    w_region,
-    w_edge,
-    mu,
-    balloon,
-    anchor,
-    anchor_weight,
-    hold,
-    dt,
-    clamp,
-    n_steps,
-):
+    phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon, anchor,
+    anchor_weight, hold, dt, clamp, n_steps,
+):  # fmt: skip
     """``n_steps`` explicit steps of :func:`band_speed` + :func:`apply_update` on one band, in place.
 
     One call instead of 2 * n_steps from Python: no interpreter work and no
@@ -173,30 +153,9 @@ def band_steps(
 
 @njit(cache=True, nogil=True)
 def evolve_fixed(
-    phi,
-    image,
-    g,
-    g_r,
-    g_c,
-    c_in,
-    c_out,
-    potential,
-    scale,
-    norm,
-    w_region,
-    w_edge,
-    mu,
-    balloon,
-    anchor,
-    anchor_weight,
-    hold,
-    dt,
-    band_width,
-    reach,
-    iterations,
-    reinit_every,
-    speck_area,
-):
+    phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon, anchor,
+    anchor_weight, hold, dt, band_width, reach, iterations, reinit_every, speck_area,
+):  # fmt: skip
     """A whole narrow-band evolution with fixed region means, in one call (no GIL, no interpreter).
 
     ``reinit_every`` steps of :func:`band_steps` on the band |phi| < band_width,
@@ -217,29 +176,9 @@ def evolve_fixed(
             break
         steps = min(reinit_every, iterations - done)
         band_steps(
-            phi,
-            image,
-            g,
-            g_r,
-            g_c,
-            rows,
-            cols,
-            c_in,
-            c_out,
-            potential,
-            scale,
-            norm,
-            w_region,
-            w_edge,
-            mu,
-            balloon,
-            anchor,
-            anchor_weight,
-            hold,
-            dt,
-            reach,
-            steps,
-        )
+            phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon,
+            anchor, anchor_weight, hold, dt, reach, steps,
+        )  # fmt: skip
         done += steps
         if done < iterations:
             phi = signed_distance(phi, inner)

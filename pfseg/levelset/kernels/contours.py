@@ -147,17 +147,8 @@ def _other(slot0, slot1, edge, seg):
 
 
 @njit(cache=True, nogil=True)
-def zero_contours(phi, level):
-    """Marching-squares segments of the ``level`` set chained into polylines.
-
-    Returns ``points`` (P, 2) of row/column vertices of all polylines
-    concatenated, ``starts`` (C + 1,) the offset of each, and ``closed`` (C,).
-    Closed polylines repeat their first vertex at the end; open ones end on
-    the grid border.  Every polyline is oriented with the region below
-    ``level`` on its left (in row/column coordinates), like scikit-image's
-    ``find_contours`` with its defaults; saddles pair corners as
-    :func:`zero_segments` does.
-    """
+def _segment_table(phi, level):
+    """Every marching-squares segment: its cell, type and two edge ids, and per edge the (up to) two segments on it."""
     m, n = phi.shape
     cells = _crossing_cells(phi, level)
     count = cells.shape[0]
@@ -185,6 +176,51 @@ def zero_contours(phi, level):
                 else:
                     slot1[e] = S
             S += 1
+    return seg_cell[:S], seg_type[:S], seg_edge[:S], slot0, slot1
+
+
+@njit(cache=True, nogil=True)
+def _chain_start(s0, slot0, slot1, seg_edge):
+    """Where the chain through segment ``s0`` starts: (segment, its entry end, closed)."""
+    # walk back through end 0 to the free end of an open chain, or round to s0
+    s = s0
+    k_out = 0
+    while True:
+        nxt = _other(slot0, slot1, seg_edge[s, k_out], s)
+        if nxt == -1:
+            return s, k_out, False
+        if nxt == s0:
+            return s0, 0, True
+        k_out = 1 if seg_edge[nxt, 0] == seg_edge[s, k_out] else 0
+        s = nxt
+
+
+@njit(cache=True, nogil=True)
+def _reverse(points, lo, hi):
+    while lo < hi:
+        for d in range(2):
+            tmp = points[lo, d]
+            points[lo, d] = points[hi, d]
+            points[hi, d] = tmp
+        lo += 1
+        hi -= 1
+
+
+@njit(cache=True, nogil=True)
+def zero_contours(phi, level):
+    """Marching-squares segments of the ``level`` set chained into polylines.
+
+    Returns ``points`` (P, 2) of row/column vertices of all polylines
+    concatenated, ``starts`` (C + 1,) the offset of each, and ``closed`` (C,).
+    Closed polylines repeat their first vertex at the end; open ones end on
+    the grid border.  Every polyline is oriented with the region below
+    ``level`` on its left (in row/column coordinates), like scikit-image's
+    ``find_contours`` with its defaults; saddles pair corners as
+    :func:`zero_segments` does.
+    """
+    n = phi.shape[1]
+    seg_cell, seg_type, seg_edge, slot0, slot1 = _segment_table(phi, level)
+    S = seg_cell.shape[0]
     visited = np.zeros(S, dtype=np.bool_)
     points = np.empty((2 * S, 2))
     starts = np.empty(S + 1, dtype=np.int64)
@@ -194,23 +230,7 @@ def zero_contours(phi, level):
     for s0 in range(S):
         if visited[s0]:
             continue
-        # walk back through end 0 to the free end of an open chain, or round to s0
-        s = s0
-        k_out = 0
-        is_closed = False
-        while True:
-            nxt = _other(slot0, slot1, seg_edge[s, k_out], s)
-            if nxt == -1:
-                break
-            if nxt == s0:
-                is_closed = True
-                break
-            k_out = 1 if seg_edge[nxt, 0] == seg_edge[s, k_out] else 0
-            s = nxt
-        if is_closed:
-            s, k_in = s0, 0
-        else:
-            s, k_in = s, k_out
+        s, k_in, is_closed = _chain_start(s0, slot0, slot1, seg_edge)
         begin = P
         best_len = -1.0
         best_cross = 0.0
@@ -243,15 +263,7 @@ def zero_contours(phi, level):
             k_in = 0 if seg_edge[nxt, 0] == e else 1
             s = nxt
         if best_cross < 0.0:
-            lo = begin
-            hi = P - 1
-            while lo < hi:
-                for d in range(2):
-                    tmp = points[lo, d]
-                    points[lo, d] = points[hi, d]
-                    points[hi, d] = tmp
-                lo += 1
-                hi -= 1
+            _reverse(points, begin, P - 1)
         starts[C] = begin
         closed[C] = is_closed
         C += 1

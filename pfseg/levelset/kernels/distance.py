@@ -13,57 +13,6 @@ from .contours import zero_segments
 
 
 @njit(cache=True, nogil=True)
-def _closest_on_segment(pr, pc, ar, ac, br, bc):
-    """Distance from (pr, pc) to segment a-b and the parameter t in [0, 1] of the closest point."""
-    dr = br - ar
-    dc = bc - ac
-    length2 = dr * dr + dc * dc
-    t = 0.0
-    if length2 > 0.0:
-        t = ((pr - ar) * dr + (pc - ac) * dc) / length2
-        t = min(1.0, max(0.0, t))
-    er = pr - (ar + t * dr)
-    ec = pc - (ac + t * dc)
-    return math.sqrt(er * er + ec * ec), t
-
-
-@njit(cache=True)
-def polygon_sdf_dense(points, starts, shape_r, shape_c):
-    """Signed distance to a set of closed polygons on a full grid.
-
-    ``points`` is (P, 2) row/column vertices of all polygons concatenated,
-    ``starts`` (n_polygons + 1,) the offsets of each polygon in ``points``.
-    Inside is decided by the even-odd rule over all polygons, so a polygon
-    inside another makes a hole.
-    """
-    out = np.empty((shape_r, shape_c))
-    n_poly = starts.shape[0] - 1
-    for i in range(shape_r):
-        for j in range(shape_c):
-            best = np.inf
-            inside = False
-            for p in range(n_poly):
-                a = starts[p]
-                b = starts[p + 1]
-                n = b - a
-                for k in range(n):
-                    ar = points[a + k, 0]
-                    ac = points[a + k, 1]
-                    br = points[a + (k + 1) % n, 0]
-                    bc = points[a + (k + 1) % n, 1]
-                    d = _closest_on_segment(i, j, ar, ac, br, bc)[0]
-                    if d < best:
-                        best = d
-                    # crossing number along +column from (i, j)
-                    if (ar > i) != (br > i):
-                        cross = ac + (i - ar) * (bc - ac) / (br - ar)
-                        if j < cross:
-                            inside = not inside
-            out[i, j] = -best if inside else best
-    return out
-
-
-@njit(cache=True, nogil=True)
 def _segment_box(ar, ac, br, bc, w, shape_r, shape_c):
     """Pixel rows and columns (inclusive) within ``w`` of a segment's bounding box, clipped to the grid."""
     r_lo = max(0, int(math.floor(min(ar, br))) - w)

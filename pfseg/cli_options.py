@@ -1,0 +1,75 @@
+"""The options every pfseg command shares, and what main() hands the commands (click's context object).
+
+Like rasterio's ``rio`` options module: one decorator per group of options,
+so every command spells them the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import shlex
+import sys
+
+import click
+
+
+@dataclasses.dataclass
+class Invocation:
+    """What main() was called with and what the parsed options asked of it (click's context object)."""
+
+    argv: list
+    debug: bool = False
+
+
+def command_line() -> str:
+    """The command as the user typed it, for the reports (main's argv, not the process's)."""
+    ctx = click.get_current_context()
+    if isinstance(ctx.obj, Invocation):
+        return shlex.join(["pfseg", *ctx.obj.argv])
+    return ctx.command_path
+
+
+def config_options(fn):
+    """-c FILE and repeatable --set section.key=value, shared by every command that takes a config."""
+    fn = click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="SECTION.KEY=VALUE",
+        help="Override one config key, e.g. --set levelset.iterations=60 (repeatable).",
+    )(fn)
+    fn = click.option(
+        "-c",
+        "--config",
+        "config_path",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="YAML config file (see configs/); defaults apply to keys it leaves out.",
+    )(fn)
+    return fn
+
+
+def _remember_debug(ctx, param, value):
+    # read by main() when a command fails, after click has parsed the option (not searched for in argv)
+    if value and isinstance(ctx.obj, Invocation):
+        ctx.obj.debug = True
+
+
+def run_options(fn):
+    fn = click.option(
+        "--debug", is_flag=True, expose_value=False, callback=_remember_debug, help="Show a traceback on errors."
+    )(fn)
+    fn = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(fn)
+    return fn
+
+
+@contextlib.contextmanager
+def progress(total, quiet):
+    """A tqdm bar on stderr, drawn only on a terminal and without --quiet."""
+    from tqdm import tqdm
+
+    with tqdm(
+        total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True
+    ) as bar:
+        yield bar
