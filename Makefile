@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,10 @@ bench-sysid: $(VENV)/.installed-test
 # the configuration reference, generated from the schema (tests/test_docs.py fails when it is stale)
 docs: $(VENV)/.installed
 	$(BIN)/pfseg config show --schema --markdown > docs/configuration.md
+
+# numba's first-run compile time and the run after it (the README's figure)
+bench-compile: $(VENV)/.installed
+	$(BIN)/python -m benchmarks.compile_time --markdown benchmarks/compile.md
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md

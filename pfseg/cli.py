@@ -14,9 +14,11 @@ import yaml
 
 from . import __version__
 from .cli_options import Invocation, command_line, config_options, progress, run_options
-from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown
+from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown, updated
 from .errors import PfsegError
+from .reports import LOST_SHOWN
 from .smc import BACKWARD
+from .stages import CHANGED_DICE
 from .tracking import TRACKERS
 
 
@@ -84,16 +86,10 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
     """
     from .pipeline import track as run_track
 
-    extra = list(overrides)
-    if method:
-        extra.append(f"tracker.method={method}")
-    if axis:
-        extra.append(f"input.axis={axis}")
-    if series:
-        extra.append(f"input.series={series!r}")
-    if window:
-        extra.append(f"input.window=[{window}]")
-    config = load_config(config_path, extra)
+    config = load_config(config_path, overrides)
+    # the options win over -c and --set, and are checked as config values are
+    config = updated(config, "tracker", method=method)
+    config = updated(config, "input", axis=axis, series=series, window=None if window is None else _pair(window))
     report = run_track(
         input_path,
         init,
@@ -167,16 +163,17 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
         command=command_line(),
     )
     if not quiet:
-        changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < 0.95]
+        changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
         click.echo(
             f"smoothed {len(report['frames'])} frames ({report['smoother']['method']}, "
             f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
             f"mean Dice tracked vs smoothed {report['mean_dice_tracked_vs_smoothed']:.3f}; outputs in {out}/"
         )
         if changed:
-            shown = ", ".join(str(t) for t in changed[:20]) + (", ..." if len(changed) > 20 else "")
+            shown = ", ".join(str(t) for t in changed[:LOST_SHOWN]) + (", ..." if len(changed) > LOST_SHOWN else "")
             click.echo(
-                f"note: smoothing changed {len(changed)} frame(s) by more than 5 % (Dice < 0.95): {shown}", err=True
+                f"note: smoothing changed {len(changed)} frame(s) (Dice with the track < {CHANGED_DICE}): {shown}",
+                err=True,
             )
         for w in report["warnings"]:
             click.echo(f"warning: {w}", err=True)
@@ -418,6 +415,15 @@ def config_show(config_path, overrides, schema, markdown):
         click.echo(schema_markdown() if markdown else describe_schema())
         return
     click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
+
+
+def _pair(text: str):
+    """``LO,HI`` as numbers where they are numbers (the config check names what is wrong otherwise)."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        return [float(p) for p in parts]
+    except ValueError:
+        return text
 
 
 def one_line(exc) -> str:

@@ -319,6 +319,25 @@ def _build_section(name: str, values: dict) -> Any:
     return cls(**kwargs)
 
 
+def updated(config: Config, section: str, **values) -> Config:
+    """``config`` with keys of one section replaced, each checked as a config file's value would be.
+
+    Values that are None are left as they are (an option the user did not give).
+    """
+    if section not in SECTIONS:
+        raise PfsegError(f"{section}: unknown config section; allowed sections are {', '.join(SECTIONS)}")
+    cls = SECTIONS[section]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    changes = {}
+    for key, value in values.items():
+        if value is None:
+            continue
+        if key not in fields:
+            raise PfsegError(f"{section}.{key}: unknown key; allowed keys are {', '.join(fields)}")
+        changes[key] = coerce_field(cls, fields[key], value, f"{section}.{key}")
+    return dataclasses.replace(config, **{section: dataclasses.replace(getattr(config, section), **changes)})
+
+
 def config_from_dict(data: dict | None) -> Config:
     """Validate a nested mapping (as read from YAML) into a :class:`Config`."""
     data = {} if data is None else data

@@ -8,13 +8,12 @@ loader in front that rebuilds their inputs from the files.
 
 from __future__ import annotations
 
-import dataclasses
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import Config, SmootherConfig, coerce_field
+from .config import Config, SmootherConfig, updated
 from .errors import PfsegError
 from .init import initial_masks
 from .io.readers import Sequence
@@ -188,9 +187,4 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
 
 def with_smoother(config: Config, trajectories=None, seed=None, method=None) -> Config:
     """``config`` with the given smoother settings (None keeps the config's); values checked as the config's are."""
-    fields = {f.name: f for f in dataclasses.fields(SmootherConfig)}
-    changes = {}
-    for name, value in (("trajectories", trajectories), ("seed", seed), ("method", method)):
-        if value is not None:
-            changes[name] = coerce_field(SmootherConfig, fields[name], value, f"smoother.{name}")
-    return replace(config, smoother=replace(config.smoother, **changes))
+    return updated(config, "smoother", trajectories=trajectories, seed=seed, method=method)

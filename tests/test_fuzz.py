@@ -170,6 +170,7 @@ def test_polygons_of_any_shape_through_the_level_set_conversions(polys):
             assert out.shape == (16, 2) and np.isfinite(out).all()
         except ValueError:
             pass
-    points_, normals, s, ds, following, area, centre = prepared_contour(arrays)
+    c = prepared_contour(arrays)
+    points_, normals, s, following, area = c.points, c.normals, c.s, c.following, c.area
     assert np.isfinite(points_).all() and np.isfinite(normals).all() and np.isfinite(area)
     assert len(following) == len(points_) and ((s >= 0) & (s <= 1)).all()

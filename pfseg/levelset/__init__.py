@@ -4,7 +4,7 @@ Knows nothing of configs, files or random generators.
 """
 
 from .contour import closed_length, extract_contours, mask_polygons, polygon_area, resample_closed
-from .energy import STATS_MODES, Flow, edge_map, energy, means_and_spread, region_stats
+from .energy import STATS_MODES, Flow, edge_map, edges_for, energy, means_and_spread, region_stats
 from .evolve import evolve
 from .kernels import POTENTIAL_CODES
 from .sdf import area_preserving, band_sdf_from_polygons, drop_specks, reinitialise, sdf_from_mask, sdf_from_polygons
@@ -20,6 +20,7 @@ __all__ = [
     "STATS_MODES",
     "closed_length",
     "edge_map",
+    "edges_for",
     "energy",
     "evolve",
     "extract_contours",

@@ -87,6 +87,11 @@ def edge_map(image, sigma, lam):
     return g, np.ascontiguousarray(g_r), np.ascontiguousarray(g_c)
 
 
+def edges_for(image, flow: Flow):
+    """The :func:`edge_map` of ``image`` the flow's edge term needs, or None when it has none."""
+    return edge_map(image, flow.edge_sigma, flow.edge_lambda) if flow.w_edge > 0 else None
+
+
 def region_stats(image, phi, flow: Flow):
     """(c_in, c_out, spread) under the flow's statistics mode.
 

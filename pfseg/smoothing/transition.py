@@ -17,6 +17,8 @@ one compiled pass over N^2 contours of points, not N^2 level-set moves.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..levelset import kernels
@@ -29,7 +31,20 @@ from .kernels import predicted_residuals
 DISTANCE_CAP = 6.0
 
 
-def prepared_contour(polygons):
+@dataclass(frozen=True)
+class PreparedContour:
+    """One particle's contour as the transition density reads it (P vertices over all its polygons)."""
+
+    points: np.ndarray  # (P, 2)
+    normals: np.ndarray  # (P, 2) outward, unit length
+    s: np.ndarray  # (P,) arclength parameter in [0, 1)
+    ds: np.ndarray  # (P,) arclength weight of each vertex
+    following: np.ndarray  # (P,) index of each vertex's successor in its polygon
+    area: float  # the region's area (shoelace)
+    centre: np.ndarray  # (2,) the region's centroid
+
+
+def prepared_contour(polygons) -> PreparedContour:
     """One particle's polygons ordered as :class:`~pfseg.tracking.bases.DeformBasis` parametrises them.
 
     Components longest first, each from its top-most (then left-most)
@@ -39,16 +54,12 @@ def prepared_contour(polygons):
 
     Returns
     -------
-    points, normals : (P, 2) ndarrays (normals outward, unit length)
-    s, ds : (P,) arclength parameter and arclength weight of each vertex
-    following : (P,) index of each vertex's successor in its polygon
-    area : float, the region's area (shoelace)
-    centre : (2,) the region's centroid
+    PreparedContour
     """
     comps = [np.asarray(p, dtype=float) for p in polygons if len(p) >= 3]
     if not comps:
         empty = np.empty((0, 2))
-        return empty, empty, np.empty(0), np.empty(0), np.empty(0, np.int64), 0.0, np.zeros(2)
+        return PreparedContour(empty, empty, np.empty(0), np.empty(0), np.empty(0, np.int64), 0.0, np.zeros(2))
     lengths = [np.hypot(*(np.roll(c, -1, axis=0) - c).T).sum() for c in comps]
     comps = [comps[k] for k in np.argsort(-np.asarray(lengths), kind="stable")]
     pts, nrm, s, ds, nxt = [], [], [], [], []
@@ -79,7 +90,7 @@ def prepared_contour(polygons):
         cr = ((points[:, 0] + points[following, 0]) * area_terms).sum() / (6 * area)
         cc = ((points[:, 1] + points[following, 1]) * area_terms).sum() / (6 * area)
         centre = np.array([cr, cc])
-    return (
+    return PreparedContour(
         np.ascontiguousarray(points),
         np.ascontiguousarray(np.vstack(nrm)),
         np.concatenate(s) / max(start, 1e-12),
@@ -98,15 +109,15 @@ class FrameContours:
         self.polygons = [frame.polygons(i) for i in range(n)]
         prepared = [prepared_contour(p) for p in self.polygons]
         self.n = n
-        self.points = np.vstack([p[0] for p in prepared])
-        self.normals = np.vstack([p[1] for p in prepared])
-        self.s = np.concatenate([p[2] for p in prepared])
-        self.ds = np.concatenate([p[3] for p in prepared])
-        sizes = np.array([len(p[0]) for p in prepared])
+        self.points = np.vstack([p.points for p in prepared])
+        self.normals = np.vstack([p.normals for p in prepared])
+        self.s = np.concatenate([p.s for p in prepared])
+        self.ds = np.concatenate([p.ds for p in prepared])
+        sizes = np.array([len(p.points) for p in prepared])
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self.following = np.concatenate([p[4] + o for p, o in zip(prepared, self.offsets[:-1])]).astype(np.int64)
-        self.areas = np.array([p[5] for p in prepared])
-        self.centres = np.array([p[6] for p in prepared])
+        self.following = np.concatenate([p.following + o for p, o in zip(prepared, self.offsets[:-1])]).astype(np.int64)
+        self.areas = np.array([p.area for p in prepared])
+        self.centres = np.array([p.centre for p in prepared])
         self.index = int(frame.index)
         self.states = np.asarray(frame.states, dtype=float)
         self.log_weights = np.asarray(frame.log_weights, dtype=float)

@@ -44,7 +44,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import area_preserving, edge_map, energy, kernels, region_stats, reinitialise, sdf_from_mask
+from ..levelset import area_preserving, edges_for, energy, kernels, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import (
     UNEXPLAINED_REACH,
     evidence,
@@ -117,8 +117,7 @@ class ParticleTracker(Tracker):
         return list(self.pool.map(fn, items))
 
     def _edges(self, image):
-        f = self.base_flow
-        return edge_map(image, f.edge_sigma, f.edge_lambda) if f.w_edge > 0 else None
+        return edges_for(image, self.base_flow)
 
     def _frame_flow(self, image, state_flow, estimate):
         """The flow of this frame: every particle shares the region means."""

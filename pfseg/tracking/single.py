@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import edge_map, energy, evolve, means_and_spread, sdf_from_mask
+from ..levelset import edges_for, energy, evolve, means_and_spread, sdf_from_mask
 from .base import FrameResult, Tracker, flow_from_config
 
 
@@ -37,8 +37,7 @@ class SingleTracker(Tracker):
         self.flow = flow_from_config(config, fixed_means=(0.0, 1.0))
 
     def _edges(self, image):
-        f = self.flow
-        return edge_map(image, f.edge_sigma, f.edge_lambda) if f.w_edge > 0 else None
+        return edges_for(image, self.flow)
 
     def _result(self, index, image, phi, flow, is_key, edges):
         e = energy(image, phi, flow, edges=edges)

@@ -18,7 +18,8 @@ def polygons_of(mask):
 
 def test_prepared_contour_area_normals_and_parameter():
     ring = disk((60, 60), 30, 30, 15) & ~disk((60, 60), 30, 30, 6)  # a hole: two polygons
-    points, normals, s, ds, following, area, centre = prepared_contour(polygons_of(ring))
+    c = prepared_contour(polygons_of(ring))
+    points, normals, s, ds, following, area, centre = c.points, c.normals, c.s, c.ds, c.following, c.area, c.centre
     assert area == pytest.approx(ring.sum(), rel=0.02)
     np.testing.assert_allclose(centre, [30, 30], atol=0.05)
     from pfseg.levelset import closed_length

@@ -1,0 +1,56 @@
+"""First-run compile time of pfseg's numba kernels, and the run after it (`make bench-compile`).
+
+    python -m benchmarks.compile_time [--markdown FILE]
+
+Tracks the sample ventricle slab (12 slices) twice with ``pfseg track``,
+each in a fresh process whose numba cache is an empty temporary folder
+(``NUMBA_CACHE_DIR``) the first time and the one the first run filled the
+second time, and reports ``timings.compile`` and ``timings.track`` of each
+``report.json``.  The first is what a user waits for after installing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "sample_data"
+
+
+def timed_track(cache: Path, out: Path) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    cmd = [sys.executable, "-c", "from pfseg.entry import main; main()", "track",
+           str(SAMPLE / "colin27_ventricles.nii.gz"), "--init", str(SAMPLE / "colin27_ventricles_init.png"),
+           "-c", str(ROOT / "configs" / "mri.yaml"), "-o", str(out), "-q"]  # fmt: skip
+    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    return json.loads((out / "report.json").read_text(encoding="utf-8"))["timings"]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--markdown", type=Path, default=None)
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "numba"
+        first = timed_track(cache, Path(tmp) / "first")
+        second = timed_track(cache, Path(tmp) / "second")
+    lines = [
+        "| run | compile | track (12 slices) |",
+        "|---|---|---|",
+        f"| first, empty numba cache | {first['compile']:.1f} s | {first['track']:.1f} s |",
+        f"| second, cache filled | {second['compile']:.1f} s | {second['track']:.1f} s |",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        args.markdown.write_text(text + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
