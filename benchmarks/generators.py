@@ -64,6 +64,12 @@ KINDS = {
         "change": ("shrink", "split", "sliver"),
     },
     "i": {"title": "long sequence (drift would accumulate)", "n_frames": (150, 300)},
+    "j": {
+        "title": "illumination that changes: shade to light, flicker, a sweeping light spot, contrast reversal",
+        "gain_range": (0.35, 1.6),  # shade -> light: the multiplicative field's extremes along the path
+        "flicker": (0.0, 0.2),  # a global gain of 1 +- this, frame to frame
+        "spot_gain": (0.3, 1.0),  # a light spot's peak added gain
+    },
 }
 
 

@@ -215,6 +215,52 @@ def kind_h(rng):
     return plain_frames(scene, rng, truth), truth, {"change": change}
 
 
+def kind_j(rng):
+    """Illumination that changes along the path: one of four variants, drawn per seed.
+
+    ``shade``: a multiplicative field across the frame from ``gain_range[0]``
+    to ``gain_range[1]`` (the object moves through it); ``flicker``: a
+    global gain of 1 +- ``flicker`` per frame; ``spot``: a Gaussian light
+    spot sweeping past the object; ``reversal``: the object's contrast
+    against its surroundings changes sign half way along the path (the
+    background brightens past the object's level).
+    """
+    scene = draw_scene(rng, "j")
+    centres = path(rng, scene, _margin(scene))
+    truth = object_masks(scene, centres)
+    variant = str(rng.choice(["shade", "flicker", "spot", "reversal"]))
+    h, w = scene.shape
+    rr, cc = np.mgrid[:h, :w].astype(float)
+    angle = rng.uniform(0, 2 * np.pi)
+    across = ((rr - h / 2) * np.sin(angle) + (cc - w / 2) * np.cos(angle)) / (0.5 * np.hypot(h, w))  # in [-1, 1]
+    lo, hi = KINDS["j"]["gain_range"]
+    flicker = _draw(rng, "j", "flicker")
+    spot_gain = _draw(rng, "j", "spot_gain")
+    frames = []
+    for t, m in enumerate(truth):
+        base = scene.background + scene.contrast * m.astype(float)
+        if variant == "shade":
+            gain = lo + (hi - lo) * 0.5 * (1 + across)
+            img = base * gain
+        elif variant == "flicker":
+            img = base * (1 + flicker * rng.uniform(-1, 1))
+        elif variant == "spot":
+            u = t / max(scene.n_frames - 1, 1)
+            sr, sc = (
+                centres[0]
+                + (centres[-1] - centres[0]) * u
+                + 2 * scene.radius * np.array([np.sin(angle), np.cos(angle)])
+            )
+            img = base * (1 + spot_gain * np.exp(-((rr - sr) ** 2 + (cc - sc) ** 2) / (2 * (2 * scene.radius) ** 2)))
+        else:  # reversal: the background level moves from below the object's to above it (or the reverse)
+            u = t / max(scene.n_frames - 1, 1)
+            obj = scene.background + scene.contrast
+            bg = scene.background + 2 * scene.contrast * u
+            img = np.where(m, obj, bg)
+        frames.append(render(scene, rng, img))
+    return np.array(frames), truth, {"variant": variant}
+
+
 GENERATORS = {
     "a": kind_a,
     "b": kind_b,
@@ -225,6 +271,7 @@ GENERATORS = {
     "g": kind_g,
     "h": kind_h,
     "i": kind_i,
+    "j": kind_j,
 }
 
 

@@ -20,6 +20,9 @@ energy:
   presmooth: 1.0          # Gaussian std (px) of the frames the particles see (at most 1/3 of the key's inscribed radius)
   occlusion: neutral      # neutral (pixels beyond all the key frame showed count as neither inside nor outside) | none
   evidence: measured      # measured (image energy weighted by the key frame's smoothed CNR) | full
+  illumination: none      # none (region intensities as at the key frame) | field (a smooth field per region, refitted each frame)
+  illumination_degree: 2  # field: degree of the Legendre polynomials (0: gain and offset)
+  illumination_prior: 200.0  # field: pull towards the last frame's fields, pixels per coefficient
 levelset:
   iterations: 40
   band_width: 4.0

@@ -103,6 +103,23 @@ class EnergyConfig:
         ("measured", "full"),
         "particle trackers: weight of the image energy against the shape prior, from the key frame's smoothed contrast-to-noise ratio (measured), or always 1 (full)",
     )
+    illumination: str = _choice(
+        "none",
+        ("none", "field"),
+        "particle trackers: region intensities as they were at the key frame (none), or a smooth field per region (inside, outside) fitted each frame given the last estimate, the particles seeing the frame through it (field: shade, gain changes, bias fields, a contrast that reverses)",
+    )
+    illumination_degree: int = _num(
+        2,
+        0,
+        2,
+        "illumination: field: degree of the 2-D Legendre polynomials of each region's field (0: a gain and offset per frame)",
+    )
+    illumination_prior: float = _num(
+        200.0,
+        0.0,
+        1e9,
+        "illumination: field: how strongly a frame's fields are pulled to the last frame's, in pixels per coefficient (the random walk's ridge weight; 0 = refit freely)",
+    )
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..levelset.energy import Explained
+from ..levelset.illumination import Fields
 from ..smc import Weights
 from ..smc.css import GaussianMixture
 from .base import FrameResult
@@ -59,6 +60,8 @@ class FilterState:
     hidden: float = 0.0  # share of the estimate's outline an occluder hid
     slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
+    fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
+    contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
 
 
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise

@@ -50,7 +50,6 @@ from ..levelset.energy import (
     evidence,
     evidence_weight,
     explained_range,
-    neutralised,
     region_gain,
 )
 from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
@@ -69,6 +68,7 @@ from .filter_state import (
     after_estimate,
     step_result,
 )
+from .illumination import Illumination, predicted_motion
 from .motion import MAX_AREA_CHANGE, Persistence
 from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
@@ -77,6 +77,7 @@ from .regions import (
     distinct_modes,
     held_share,
     moved_without_specks,
+    neutral_frame,
     particle_polygons,
     presmooth_sigma,
     presmoothed,
@@ -105,6 +106,12 @@ class ParticleTracker(Tracker):
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
         self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.mode_tracking)
         self._history = ParticleHistory()
+        ec = config.energy
+        self.illumination = (
+            Illumination(ec.illumination_degree, ec.illumination_prior, ec.stats_band)
+            if ec.illumination == "field"
+            else None
+        )
 
     def make_basis(self):
         raise NotImplementedError
@@ -156,6 +163,10 @@ class ParticleTracker(Tracker):
         return KeyFlow(flow, w, cnr, sigma, explained)
 
     def start(self, index, image, mask):
+        fields, contrast = None, 1.0
+        if self.illumination is not None:
+            # the particles see every frame through its fields: the object at 1, its surroundings at 0
+            image, fields, contrast = self.illumination.key(image, mask)
         key = self._key_flow(image, mask)
         flow, w, cnr, sigma = key.flow, key.weight, key.cnr, key.presmooth
         image = presmoothed(image, sigma)
@@ -192,6 +203,8 @@ class ParticleTracker(Tracker):
             size=float(shape.area),
             motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
+            fields=fields,
+            contrast=contrast,
         )
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
@@ -310,17 +323,12 @@ class ParticleTracker(Tracker):
 
         return step_window(state.boxes, state.window, margin, frame_shape)
 
-    def _neutral(self, frame, flow, state):
-        """The frame with what the key frame did not show (an occluder) made neutral, and those pixels (uint8 or None).
-
-        There the hidden contour follows its prior (``energy.occlusion``).
-        """
-        if state.explained is None:
-            return frame, None
-        frame, hold = neutralised(frame, *flow.fixed_means, state.explained)
-        return frame, (hold.astype(np.uint8) if hold.any() else None)
-
     def step(self, index, image, state: FilterState):
+        fields = state.fields
+        if self.illumination is not None and fields is not None:
+            tc = self.config.tracker
+            motion = predicted_motion(state, self.basis.translation, tc.ar_coef, tc.translation_noise)
+            image, fields = self.illumination.step(image, state.estimate, fields, state.contrast, motion)
         image = presmoothed(image, state.presmooth)
         with self.timer("propose"):
             p = self._proposed(index, image, state)
@@ -342,7 +350,11 @@ class ParticleTracker(Tracker):
             # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
             est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
-        return new_state, step_result(index, image.shape, p, est, weights.ESS, resampled)
+        new_state.fields = fields
+        result = step_result(index, image.shape, p, est, weights.ESS, resampled)
+        if fields is not None:
+            result.extra["illumination"] = [round(float(x), 5) for x in fields.as_vector()]
+        return new_state, result
 
     def _proposed(self, index, image, state) -> Proposal:
         """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it."""
@@ -355,7 +367,7 @@ class ParticleTracker(Tracker):
         window = self._window(state, v, image.shape)
         rows, cols = window.slices
         frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-        frame, hold = self._neutral(frame, flow, state)
+        frame, hold = neutral_frame(frame, flow, state.explained)
         share = held_share(state.estimate, window, hold)
         # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an

@@ -11,6 +11,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..levelset import extract_contours, kernels, reinitialise, sdf_from_mask
+from ..levelset.energy import neutralised
 
 
 def mode_groups(regions, W, dice_same=0.9, areas=None):
@@ -153,3 +154,15 @@ def remembered_size(size, area, share):
     if size <= 0:
         return area
     return float(np.exp((1.0 - share) * np.log(area) + share * np.log(size)))
+
+
+def neutral_frame(frame, flow, explained):
+    """The frame with what the key frame did not show (an occluder) made neutral, and those pixels (uint8 or None).
+
+    There the hidden contour follows its prior (``energy.occlusion``); ``explained`` is the key frame's
+    :class:`~pfseg.levelset.energy.Explained` range, None when the occlusion handling is off.
+    """
+    if explained is None:
+        return frame, None
+    frame, hold = neutralised(frame, *flow.fixed_means, explained)
+    return frame, (hold.astype(np.uint8) if hold.any() else None)

@@ -1,0 +1,73 @@
+"""The illumination a particle tracker follows: region fields fitted each frame, the frame seen through them.
+
+``energy.illumination: field``: at a key frame the inside and outside fields
+(:mod:`pfseg.levelset.illumination`, 2-D Legendre polynomials on the whole
+frame's coordinates) are fitted given the outline; at every later frame
+they are fitted again given the last estimate, pulled towards the last
+frame's fields (slow Gauss-Markov dynamics: a random walk whose ridge
+weight is ``energy.illumination_prior`` pixels per coefficient), and the
+particles see the frame normalised by them, the object at 1 and its
+surroundings at 0.  Illumination changes slowly and, given a contour, its
+likelihood is unimodal (a least-squares fit), so it is estimated, not
+sampled: the mode-tracking half of PF-MT, once per frame for the cloud.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..levelset import sdf_from_mask
+from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalised_frame
+
+# besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
+UNCERTAIN_PX = 2.0
+
+
+@lru_cache(maxsize=4)
+def _basis(shape: tuple, degree: int) -> np.ndarray:
+    return legendre_basis(shape, degree)
+
+
+@dataclass(frozen=True)
+class Illumination:
+    """How the tracker follows the illumination: basis degree, the dynamics' ridge weight, the outside band."""
+
+    degree: int
+    prior_weight: float
+    band: float
+
+    def key(self, image, mask):
+        """(normalised key frame, its fields, the key contrast |a - b| at the region) from the outline."""
+        image = np.asarray(image, dtype=np.float64)
+        basis = _basis(image.shape, self.degree)
+        # the key outline is given, not predicted; the ridge towards its region means keeps the quadratic terms
+        # of a small region (nearly collinear over it) from running wild outside it
+        means = Fields.constant(float(image[mask].mean()), float(image[~np.asarray(mask, bool)].mean()), basis.shape[0])
+        fields = fit_fields(image, sdf_from_mask(mask), basis, self.band, prior=means, prior_weight=self.prior_weight)
+        a, b = fields.values(basis)
+        contrast = float(np.mean((a - b)[np.asarray(mask, bool)])) if np.any(mask) else 1.0
+        return normalised_frame(image, fields, basis, contrast), fields, contrast
+
+    def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0):
+        """(normalised frame, its fields): refitted given the last ``estimate`` (a level set), pulled to ``last``.
+
+        ``motion`` (pixels) is how far the object may have moved since: the
+        pixels that close to the last outline are left out of the fit.
+        """
+        image = np.asarray(image, dtype=np.float64)
+        basis = _basis(image.shape, self.degree)
+        margin = motion + UNCERTAIN_PX
+        fields = fit_fields(
+            image, estimate, basis, self.band, prior=last, prior_weight=self.prior_weight, margin=margin
+        )
+        return normalised_frame(image, fields, basis, contrast), fields
+
+
+def predicted_motion(state, translation: slice, ar_coef: float, translation_noise: float) -> float:
+    """How far (pixels) the object may have moved since the last frame: the cloud's weighted mean velocity
+    carried by the dynamics, plus twice their translation noise."""
+    drift = float(np.hypot(*(state.weights.W @ state.v[:, translation]))) * abs(ar_coef)
+    return drift + 2.0 * translation_noise
