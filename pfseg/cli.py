@@ -411,6 +411,8 @@ def config_show(config_path, overrides, schema, markdown):
     Example:
       pfseg config show -c configs/mri.yaml --set levelset.iterations=60
     """
+    if markdown and not schema:
+        raise click.UsageError("--markdown needs --schema")
     if schema:
         click.echo(schema_markdown() if markdown else describe_schema())
         return

@@ -10,6 +10,7 @@ and rejects unknown keys, wrong types and out-of-range values with a
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -292,6 +293,8 @@ def coerce_field(section_cls, fld, value, path: str):
         ):
             raise PfsegError(f"{path}: expected a pair of numbers [lo, hi], got {value!r}")
         lo, hi = float(value[0]), float(value[1])
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise PfsegError(f"{path}: expected finite numbers, got [{lo}, {hi}]")
         if not lo < hi:
             raise PfsegError(f"{path}: expected lo < hi, got [{lo}, {hi}]")
         if path.endswith("percentiles") and not (0.0 <= lo and hi <= 100.0):
@@ -308,6 +311,8 @@ def coerce_field(section_cls, fld, value, path: str):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise PfsegError(f"{path}: expected a number, got {value!r}")
         value = float(value)
+        if not math.isfinite(value):
+            raise PfsegError(f"{path}: expected a finite number, got {value}")
     elif base is str:
         if not isinstance(value, str):
             raise PfsegError(f"{path}: expected a string, got {value!r}")

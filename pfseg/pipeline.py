@@ -179,11 +179,17 @@ def load_track_output(track_out: Path) -> TrackOutput:
     return TrackOutput(report, history, config, sequence, masks, keys)
 
 
-def write_smooth(folder: Path, smoothed: Smoothed, config: Config, sequence, keys, report: dict, title: str) -> dict:
-    """A smooth's outputs (as a track's, without particles) and ``report`` in ``folder``; returns the report."""
+def write_smooth(folder: Path, smoothed: Smoothed, config: Config, sequence, keys, report: dict, title: str,
+                 timings: dict, t0: float) -> dict:  # fmt: skip
+    """A smooth's outputs (as a track's, without particles) and ``report`` in ``folder``; returns the report.
+
+    ``timings`` so far and the stage's start ``t0``: the write and the total are added once the outputs are written.
+    """
+    t_write = time.perf_counter()
     report["outputs"] = write_segmentation(
         folder, smoothed.masks, smoothed.probability, sequence, keys, config, title=title
     )
+    _finish(report, {**timings, **smoothed.timings}, t0, t_write)
     write_json(folder / "report.json", report)
     return report
 
@@ -219,16 +225,14 @@ def smooth(
     config = with_smoother(loaded.config, trajectories=trajectories, seed=seed, method=method)
     timings = {"read": time.perf_counter() - t0}
     smoothed = smooth_tracked(loaded.history, loaded.masks, loaded.key_frames, config.smoother)
-    t_write = time.perf_counter()
     source = Path(str(loaded.sequence.path)).name
     report = smooth_report(
         smoothed, config, loaded.sequence, loaded.report.get("init"), loaded.report["method"],
         str(track_out.resolve()), command,
     )  # fmt: skip
     with atomic_output_dir(out, overwrite) as tmp:
-        _finish(report, {**timings, **smoothed.timings}, t0, t_write)
         title = f"pfseg smooth ({config.smoother.method}): {source}"
-        return write_smooth(tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title)
+        return write_smooth(tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0)
 
 
 def identify_masks(masks, described: dict, command: str = "", **options) -> dict:
@@ -439,12 +443,11 @@ def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, comman
     """pfseg run's smooth stage: the track's particles and masks in memory, the outputs in ``tmp/smooth``."""
     t0 = time.perf_counter()
     smoothed = smooth_tracked(tracked.history, tracked.masks, tracked.init["key_frames"], config.smoother)
-    t_write = time.perf_counter()
     smoothed_from = str((out / "track").resolve())
     report = smooth_report(smoothed, config, tracked.sequence, tracked.init, tracked.method, smoothed_from, command)
-    _finish(report, {"read": 0.0, **smoothed.timings}, t0, t_write)
     title = f"pfseg smooth ({config.smoother.method}): {Path(str(tracked.sequence.path)).name}"
+    folder = _stage_folder(tmp, "smooth")
     write_smooth(
-        _stage_folder(tmp, "smooth"), smoothed, config, tracked.sequence, tracked.init["key_frames"], report, title
+        folder, smoothed, config, tracked.sequence, tracked.init["key_frames"], report, title, {"read": 0.0}, t0
     )
     return smoothed

@@ -51,6 +51,8 @@ def test_tracker_choices_match_registry():
         ({"energy": {"mu": None}}, r"energy\.mu: must not be null"),
         ({"input": {"window": [5]}}, r"input\.window: expected a pair of numbers"),
         ({"input": {"window": [5, 1]}}, r"input\.window: expected lo < hi"),
+        ({"input": {"window": [0, float("inf")]}}, r"input\.window: expected finite numbers"),
+        ({"energy": {"mu": float("nan")}}, r"energy\.mu: expected a finite number"),
         ({"input": {"percentiles": [-1, 99]}}, r"input\.percentiles: percentiles must lie in \[0, 100\]"),
         ({"tracker": {"method": "kalman"}}, r"tracker\.method: 'kalman' is not allowed"),
         ({"tracker": 3}, r"tracker: expected a mapping"),

@@ -156,10 +156,17 @@ class GaussMarkovModel:
         name = data.get("basis")
         if name not in BASES:
             raise ValueError(f"unknown basis {name!r} in the particle history; expected one of {list(BASES)}")
-        basis = DeformBasis(int(data["K"]), data["interpolation"]) if name == "deform" else AffineBasis()
-        model = cls(basis, float(data["ar_coef"]), float(data.get("reach", 7.0)), bool(data.get("mode_tracking", True)))
-        for k, run in data["keys"].items():
-            model.add_run(int(k), run["noise_std"], run["scale"])
+        try:
+            basis = DeformBasis(int(data["K"]), data["interpolation"]) if name == "deform" else AffineBasis()
+            model = cls(
+                basis, float(data["ar_coef"]), float(data.get("reach", 7.0)), bool(data.get("mode_tracking", True))
+            )
+            for k, run in data["keys"].items():
+                model.add_run(int(k), run["noise_std"], run["scale"])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(
+                f"the particle history's transition model lacks {exc} (written by an older pfseg?)"
+            ) from None
         model.ar = {int(i): np.asarray(a, dtype=float) for i, a in data.get("ar", {}).items()}
         model.std = {int(i): np.asarray(std, dtype=float) for i, std in data.get("std", {}).items()}
         return model

@@ -92,7 +92,6 @@ class Estimate:
     areas: np.ndarray
     centres: np.ndarray
     rotations: np.ndarray
-    est_phi: np.ndarray
     energy: dict
     estimate: np.ndarray
     probability: np.ndarray

@@ -24,6 +24,8 @@ from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalis
 
 # besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
 UNCERTAIN_PX = 2.0
+# the uncertain margin leaves at least the inner half of the region's inscribed radius to fit the inside on
+MAX_MARGIN_SHARE = 0.5
 
 
 @lru_cache(maxsize=4)
@@ -40,15 +42,18 @@ class Illumination:
     band: float
 
     def key(self, image, mask):
-        """(normalised key frame, its fields, the key contrast |a - b| at the region) from the outline."""
+        """(normalised key frame, its fields, the key contrast: mean |a - b| over the region) from the outline."""
         image = np.asarray(image, dtype=np.float64)
         basis = _basis(image.shape, self.degree)
         # the key outline is given, not predicted; the ridge towards its region means keeps the quadratic terms
         # of a small region (nearly collinear over it) from running wild outside it
-        means = Fields.constant(float(image[mask].mean()), float(image[~np.asarray(mask, bool)].mean()), basis.shape[0])
-        fields = fit_fields(image, sdf_from_mask(mask), basis, self.band, prior=means, prior_weight=self.prior_weight)
+        mask = np.asarray(mask, bool)
+        phi = sdf_from_mask(mask)
+        band = (phi >= 0) & (phi < self.band)  # the surroundings the outside field is fitted on
+        means = Fields.constant(float(image[mask].mean()), float(image[band].mean()), basis.shape[0])
+        fields = fit_fields(image, phi, basis, self.band, prior=means, prior_weight=self.prior_weight)
         a, b = fields.values(basis)
-        contrast = float(np.mean((a - b)[np.asarray(mask, bool)])) if np.any(mask) else 1.0
+        contrast = float(np.mean(np.abs(a - b)[mask])) if mask.any() else 1.0
         return normalised_frame(image, fields, basis, contrast), fields, contrast
 
     def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0):
@@ -59,10 +64,10 @@ class Illumination:
         """
         image = np.asarray(image, dtype=np.float64)
         basis = _basis(image.shape, self.degree)
-        margin = motion + UNCERTAIN_PX
-        fields = fit_fields(
-            image, estimate, basis, self.band, prior=last, prior_weight=self.prior_weight, margin=margin
-        )
+        # a true distance (the estimate is clamped at the level sets' reach), and never a margin that leaves no inside
+        phi = sdf_from_mask(np.asarray(estimate) < 0)
+        margin = min(motion + UNCERTAIN_PX, MAX_MARGIN_SHARE * max(-float(phi.min()), 0.0))
+        fields = fit_fields(image, phi, basis, self.band, prior=last, prior_weight=self.prior_weight, margin=margin)
         return normalised_frame(image, fields, basis, contrast), fields
 
 

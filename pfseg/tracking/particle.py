@@ -234,6 +234,8 @@ class ParticleTracker(Tracker):
             },
             probability=(key_mask * 255).astype(np.uint8),
         )
+        if fields is not None:
+            result.extra["illumination"] = [round(float(x), 5) for x in fields.as_vector()]
         return state, result
 
     def _noise_std(self, shape):
@@ -429,7 +431,7 @@ class ParticleTracker(Tracker):
         # not foresee, a part left behind): the next step searches for the object too
         slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
         return Estimate(
-            v=v, drawn=drawn, areas=areas, centres=centres, rotations=rotations, est_phi=est_phi, energy=e,
+            v=v, drawn=drawn, areas=areas, centres=centres, rotations=rotations, energy=e,
             estimate=estimate, probability=np.clip(np.round(prob * 255), 0, 255).astype(np.uint8),
             modes=distinct_modes(stack, W, areas=areas), hidden=hidden, size=size, motion=motion,
             shape_from_key=shape_from_key, slipped=slipped,
