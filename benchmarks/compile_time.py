@@ -19,6 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .markdown import emit
+
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_data"
 
@@ -46,10 +48,7 @@ def main(argv=None):
         f"| first, empty numba cache | {first['compile']:.1f} s | {first['track']:.1f} s |",
         f"| second, cache filled | {second['compile']:.1f} s | {second['track']:.1f} s |",
     ]
-    text = "\n".join(lines)
-    print(text)
-    if args.markdown:
-        args.markdown.write_text(text + "\n", encoding="utf-8")
+    emit("\n".join(lines), args.markdown)
 
 
 if __name__ == "__main__":

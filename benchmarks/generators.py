@@ -70,6 +70,11 @@ KINDS = {
         "flicker": (0.0, 0.2),  # a global gain of 1 +- this, frame to frame
         "spot_gain": (0.3, 1.0),  # a light spot's peak added gain
     },
+    "k": {
+        "title": "real MRI with a bias field: the Colin27 ventricle slab times a smooth 3-D field",
+        "bias_amplitude": (0.2, 0.6),  # peak-to-peak of the multiplicative field, as a share of its mean
+        "n_frames": (12, 12),  # the slab's slices
+    },
 }
 
 

@@ -261,6 +261,35 @@ def kind_j(rng):
     return np.array(frames), truth, {"variant": variant}
 
 
+def kind_k(rng):
+    """The Colin27 lateral-ventricle slab (12 slices, reference masks) under a random smooth 3-D bias field.
+
+    The field multiplies the T1 intensities the way BrainWeb simulates
+    intensity non-uniformity: 1 + a smooth function of (slice, row, column)
+    (a random combination of the 3-D polynomials of degree <= 2 and one
+    low-frequency cosine), scaled to span ``bias_amplitude`` peak to peak.
+    The frames are then normalised as pfseg reads a volume.
+    """
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import normalise
+
+    from .anatomy import SAMPLE
+
+    raw = sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / "colin27_ventricles.nii.gz"))).astype(np.float64)
+    truth = sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / "colin27_ventricles_reference.nii.gz"))) > 0
+    z, y, x = (np.linspace(-1, 1, n) for n in raw.shape)
+    zz, yy, xx = np.meshgrid(z, y, x, indexing="ij")
+    terms = [zz, yy, xx, zz * yy, zz * xx, yy * xx, zz**2, yy**2, xx**2]
+    field = sum(rng.normal() * t for t in terms)
+    k = rng.uniform(0.5, 1.5, 3)
+    field = field + rng.normal() * np.cos(np.pi * (k[0] * zz + k[1] * yy + k[2] * xx) + rng.uniform(0, 2 * np.pi))
+    amplitude = _draw(rng, "k", "bias_amplitude")
+    field = 1.0 + amplitude * (field - field.mean()) / max(float(np.ptp(field)), 1e-12)
+    frames, _ = normalise(raw * field)
+    return frames, truth, {"bias_amplitude": amplitude}
+
+
 GENERATORS = {
     "a": kind_a,
     "b": kind_b,
@@ -272,6 +301,7 @@ GENERATORS = {
     "h": kind_h,
     "i": kind_i,
     "j": kind_j,
+    "k": kind_k,
 }
 
 

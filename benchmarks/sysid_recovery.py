@@ -21,6 +21,8 @@ import numpy as np
 
 from pfseg.sysid import identify
 
+from .markdown import emit
+
 KMAX = (3, 5, 8)
 PHI = (0.3, 0.7)
 N_FRAMES = 50
@@ -100,10 +102,7 @@ def main(argv=None):
         f"switch from 3 to {SWITCH[1]} harmonics at frame {SWITCH[0]} of 80 (window 16), changes found per seed: "
         + "; ".join(", ".join(map(str, c)) or "none" for c in changes)
     )
-    text = "\n".join(lines)
-    print(text)
-    if args.markdown:
-        args.markdown.write_text(text + "\n", encoding="utf-8")
+    emit("\n".join(lines), args.markdown)
 
 
 if __name__ == "__main__":

@@ -405,6 +405,10 @@ def test_internal_error_exit_1(tmp_path, capsys, monkeypatch, disk_seq):
         ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "--debug"], capsys
     )
     assert code == 1 and "Traceback" in err
+    # an output folder named --debug is a value, not the flag
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", "--debug"], capsys)
+    assert code == 1 and "Traceback" not in err
 
 
 @pytest.mark.parametrize("command", ["track", "run"])
@@ -415,22 +419,6 @@ def test_negative_seed_is_a_usage_error(tmp_path, capsys, command):
     )
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("error:") and "--seed" in lines[0]
-
-
-def test_debug_is_the_option_not_a_word_in_argv(tmp_path, capsys, monkeypatch, disk_seq):
-    frames, _ = disk_seq
-    write_png_folder(tmp_path / "in", frames)
-    import pfseg.stages
-
-    def broken(*args, **kwargs):
-        raise RuntimeError("boom")
-
-    monkeypatch.setattr(pfseg.stages, "run_schedule", broken)
-    # an output folder named --debug is a value, not the flag
-    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", "--debug"]
-    monkeypatch.chdir(tmp_path)
-    code, _, err = run(argv, capsys)
-    assert code == 1 and "Traceback" not in err
 
 
 def test_report_names_the_command_main_was_given(tmp_path, capsys, disk_seq):
