@@ -62,6 +62,7 @@ class FilterState:
     areas: np.ndarray | None = None  # (N,) each particle's region in pixels
     fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
     contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
+    cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
 
 
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise

@@ -14,12 +14,13 @@ sampled: the mode-tracking half of PF-MT, once per frame for the cloud.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
 
 from ..levelset import sdf_from_mask
+from ..levelset.energy import evidence_weight
 from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalised_frame
 
 # besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
@@ -76,3 +77,31 @@ def predicted_motion(state, translation: slice, ar_coef: float, translation_nois
     carried by the dynamics, plus twice their translation noise."""
     drift = float(np.hypot(*(state.weights.W @ state.v[:, translation]))) * abs(ar_coef)
     return drift + 2.0 * translation_noise
+
+
+def illuminated(illumination: Illumination, image, state, translation: slice, config):
+    """(normalised frame, its fields, the state this step reads) for one filter step.
+
+    Where the fields' contrast at the last estimate has faded below the key
+    frame's (a contrast that reverses passes through zero), the frame says
+    less: with ``energy.evidence: measured`` the step reads the state with
+    the evidence weight of the key frame's contrast-to-noise ratio scaled by
+    that fade (the same function the key frame's weight comes from), and the
+    image energy's weights scaled alike, so the contour follows its prior
+    there instead of the normalised frame's amplified noise.
+    """
+    tc = config.tracker
+    motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
+    image, fields = illumination.step(image, state.estimate, state.fields, state.contrast, motion)
+    a, b = fields.values(_basis(image.shape, illumination.degree))
+    inside = np.asarray(state.estimate) < 0
+    now = float(np.mean(np.abs(a - b)[inside])) if inside.any() else state.contrast
+    if config.energy.evidence != "measured" or now >= state.contrast:
+        return image, fields, state
+    weight = evidence_weight(state.cnr * now / max(state.contrast, 1e-12))
+    fade = min(1.0, weight / max(state.evidence, 1e-12))
+    if fade >= 1.0:
+        return image, fields, state
+    f = state.flow
+    flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
+    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow)

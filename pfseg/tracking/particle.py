@@ -68,7 +68,7 @@ from .filter_state import (
     after_estimate,
     step_result,
 )
-from .illumination import Illumination, predicted_motion
+from .illumination import Illumination, illuminated
 from .motion import MAX_AREA_CHANGE, Persistence
 from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
@@ -198,6 +198,7 @@ class ParticleTracker(Tracker):
             centres=np.tile(shape.centre, (self.n, 1)),
             boxes=np.tile(box, (self.n, 1)),
             evidence=w,
+            cnr=cnr,
             presmooth=sigma,
             explained=key.explained,
             size=float(shape.area),
@@ -326,11 +327,9 @@ class ParticleTracker(Tracker):
         return step_window(state.boxes, state.window, margin, frame_shape)
 
     def step(self, index, image, state: FilterState):
-        fields = state.fields
+        key_state, fields = state, state.fields
         if self.illumination is not None and fields is not None:
-            tc = self.config.tracker
-            motion = predicted_motion(state, self.basis.translation, tc.ar_coef, tc.translation_noise)
-            image, fields = self.illumination.step(image, state.estimate, fields, state.contrast, motion)
+            image, fields, state = illuminated(self.illumination, image, state, self.basis.translation, self.config)
         image = presmoothed(image, state.presmooth)
         with self.timer("propose"):
             p = self._proposed(index, image, state)
@@ -352,7 +351,8 @@ class ParticleTracker(Tracker):
             # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
             est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
-        new_state.fields = fields
+        # what the key frame fixed stays (the illumination may have faded this frame's evidence)
+        new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
         if fields is not None:
             result.extra["illumination"] = [round(float(x), 5) for x in fields.as_vector()]

@@ -48,3 +48,26 @@ def test_fixed_means_lose_it_there(scene):
     result = track(frames, truth, "none")
     scores = [dice(m, t) for m, t in zip(result.masks[1:], truth[1:])]
     assert max(scores[-3:]) < 0.5, scores
+
+
+def test_where_the_contrast_fades_the_evidence_weight_falls():
+    """A frame whose object has nearly the surroundings' level says less: its step reads a lower evidence weight."""
+    from pfseg.tracking.illumination import illuminated
+
+    frames, truth = shade_to_light(n_frames=2)
+    # refitted freely (no pull to the last fields), so the fields follow the frame at once
+    config = load_config(
+        overrides=["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
+    )
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        state, _ = tracker.start(0, frames[0], truth[0])
+        args = (tracker.illumination, state, tracker.basis.translation, config)
+        same = illuminated(args[0], frames[0], *args[1:])[2]
+        # the object gone to its surroundings' level
+        faded_frame = 0.1 + np.random.default_rng(2).normal(0, 0.02, truth[0].shape)
+        faded = illuminated(args[0], faded_frame, *args[1:])[2]
+    finally:
+        tracker.close()
+    assert same.evidence == state.evidence == 1.0
+    assert faded.evidence < 0.7 and faded.flow.w_region < state.flow.w_region
