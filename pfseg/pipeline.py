@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, config_from_dict, config_to_dict
+from .config import Config, config_from_dict, config_to_dict, updated
 from .errors import PfsegError
 from .io.overview import write_overview
 from .io.readers import Sequence, read_sequence
@@ -30,7 +30,7 @@ from .io.writers import (
 )
 from .reports import report_header, smooth_report, sysid_report, track_report
 from .smc import ParticleHistory
-from .stages import Smoothed, Tracked, smooth_tracked, track_sequence, with_smoother
+from .stages import Smoothed, Tracked, smooth_tracked, track_sequence
 
 # pfseg run: the K a second pass uses is what sysid measured, within these bounds
 AUTO_K_RANGE = (3, 256)
@@ -222,7 +222,7 @@ def smooth(
     check_output_dir(out, overwrite)
     t0 = time.perf_counter()
     loaded = load_track_output(track_out)
-    config = with_smoother(loaded.config, trajectories=trajectories, seed=seed, method=method)
+    config = updated(loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method)
     timings = {"read": time.perf_counter() - t0}
     smoothed = smooth_tracked(loaded.history, loaded.masks, loaded.key_frames, config.smoother)
     source = Path(str(loaded.sequence.path)).name

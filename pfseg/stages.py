@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from .config import Config, SmootherConfig, updated
+from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_masks
 from .io.readers import Sequence
@@ -44,8 +45,9 @@ class Tracked:
     method: str
     timings: dict = field(default_factory=dict)
 
-    @property
+    @cached_property
     def masks(self) -> np.ndarray:
+        """(T, M, N) bool: stacked once (the writers, the report, smooth and sysid all read it)."""
         return np.stack([f.mask for f in self.frames])
 
     @property
@@ -183,8 +185,3 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
             }
         )
     return Smoothed(result.masks, result.probability, frames, smoother, {"smooth": time.perf_counter() - t0})
-
-
-def with_smoother(config: Config, trajectories=None, seed=None, method=None) -> Config:
-    """``config`` with the given smoother settings (None keeps the config's); values checked as the config's are."""
-    return updated(config, "smoother", trajectories=trajectories, seed=seed, method=method)

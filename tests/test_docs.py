@@ -21,8 +21,15 @@ def test_every_local_link_of_the_readme_and_docs_resolves():
             assert (page.parent / target).exists(), f"{page.name} links to {target}, which is not in the repository"
 
 
-def test_nothing_points_outside_the_repository():
+def test_every_markdown_file_named_in_the_code_and_docs_is_in_the_repository():
+    # a reference to a page the repository does not hold points outside it: nobody who clones pfseg has it
+    held = {p.relative_to(ROOT).as_posix() for p in ROOT.rglob("*.md") if ".venv" not in p.parts}
+    names = {h.rsplit("/", 1)[-1] for h in held}
     pages = [ROOT / "README.md", *ROOT.glob("docs/*.md"), *ROOT.glob("pfseg/**/*.py"), *ROOT.glob("benchmarks/*.py")]
     for page in pages:
-        text = page.read_text(encoding="utf-8")
-        assert "../shared" not in text and "design.md" not in text, page
+        for ref in re.findall(r"[\w./*-]*[\w*-]\.md\b", page.read_text(encoding="utf-8")):
+            ref = ref.lstrip("./")
+            if "*" in ref:  # a glob such as benchmarks/*.md
+                assert list(ROOT.glob(ref)), f"{page.name} names {ref}, which matches nothing in the repository"
+                continue
+            assert ".." not in ref and (ref in held or ref in names), f"{page.name} names {ref}, not in the repository"

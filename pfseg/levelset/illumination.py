@@ -142,6 +142,11 @@ def normalised_frame(image, fields: Fields, basis, contrast: float) -> np.ndarra
     at that, with its sign.
     """
     a, b = fields.values(basis)
+    return normalised_by(image, a, b, contrast)
+
+
+def normalised_by(image, a, b, contrast: float) -> np.ndarray:
+    """:func:`normalised_frame` from the fields' values ``a``, ``b`` (M, N) already computed."""
     diff = a - b
     floor = MIN_CONTRAST_SHARE * abs(float(contrast))
     diff = np.where(np.abs(diff) < floor, np.where(diff < 0, -floor, floor), diff)

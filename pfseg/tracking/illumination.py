@@ -21,7 +21,7 @@ import numpy as np
 
 from ..levelset import sdf_from_mask
 from ..levelset.energy import evidence_weight
-from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalised_frame
+from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalised_by, normalised_frame
 
 # besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
 UNCERTAIN_PX = 2.0
@@ -58,7 +58,9 @@ class Illumination:
         return normalised_frame(image, fields, basis, contrast), fields, contrast
 
     def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0):
-        """(normalised frame, its fields): refitted given the last ``estimate`` (a level set), pulled to ``last``.
+        """(normalised frame, its fields, their contrast now): refitted given the last ``estimate``, pulled to ``last``.
+
+        The contrast now is the fields' mean |a - b| over the estimate's inside (``contrast`` where it is empty).
 
         ``motion`` (pixels) is how far the object may have moved since: the
         pixels that close to the last outline are left out of the fit.
@@ -69,7 +71,10 @@ class Illumination:
         phi = sdf_from_mask(np.asarray(estimate) < 0)
         margin = min(motion + UNCERTAIN_PX, MAX_MARGIN_SHARE * max(-float(phi.min()), 0.0))
         fields = fit_fields(image, phi, basis, self.band, prior=last, prior_weight=self.prior_weight, margin=margin)
-        return normalised_frame(image, fields, basis, contrast), fields
+        a, b = fields.values(basis)
+        inside = phi < 0
+        now = float(np.mean(np.abs(a - b)[inside])) if inside.any() else contrast
+        return normalised_by(image, a, b, contrast), fields, now
 
 
 def predicted_motion(state, translation: slice, ar_coef: float, translation_noise: float) -> float:
@@ -92,10 +97,7 @@ def illuminated(illumination: Illumination, image, state, translation: slice, co
     """
     tc = config.tracker
     motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
-    image, fields = illumination.step(image, state.estimate, state.fields, state.contrast, motion)
-    a, b = fields.values(_basis(image.shape, illumination.degree))
-    inside = np.asarray(state.estimate) < 0
-    now = float(np.mean(np.abs(a - b)[inside])) if inside.any() else state.contrast
+    image, fields, now = illumination.step(image, state.estimate, state.fields, state.contrast, motion)
     if config.energy.evidence != "measured" or now >= state.contrast:
         return image, fields, state
     weight = evidence_weight(state.cnr * now / max(state.contrast, 1e-12))
