@@ -109,6 +109,11 @@ class EnergyConfig:
         ("none", "field"),
         "particle trackers: region intensities as they were at the key frame (none), or a smooth field per region (inside, outside) fitted each frame given the last estimate, the particles seeing the frame through it (field: shade, gain changes, bias fields, a contrast that reverses)",
     )
+    illumination_fit: str = _choice(
+        "frame",
+        ("frame", "particle", "sampled"),
+        "illumination: field: how the fields are estimated: once per frame for the whole cloud given the last estimate (frame); per particle, refitted given each particle's contour and its weight gaining the random walk's density (particle: PF-MT); or drawn from the random walk with the rest of each particle's state and only weighted (sampled: the full-dimension particle filter, for comparison)",
+    )
     illumination_degree: int = _num(
         2,
         0,

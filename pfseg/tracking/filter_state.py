@@ -8,19 +8,21 @@ flow, scale, shape memory, evidence weight) is carried without naming it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..levelset.energy import Explained
+from ..levelset import sdf_from_mask
+from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
 from ..levelset.illumination import Fields
 from ..smc import Weights
 from ..smc.css import GaussianMixture
 from .base import FrameResult
 from .motion import Persistence
 from .particle_work import FrameWork
-from .regions import centroid, held_share, remembered_size, symmetric_difference
+from .regions import centroid, held_share, presmooth_sigma, presmoothed, remembered_size, symmetric_difference
 from .shape import ShapeMemory
+from .single import fixed_flow
 from .window import Window
 
 
@@ -33,6 +35,29 @@ class KeyFlow:
     cnr: float  # the smoothed contrast-to-noise ratio it comes from
     presmooth: float  # Gaussian std (pixels) of the frames the particles see
     explained: Explained | None  # energy.occlusion: the intensities the key frame showed (None: off)
+
+
+def key_flow(base_flow, ec, image, mask) -> KeyFlow:
+    """What a key frame fixes of the image, from the run's flow and the ``energy`` config section ``ec``.
+
+    ``image`` is the key frame before presmoothing.
+    """
+    cnr = evidence(image, mask, ec.stats_band)
+    sigma = presmooth_sigma(mask, ec.presmooth)
+    image = presmoothed(image, sigma)
+    explained = None
+    if ec.occlusion == "neutral":
+        # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
+        # lie past it
+        beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
+        explained = explained_range(image, mask, ec.stats_band, beyond_inside)
+    flow = base_flow
+    if flow.stats == "fixed":
+        flow = fixed_flow(flow, image, mask, ec.stats_band)
+    # where the image says little, its energy counts little against the prior (dynamics, shape memory)
+    w = evidence_weight(cnr) if ec.evidence == "measured" else 1.0
+    flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
+    return KeyFlow(flow, w, cnr, sigma, explained)
 
 
 @dataclass
@@ -63,6 +88,8 @@ class FilterState:
     fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
     contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
     cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
+    noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
+    particle_fields: np.ndarray | None = None  # illumination_fit particle/sampled: (N, 2K) each particle's fields
 
 
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
@@ -82,6 +109,7 @@ class Proposal:
     hidden_on: bool  # the search ran because an occluder hides the object (not after a slip)
     work: FrameWork
     sampled: list  # N moved level sets on the window
+    predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
 
 
 @dataclass

@@ -35,15 +35,31 @@ def _basis(shape: tuple, degree: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class KeyIllumination:
+    """What a key frame fixes of the illumination."""
+
+    frame: np.ndarray  # (M, N) the key frame seen through its fields
+    fields: Fields
+    contrast: float  # mean |a - b| over the key region
+    noise: float  # rms residual of the key frame about its fields (region and band), intensity units
+
+
+@dataclass(frozen=True)
 class Illumination:
-    """How the tracker follows the illumination: basis degree, the dynamics' ridge weight, the outside band."""
+    """How the tracker follows the illumination: basis degree, the dynamics' ridge weight, the outside band,
+    and whether the fields are estimated for the cloud (``frame``) or per particle (``particle``, ``sampled``)."""
 
     degree: int
     prior_weight: float
     band: float
+    fit: str = "frame"
 
-    def key(self, image, mask):
-        """(normalised key frame, its fields, the key contrast: mean |a - b| over the region) from the outline."""
+    def basis(self, shape) -> np.ndarray:
+        """(K, M, N) the Legendre basis of a frame of ``shape`` (cached)."""
+        return _basis(tuple(shape), self.degree)
+
+    def key(self, image, mask) -> KeyIllumination:
+        """The key frame seen through its fields, fitted given the outline."""
         image = np.asarray(image, dtype=np.float64)
         basis = _basis(image.shape, self.degree)
         # the key outline is given, not predicted; the ridge towards its region means keeps the quadratic terms
@@ -55,7 +71,9 @@ class Illumination:
         fields = fit_fields(image, phi, basis, self.band, prior=means, prior_weight=self.prior_weight)
         a, b = fields.values(basis)
         contrast = float(np.mean(np.abs(a - b)[mask])) if mask.any() else 1.0
-        return normalised_frame(image, fields, basis, contrast), fields, contrast
+        residual = np.concatenate([(image - a)[mask], (image - b)[band]])
+        noise = float(np.sqrt(np.mean(residual**2))) if residual.size else 0.0
+        return KeyIllumination(normalised_frame(image, fields, basis, contrast), fields, contrast, noise)
 
     def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0):
         """(normalised frame, its fields, their contrast now): refitted given the last ``estimate``, pulled to ``last``.

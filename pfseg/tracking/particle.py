@@ -46,10 +46,6 @@ import numpy as np
 from ..config import Config
 from ..levelset import area_preserving, edges_for, energy, kernels, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import (
-    UNEXPLAINED_REACH,
-    evidence,
-    evidence_weight,
-    explained_range,
     region_gain,
 )
 from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
@@ -63,13 +59,14 @@ from .filter_state import (
     SPECK_SHARE,
     Estimate,
     FilterState,
-    KeyFlow,
     Proposal,
     after_estimate,
+    key_flow,
     step_result,
 )
 from .illumination import Illumination, illuminated
 from .motion import MAX_AREA_CHANGE, Persistence
+from .particle_fields import carried, key_particle_fields, particle_work
 from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
 from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
@@ -79,12 +76,10 @@ from .regions import (
     moved_without_specks,
     neutral_frame,
     particle_polygons,
-    presmooth_sigma,
     presmoothed,
     weighted_median,
 )
 from .shape import ShapeMemory
-from .single import fixed_flow
 from .window import Window, step_window
 
 
@@ -108,7 +103,7 @@ class ParticleTracker(Tracker):
         self._history = ParticleHistory()
         ec = config.energy
         self.illumination = (
-            Illumination(ec.illumination_degree, ec.illumination_prior, ec.stats_band)
+            Illumination(ec.illumination_degree, ec.illumination_prior, ec.stats_band, ec.illumination_fit)
             if ec.illumination == "field"
             else None
         )
@@ -139,35 +134,14 @@ class ParticleTracker(Tracker):
 
     # --- the tracker interface -----------------------------------------------------------
 
-    def _key_flow(self, image, mask):
-        """What a key frame fixes of the image (:class:`~pfseg.tracking.filter_state.KeyFlow`).
-
-        ``image`` is the key frame before presmoothing.
-        """
-        ec = self.config.energy
-        cnr = evidence(image, mask, ec.stats_band)
-        sigma = presmooth_sigma(mask, ec.presmooth)
-        image = presmoothed(image, sigma)
-        explained = None
-        if ec.occlusion == "neutral":
-            # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
-            # lie past it
-            beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
-            explained = explained_range(image, mask, ec.stats_band, beyond_inside)
-        flow = self.base_flow
-        if flow.stats == "fixed":
-            flow = fixed_flow(flow, image, mask, ec.stats_band)
-        # where the image says little, its energy counts little against the prior (dynamics, shape memory)
-        w = evidence_weight(cnr) if ec.evidence == "measured" else 1.0
-        flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
-        return KeyFlow(flow, w, cnr, sigma, explained)
-
     def start(self, index, image, mask):
-        fields, contrast = None, 1.0
+        lit = None
         if self.illumination is not None:
             # the particles see every frame through its fields: the object at 1, its surroundings at 0
-            image, fields, contrast = self.illumination.key(image, mask)
-        key = self._key_flow(image, mask)
+            lit = self.illumination.key(image, mask)
+            image = lit.frame
+        fields = None if lit is None else lit.fields
+        key = key_flow(self.base_flow, self.config.energy, image, mask)
         flow, w, cnr, sigma = key.flow, key.weight, key.cnr, key.presmooth
         image = presmoothed(image, sigma)
         phi = reinitialise(sdf_from_mask(mask), self.reach)
@@ -205,7 +179,9 @@ class ParticleTracker(Tracker):
             motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
             fields=fields,
-            contrast=contrast,
+            contrast=1.0 if lit is None else lit.contrast,
+            noise=0.0 if lit is None else lit.noise,
+            particle_fields=key_particle_fields(self.illumination, lit, self.n),
         )
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
@@ -328,11 +304,13 @@ class ParticleTracker(Tracker):
 
     def step(self, index, image, state: FilterState):
         key_state, fields = state, state.fields
+        # each particle's own fields see the frame before the cloud's normalisation
+        raw = None if state.particle_fields is None else presmoothed(image, state.presmooth)
         if self.illumination is not None and fields is not None:
             image, fields, state = illuminated(self.illumination, image, state, self.basis.translation, self.config)
         image = presmoothed(image, state.presmooth)
         with self.timer("propose"):
-            p = self._proposed(index, image, state)
+            p = self._proposed(index, image, state, raw)
         with self.timer("mode_track"):
             stack, tracked = self._mode_tracked(p)
         with self.timer("weight"):
@@ -353,13 +331,20 @@ class ParticleTracker(Tracker):
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
         # what the key frame fixed stays (the illumination may have faded this frame's evidence)
         new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
+        thetas, mean_fields = carried(tracked, weights.W)
+        if thetas is not None:
+            new_state.particle_fields = thetas[new_state.ancestors]
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
         if fields is not None:
-            result.extra["illumination"] = [round(float(x), 5) for x in fields.as_vector()]
+            reported = fields.as_vector() if mean_fields is None else mean_fields
+            result.extra["illumination"] = [round(float(x), 5) for x in reported]
         return new_state, result
 
-    def _proposed(self, index, image, state) -> Proposal:
-        """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it."""
+    def _proposed(self, index, image, state, raw=None) -> Proposal:
+        """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it.
+
+        ``raw`` is the presmoothed frame before the cloud's normalisation when each particle has its own fields.
+        """
         full_edges = self._edges(image)
         flow = self._frame_flow(image, state.flow, state.estimate)
         step = self._step_dynamics(state)
@@ -387,8 +372,10 @@ class ParticleTracker(Tracker):
         # where the evidence is weak, particles are also measured against the last estimate (its weight
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
         last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
-        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, (state.size, share))
-        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled)
+        lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
+        prior = (state.size, share)
+        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
+        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted)
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
@@ -397,7 +384,8 @@ class ParticleTracker(Tracker):
         stack = np.empty((self.n,) + p.work.frame.shape)
 
         def track(i):
-            out = track_particle(p.work, mt, p.parents[i], p.sampled[i])
+            predicted = None if p.predicted is None else p.predicted[i]
+            out = track_particle(p.work, mt, p.parents[i], p.sampled[i], predicted)
             stack[i] = out.phi
             return out
 

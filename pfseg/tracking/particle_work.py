@@ -8,11 +8,12 @@ particle's sampled level set to :func:`track_particle` with the frame's
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..levelset import energy, evolve, kernels, reinitialise
+from .particle_fields import ParticleFields
 from .regions import centroid, drop_unsupported, particle_polygons, symmetric_difference
 from .window import Window
 
@@ -51,6 +52,7 @@ class FrameWork:
     last_estimate: np.ndarray | None = None
     hold: np.ndarray | None = None
     prior: tuple = (None, 0.0)
+    fields: ParticleFields | None = None  # illumination_fit particle/sampled: each particle's own fields
 
 
 @dataclass(frozen=True)
@@ -67,12 +69,17 @@ class TrackedParticle:
     cost: float
     polygons: list
     box: tuple
+    fields: np.ndarray | None = None  # (2K,) its region fields (illumination_fit particle/sampled)
 
 
-def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray) -> TrackedParticle:
-    """Mode-track a particle from its sampled level set and measure its cost.
+def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray, predicted=None):
+    """Mode-track a particle from its sampled level set and measure its cost (a :class:`TrackedParticle`).
 
-    ``parent`` is the index in ``work.state`` of the particle it was moved from.
+    ``parent`` is the index in ``work.state`` of the particle it was moved
+    from; ``predicted`` (2K,) the fields the dynamics carried to it when
+    each particle has its own (``work.fields``): it then sees the frame
+    through them, refitted given its contour before and after mode
+    tracking under PF-MT (:mod:`pfseg.tracking.particle_fields`).
 
     The key shape is carried to the sampled contour's pose; a few
     narrow-band steps go towards the data, the sampled contour and the
@@ -91,11 +98,19 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     if mt.shape_weight > 0:
         carried, rotation = state.shape.carried(sampled, rotation, work.window, *prior)
         shape_phi = sampled if carried is None else carried
-    phi = sampled
+    phi, lit, theta = sampled, work.fields, None
+    if lit is not None:
+        theta, frame = lit.seen_through(sampled, predicted)
+        work = replace(work, frame=frame)
     if mt.enabled and mt.iterations > 0:
         phi = _mode_tracked(work, mt, sampled, shape_phi, rotation)
+        if lit is not None and lit.fit:
+            theta, frame = lit.seen_through(phi, predicted)
+            work = replace(work, frame=frame)
     window_box = (0, work.frame.shape[0], 0, work.frame.shape[1])
     cost = energy(work.frame, phi, work.flow, edges=work.edges, window=window_box, hold=hold)["total"]
+    if lit is not None:
+        cost += lit.change_cost(theta, predicted)
     if mt.enabled:
         cost += symmetric_difference(phi, sampled, hold)
     if mt.shape_weight > 0:
@@ -110,7 +125,8 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     r0, r1, c0, c1 = kernels.region_box(phi)
     w = work.window
     box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
-    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), particle_polygons(phi, w.origin), box)
+    polygons = particle_polygons(phi, w.origin)
+    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta)
 
 
 def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):

@@ -19,9 +19,9 @@ def shade_to_light(n_frames=12, shape=(64, 96), seed=0):
     return frames, truth
 
 
-def track(frames, truth, illumination):
-    config = load_config(overrides=["tracker.n_particles=16", f"energy.illumination={illumination}"])
-    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+def track(frames, truth, illumination, *overrides, seed=0):
+    config = load_config(overrides=["tracker.n_particles=16", f"energy.illumination={illumination}", *overrides])
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(seed))
     try:
         result = run_schedule(tracker, frames, {0: truth[0]})
     finally:
@@ -71,3 +71,43 @@ def test_where_the_contrast_fades_the_evidence_weight_falls():
         tracker.close()
     assert same.evidence == state.evidence == 1.0
     assert faded.evidence < 0.7 and faded.flow.w_region < state.flow.w_region
+
+
+@pytest.mark.parametrize("fit", ["particle", "sampled"])
+def test_per_particle_fields_follow_the_object_too(scene, fit):
+    """PF-MT over each particle's fields, and the full-dimension PF that samples them, on the same scene."""
+    frames, truth = scene
+    result = track(frames, truth, "field", f"energy.illumination_fit={fit}")
+    scores = [dice(m, t) for m, t in zip(result.masks[1:], truth[1:])]
+    assert min(scores) > 0.8, scores
+    # the report carries the particles' weighted mean fields
+    assert len(result.frames[-1].extra["illumination"]) == 12
+
+
+def test_sampled_fields_are_drawn_from_the_seed(scene):
+    frames, truth = scene
+    runs = [track(frames[:4], truth[:4], "field", "energy.illumination_fit=sampled", seed=s) for s in (3, 3, 4)]
+    fields = [np.array(r.frames[-1].extra["illumination"]) for r in runs]
+    assert np.array_equal(fields[0], fields[1])
+    assert not np.array_equal(fields[0], fields[2])
+
+
+def test_each_particle_carries_its_own_fields_through_resampling():
+    """After a step every particle holds (2K,) fields; resampled particles hold their ancestor's."""
+    frames, truth = shade_to_light(n_frames=2)
+    config = load_config(
+        overrides=["tracker.n_particles=8", "energy.illumination=field", "energy.illumination_fit=particle"]
+    )
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        state, _ = tracker.start(0, frames[0], truth[0])
+        assert state.particle_fields.shape == (8, 12)
+        assert np.allclose(state.particle_fields, state.fields.as_vector())
+        new, result = tracker.step(1, frames[1], state)
+    finally:
+        tracker.close()
+    assert new.particle_fields.shape == (8, 12)
+    # refitted per particle given its own contour: not all the same any more
+    assert np.ptp(new.particle_fields, axis=0).max() > 0
+    mean = np.array(result.extra["illumination"])
+    assert np.allclose(mean, new.particle_fields.mean(axis=0), atol=np.ptp(new.particle_fields) + 1e-9)
