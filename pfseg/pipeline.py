@@ -88,6 +88,13 @@ def write_track(folder: Path, tracked: Tracked, input_path, command: str, timing
         tracked.config,
         title=f"pfseg {tracked.method}: {name}",
     )
+    coefficients = [r.extra.get("illumination") for r in tracked.frames]
+    lit = any(c is not None for c in coefficients)
+    if lit:
+        from .io.plots import write_illumination_plot
+
+        write_illumination_plot(folder / "illumination.png", coefficients, tracked.masks, tracked.masks.shape[1:])
+    report["outputs"]["illumination"] = "illumination.png" if lit else None
     if tracked.history is not None:
         tracked.history.save(folder / "particles.npz")
     report["outputs"]["particles"] = "particles.npz" if tracked.history is not None else None

@@ -1031,3 +1031,27 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     while [w for w in workers if alive(w)] and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not [w for w in workers if alive(w)]  # no worker process lives on
+
+
+def test_a_track_with_illumination_fields_plots_them(tmp_path, capsys):
+    from .tracking.test_illumination_tracking import shade_to_light
+
+    frames, truth = shade_to_light(n_frames=5)
+    write_png_folder(tmp_path / "in", frames)
+    args = ["track", tmp_path / "in", "--init", "circle:20,32,9", "-o", tmp_path / "out", "--set"]
+    code, _, err = run(args + ["energy.illumination=field", "--set", "tracker.n_particles=8"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["outputs"]["illumination"] == "illumination.png"
+    assert (tmp_path / "out" / "illumination.png").stat().st_size > 5000
+    assert all(len(f["illumination"]) == 12 for f in report["frames"])
+    # without fields there is no such plot
+    code, _, err = run(["track", tmp_path / "in", "--init", "circle:20,32,9", "-o", tmp_path / "plain"], capsys)
+    assert code == 0 and not (tmp_path / "plain" / "illumination.png").exists()
+
+
+def test_a_constant_sequence_with_illumination_fields_is_tracked_without_nan(tmp_path, capsys):
+    write_png_folder(tmp_path / "in", np.zeros((3, 30, 40)))
+    args = ["track", tmp_path / "in", "--init", "circle:20,15,6", "-o", tmp_path / "out"]
+    code, _, err = run(args + ["--set", "energy.illumination=field", "--set", "tracker.n_particles=4"], capsys)
+    assert code == 0, err

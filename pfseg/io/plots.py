@@ -65,3 +65,59 @@ def write_k_plot(path: Path, result: dict):
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+# frames whose fields are drawn as pictures in illumination.png
+ILLUMINATION_PICTURES = 4
+_DEGREE_OF_TERMS = {1: 0, 3: 1, 6: 2}
+
+
+def write_illumination_plot(path: Path, coefficients: list, masks, frame_shape):
+    """The region fields a track estimated (``energy.illumination: field``): over time, and as pictures.
+
+    Parameters
+    ----------
+    coefficients : list of (2K,) sequences or None
+        Each frame's report ``illumination``: the inside field's K
+        Legendre coefficients, then the outside field's; None where a frame
+        has none.
+    masks : (T, M, N) bool ndarray
+        The estimates: the fields are read at each one's centroid.
+    frame_shape : (M, N)
+    """
+    from ..levelset.illumination import Fields, legendre_basis
+
+    plt = _pyplot()
+    frames = [t for t, c in enumerate(coefficients) if c is not None]
+    K = len(coefficients[frames[0]]) // 2
+    basis = legendre_basis(frame_shape, _DEGREE_OF_TERMS[K])
+    fields = {t: Fields(np.asarray(coefficients[t][:K]), np.asarray(coefficients[t][K:])) for t in frames}
+    inside, outside = [], []
+    for t in frames:
+        a, b = fields[t].values(basis)
+        r, c = np.argwhere(masks[t]).mean(0).round().astype(int) if masks[t].any() else np.array(frame_shape) // 2
+        inside.append(a[r, c])
+        outside.append(b[r, c])
+    shown = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(ILLUMINATION_PICTURES, len(frames)))]
+    fig = plt.figure(figsize=(2.6 * max(len(shown), 3), 5.6), dpi=110)
+    grid = fig.add_gridspec(2, len(shown))
+    ax = fig.add_subplot(grid[0, :])
+    ax.plot(frames, inside, "-", color="tab:orange", label="inside field a at the region's centroid")
+    ax.plot(frames, outside, "-", color="tab:blue", label="outside field b there")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_xlabel("frame")
+    ax.set_ylabel("intensity")
+    ax.legend(fontsize=8)
+    ax.set_title("estimated illumination (the fields are fitted near the region: far from it they extrapolate)")
+    pictures = [fields[t].values(basis)[1] for t in shown]
+    lo, hi = min(float(p.min()) for p in pictures), max(float(p.max()) for p in pictures)
+    for i, (t, picture) in enumerate(zip(shown, pictures)):
+        sub = fig.add_subplot(grid[1, i])
+        im = sub.imshow(picture, cmap="magma", vmin=lo, vmax=hi)
+        if masks[t].any():
+            sub.contour(masks[t], levels=[0.5], colors="cyan", linewidths=0.8)
+        sub.set_title(f"outside field, frame {t}", fontsize=8)
+        sub.axis("off")
+    fig.colorbar(im, ax=fig.axes[1:], shrink=0.8)
+    fig.savefig(path)
+    plt.close(fig)

@@ -28,6 +28,9 @@ import numpy as np
 # the fields' contrast |a - b| never falls below this share of the mean contrast where the frame is
 # normalised: where the object and its surroundings look alike there is no evidence, not an infinite one
 MIN_CONTRAST_SHARE = 0.1
+# and never below this (intensity units): a key frame whose region looks like its surroundings (a constant
+# frame) has no contrast to share, and its frames divided by zero would be NaN
+MIN_FIELD_CONTRAST = 1e-6
 # each region's fit uses at most this many pixels (a regular subsample): the fields are smooth
 MAX_FIT_PIXELS = 4096
 
@@ -148,6 +151,6 @@ def normalised_frame(image, fields: Fields, basis, contrast: float) -> np.ndarra
 def normalised_by(image, a, b, contrast: float) -> np.ndarray:
     """:func:`normalised_frame` from the fields' values ``a``, ``b`` (M, N) already computed."""
     diff = a - b
-    floor = MIN_CONTRAST_SHARE * abs(float(contrast))
+    floor = max(MIN_CONTRAST_SHARE * abs(float(contrast)), MIN_FIELD_CONTRAST)
     diff = np.where(np.abs(diff) < floor, np.where(diff < 0, -floor, floor), diff)
     return (np.asarray(image, dtype=np.float64) - b) / diff

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pfseg.levelset import Flow, energy, sdf_from_mask
-from pfseg.levelset.illumination import Fields, fit_fields, legendre_basis, normalised_frame
+from pfseg.levelset.illumination import Fields, fit_fields, legendre_basis, normalised_by, normalised_frame
 
 from ..helpers import disk
 
@@ -65,3 +65,10 @@ def test_under_a_slowly_varying_field_the_true_contour_keeps_its_energy_minimum(
         energy(image, sdf_from_mask(leak), raw, window=whole)["total"]
         < energy(image, sdf_from_mask(mask), raw, window=whole)["total"]
     )
+
+
+def test_a_frame_without_contrast_normalises_to_finite_values():
+    """A constant key frame has no contrast: its fields are equal, and the frame seen through them stays finite."""
+    flat = np.zeros((20, 30))
+    out = normalised_by(flat, flat, flat, 0.0)
+    assert np.isfinite(out).all() and np.all(out == 0)
