@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,11 @@ docs: $(VENV)/.installed
 # numba's first-run compile time and the run after it (the README's figure)
 bench-compile: $(VENV)/.installed
 	$(BIN)/python -m benchmarks.compile_time --markdown benchmarks/compile.md
+
+# PF-MT over the illumination against the full-dimension PF and no illumination, kind (j), held-out seeds
+bench-illumination: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.illumination --split heldout --markdown benchmarks/illumination.md \
+		--plot docs/images/illumination_comparison.png
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md
