@@ -89,6 +89,7 @@ class FilterState:
     contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
     cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
     noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
+    faded: bool = False  # energy.illumination: field: the fields' contrast faded the last step's evidence
     particle_fields: np.ndarray | None = None  # illumination_fit particle/sampled: (N, 2K) each particle's fields
 
 
@@ -110,6 +111,7 @@ class Proposal:
     work: FrameWork
     sampled: list  # N moved level sets on the window
     predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
+    found_after_fade: bool = False  # the whole-frame search after a faded contrast found the object
 
 
 @dataclass

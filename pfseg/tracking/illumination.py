@@ -25,6 +25,9 @@ from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalis
 
 # besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
 UNCERTAIN_PX = 2.0
+# a step whose evidence the fading contrast scaled below this share is faded: the next keeps the inside field
+# and searches the whole frame for the object
+FADED = 0.5
 # the uncertain margin leaves at least the inner half of the region's inscribed radius to fit the inside on
 MAX_MARGIN_SHARE = 0.5
 
@@ -75,13 +78,15 @@ class Illumination:
         noise = float(np.sqrt(np.mean(residual**2))) if residual.size else 0.0
         return KeyIllumination(normalised_frame(image, fields, basis, contrast), fields, contrast, noise)
 
-    def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0):
+    def step(self, image, estimate, last: Fields, contrast: float, motion: float = 0.0, keep_inside: bool = False):
         """(normalised frame, its fields, their contrast now): refitted given the last ``estimate``, pulled to ``last``.
 
         The contrast now is the fields' mean |a - b| over the estimate's inside (``contrast`` where it is empty).
 
         ``motion`` (pixels) is how far the object may have moved since: the
         pixels that close to the last outline are left out of the fit.
+        With ``keep_inside`` the inside field stays ``last``'s: after a
+        faded frame the estimate may be stale, and its inside background.
         """
         image = np.asarray(image, dtype=np.float64)
         basis = _basis(image.shape, self.degree)
@@ -89,6 +94,8 @@ class Illumination:
         phi = sdf_from_mask(np.asarray(estimate) < 0)
         margin = min(motion + UNCERTAIN_PX, MAX_MARGIN_SHARE * max(-float(phi.min()), 0.0))
         fields = fit_fields(image, phi, basis, self.band, prior=last, prior_weight=self.prior_weight, margin=margin)
+        if keep_inside:
+            fields = Fields(np.array(last.inside), fields.outside)
         a, b = fields.values(basis)
         inside = phi < 0
         now = float(np.mean(np.abs(a - b)[inside])) if inside.any() else contrast
@@ -115,7 +122,9 @@ def illuminated(illumination: Illumination, image, state, translation: slice, co
     """
     tc = config.tracker
     motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
-    image, fields, now = illumination.step(image, state.estimate, state.fields, state.contrast, motion)
+    image, fields, now = illumination.step(
+        image, state.estimate, state.fields, state.contrast, motion, keep_inside=state.faded
+    )
     if config.energy.evidence != "measured" or now >= state.contrast:
         return image, fields, state
     weight = evidence_weight(state.cnr * now / max(state.contrast, 1e-12))
@@ -124,4 +133,5 @@ def illuminated(illumination: Illumination, image, state, translation: slice, co
         return image, fields, state
     f = state.flow
     flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
-    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow)
+    # once faded, the inside field stays and the frame is searched until the object is found again
+    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow, faded=state.faded or fade < FADED)

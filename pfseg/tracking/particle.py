@@ -69,7 +69,7 @@ from .motion import MAX_AREA_CHANGE, Persistence
 from .particle_fields import carried, key_particle_fields, particle_work
 from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
-from .redetect import REDETECT_HIDDEN, REDETECT_SHARE, detect
+from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .regions import (
     distinct_modes,
     held_share,
@@ -268,7 +268,7 @@ class ParticleTracker(Tracker):
             return StepDynamics(np.full(self.basis.dim, tc.ar_coef), noise_std)
         return self.dynamics.measured_step(noise_std, state.motion, state.hidden, tc.translation_noise)
 
-    def _redetected(self, frame, flow, state, window, v, parents):
+    def _redetected(self, frame, flow, state, window, v, parents, min_share=MIN_GAIN_SHARE):
         """Basis states with a share of the particles moved to where the seen frame shows the object.
 
         The last estimate's region is searched for over the window
@@ -282,7 +282,7 @@ class ParticleTracker(Tracker):
             return v, None
         c_in, c_out = flow.fixed_means
         gain = region_gain(frame, c_in, c_out, flow, flow.fixed_spread)
-        found = detect(gain, np.asarray(state.estimate[window.slices]) < 0, self.reach + 1)
+        found = detect(gain, np.asarray(state.estimate[window.slices]) < 0, self.reach + 1, min_share)
         if found is None:
             return v, None
         chosen = self.rng.choice(self.n, max(1, int(round(REDETECT_SHARE * self.n))), replace=False)
@@ -331,6 +331,7 @@ class ParticleTracker(Tracker):
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
         # what the key frame fixed stays (the illumination may have faded this frame's evidence)
         new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
+        new_state.faded = state.faded and not p.found_after_fade
         thetas, mean_fields = carried(tracked, weights.W)
         if thetas is not None:
             new_state.particle_fields = thetas[new_state.ancestors]
@@ -351,7 +352,13 @@ class ParticleTracker(Tracker):
         v, parents, correction = self._propose(state, step)
         if correction is None:  # what the smoother's transition density needs of this step
             self.dynamics.record(index, step)
-        window = self._window(state, v, image.shape)
+        moved, redetected = v, None
+        if state.faded and correction is None:
+            # the contrast faded: the object may have moved anywhere meanwhile; the whole frame is searched
+            full = Window.full(image.shape)
+            seen, _ = neutral_frame(np.asarray(image, dtype=np.float64), flow, state.explained)
+            moved, redetected = self._redetected(seen, flow, state, full, v, parents, FADED_GAIN_SHARE)
+        window = self._window(state, moved, image.shape)
         rows, cols = window.slices
         frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
         frame, hold = neutral_frame(frame, flow, state.explained)
@@ -360,8 +367,8 @@ class ParticleTracker(Tracker):
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
         # outlier frame more often than an occluder)
         hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-        searching = (hidden_on or state.slipped) and correction is None
-        moved, redetected = self._redetected(frame, flow, state, window, v, parents) if searching else (v, None)
+        if (hidden_on or state.slipped) and correction is None and redetected is None:
+            moved, redetected = self._redetected(frame, flow, state, window, v, parents)
         edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
         previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
@@ -375,7 +382,8 @@ class ParticleTracker(Tracker):
         lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
         prior = (state.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
-        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted)
+        found = state.faded and redetected is not None
+        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted, found)
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""

@@ -42,6 +42,9 @@ REDETECT_SHARE = 0.25
 # the object coming out, not an empty stretch of occluder (gain 0) or background (negative).  On the occluder
 # kind's development seeds 0.15 waited too long (4 frames of one sequence lost), 0.05 lost none
 MIN_GAIN_SHARE = 0.05
+# searched over the whole frame after the contrast faded (many more placements for noise to win at), a
+# detection must gain this much more
+FADED_GAIN_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ class Detection:
     gain: float
 
 
-def detect(gain, region, margin):
+def detect(gain, region, margin, min_share=MIN_GAIN_SHARE):
     """The shift of ``region`` over the window with the largest summed ``gain``; None if it gains too little.
 
     Parameters
@@ -64,6 +67,8 @@ def detect(gain, region, margin):
     margin : int
         The shifted region keeps this many pixels from the window's edges
         (the level sets' reach).
+    min_share : float
+        The least gain, as a share of the region's area, that is a detection.
 
     Returns
     -------
@@ -87,7 +92,7 @@ def detect(gain, region, margin):
     i, j = np.unravel_index(int(np.argmax(score)), score.shape)
     best = float(score[i, j])
     area = float(box.sum())
-    if best < MIN_GAIN_SHARE * area:
+    if best < min_share * area:
         return None
     rr, cc = np.nonzero(box)
     centre = np.array([m + i + rr.mean(), m + j + cc.mean()])

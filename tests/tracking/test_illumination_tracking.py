@@ -111,3 +111,51 @@ def test_each_particle_carries_its_own_fields_through_resampling():
     assert np.ptp(new.particle_fields, axis=0).max() > 0
     mean = np.array(result.extra["illumination"])
     assert np.allclose(mean, new.particle_fields.mean(axis=0), atol=np.ptp(new.particle_fields) + 1e-9)
+
+
+def test_after_the_contrast_faded_the_whole_frame_is_searched_for_the_object():
+    """A faded step keeps the inside field and sends particles to where the frame shows the object, however far."""
+    from dataclasses import replace
+
+    shape = (90, 140)
+    rng = np.random.default_rng(3)
+    key, jumped = disk(shape, 45, 30, 10), disk(shape, 45, 105, 10)
+    frames = [np.where(m, 0.7, 0.3) + rng.normal(0, 0.03, shape) for m in (key, jumped)]
+    config = load_config(overrides=["tracker.n_particles=16", "energy.illumination=field"])
+    scores = {}
+    for faded in (False, True):
+        tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+        try:
+            state, _ = tracker.start(0, frames[0], key)
+            after, result = tracker.step(1, frames[1], replace(state, faded=faded))
+        finally:
+            tracker.close()
+        scores[faded] = dice(result.mask, jumped)
+        # found again: the search stops
+        assert not after.faded
+    assert scores[True] > 0.8 > 0.2 > scores[False], scores
+
+
+def test_a_contrast_that_fades_marks_the_state_faded_and_the_next_fit_keeps_the_inside_field():
+    from dataclasses import replace
+
+    from pfseg.tracking.illumination import illuminated
+
+    frames, truth = shade_to_light(n_frames=2)
+    # refitted freely (no pull to the last fields), so the fields follow the frame at once
+    overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
+    config = load_config(overrides=overrides)
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        state, _ = tracker.start(0, frames[0], truth[0])
+        faded_frame = np.full(truth[0].shape, 0.1)  # the object gone to its surroundings' level
+        step = (tracker.basis.translation, config)
+        _, fields, faded = illuminated(tracker.illumination, faded_frame, state, *step)
+        # the object back at full contrast: a faded state keeps the inside field, a seen one refits it
+        _, kept, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields), *step)
+        _, refit, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields, faded=False), *step)
+    finally:
+        tracker.close()
+    assert faded.faded and not state.faded
+    assert np.array_equal(kept.inside, fields.inside)
+    assert not np.allclose(refit.inside, fields.inside)
