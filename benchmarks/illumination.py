@@ -1,7 +1,7 @@
 """PF-MT over the illumination against the full-dimension PF and the PF that ignores it, on kind (j).
 
     python -m benchmarks.illumination [--split dev|heldout] [--seeds 0-9] [--particles 64]
-                                      [--markdown FILE] [--json FILE] [--plot FILE]
+                                      [--markdown FILE] [--json FILE] [--plot FILE] [--reversal-stats]
 
 The comparison of Kale et al. (PF-MT with a 3-D motion and 7-D
 illumination state beats a full 10-D PF and a PF without illumination),
@@ -23,7 +23,9 @@ run).  Reported per method: mean over sequences of the mean Dice, its
 10th percentile and worst, the share of lost frames (Dice < 0.5), the mean
 centroid error (pixels, frames where both regions exist), and ms per frame;
 the plot shows the mean per-frame error (1 - Dice) along the sequences'
-normalised time, per variant.
+normalised time, per variant.  ``--reversal-stats`` instead tells, per
+sequence whose contrast reverses, for how many frames the contrast stays
+below the pixel noise and how often the path turns then.
 """
 
 from __future__ import annotations
@@ -156,6 +158,46 @@ def plot(groups, path):
     plt.close(fig)
 
 
+# a turn: the centroid's step changes direction by more than this
+TURN_RADIANS = np.pi / 4
+# the per-pixel contrast-to-noise ratios below which a reversal's frames are counted as unseen
+UNSEEN_CNR = (1.0, 0.3)
+
+
+def reversal_stats(cases):
+    """Per reversal sequence: how long its contrast stays below the pixel noise, and whether the path turns then.
+
+    The contrast-to-noise ratio of a frame is |mean inside - mean of a ring
+    2-8 px outside| over the pooled std of the two, on the truth.
+    """
+    from scipy import ndimage
+
+    lines = ["| sequence | frames | CNR at the key | " + " | ".join(f"frames (turns) with CNR < {c}" for c in UNSEEN_CNR) + " |",
+             "|---|---|---|" + "---|" * len(UNSEEN_CNR)]  # fmt: skip
+    for case in cases:
+        if make_sequence(case[0], int(case[1:])).params["variant"] != "reversal":
+            continue
+        frames, truth, _ = load_case(case)
+        cnr = []
+        for f, m in zip(frames, truth):
+            ring = ndimage.binary_dilation(m, iterations=8) & ~ndimage.binary_dilation(m, iterations=2)
+            inner = ndimage.binary_erosion(m, iterations=2)
+            spread = np.sqrt(0.5 * (f[inner].var() + f[ring].var()))
+            cnr.append(abs(f[inner].mean() - f[ring].mean()) / max(spread, 1e-12))
+        steps = np.diff([np.argwhere(m).mean(0) for m in truth], axis=0)
+        cos = np.sum(steps[1:] * steps[:-1], axis=1) / np.maximum(
+            np.linalg.norm(steps[1:], axis=1) * np.linalg.norm(steps[:-1], axis=1), 1e-12
+        )
+        turns = np.flatnonzero(cos < np.cos(TURN_RADIANS)) + 1
+        cells = []
+        for c in UNSEEN_CNR:
+            low = np.flatnonzero(np.array(cnr) < c)
+            inside = [int(t) for t in turns if len(low) and low.min() <= t <= low.max()]
+            cells.append(f"{len(low)} ({len(inside)})")
+        lines.append(f"| {case} | {len(frames)} | {cnr[0]:.1f} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--split", choices=sorted(SPLITS), default="heldout")
@@ -164,9 +206,13 @@ def main(argv=None):
     ap.add_argument("--markdown", type=Path)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
+    ap.add_argument("--reversal-stats", action="store_true", help="only the reversal sequences' unseen stretches")
     a = ap.parse_args(argv)
     seeds = parse_seeds(a.seeds) if a.seeds else SPLITS[a.split]
     cases = [f"j{s}" for s in seeds]
+    if a.reversal_stats:
+        emit("\n".join(reversal_stats(cases)), a.markdown)
+        return
     equal_n = {label: run(cases, label, o, a.particles) for label, o in METHODS.items()}
     budget = summary(equal_n[REFERENCE])["ms"]
     equal_t = {REFERENCE: equal_n[REFERENCE]}
