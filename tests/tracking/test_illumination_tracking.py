@@ -1,5 +1,7 @@
 """energy.illumination: field follows an object from shade into light, where fixed region means lose it."""
 
+from contextlib import contextmanager
+
 import numpy as np
 import pytest
 
@@ -29,6 +31,16 @@ def track(frames, truth, illumination, *overrides, seed=0):
     return result
 
 
+@contextmanager
+def started(overrides, frame, mask):
+    """(tracker, key state) of a deform_pfmt started on ``frame`` with ``overrides``; closed afterwards."""
+    tracker = TRACKERS["deform_pfmt"](load_config(overrides=overrides), np.random.default_rng(0))
+    try:
+        yield tracker, tracker.start(0, frame, mask)[0]
+    finally:
+        tracker.close()
+
+
 @pytest.fixture(scope="module")
 def scene():
     return shade_to_light()
@@ -56,19 +68,13 @@ def test_where_the_contrast_fades_the_evidence_weight_falls():
 
     frames, truth = shade_to_light(n_frames=2)
     # refitted freely (no pull to the last fields), so the fields follow the frame at once
-    config = load_config(
-        overrides=["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
-    )
-    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-    try:
-        state, _ = tracker.start(0, frames[0], truth[0])
-        args = (tracker.illumination, state, tracker.basis.translation, config)
+    overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
+    with started(overrides, frames[0], truth[0]) as (tracker, state):
+        args = (tracker.illumination, state, tracker.basis.translation, tracker.config)
         same = illuminated(args[0], frames[0], *args[1:])[2]
         # the object gone to its surroundings' level
         faded_frame = 0.1 + np.random.default_rng(2).normal(0, 0.02, truth[0].shape)
         faded = illuminated(args[0], faded_frame, *args[1:])[2]
-    finally:
-        tracker.close()
     assert same.evidence == state.evidence == 1.0
     assert faded.evidence < 0.7 and faded.flow.w_region < state.flow.w_region
 
@@ -95,17 +101,11 @@ def test_sampled_fields_are_drawn_from_the_seed(scene):
 def test_each_particle_carries_its_own_fields_through_resampling():
     """After a step every particle holds (2K,) fields; resampled particles hold their ancestor's."""
     frames, truth = shade_to_light(n_frames=2)
-    config = load_config(
-        overrides=["tracker.n_particles=8", "energy.illumination=field", "energy.illumination_fit=particle"]
-    )
-    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-    try:
-        state, _ = tracker.start(0, frames[0], truth[0])
+    overrides = ["tracker.n_particles=8", "energy.illumination=field", "energy.illumination_fit=particle"]
+    with started(overrides, frames[0], truth[0]) as (tracker, state):
         assert state.particle_fields.shape == (8, 12)
         assert np.allclose(state.particle_fields, state.fields.as_vector())
         new, result = tracker.step(1, frames[1], state)
-    finally:
-        tracker.close()
     assert new.particle_fields.shape == (8, 12)
     # refitted per particle given its own contour: not all the same any more
     assert np.ptp(new.particle_fields, axis=0).max() > 0
@@ -121,15 +121,10 @@ def test_after_the_contrast_faded_the_whole_frame_is_searched_for_the_object():
     rng = np.random.default_rng(3)
     key, jumped = disk(shape, 45, 30, 10), disk(shape, 45, 105, 10)
     frames = [np.where(m, 0.7, 0.3) + rng.normal(0, 0.03, shape) for m in (key, jumped)]
-    config = load_config(overrides=["tracker.n_particles=16", "energy.illumination=field"])
     scores = {}
     for faded in (False, True):
-        tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-        try:
-            state, _ = tracker.start(0, frames[0], key)
+        with started(["tracker.n_particles=16", "energy.illumination=field"], frames[0], key) as (tracker, state):
             after, result = tracker.step(1, frames[1], replace(state, faded=faded))
-        finally:
-            tracker.close()
         scores[faded] = dice(result.mask, jumped)
         # found again: the search stops
         assert not after.faded
@@ -144,18 +139,13 @@ def test_a_contrast_that_fades_marks_the_state_faded_and_the_next_fit_keeps_the_
     frames, truth = shade_to_light(n_frames=2)
     # refitted freely (no pull to the last fields), so the fields follow the frame at once
     overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
-    config = load_config(overrides=overrides)
-    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-    try:
-        state, _ = tracker.start(0, frames[0], truth[0])
+    with started(overrides, frames[0], truth[0]) as (tracker, state):
         faded_frame = np.full(truth[0].shape, 0.1)  # the object gone to its surroundings' level
-        step = (tracker.basis.translation, config)
+        step = (tracker.basis.translation, tracker.config)
         _, fields, faded = illuminated(tracker.illumination, faded_frame, state, *step)
         # the object back at full contrast: a faded state keeps the inside field, a seen one refits it
         _, kept, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields), *step)
         _, refit, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields, faded=False), *step)
-    finally:
-        tracker.close()
     assert faded.faded and not state.faded
     assert np.array_equal(kept.inside, fields.inside)
     assert not np.allclose(refit.inside, fields.inside)
