@@ -7,6 +7,8 @@ each in a fresh process whose numba cache is an empty temporary folder
 (``NUMBA_CACHE_DIR``) the first time and the one the first run filled the
 second time, and reports ``timings.compile`` and ``timings.track`` of each
 ``report.json``.  The first is what a user waits for after installing.
+Then ``pfseg compile`` on another empty cache (its whole process timed),
+and a track on the cache it filled.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from .markdown import emit
@@ -34,6 +37,15 @@ def timed_track(cache: Path, out: Path) -> dict:
     return json.loads((out / "report.json").read_text(encoding="utf-8"))["timings"]
 
 
+def timed_compile(cache: Path) -> float:
+    """Wall seconds of ``pfseg compile`` in a fresh process on the numba cache ``cache``."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "from pfseg.entry import main; main()", "compile"], env=env, check=True,
+                   capture_output=True)  # fmt: skip
+    return time.perf_counter() - t0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--markdown", type=Path, default=None)
@@ -42,11 +54,16 @@ def main(argv=None):
         cache = Path(tmp) / "numba"
         first = timed_track(cache, Path(tmp) / "first")
         second = timed_track(cache, Path(tmp) / "second")
+        compiled = Path(tmp) / "compiled"
+        compile_seconds = timed_compile(compiled)
+        after = timed_track(compiled, Path(tmp) / "after")
     lines = [
         "| run | compile | track (12 slices) |",
         "|---|---|---|",
         f"| first, empty numba cache | {first['compile']:.1f} s | {first['track']:.1f} s |",
         f"| second, cache filled | {second['compile']:.1f} s | {second['track']:.1f} s |",
+        f"| `pfseg compile` (every method and the smoother), empty cache | {compile_seconds:.1f} s (whole process) | |",
+        f"| first track after `pfseg compile` | {after['compile']:.1f} s | {after['track']:.1f} s |",
     ]
     emit("\n".join(lines), args.markdown)
 

@@ -13,7 +13,7 @@ import click
 import yaml
 
 from . import __version__
-from .cli_options import Invocation, command_line, config_options, progress, run_options
+from .cli_options import Invocation, command_line, config_options, notice, pair, progress, run_options
 from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown, updated
 from .errors import PfsegError
 from .reports import LOST_SHOWN
@@ -89,7 +89,7 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
     config = load_config(config_path, overrides)
     # the options win over -c and --set, and are checked as config values are
     config = updated(config, "tracker", method=method)
-    config = updated(config, "input", axis=axis, series=series, window=None if window is None else _pair(window))
+    config = updated(config, "input", axis=axis, series=series, window=None if window is None else pair(window))
     report = run_track(
         input_path,
         init,
@@ -100,6 +100,7 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
         overwrite=overwrite,
         progress_factory=lambda n: progress(n, quiet),
         command=command_line(),
+        notice=None if quiet else notice,
     )
     for w in report["warnings"]:  # even with --quiet: a batch log must show them
         click.echo(f"warning: {w}", err=True)
@@ -300,6 +301,7 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
         overwrite=overwrite,
         progress_factory=lambda n: progress(n, quiet),
         command=command_line(),
+        notice=None if quiet else notice,
     )
     if not quiet:
         st = report["stages"]
@@ -395,6 +397,18 @@ def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet)
         raise click.exceptions.Exit(1)
 
 
+@cli.command("compile")
+def compile_command():
+    """Compile every method's kernels and the smoother's once after installing (numba caches them on disk),
+    so that no later run waits: a first track otherwise spends about 25 s compiling."""
+    from .stages import compile_kernels
+
+    seconds = compile_kernels(load_config())
+    for name, s in seconds.items():
+        click.echo(f"{name:14s} {s:6.1f} s")
+    click.echo(f"compiled in {sum(seconds.values()):.1f} s; cached for every later run")
+
+
 @cli.group()
 def config():
     """Show the resolved configuration and the schema."""
@@ -417,15 +431,6 @@ def config_show(config_path, overrides, schema, markdown):
         click.echo(schema_markdown() if markdown else describe_schema())
         return
     click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
-
-
-def _pair(text: str):
-    """``LO,HI`` as numbers where they are numbers (the config check names what is wrong otherwise)."""
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        return [float(p) for p in parts]
-    except ValueError:
-        return text
 
 
 def one_line(exc) -> str:

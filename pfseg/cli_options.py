@@ -73,3 +73,17 @@ def progress(total, quiet):
         total=total, unit="frame", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True
     ) as bar:
         yield bar
+
+
+def pair(text: str):
+    """``LO,HI`` as numbers where they are numbers (the config check names what is wrong otherwise)."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        return [float(p) for p in parts]
+    except ValueError:
+        return text
+
+
+def notice(message: str) -> None:
+    """A line on stderr that tells what a run is doing (not an error): ``note: ...``."""
+    click.echo(f"note: {message}", err=True)

@@ -114,6 +114,7 @@ def track(
     overwrite: bool = False,
     progress_factory=None,
     command: str = "",
+    notice=None,
 ) -> dict:
     """Segment the region through every frame of ``input_path`` and write the outputs to ``out``.
 
@@ -129,6 +130,8 @@ def track(
     seed : int
         Seed of the one ``numpy.random.Generator`` every random draw comes from.
     progress_factory : callable(total) -> context manager with ``update(n)``, optional
+    notice : callable(str), optional
+        Told when the kernels are being compiled (a first run).
 
     Returns
     -------
@@ -144,7 +147,9 @@ def track(
     t0 = time.perf_counter()
     sequence = read_input(input_path, config)
     timings = {"read": time.perf_counter() - t0}
-    tracked = track_sequence(sequence, init, config, seed=seed, point=point, progress_factory=progress_factory)
+    tracked = track_sequence(
+        sequence, init, config, seed=seed, point=point, progress_factory=progress_factory, notice=notice
+    )
     with atomic_output_dir(out, overwrite) as tmp:
         return write_track(tmp, tracked, input_path, command, timings, t0)
 
@@ -327,6 +332,7 @@ def run(
     overwrite: bool = False,
     progress_factory=None,
     command: str = "",
+    notice=None,
 ) -> dict:
     """The whole pipeline into ``out``: track, then smooth and sysid as ``config.pipeline`` says.
 
@@ -355,7 +361,7 @@ def run(
 
         def track_stage(name, cfg):
             t = time.perf_counter()
-            tracked = track_sequence(sequence, spec, cfg, seed=seed, progress_factory=progress_factory)
+            tracked = track_sequence(sequence, spec, cfg, seed=seed, progress_factory=progress_factory, notice=notice)
             report = write_track(_stage_folder(tmp, name), tracked, input_path, command, {"read": 0.0}, t)
             timings[name.replace("/", "_")] = round(time.perf_counter() - t, 4)
             return tracked, report

@@ -9,7 +9,7 @@ loader in front that rebuilds their inputs from the files.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -17,7 +17,7 @@ import numpy as np
 from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_masks
-from .io.readers import Sequence
+from .io.readers import Geometry, Sequence
 from .metrics import dice
 from .smc import ParticleHistory
 from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
@@ -77,7 +77,13 @@ class Smoothed:
 
 
 def track_sequence(
-    sequence: Sequence, init: str, config: Config, seed: int = 0, point: str | None = None, progress_factory=None
+    sequence: Sequence,
+    init: str,
+    config: Config,
+    seed: int = 0,
+    point: str | None = None,
+    progress_factory=None,
+    notice=None,
 ) -> Tracked:
     """Track the region from the outline(s) ``init`` gives through every frame of ``sequence``.
 
@@ -93,6 +99,8 @@ def track_sequence(
     point : str, optional
         ``X,Y`` pixel whose region ``init: auto`` keeps.
     progress_factory : callable(total) -> context manager with ``update(n)``, optional
+    notice : callable(str), optional
+        Told, once, when the kernels are being compiled (a first run).
 
     Returns
     -------
@@ -111,7 +119,7 @@ def track_sequence(
 
     tracker_cls = TRACKERS[config.tracker.method]
     # numba compiles on a first run (later runs load its cache): timed apart from tracking
-    timings["compile"] = warm_up(tracker_cls, config)
+    timings["compile"] = warm_up(tracker_cls, config, notice)
     tracker = tracker_cls(config, np.random.default_rng(seed))
     t1 = time.perf_counter()
     try:
@@ -185,3 +193,29 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
             }
         )
     return Smoothed(result.masks, result.probability, frames, smoother, {"smooth": time.perf_counter() - t0})
+
+
+# the tiny sequence pfseg compile tracks and smooths: a disk moving one pixel a frame
+_WARM_SHAPE, _WARM_FRAMES, _WARM_TRAJECTORIES = (40, 40), 4, 4
+
+
+def compile_kernels(config: Config) -> dict:
+    """Compile (or load from numba's cache) every method's kernels and the smoother's; seconds of each.
+
+    What ``pfseg compile`` runs once after installing, so that a first real
+    run (or every worker of a first batch) does not wait for numba.
+    """
+    seconds = {}
+    for name, cls in TRACKERS.items():
+        seconds[name] = warm_up(cls, replace(config, tracker=replace(config.tracker, method=name)))
+    t0 = time.perf_counter()
+    rr, cc = np.mgrid[: _WARM_SHAPE[0], : _WARM_SHAPE[1]]
+    frames = np.stack([0.3 + 0.4 * ((rr - 20) ** 2 + (cc - 15 - t) ** 2 < 64) for t in range(_WARM_FRAMES)])
+    sequence = Sequence(frames.astype(np.float32), Geometry(frame_shape=_WARM_SHAPE), "array", "warm-up")
+    small = replace(config, tracker=replace(config.tracker, method="deform_pfmt", n_particles=4, workers=1))
+    tracked = track_sequence(sequence, "circle:15,20,8", small)
+    assert tracked.history is not None  # a particle tracker keeps its particles
+    smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES)
+    smooth_tracked(tracked.history, tracked.masks, tracked.keys, smoother)
+    seconds["smoother"] = time.perf_counter() - t0
+    return seconds

@@ -1055,3 +1055,39 @@ def test_a_constant_sequence_with_illumination_fields_is_tracked_without_nan(tmp
     args = ["track", tmp_path / "in", "--init", "circle:20,15,6", "-o", tmp_path / "out"]
     code, _, err = run(args + ["--set", "energy.illumination=field", "--set", "tracker.n_particles=4"], capsys)
     assert code == 0, err
+
+
+def test_compile_compiles_every_method_and_the_smoother(capsys):
+    code, out, err = run(["compile"], capsys)
+    assert code == 0, err
+    from pfseg.tracking import TRACKERS
+
+    for name in [*TRACKERS, "smoother"]:
+        assert re.search(rf"^{name}\s+\d+\.\d s$", out, re.M), out
+    assert "cached for every later run" in out
+
+
+def test_a_slow_warm_up_says_it_is_compiling(monkeypatch):
+    """The notice comes from a timer during the warm-up; a warm-up that ends first cancels it."""
+    import threading
+
+    import pfseg.tracking.base as base
+    from pfseg.config import load_config
+    from pfseg.tracking import TRACKERS
+
+    told, fired = [], threading.Event()
+
+    def notice(message):
+        told.append(message)
+        fired.set()
+
+    # a warm-up that lasts until the notice has come (as a first run's compile does)
+    monkeypatch.setattr(base, "COMPILE_NOTICE_S", 0.0)
+    with monkeypatch.context() as m:
+        m.setattr(base, "_warm_run", lambda cls, config: fired.wait(60))
+        base.warm_up(TRACKERS["single"], load_config(), notice)
+    assert told == [base.COMPILE_NOTICE]
+    told.clear()
+    monkeypatch.setattr(base, "COMPILE_NOTICE_S", 600.0)
+    base.warm_up(TRACKERS["single"], load_config(), told.append)
+    assert told == []

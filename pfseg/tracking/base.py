@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import threading
 import time
 from collections import Counter, defaultdict
 from contextlib import contextmanager
@@ -159,16 +160,39 @@ def run_schedule(tracker, frames: np.ndarray, keys: dict, progress=None) -> Trac
     return TrackResult(frames=[results[t] for t in range(len(frames))])
 
 
-def warm_up(tracker_cls, config: Config) -> float:
+# a run whose warm-up takes longer than this is compiling (a cached one loads in about 0.3 s): say so
+COMPILE_NOTICE_S = 1.5
+COMPILE_NOTICE = (
+    "compiling pfseg's kernels: once after installing, about 20-30 s (`pfseg compile` does it for every method)"
+)
+
+
+def warm_up(tracker_cls, config: Config, notice=None) -> float:
     """Run ``tracker_cls`` on a tiny two-frame sequence; returns the seconds it took.
 
     The first run of pfseg compiles every numba kernel (later runs load
     them from numba's cache): paying that here, with the argument types of
     the real run, keeps compile time out of the tracking time and lets the
     report show it separately.  Its random draws come from a generator of
-    its own, so the user's seeded draws are untouched.
+    its own, so the user's seeded draws are untouched.  ``notice``
+    (callable(str), optional) is called with ``COMPILE_NOTICE`` from a timer
+    thread if the warm-up is still running after ``COMPILE_NOTICE_S``: a
+    first run would otherwise sit silent for half a minute.
     """
     t0 = time.perf_counter()
+    timer = threading.Timer(COMPILE_NOTICE_S, notice, args=(COMPILE_NOTICE,)) if notice is not None else None
+    if timer is not None:
+        timer.daemon = True
+        timer.start()
+    try:
+        _warm_run(tracker_cls, config)
+    finally:
+        if timer is not None:
+            timer.cancel()
+    return time.perf_counter() - t0
+
+
+def _warm_run(tracker_cls, config: Config) -> None:
     small = replace(config, tracker=replace(config.tracker, n_particles=2, workers=1))
     rr, cc = np.mgrid[:40, :40]
     disk = (rr - 20) ** 2 + (cc - 19) ** 2 < 64
@@ -178,4 +202,3 @@ def warm_up(tracker_cls, config: Config) -> float:
         run_schedule(tracker, frames, {0: disk})
     finally:
         tracker.close()
-    return time.perf_counter() - t0
