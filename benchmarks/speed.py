@@ -3,12 +3,17 @@
     python -m benchmarks.speed [--frames 6] [--memory] [--markdown F]
 
 On low-contrast deforming-blob sequences of 256x256 and 512x512 pixels (the
-same object in both, and the object scaled with the frame), prints the time
+same object in both, and the object scaled with the frame), and on a hard
+sequence at both sizes (contrast / noise 0.7, a large non-affine change
+every frame, radius 34 px), prints the time
 per frame of ``deform_pfmt`` with 64 particles and default settings, split
 into its phases, next to scikit-image's ``chan_vese`` (100 iterations),
 ``morphological_chan_vese`` (100 iterations) and SimpleITK's dense
 Chan-Vese and sparse-field geodesic active contour (100 iterations each)
-on the same frame, as ratios.  Also the cost against the number of
+on the same frame, as ratios, with the ms per particle-step (one
+mode-tracking step of one particle) and the narrow-band pixel updates per
+second they come to (the truth's perimeter times the band's width, times
+particles and steps), so the distance to the machine's floor shows.  Also the cost against the number of
 particles, and with ``--memory`` the peak resident memory of ``pfseg track``
 on a 200-frame 512x512 sequence.  ``make bench-speed`` runs it and writes
 the tables to benchmarks/speed.md.
@@ -54,6 +59,42 @@ def blob_sequence(size, radius, n_frames, seed=0):
         truth.append(m)
         frames.append(np.clip(np.where(m, 0.52, 0.40) + rng.normal(0, 0.08, m.shape), 0, 1))
     return np.stack(frames), np.stack(truth)
+
+
+# the hard case: contrast / noise 0.7, a large non-affine change every frame, radius 34 px
+HARD_RADIUS = 34
+HARD_CNR = 0.7
+NOISE = 0.08
+
+
+def hard_sequence(size, n_frames, radius=HARD_RADIUS, seed=0):
+    """A noisy, wiggly blob whose shape changes a lot every frame (three harmonics, fast phases)."""
+    rng = np.random.default_rng(seed)
+    frames, truth = [], []
+    for t in range(n_frames):
+        harm = [
+            (2, 0.25 * np.sin(0.9 * t), 0.7 * t),
+            (3, 0.2 * np.sin(1.1 * t + 1.0), 1.0 - 0.5 * t),
+            (4, 0.12 * np.sin(1.3 * t + 2.0), 0.3 * t),
+        ]
+        m = star((size, size), size / 2 + 2 * np.sin(0.3 * t), size / 2 + 2 * np.cos(0.3 * t), radius, harm)
+        truth.append(m)
+        frames.append(np.clip(np.where(m, 0.40 + HARD_CNR * NOISE, 0.40) + rng.normal(0, NOISE, m.shape), 0, 1))
+    return np.stack(frames), np.stack(truth)
+
+
+def band_updates_per_second(per_frame, truth, n_particles=64):
+    """(ms per particle-step, narrow-band pixel updates per second) of a track at ``per_frame`` seconds.
+
+    A particle-step is one mode-tracking level-set step of one particle; its
+    band is the truth's perimeter times the band's full width.
+    """
+    from skimage.measure import perimeter
+
+    config = load_config()
+    steps = n_particles * config.tracker.mt_iterations
+    band = float(np.mean([perimeter(m) for m in truth])) * 2 * config.levelset.band_width
+    return 1000 * per_frame / steps, steps * band / per_frame
 
 
 def seconds(fn, repeat=REPEAT):
@@ -211,8 +252,9 @@ def main(argv=None):
 
     lines = [
         "| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
-        "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio | "
+        "ms per particle-step | band pixel updates per s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     phase_lines = [
         "| frame | object radius | "
@@ -221,18 +263,23 @@ def main(argv=None):
         "|---|---|" + "---|" * 7,
     ]
     per = {}
-    for size, radius in ((256, 40), (512, 40), (512, 80)):
-        frames, truth = blob_sequence(size, radius, args.frames)
+    cases = [("blob", 256, 40), ("blob", 512, 40), ("blob", 512, 80), ("hard", 256, HARD_RADIUS),
+             ("hard", 512, HARD_RADIUS)]  # fmt: skip
+    for kind, size, radius in cases:
+        make = blob_sequence if kind == "blob" else (lambda s, r, n: hard_sequence(s, n, r))
+        frames, truth = make(size, radius, args.frames)
         pf, phases, dice = time_pfseg(frames, truth)
         io_s = time_io(frames, truth)
         others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
-        per[(size, radius)] = pf
+        per[(kind, size, radius)] = pf
         cells = [f"{1000 * pf:.0f} ms", f"{dice:.3f}"]
         for t in others.values():
             cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
-        lines.append(f"| {size}x{size} | {radius} | " + " | ".join(cells) + " |")
+        step_ms, updates = band_updates_per_second(pf, truth[1:])
+        cells += [f"{step_ms:.3f}", f"{updates / 1e6:.1f} M"]
+        lines.append(f"| {kind} {size}x{size} | {radius} | " + " | ".join(cells) + " |")
         phase_lines.append(
-            f"| {size}x{size} | {radius} | "
+            f"| {kind} {size}x{size} | {radius} | "
             + " | ".join(
                 f"{1000 * phases.get(k, 0.0):.1f}"
                 for k in ("propose", "mode_track", "weight", "estimate", "history", "resample")
@@ -249,8 +296,8 @@ def main(argv=None):
         print(count_lines[-1], flush=True)
 
     scaling = [
-        f"512x512 / 256x256, same object (radius 40): {per[(512, 40)] / per[(256, 40)]:.2f}x (a dense-grid method: 4x)",
-        f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[(512, 80)] / per[(256, 40)]:.2f}x "
+        f"512x512 / 256x256, same object (radius 40): {per[('blob', 512, 40)] / per[('blob', 256, 40)]:.2f}x (a dense-grid method: 4x)",
+        f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[('blob', 512, 80)] / per[('blob', 256, 40)]:.2f}x "
         f"(contour twice as long; a dense-grid method: 4x)",
     ]
     track_s, smooth_s = time_smoothing()
