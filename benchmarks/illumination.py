@@ -16,10 +16,10 @@ all ``deform_pfmt`` with defaults otherwise:
 - ``full-pf``: ``illumination_fit: sampled``: the fields sampled with the
   rest of the state (the full-dimension PF).
 
-First at equal particle counts (``--particles``), then at equal time: the
-methods faster than PF-MT rerun with as many particles as PF-MT's time per
+First at equal particle counts (``--particles``), then at equal time:
+``none`` and ``full-pf`` rerun with as many particles as PF-MT's time per
 frame buys them (their measured time ratio on the same sequences, this
-run).  Reported per method: mean over sequences of the mean Dice, its
+run, taken as linear in the particle count).  Reported per method: mean over sequences of the mean Dice, its
 10th percentile and worst, the share of lost frames (Dice < 0.5), the mean
 centroid error (pixels, frames where both regions exist), and ms per frame;
 the plot shows the mean per-frame error (1 - Dice) along the sequences'
@@ -39,7 +39,7 @@ import numpy as np
 from .cases import load_case, per_frame
 from .kinds import make_sequence
 from .markdown import emit
-from .robust import SPLITS, parse_seeds, run_pfseg
+from .robust import LOST_MIN_PX, SPLITS, parse_seeds, run_pfseg
 
 FIELD = ["energy.illumination=field"]
 METHODS = {
@@ -71,11 +71,12 @@ def run(cases, label, overrides, particles, seed=0):
             "deform_pfmt", frames, keys, seed, [*overrides, f"tracker.n_particles={particles}"]
         )
         d = per_frame(masks, truth)[1:]
+        counted = truth[1:].sum(axis=(1, 2)) >= LOST_MIN_PX  # as the robust benchmark counts lost frames
         err = centroid_errors(masks, truth)[1:]
         rows.append(
             {
                 "case": case, "variant": variant, "method": label, "particles": particles,
-                "mean": float(d.mean()), "lost": int((d < 0.5).sum()), "frames": len(d),
+                "mean": float(d.mean()), "lost": int((d[counted] < 0.5).sum()), "frames": int(counted.sum()),
                 "centroid_px": float(np.nanmean(err)) if np.isfinite(err).any() else float("nan"),
                 "s_per_frame": seconds, "dice": [round(float(x), 4) for x in d],
             }
@@ -165,7 +166,8 @@ UNSEEN_CNR = (1.0, 0.3)
 
 
 def reversal_stats(cases):
-    """Per reversal sequence: how long its contrast stays below the pixel noise, and whether the path turns then.
+    """Per reversal sequence: how long its contrast stays below the pixel noise, and how often the path turns
+    within the span of those frames.
 
     The contrast-to-noise ratio of a frame is |mean inside - mean of a ring
     2-8 px outside| over the pooled std of the two, on the truth.
@@ -213,6 +215,10 @@ def main(argv=None):
     if a.reversal_stats:
         emit("\n".join(reversal_stats(cases)), a.markdown)
         return
+    from pfseg.config import load_config
+    from pfseg.tracking import TRACKERS, warm_up
+
+    warm_up(TRACKERS["deform_pfmt"], load_config())  # numba's cache loaded before the first timed case
     equal_n = {label: run(cases, label, o, a.particles) for label, o in METHODS.items()}
     budget = summary(equal_n[REFERENCE])["ms"]
     equal_t = {REFERENCE: equal_n[REFERENCE]}

@@ -217,5 +217,5 @@ def compile_kernels(config: Config) -> dict:
     assert tracked.history is not None  # a particle tracker keeps its particles
     smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES)
     smooth_tracked(tracked.history, tracked.masks, tracked.keys, smoother)
-    seconds["smoother"] = time.perf_counter() - t0
+    seconds["smoother"] = time.perf_counter() - t0  # with the short track it smooths
     return seconds

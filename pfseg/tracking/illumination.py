@@ -25,8 +25,9 @@ from ..levelset.illumination import Fields, fit_fields, legendre_basis, normalis
 
 # besides the predicted motion, pixels this close to the last outline are of uncertain region (blur, deformation)
 UNCERTAIN_PX = 2.0
-# a step whose evidence the fading contrast scaled below this share is faded: the next keeps the inside field
-# and searches the whole frame for the object
+# a step whose evidence the fading contrast scaled below this share is faded: from it on the whole frame is
+# searched for the object and the later steps keep the inside field, until a search finds it (if it never
+# does, the inside field stays the last one seen); not under css, whose proposals cannot jump to a detection
 FADED = 0.5
 # the uncertain margin leaves at least the inner half of the region's inscribed radius to fit the inside on
 MAX_MARGIN_SHARE = 0.5
@@ -134,4 +135,5 @@ def illuminated(illumination: Illumination, image, state, translation: slice, co
     f = state.flow
     flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
     # once faded, the inside field stays and the frame is searched until the object is found again
-    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow, faded=state.faded or fade < FADED)
+    faded = state.faded or (fade < FADED and config.tracker.proposal != "css")
+    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow, faded=faded)

@@ -66,7 +66,7 @@ from .filter_state import (
 )
 from .illumination import Illumination, illuminated
 from .motion import MAX_AREA_CHANGE, Persistence
-from .particle_fields import carried, key_particle_fields, particle_work
+from .particle_fields import carried, check_sampled, key_particle_fields, particle_work
 from .particle_work import FrameWork, ModeTracking, track_particle
 from .quality import SHAPE_SUSPECT
 from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETECT_SHARE, detect
@@ -102,11 +102,12 @@ class ParticleTracker(Tracker):
         self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.mode_tracking)
         self._history = ParticleHistory()
         ec = config.energy
-        self.illumination = (
-            Illumination(ec.illumination_degree, ec.illumination_prior, ec.stats_band, ec.illumination_fit)
-            if ec.illumination == "field"
-            else None
-        )
+        self.illumination = None
+        if ec.illumination == "field":
+            self.illumination = Illumination(
+                ec.illumination_degree, ec.illumination_prior, ec.stats_band, ec.illumination_fit
+            )
+            check_sampled(self.illumination)
 
     def make_basis(self):
         raise NotImplementedError

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import PfsegError
 from ..levelset.illumination import Fields, fit_fields, normalised_by
 from .illumination import UNCERTAIN_PX
 
@@ -66,6 +67,8 @@ class ParticleFields:
         K = self.basis.shape[0]
         fields = Fields(predicted[:K], predicted[K:])
         if self.fit:
+            # a particle's level set reaches only ``reach`` pixels: beyond the margin, the outside field is
+            # fitted on the whole window's background, not on the cloud fit's band (as measured in the benchmarks)
             fields = fit_fields(self.raw, phi, self.basis, self.band, fields, self.prior_weight, UNCERTAIN_PX)
         a, b = fields.values(self.basis)
         frame = normalised_by(self.raw, a, b, self.contrast)
@@ -89,6 +92,15 @@ def key_particle_fields(illumination, lit, n: int):
     if illumination is None or lit is None or illumination.fit not in PER_PARTICLE:
         return None
     return np.tile(lit.fields.as_vector(), (n, 1))
+
+
+def check_sampled(illumination) -> None:
+    """Sampled fields need a random walk with a finite noise: ``illumination_prior`` > 0."""
+    if illumination.fit == "sampled" and illumination.prior_weight <= 0:
+        raise PfsegError(
+            "energy.illumination_prior: must be above 0 with energy.illumination_fit: sampled (the random walk's "
+            f"noise is the key residual over its square root), got {illumination.prior_weight}"
+        )
 
 
 def step_std(illumination, noise: float) -> float:

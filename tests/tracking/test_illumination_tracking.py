@@ -149,3 +149,24 @@ def test_a_contrast_that_fades_marks_the_state_faded_and_the_next_fit_keeps_the_
     assert faded.faded and not state.faded
     assert np.array_equal(kept.inside, fields.inside)
     assert not np.allclose(refit.inside, fields.inside)
+
+
+def test_sampled_fields_need_a_random_walk_with_finite_noise():
+    from pfseg.errors import PfsegError
+
+    overrides = ["energy.illumination=field", "energy.illumination_fit=sampled", "energy.illumination_prior=0"]
+    with pytest.raises(PfsegError, match="illumination_prior"):
+        TRACKERS["deform_pfmt"](load_config(overrides=overrides), np.random.default_rng(0))
+
+
+def test_css_never_enters_the_faded_search_it_could_not_leave():
+    """css proposals cannot jump to a detection, so a faded contrast there only lowers the evidence."""
+    from pfseg.tracking.illumination import illuminated
+
+    frames, truth = shade_to_light(n_frames=2)
+    overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
+    flat = np.full(truth[0].shape, 0.1)
+    for proposal, expected in (("stp", True), ("css", False)):
+        with started([*overrides, f"tracker.proposal={proposal}"], frames[0], truth[0]) as (tracker, state):
+            faded = illuminated(tracker.illumination, flat, state, tracker.basis.translation, tracker.config)[2]
+        assert faded.faded is expected and faded.evidence < state.evidence
