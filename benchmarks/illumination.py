@@ -126,14 +126,14 @@ def by_variant(groups):
 
 def error_curve(rows):
     """(PLOT_BINS,) mean 1 - Dice over the sequences, along their normalised time."""
-    curves = []
-    for r in rows:
-        d = np.asarray(r["dice"])
-        u = np.linspace(0, 1, len(d), endpoint=False)
-        curves.append([np.mean(1 - d[(u >= b / PLOT_BINS) & (u < (b + 1) / PLOT_BINS)] if len(d) else np.nan)
-                       if ((u >= b / PLOT_BINS) & (u < (b + 1) / PLOT_BINS)).any() else np.nan
-                       for b in range(PLOT_BINS)])  # fmt: skip
-    return np.nanmean(np.array(curves, dtype=float), axis=0)
+    curves = np.full((len(rows), PLOT_BINS), np.nan)
+    for i, r in enumerate(rows):
+        error = 1 - np.asarray(r["dice"], dtype=float)
+        # each frame's bin along the sequence's normalised time
+        bins = (np.arange(len(error)) * PLOT_BINS) // max(len(error), 1)
+        for b in np.unique(bins):
+            curves[i, b] = error[bins == b].mean()
+    return np.nanmean(curves, axis=0)
 
 
 def plot(groups, path):

@@ -17,10 +17,11 @@ import numpy as np
 from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_masks
-from .io.readers import Geometry, Sequence
+from .io.readers import Sequence
 from .metrics import dice
 from .smc import ParticleHistory
 from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
+from .tracking.base import warm_run
 
 # a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
 CHANGED_DICE = 0.95
@@ -195,8 +196,8 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
     return Smoothed(result.masks, result.probability, frames, smoother, {"smooth": time.perf_counter() - t0})
 
 
-# the tiny sequence pfseg compile tracks and smooths: a disk moving one pixel a frame
-_WARM_SHAPE, _WARM_FRAMES, _WARM_TRAJECTORIES = (40, 40), 4, 4
+# the warm-up track is smoothed with this many trajectories: enough to run every kernel of the smoother
+_WARM_TRAJECTORIES = 4
 
 
 def compile_kernels(config: Config) -> dict:
@@ -209,13 +210,8 @@ def compile_kernels(config: Config) -> dict:
     for name, cls in TRACKERS.items():
         seconds[name] = warm_up(cls, replace(config, tracker=replace(config.tracker, method=name)))
     t0 = time.perf_counter()
-    rr, cc = np.mgrid[: _WARM_SHAPE[0], : _WARM_SHAPE[1]]
-    frames = np.stack([0.3 + 0.4 * ((rr - 20) ** 2 + (cc - 15 - t) ** 2 < 64) for t in range(_WARM_FRAMES)])
-    sequence = Sequence(frames.astype(np.float32), Geometry(frame_shape=_WARM_SHAPE), "array", "warm-up")
-    small = replace(config, tracker=replace(config.tracker, method="deform_pfmt", n_particles=4, workers=1))
-    tracked = track_sequence(sequence, "circle:15,20,8", small)
-    assert tracked.history is not None  # a particle tracker keeps its particles
-    smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES)
-    smooth_tracked(tracked.history, tracked.masks, tracked.keys, smoother)
-    seconds["smoother"] = time.perf_counter() - t0  # with the short track it smooths
+    result, history = warm_run(TRACKERS["deform_pfmt"], config)
+    assert history is not None  # a particle tracker keeps its particles
+    smooth_tracked(history, result.masks, {0}, replace(config.smoother, trajectories=_WARM_TRAJECTORIES))
+    seconds["smoother"] = time.perf_counter() - t0  # with the tiny track it smooths
     return seconds

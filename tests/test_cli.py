@@ -1084,7 +1084,7 @@ def test_a_slow_warm_up_says_it_is_compiling(monkeypatch):
     # a warm-up that lasts until the notice has come (as a first run's compile does)
     monkeypatch.setattr(base, "COMPILE_NOTICE_S", 0.0)
     with monkeypatch.context() as m:
-        m.setattr(base, "_warm_run", lambda cls, config: fired.wait(60))
+        m.setattr(base, "warm_run", lambda cls, config: fired.wait(60))
         base.warm_up(TRACKERS["single"], load_config(), notice)
     assert told == [base.COMPILE_NOTICE]
     told.clear()

@@ -185,20 +185,22 @@ def warm_up(tracker_cls, config: Config, notice=None) -> float:
         timer.daemon = True
         timer.start()
     try:
-        _warm_run(tracker_cls, config)
+        warm_run(tracker_cls, config)
     finally:
         if timer is not None:
             timer.cancel()
     return time.perf_counter() - t0
 
 
-def _warm_run(tracker_cls, config: Config) -> None:
+def warm_run(tracker_cls, config: Config):
+    """(TrackResult, particle history or None) of ``tracker_cls`` with 2 particles on a tiny two-frame disk."""
     small = replace(config, tracker=replace(config.tracker, n_particles=2, workers=1))
     rr, cc = np.mgrid[:40, :40]
     disk = (rr - 20) ** 2 + (cc - 19) ** 2 < 64
     frames = np.stack([0.3 + 0.4 * disk, 0.3 + 0.4 * np.roll(disk, 1, axis=1)])
     tracker = tracker_cls(small, np.random.default_rng(0))
     try:
-        run_schedule(tracker, frames, {0: disk})
+        result = run_schedule(tracker, frames, {0: disk})
     finally:
         tracker.close()
+    return result, tracker.history

@@ -111,7 +111,6 @@ class Proposal:
     work: FrameWork
     sampled: list  # N moved level sets on the window
     predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
-    found_after_fade: bool = False  # the whole-frame search after a faded contrast found the object
 
 
 @dataclass

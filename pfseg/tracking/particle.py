@@ -45,9 +45,7 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import area_preserving, edges_for, energy, kernels, region_stats, reinitialise, sdf_from_mask
-from ..levelset.energy import (
-    region_gain,
-)
+from ..levelset.energy import region_gain
 from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
 from ..smc.gaussian import log_diagonal_normal
 from .base import FrameResult, Tracker, flow_from_config
@@ -332,7 +330,8 @@ class ParticleTracker(Tracker):
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
         # what the key frame fixed stays (the illumination may have faded this frame's evidence)
         new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
-        new_state.faded = state.faded and not p.found_after_fade
+        # a faded search ends once a search found the object
+        new_state.faded = state.faded and p.redetected is None
         thetas, mean_fields = carried(tracked, weights.W)
         if thetas is not None:
             new_state.particle_fields = thetas[new_state.ancestors]
@@ -383,8 +382,7 @@ class ParticleTracker(Tracker):
         lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
         prior = (state.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
-        found = state.faded and redetected is not None
-        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted, found)
+        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted)
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""

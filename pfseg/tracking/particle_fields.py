@@ -105,7 +105,7 @@ def check_sampled(illumination) -> None:
 
 def step_std(illumination, noise: float) -> float:
     """The random walk's std per coefficient: the key residual ``noise`` over the square root of the ridge weight."""
-    return float(noise) / np.sqrt(max(illumination.prior_weight, 1e-12))
+    return float(noise) / np.sqrt(illumination.prior_weight)  # > 0: check_sampled
 
 
 def particle_work(illumination, state, parents, raw, seen, hold, window, rng):
