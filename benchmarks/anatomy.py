@@ -45,7 +45,7 @@ class RealCase:
 def _truth_frames(path: Path, axis: str) -> np.ndarray:
     import SimpleITK as sitk
 
-    from pfseg.io.readers import volume_frames
+    from pfseg.io.volumes import volume_frames
 
     return volume_frames(sitk.ReadImage(str(path)), axis, path.name)[0] > 0
 

@@ -48,6 +48,10 @@ class InputConfig:
     nan: str = _choice(
         "refuse", ("refuse", "fill"), "NaN/Inf voxels: an error naming the frames, or filled with their frame's median"
     )
+    stream_above_mb: float = _num(
+        128.0, 0.0, None, "frames over this many MB as float32 are read from the file a slab at a time "
+        "(volumes sliced along z, image folders) instead of held in memory; the result is the same"
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from scipy import ndimage
 from skimage.filters import threshold_isodata
 
 from .errors import PfsegError
-from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_image_2d, read_sitk_image
+from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_image_2d
+from .io.volumes import read_sitk_image
 from .levelset import Flow, evolve, sdf_from_mask
 
 INIT_KINDS = ("mask image", "label volume", "circle:X,Y,R", "box:X0,Y0,X1,Y1", "auto")

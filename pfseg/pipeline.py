@@ -23,7 +23,7 @@ from .io.readers import Sequence, read_sequence
 from .io.writers import (
     atomic_output_dir,
     check_output_dir,
-    contours_document,
+    write_contours,
     write_json,
     write_mask_volume,
     write_masks,
@@ -40,7 +40,13 @@ def read_input(input_path, config: Config) -> Sequence:
     """The frames of ``input_path`` as the config's ``input`` section says to read them."""
     inp = config.input
     return read_sequence(
-        input_path, axis=inp.axis, series=inp.series, window=inp.window, percentiles=inp.percentiles, nan=inp.nan
+        input_path,
+        axis=inp.axis,
+        series=inp.series,
+        window=inp.window,
+        percentiles=inp.percentiles,
+        nan=inp.nan,
+        stream_above_mb=inp.stream_above_mb,
     )
 
 
@@ -50,7 +56,7 @@ def write_segmentation(folder: Path, masks, probability, sequence, keys, config:
     if probability is not None:
         write_masks(folder, probability, folder_name="probability", binary=False)
     volume_name = write_mask_volume(folder, masks, sequence.geometry)
-    write_json(folder / "contours.json", contours_document(masks, sequence.geometry, config.output.contour_points))
+    write_contours(folder / "contours.json", masks, sequence.geometry, config.output.contour_points)
     write_overview(
         folder / "overview.png",
         sequence.frames,

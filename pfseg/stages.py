@@ -18,6 +18,7 @@ from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_masks
 from .io.readers import Sequence
+from .memory import release_freed, use_one_arena
 from .metrics import dice
 from .smc import ParticleHistory
 from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
@@ -52,8 +53,9 @@ class Tracked:
         return np.stack([f.mask for f in self.frames])
 
     @property
-    def probability(self) -> list | None:
-        return [f.probability for f in self.frames] if self.config.output.probability else None
+    def probability(self):
+        """Each frame's probability map, made when read (a list of them all would be a frame-sized array each)."""
+        return (f.probability for f in self.frames) if self.config.output.probability else None
 
 
 @dataclass
@@ -118,6 +120,7 @@ def track_sequence(
     )
     timings["init"] = time.perf_counter() - t0
 
+    use_one_arena()  # before the tracker's worker threads start (pfseg.memory)
     tracker_cls = TRACKERS[config.tracker.method]
     # numba compiles on a first run (later runs load its cache): timed apart from tracking
     timings["compile"] = warm_up(tracker_cls, config, notice)
@@ -125,10 +128,15 @@ def track_sequence(
     t1 = time.perf_counter()
     try:
         if progress_factory is None:
-            result = run_schedule(tracker, sequence.frames, keys)
+            result = run_schedule(tracker, sequence.frames, keys, progress=lambda n: release_freed())
         else:
             with progress_factory(len(sequence)) as bar:
-                result = run_schedule(tracker, sequence.frames, keys, progress=bar.update)
+
+                def each_frame(n):
+                    release_freed()  # a long run's resident memory stays near its live data
+                    bar.update(n)
+
+                result = run_schedule(tracker, sequence.frames, keys, progress=each_frame)
     finally:
         tracker.close()
     timings["track"] = time.perf_counter() - t1

@@ -45,17 +45,18 @@ def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labe
 
     shown = pick_frames(len(frames), n_show, keys)
     rows_sl, cols_sl = crop_window(masks, frames.shape[1:])
-    frames = frames[:, rows_sl, cols_sl]
+    # only the frames shown are read (a long sequence's frames are made one at a time)
+    pictures = {t: np.asarray(frames[t])[rows_sl, cols_sl] for t in shown}
     masks = np.asarray(masks)[:, rows_sl, cols_sl]
     cols = min(len(shown), 4 if len(shown) <= 8 else 6)
     rows = int(np.ceil(len(shown) / cols))
-    h, w = frames.shape[1:]
+    h, w = masks.shape[1:]
     size = 2.6
     fig, axes = plt.subplots(rows, cols, figsize=(cols * size, rows * size * h / w + 0.5), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, t in zip(axes.ravel(), shown):
-        ax.imshow(frames[t], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        ax.imshow(pictures[t], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
         colour = "yellow" if t in keys else "red"
         for p in mask_polygons(masks[t]):
             closed = np.vstack([p, p[:1]])

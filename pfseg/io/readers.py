@@ -14,6 +14,7 @@ import numpy as np
 import SimpleITK as sitk
 
 from ..errors import PfsegError
+from .frames import Frames, InMemory, Streamed, intensity_of
 
 IMAGE_EXTS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 VOLUME_EXTS = (".nii.gz", ".nii", ".mha", ".mhd", ".nrrd", ".nhdr")
@@ -81,7 +82,10 @@ class Geometry:
 
     def mask_image(self, masks):
         """Stack per-frame masks (T, M, N) back into a uint8 SimpleITK image on the input grid."""
-        vol = np.moveaxis(np.asarray(masks, dtype=np.uint8), 0, AXES[self.axis])
+        masks = np.asarray(masks)
+        # a bool stack is its own 0/1 uint8 volume: viewed, not copied (a long volume's masks are 100s of MB)
+        vol = masks.view(np.uint8) if masks.dtype == np.bool_ else masks.astype(np.uint8)
+        vol = np.moveaxis(vol, 0, AXES[self.axis])
         img = sitk.GetImageFromArray(np.ascontiguousarray(vol))
         img.SetSpacing(self.spacing)
         img.SetOrigin(self.origin)
@@ -91,9 +95,10 @@ class Geometry:
 
 @dataclass
 class Sequence:
-    """Frames (T, M, N) float32 in [0, 1], their geometry and where they came from."""
+    """Frames (T, M, N) float32 in [0, 1] (:class:`~pfseg.io.frames.Frames`, made one at a time), their
+    geometry and where they came from."""
 
-    frames: np.ndarray
+    frames: Frames
     geometry: Geometry
     kind: str
     path: str
@@ -131,7 +136,7 @@ def file_ext(path: Path) -> str:
 
 
 def to_grey(arr: np.ndarray, name: str) -> np.ndarray:
-    """A 2-D float array from a grey, grey+alpha, RGB or RGBA image."""
+    """A 2-D array from a grey, grey+alpha, RGB or RGBA image: integer grey stays integer, the rest float64."""
     arr = np.asarray(arr)
     if arr.ndim == 3 and arr.shape[-1] in (2, 3, 4):
         channels = arr.shape[-1]
@@ -145,11 +150,14 @@ def to_grey(arr: np.ndarray, name: str) -> np.ndarray:
             arr = arr[..., 0]
     if arr.ndim != 2:
         raise PfsegError(f"{name}: expected a 2-D image (grey or colour), got an array of shape {arr.shape}")
-    return arr.astype(np.float64)
+    if arr.dtype == np.bool_:
+        return arr.astype(np.uint8)
+    # integers are kept in their own type (the frames are made float32 one at a time); float as float64
+    return arr if np.issubdtype(arr.dtype, np.integer) else arr.astype(np.float64)
 
 
 def read_image_2d(path: Path) -> np.ndarray:
-    """One 2-D image file as a float64 grey array, in its own intensity units."""
+    """One 2-D image file as a grey array in its own intensity units (:func:`to_grey`)."""
     import imageio.v3 as iio
     import tifffile
 
@@ -168,83 +176,70 @@ def read_image_2d(path: Path) -> np.ndarray:
 
 NAN_POLICIES = ("refuse", "fill")
 
-
-def _check_finite(frames: np.ndarray, what: str, nan="refuse"):
-    """Refuse NaN/Inf voxels, naming the frames; or (``nan="fill"``) fill them with their frame's median."""
-    bad = ~np.isfinite(frames)
-    if not bad.any():
-        return frames
-    per_frame = bad.reshape(len(frames), -1).any(axis=1)
-    where = [int(t) for t in np.flatnonzero(per_frame)]
-    shown = ", ".join(str(t) for t in where[:10]) + (", ..." if len(where) > 10 else "")
-    if nan != "fill":
-        raise PfsegError(
-            f"{what} has {int(bad.sum())} NaN/Inf values in {len(where)} frame(s): {shown}; "
-            "fill or mask them before tracking, or set input.nan: fill"
-        )
-    frames = frames.astype(np.float32) if frames.dtype != np.float32 else frames
-    for t in where:
-        finite = frames[t][np.isfinite(frames[t])]
-        if finite.size == 0:
-            raise PfsegError(f"{what}: frame {t} holds no finite value at all; input.nan: fill cannot fill it")
-        frames[t][~np.isfinite(frames[t])] = np.median(finite)
-    return frames
-
-
-PERCENTILE_SAMPLES = 1 << 22
+# sequences whose frames would take more than this many MB as float32 are read from their file a slab at a
+# time where the file allows it (volumes sliced along z, image folders) rather than held in memory
+STREAM_ABOVE_MB = 128.0
 
 
 def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
-    """Map intensities to [0, 1]: a fixed window, or robust percentiles over the whole sequence.
-
-    A float32 ``frames`` is normalised in place (the readers hand over arrays
-    of their own), anything else is converted once.
+    """Map a (T, M, N) array's intensities to [0, 1] as :func:`read_sequence` does its frames.
 
     Returns
     -------
     frames : (T, M, N) float32 ndarray
     (lo, hi) : the input intensities mapped to 0 and 1
     """
-    if window is not None:
-        lo, hi = float(window[0]), float(window[1])
-    else:
-        flat = frames.reshape(-1)
-        # percentiles of a long sequence from an even subsample: a copy of every voxel would double the memory
-        step = max(1, flat.size // PERCENTILE_SAMPLES)
-        lo, hi = (float(v) for v in np.percentile(flat[::step], percentiles))
-        if hi <= lo:
-            lo, hi = float(frames.min()), float(frames.max())
-    if hi <= lo:
-        hi = lo + 1.0  # a constant sequence: any scale keeps it constant
-    out = frames if frames.dtype == np.float32 else frames.astype(np.float32)
-    out -= np.float32(lo)  # in place: one float32 copy of the sequence at most
-    out /= np.float32(hi - lo)
-    np.clip(out, 0.0, 1.0, out=out)
-    return out, (lo, hi)
+    source = InMemory(np.asarray(frames))
+    intensity = intensity_of(source, "frames", window, percentiles)
+    return np.asarray(Frames(source, intensity)), (intensity.lo, intensity.hi)
 
 
-def _stack_frames(arrays, names, what):
-    shapes = {a.shape for a in arrays}
-    if len(shapes) > 1:
-        first = arrays[0].shape
-        odd = next(n for a, n in zip(arrays, names) if a.shape != first)
+def _held(arr: np.ndarray) -> np.ndarray:
+    """Raw frames as they are held: integers in their own type, floating point as float32 (what tracking reads)."""
+    if np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.float32:
+        return arr
+    with np.errstate(over="ignore"):  # beyond float32 (a damaged file) becomes inf, refused as such
+        return arr.astype(np.float32)
+
+
+def _check_shape(arr, first, name, first_name, what):
+    if arr.shape != first:
         raise PfsegError(
-            f"{what}: frames differ in size ({names[0]} is {first[0]}x{first[1]}, "
-            f"{odd} is {arrays[names.index(odd)].shape[0]}x{arrays[names.index(odd)].shape[1]}); "
-            "all frames must have the same rows x columns"
+            f"{what}: frames differ in size ({first_name} is {first[0]}x{first[1]}, "
+            f"{name} is {arr.shape[0]}x{arr.shape[1]}); all frames must have the same rows x columns"
         )
-    return np.stack(arrays).astype(np.float32)
 
 
-def read_image_folder(folder: Path):
+def _image_files(folder: Path) -> list:
     files = sorted(
         (p for p in folder.iterdir() if p.is_file() and file_ext(p) in IMAGE_EXTS), key=lambda p: natural_key(p.name)
     )
     if not files:
         raise PfsegError(f"folder {str(folder)!r} holds no images ({', '.join(IMAGE_EXTS)}) and no DICOM series")
-    arrays = [read_image_2d(p) for p in files]
-    names = [p.name for p in files]
-    return _stack_frames(arrays, names, f"folder {str(folder)!r}"), names
+    return files
+
+
+def read_image_folder(folder: Path):
+    """(T, M, N) raw frames of a folder of 2-D images, in natural name order, and the file names."""
+    files = _image_files(folder)
+    return _folder_source(folder, files, stream=False).raw, [p.name for p in files]
+
+
+def _folder_source(folder: Path, files: list, stream: bool):
+    """The frames of ``files`` held in memory, or (``stream``) read from them a slab at a time."""
+    what = f"folder {str(folder)!r}"
+    first = read_image_2d(files[0])
+
+    def read(start, stop):
+        arrays = [first if k == 0 else read_image_2d(files[k]) for k in range(start, stop)]
+        for arr, path in zip(arrays, files[start:stop]):
+            _check_shape(arr, first.shape, path.name, files[0].name, what)
+        return _held(np.stack(arrays))
+
+    if not stream:
+        return InMemory(read(0, len(files)))
+    # files may decode to different types (8- and 16-bit): streamed slabs are float32, the frames' own type
+    return Streamed(len(files), first.shape, np.float32, lambda a, b: read(a, b).astype(np.float32, copy=False))
 
 
 def read_multipage_tiff(path: Path):
@@ -262,61 +257,7 @@ def read_multipage_tiff(path: Path):
         arr = np.stack([to_grey(a, str(path)) for a in arr])
     if arr.ndim != 3:
         raise PfsegError(f"TIFF {str(path)!r}: expected pages of 2-D images, got an array of shape {arr.shape}")
-    return arr.astype(np.float32), [f"page {i}" for i in range(arr.shape[0])]
-
-
-def read_sitk_image(path: Path) -> sitk.Image:
-    try:
-        return sitk.ReadImage(str(path))
-    except RuntimeError as exc:
-        raise PfsegError(f"cannot read volume {str(path)!r} ({short_reason(exc)})") from None
-
-
-def volume_frames(img: sitk.Image, axis: str, what: str):
-    """Frames of a 3-D SimpleITK image sliced along ``axis`` and its geometry."""
-    if img.GetDimension() != 3 or img.GetNumberOfComponentsPerPixel() != 1:
-        raise PfsegError(
-            f"{what}: expected a 3-D scalar volume, got {img.GetDimension()}-D with "
-            f"{img.GetNumberOfComponentsPerPixel()} component(s) per voxel"
-        )
-    with np.errstate(over="ignore"):  # values beyond float32 (a damaged file) become inf, refused as such below
-        arr = sitk.GetArrayViewFromImage(img).astype(np.float32)  # float32 holds 16-bit scanner values exactly
-    frames = np.moveaxis(arr, AXES[axis], 0)
-    geometry = dict(
-        size=tuple(int(s) for s in img.GetSize()),
-        spacing=tuple(img.GetSpacing()),
-        origin=tuple(img.GetOrigin()),
-        direction=tuple(img.GetDirection()),
-    )
-    return np.ascontiguousarray(frames), geometry
-
-
-def dicom_series(folder: Path, series: str | None):
-    """File names of the chosen DICOM series in ``folder``, ordered by slice position."""
-    ids = list(sitk.ImageSeriesReader.GetGDCMSeriesIDs(str(folder)) or [])
-    if not ids:
-        return None
-    if series is None:
-        if len(ids) > 1:
-            raise PfsegError(
-                f"folder {str(folder)!r} holds {len(ids)} DICOM series ({', '.join(ids)}); choose one with --series UID"
-            )
-        series = ids[0]
-    elif series not in ids:
-        raise PfsegError(f"DICOM series {series!r} is not in {str(folder)!r}; it holds {', '.join(ids)}")
-    return list(sitk.ImageSeriesReader.GetGDCMSeriesFileNames(str(folder), series)), series
-
-
-def read_dicom(folder: Path, files, series: str, axis: str):
-    reader = sitk.ImageSeriesReader()
-    reader.SetFileNames(files)
-    try:
-        img = reader.Execute()
-    except RuntimeError as exc:
-        raise PfsegError(f"cannot read DICOM series {series} in {str(folder)!r} ({short_reason(exc)})") from None
-    if img.GetDimension() == 2:
-        img = sitk.JoinSeries(img)
-    return volume_frames(img, axis, f"DICOM series {series}")
+    return _held(arr.astype(np.uint8) if arr.dtype == np.bool_ else arr), [f"page {i}" for i in range(arr.shape[0])]
 
 
 def read_video(path: Path):
@@ -331,10 +272,52 @@ def read_video(path: Path):
         raise PfsegError(f"cannot read video {str(path)!r} ({short_reason(exc)})") from None
     if not arrays:
         raise PfsegError(f"video {str(path)!r} has no frames")
-    return np.stack(arrays), [f"frame {i}" for i in range(len(arrays))]
+    return _held(np.stack(arrays)), [f"frame {i}" for i in range(len(arrays))]
 
 
-def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99.0), nan="refuse") -> Sequence:
+def _source_of(path: Path, axis, series, stream_above_mb):
+    """(source, kind, names, geometry keywords, mask extension) of any supported input."""
+    from .volumes import dicom_series, read_dicom, volume_source
+
+    if path.is_dir():
+        found = dicom_series(path, series)
+        if found is not None:
+            files, uid = found
+            raw, geometry_kw = read_dicom(path, files, uid, axis)
+            return InMemory(_held(raw)), "dicom", [Path(f).name for f in files], geometry_kw, ".mha"
+        if series is not None:
+            raise PfsegError(f"--series given but {str(path)!r} holds no DICOM series")
+        files = _image_files(path)
+        first = read_image_2d(files[0])
+        stream = 4.0 * len(files) * first.size / 2**20 > stream_above_mb
+        return _folder_source(path, files, stream), "folder", [p.name for p in files], {}, None
+    ext = file_ext(path)
+    if ext in (".tif", ".tiff"):
+        raw, names = read_multipage_tiff(path)
+        return InMemory(raw), "tiff", names, {}, None
+    if ext in VOLUME_EXTS:
+        source, geometry_kw = volume_source(path, axis, stream_above_mb)
+        return source, "volume", [f"{axis}={i}" for i in range(source.shape[0])], geometry_kw, ext
+    if ext in VIDEO_EXTS:
+        raw, names = read_video(path)
+        return InMemory(raw), "video", names, {}, None
+    if ext in IMAGE_EXTS:
+        return InMemory(_held(read_image_2d(path)[None])), "image", [path.name], {}, None
+    raise PfsegError(
+        f"input {str(path)!r}: unknown file type {ext!r}; expected a folder, "
+        f"{', '.join(VOLUME_EXTS + ('.tif',) + VIDEO_EXTS)}"
+    )
+
+
+def read_sequence(
+    path,
+    axis="z",
+    series=None,
+    window=None,
+    percentiles=(1.0, 99.0),
+    nan="refuse",
+    stream_above_mb=STREAM_ABOVE_MB,
+) -> Sequence:
     """Read any supported input into a normalised :class:`Sequence`.
 
     Parameters
@@ -353,51 +336,23 @@ def read_sequence(path, axis="z", series=None, window=None, percentiles=(1.0, 99
     nan : {'refuse', 'fill'}
         NaN/Inf voxels are an error naming their frames, or are filled with
         the median of their frame's finite values.
+    stream_above_mb : float
+        Frames that would take more than this as float32 are read from the
+        file a slab at a time (volumes sliced along z, image folders) instead
+        of held in memory; the frames are the same either way.
     """
     if axis not in AXES:
         raise PfsegError(f"axis must be one of x, y, z; got {axis!r}")
     path = Path(path)
     if not path.exists():
         raise PfsegError(f"input {str(path)!r} does not exist")
-    geometry_kw = {}
-    mask_ext = None
-    if path.is_dir():
-        found = dicom_series(path, series)
-        if found is not None:
-            files, uid = found
-            frames, geometry_kw = read_dicom(path, files, uid, axis)
-            kind, names, mask_ext = "dicom", [Path(f).name for f in files], ".mha"
-        else:
-            if series is not None:
-                raise PfsegError(f"--series given but {str(path)!r} holds no DICOM series")
-            frames, names = read_image_folder(path)
-            kind = "folder"
-    else:
-        ext = file_ext(path)
-        if ext in (".tif", ".tiff"):
-            frames, names = read_multipage_tiff(path)
-            kind = "tiff"
-        elif ext in VOLUME_EXTS:
-            frames, geometry_kw = volume_frames(read_sitk_image(path), axis, f"volume {str(path)!r}")
-            kind, mask_ext = "volume", ext
-            names = [f"{axis}={i}" for i in range(frames.shape[0])]
-        elif ext in VIDEO_EXTS:
-            frames, names = read_video(path)
-            kind = "video"
-        elif ext in IMAGE_EXTS:
-            frames, names = read_image_2d(path)[None], [path.name]
-            kind = "image"
-        else:
-            raise PfsegError(
-                f"input {str(path)!r}: unknown file type {ext!r}; expected a folder, "
-                f"{', '.join(VOLUME_EXTS + ('.tif',) + VIDEO_EXTS)}"
-            )
-    if frames.shape[1] < 4 or frames.shape[2] < 4:
+    source, kind, names, geometry_kw, mask_ext = _source_of(path, axis, series, stream_above_mb)
+    if source.shape[1] < 4 or source.shape[2] < 4:
         raise PfsegError(
-            f"input {str(path)!r}: frames of {frames.shape[1]}x{frames.shape[2]} pixels are too small "
+            f"input {str(path)!r}: frames of {source.shape[1]}x{source.shape[2]} pixels are too small "
             "(need at least 4x4); for a volume, check --axis"
         )
-    frames = _check_finite(frames, f"input {str(path)!r}", nan)
-    normed, rng = normalise(frames, window, percentiles)
-    geometry = Geometry(frame_shape=tuple(normed.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)
-    return Sequence(frames=normed, geometry=geometry, kind=kind, path=str(path), names=names, intensity_range=rng)
+    intensity = intensity_of(source, f"input {str(path)!r}", window, percentiles, nan)
+    geometry = Geometry(frame_shape=tuple(source.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)
+    frames = Frames(source, intensity)
+    return Sequence(frames, geometry, kind, str(path), names, (intensity.lo, intensity.hi))

@@ -110,22 +110,33 @@ def frame_polygons(mask, n_points=0):
     return polys
 
 
-def contours_document(masks, geometry: Geometry, n_points=0) -> dict:
-    frames = []
-    for t, m in enumerate(masks):
-        polys = []
-        for p in frame_polygons(m, n_points):
-            entry = {"points": np.round(p, 3).tolist()}
-            phys = geometry.physical_points(t, p)
-            if phys is not None:
-                entry["physical"] = np.round(phys, 4).tolist()
-            polys.append(entry)
-        frames.append({"index": t, "polygons": polys})
-    return {
-        "schema_version": CONTOURS_SCHEMA_VERSION,
-        "coordinates": "pixel (row, column); physical (x, y, z) in the input's world frame for volumes",
-        "frames": frames,
-    }
+def frame_contours(t: int, mask, geometry: Geometry, n_points=0) -> dict:
+    """One frame's entry of ``contours.json``: its outlines in pixels and, for volumes, in world coordinates."""
+    polys = []
+    for p in frame_polygons(mask, n_points):
+        entry = {"points": np.round(p, 3).tolist()}
+        phys = geometry.physical_points(t, p)
+        if phys is not None:
+            entry["physical"] = np.round(phys, 4).tolist()
+        polys.append(entry)
+    return {"index": t, "polygons": polys}
+
+
+CONTOUR_COORDINATES = "pixel (row, column); physical (x, y, z) in the input's world frame for volumes"
+
+
+def write_contours(path: Path, masks, geometry: Geometry, n_points=0):
+    """``contours.json``: ``{"schema_version", "coordinates", "frames": [frame_contours(t, ...) ...]}`` as
+    ``json.dump(indent=1)`` writes it, a frame at a time, without holding every frame's points as Python
+    floats at once (about 40 MB for 200 frames of a radius-80 object)."""
+    head = {"schema_version": CONTOURS_SCHEMA_VERSION, "coordinates": CONTOUR_COORDINATES}
+    with open(path, "w", encoding="utf-8") as f:
+        # the document's own layout (json.dump, indent 1): the head's keys, then the frames one level down
+        f.write(json.dumps(head, indent=1)[:-2] + ',\n "frames": [')
+        for t, m in enumerate(masks):
+            text = json.dumps(frame_contours(t, m, geometry, n_points), indent=1, allow_nan=False)
+            f.write(("," if t else "") + "\n" + "\n".join("  " + line for line in text.splitlines()))
+        f.write("\n ]\n}\n" if len(masks) else "]\n}\n")
 
 
 def write_json(path: Path, doc: dict):

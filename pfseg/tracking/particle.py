@@ -371,7 +371,7 @@ class ParticleTracker(Tracker):
             moved, redetected = self._redetected(frame, flow, state, window, v, parents)
         edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
-        previous = [window.take(state.phis[p], state.window, self.reach) for p in parents]
+        previous = window.take_each(state.phis, parents.tolist(), state.window, self.reach)
         speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.shape.area)
         sampled = self._map(
             lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area), range(self.n)
@@ -394,7 +394,10 @@ class ParticleTracker(Tracker):
             predicted = None if p.predicted is None else p.predicted[i]
             out = track_particle(p.work, mt, p.parents[i], p.sampled[i], predicted)
             stack[i] = out.phi
-            return out
+            # one set of level sets fewer alive: the sampled one is done with, the tracked one lives in the stack
+            # (64 level sets on the window of a radius-80 object are 27 MB)
+            p.sampled[i] = None
+            return replace(out, phi=stack[i])
 
         return stack, self._map(track, range(self.n))
 

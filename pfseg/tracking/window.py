@@ -73,6 +73,18 @@ class Window:
             ]
         return out
 
+    def take_each(self, arrays, indices, source, fill) -> list:
+        """``[self.take(arrays[i], source, fill) for i in indices]``, each distinct array read once.
+
+        After resampling many particles share one level set: their copies
+        are one array (every move returns a new one, none writes into it).
+        """
+        taken: dict = {}
+        for i in indices:
+            if id(arrays[i]) not in taken:
+                taken[id(arrays[i])] = self.take(arrays[i], source, fill)
+        return [taken[id(arrays[i])] for i in indices]
+
     def paste(self, array, frame_shape, fill):
         """``array`` given on this window, on the whole frame; the rest is ``fill``."""
         return Window.full(frame_shape).take(array, self, fill)

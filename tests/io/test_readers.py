@@ -18,7 +18,7 @@ def test_natural_sort_order(tmp_path):
     assert seq.names[:3] == ["0.png", "1.png", "2.png"] and seq.names[-1] == "11.png"
     assert natural_key("slice2.png") < natural_key("slice10.png")
     # frame order follows the numbers, not the characters
-    means = seq.frames.mean(axis=(1, 2))
+    means = np.asarray(seq.frames).mean(axis=(1, 2))
     want = normalise(to_uint8(frames).astype(float))[0].mean(axis=(1, 2))
     np.testing.assert_allclose(means, want, atol=1e-6)
 
@@ -32,7 +32,7 @@ def test_colour_images_become_grey(tmp_path):
         skio.imsave(folder / f"{t}.png", img, check_contrast=False)
     seq = read_sequence(folder)
     assert seq.frames.shape == (3, 16, 20) and seq.frames.dtype == np.float32
-    assert 0.0 <= seq.frames.min() and seq.frames.max() <= 1.0
+    assert 0.0 <= np.asarray(seq.frames).min() and np.asarray(seq.frames).max() <= 1.0
 
 
 @pytest.mark.parametrize("ext", [".jpg", ".bmp", ".tif"])

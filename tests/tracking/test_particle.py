@@ -103,8 +103,9 @@ def test_quality_flags_drift(sequence):
     # a leak that comes on slowly (no step above 40 %) is flagged once the area is far from the key frame's
     key_area = result.frames[0].area
     for t, f in enumerate(result.frames[1:], start=1):
-        f.mask = np.zeros_like(f.mask)
-        f.mask.flat[: int(key_area * (1 + 0.2 * t))] = True
+        leak = np.zeros_like(f.mask)
+        leak.flat[: int(key_area * (1 + 0.2 * t))] = True
+        f.mask = leak  # a result keeps its mask as a patch: a new one is assigned, not written into
         f.extra["evidence_weight"] = 1.0
         f.extra["shape_from_key"] = 0.5  # the leak does not keep the key's shape
     assess(result.frames, 16)

@@ -34,3 +34,11 @@ def test_take_and_paste_move_values_between_windows():
 def test_grown_clips_to_the_frame():
     assert Window(5, 10, 20, 30).grown(3, (12, 100)) == Window(2, 12, 17, 33)
     assert Window(5, 10, 20, 30).grown(2.2, (50, 50)) == Window(2, 13, 17, 33)
+
+
+def test_take_each_reads_a_shared_array_once():
+    a, b = np.arange(20.0).reshape(4, 5), -np.arange(20.0).reshape(4, 5)
+    source, window = Window(0, 4, 0, 5), Window(1, 5, 1, 6)
+    out = window.take_each([a, a, b, a], [3, 0, 2, 1], source, 9.0)
+    assert out[0] is out[1] is out[3] and out[2] is not out[0]
+    assert np.array_equal(out[2], window.take(b, source, 9.0)) and np.array_equal(out[0], window.take(a, source, 9.0))
