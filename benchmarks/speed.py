@@ -13,9 +13,10 @@ Chan-Vese and sparse-field geodesic active contour (100 iterations each)
 on the same frame, as ratios, with the ms per particle-step (one
 mode-tracking step of one particle) and the narrow-band pixel updates per
 second they come to (the truth's perimeter times the band's width, times
-particles and steps), so the distance to the machine's floor shows.  Also the cost against the number of
-particles, and with ``--memory`` the peak resident memory of ``pfseg track``
-on a 200-frame 512x512 sequence.  ``make bench-speed`` runs it and writes
+particles and steps), so the distance to the machine's floor shows.  Also the cost against the object's
+radius (10-120 px on a 512x512 frame: it should grow with the contour's length, not its area), against
+the number of particles, and with ``--memory`` the peak resident memory of ``pfseg track`` on a 200-frame
+512x512 volume and on a 1000-frame one (read a slab at a time).  ``make bench-speed`` runs it and writes
 the tables to benchmarks/speed.md.
 """
 
@@ -37,6 +38,8 @@ from pfseg.tracking import TRACKERS, run_schedule, warm_up
 from .challenges import star
 
 ITERATIONS = 100
+# frames of the long memory run
+LONG_FRAMES = 1000
 # every time is the best of this many runs: the minimum is the least disturbed by whatever else the machine does
 REPEAT = 3
 
@@ -97,6 +100,28 @@ def band_updates_per_second(per_frame, truth, n_particles=64):
     return 1000 * per_frame / steps, steps * band / per_frame
 
 
+# object radii of the contour-length table, on one frame size
+RADII = (10, 20, 40, 80, 120)
+RADIUS_FRAME = 512
+
+
+def radius_table(n_frames):
+    """Rows of ms per frame against the object's radius on a 512x512 frame: the cost should follow the contour."""
+    from skimage.measure import perimeter
+
+    rows = [
+        "| object radius | contour length (px) | ms per frame | ms per 100 px of contour | Dice |",
+        "|---|---|---|---|---|",
+    ]
+    for radius in RADII:
+        frames, truth = blob_sequence(RADIUS_FRAME, radius, n_frames)
+        pf, _, dice = time_pfseg(frames, truth)
+        length = float(np.mean([perimeter(m) for m in truth[1:]]))
+        rows.append(f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {dice:.3f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 def seconds(fn, repeat=REPEAT):
     best = np.inf
     for _ in range(repeat):
@@ -107,16 +132,19 @@ def seconds(fn, repeat=REPEAT):
 
 
 def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT):
-    """Seconds per frame of deform_pfmt (the best of ``repeat`` runs), its phases in that run, and its Dice."""
+    """Seconds per tracked frame of deform_pfmt (the best of ``repeat`` runs), its phases in that run, and its Dice.
+
+    A tracked frame's time is its filter step's; the key frame's start (distance maps of the outline, the
+    key shape, done once per run) is left out, as it is spread over hundreds of frames in a real run.
+    """
     config = load_config(overrides=[f"tracker.n_particles={n_particles}"])
     warm_up(TRACKERS["deform_pfmt"], config)
     best = None
     for _ in range(repeat):
         tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
         try:
-            t0 = time.perf_counter()
             result = run_schedule(tracker, frames, {0: truth[0]})
-            per_frame = (time.perf_counter() - t0) / (len(frames) - 1)
+            per_frame = float(np.mean([f.seconds for f in result.frames if f.source is not None]))
         finally:
             tracker.close()
         if best is None or per_frame < best[0]:
@@ -210,7 +238,11 @@ def time_simpleitk(frame, init_mask):
 
 
 def peak_memory_mb(n_frames=200, size=512, radius=80):
-    """Peak resident memory of ``pfseg track`` (a separate process) on an n_frames x size^2 volume."""
+    """Peak resident memory of ``pfseg track`` (a separate process) on an n_frames x size^2 int16 volume.
+
+    Frames over ``input.stream_above_mb`` as float32 (200 x 512 x 512 is 210 MB) are read from the file a
+    slab at a time, so the peak is what the track holds (particles, masks, history), not the frames.
+    """
     import SimpleITK as sitk
 
     frames, truth = blob_sequence(size, radius, n_frames)
@@ -288,6 +320,7 @@ def main(argv=None):
         )
         print(lines[-1], flush=True)
 
+    radius_lines = radius_table(args.frames)
     frames, truth = blob_sequence(256, 40, args.frames)
     count_lines = ["| particles | ms per frame (256x256) | per particle |", "|---|---|---|"]
     for n in (16, 32, 64, 128):
@@ -309,9 +342,13 @@ def main(argv=None):
     memory = []
     if args.memory:
         peak, elapsed = peak_memory_mb()
+        long_peak, long_elapsed = peak_memory_mb(LONG_FRAMES, 512, 40)
         memory = [
             f"peak resident memory, `pfseg track` on 200 frames of 512x512 with 64 particles: {peak:.0f} MB "
-            f"({elapsed:.0f} s in all)"
+            f"({elapsed:.0f} s in all)",
+            f"the same on {LONG_FRAMES} frames of 512x512 (object radius 40; the frames are "
+            f"{4 * LONG_FRAMES * 512 * 512 / 2**20:.0f} MB as float32, read a slab at a time): {long_peak:.0f} MB "
+            f"({long_elapsed:.0f} s in all)",
         ]
     text = "\n".join(
         [
@@ -322,6 +359,11 @@ def main(argv=None):
             "deform_pfmt phases, ms per frame (I/O: reading the PNG frame and writing its mask):",
             "",
             *phase_lines,
+            "",
+            f"Cost against the object's size on a {RADIUS_FRAME}x{RADIUS_FRAME} frame (linear in the contour: "
+            "a constant last-but-one column):",
+            "",
+            *radius_lines,
             "",
             "Cost against the number of particles:",
             "",
