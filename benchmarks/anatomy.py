@@ -53,7 +53,7 @@ def _truth_frames(path: Path, axis: str) -> np.ndarray:
 def atlas_case(structure: str, axis: str) -> RealCase:
     from pfseg.io.readers import read_sequence
 
-    frames = read_sequence(SAMPLE / "atlas" / f"{structure}.nii.gz", axis=axis).frames
+    frames = np.asarray(read_sequence(SAMPLE / "atlas" / f"{structure}.nii.gz", axis=axis).frames)
     truth = _truth_frames(SAMPLE / "atlas" / f"{structure}_truth.nii.gz", axis)
     keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
     lo, hi = int(keep.min()), int(keep.max()) + 1
@@ -65,7 +65,7 @@ def atlas_case(structure: str, axis: str) -> RealCase:
 def ventricles_case() -> RealCase:
     from pfseg.io.readers import read_sequence
 
-    frames = read_sequence(SAMPLE / "colin27_ventricles.nii.gz").frames
+    frames = np.asarray(read_sequence(SAMPLE / "colin27_ventricles.nii.gz").frames)
     truth = _truth_frames(SAMPLE / "colin27_ventricles_reference.nii.gz", "z")
     return RealCase("ventricles_axial", frames, truth, {0: truth[0]})
 

@@ -156,7 +156,7 @@ def _real(volume, truth):
 
     from pfseg.io.readers import read_sequence
 
-    frames = read_sequence(SAMPLE / volume).frames.astype(np.float64)
+    frames = np.asarray(read_sequence(SAMPLE / volume).frames, dtype=np.float64)
     return frames, sitk.GetArrayFromImage(sitk.ReadImage(str(SAMPLE / truth))) > 0
 
 

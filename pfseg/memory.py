@@ -10,7 +10,8 @@ about 40 MB above what the run held.  Measured with
 with one arena as well, at the same tracking time (82 s against 76-95 s
 between runs).  The worker threads allocate a few dozen arrays per
 particle against milliseconds of work, so one arena costs them nothing
-measurable.
+measurable.  Both settings are the process's: a program that embeds pfseg
+and tracks gets them too (they change no value, only where memory goes).
 """
 
 from __future__ import annotations
@@ -30,7 +31,11 @@ def _libc():
         libc = ctypes.CDLL(name) if name else None
     except OSError:
         return None
-    return libc if libc is not None and hasattr(libc, "malloc_trim") and hasattr(libc, "mallopt") else None
+    if libc is None or not hasattr(libc, "malloc_trim") or not hasattr(libc, "mallopt"):
+        return None
+    libc.mallopt.argtypes, libc.mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    libc.malloc_trim.argtypes, libc.malloc_trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return libc
 
 
 def use_one_arena() -> None:

@@ -88,6 +88,20 @@ def test_volume_keeps_geometry(tmp_path, capsys, disk_seq, ext):
     assert report["frames"][0]["area_mm2"] == pytest.approx(masks[0].sum() * 0.8 * 0.9)
 
 
+def test_a_streamed_volume_tracks_as_one_held_in_memory(tmp_path, capsys, disk_seq):
+    frames, truth = disk_seq
+    write_volume(tmp_path / "v.mha", (frames * 1000).astype(np.int16))
+    skio.imsave(tmp_path / "init.png", (truth[0] * 255).astype(np.uint8), check_contrast=False)
+    common = ["track", tmp_path / "v.mha", "--init", tmp_path / "init.png", "--set", "tracker.n_particles=8"]
+    assert run([*common, "-o", tmp_path / "held"], capsys)[0] == 0
+    code, _, err = run([*common, "--set", "input.stream_above_mb=0", "-o", tmp_path / "streamed"], capsys)
+    assert code == 0, err
+    held, streamed = check_outputs(tmp_path / "held", 6), check_outputs(tmp_path / "streamed", 6)
+    assert np.array_equal(held[0], streamed[0])
+    assert [f["energy"] for f in held[1]["frames"]] == [f["energy"] for f in streamed[1]["frames"]]
+    assert held[2] == streamed[2]
+
+
 def test_multipage_tiff(tmp_path, capsys, disk_seq):
     frames, truth = disk_seq
     tifffile.imwrite(tmp_path / "s.tif", to_uint8(frames))

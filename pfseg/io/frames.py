@@ -95,41 +95,46 @@ def _filled(frame: np.ndarray, fill):
     return frame
 
 
-def intensity_of(source, what: str, window=None, percentiles=(1.0, 99.0), nan="refuse") -> Intensity:
+def intensity_of(
+    source, what: str, window=None, percentiles=(1.0, 99.0), nan="refuse", stats_dtype=np.float32
+) -> Intensity:
     """One pass over ``source``: the NaN check (or fills) and the intensity window.
 
     The window is ``window`` when given, else the ``percentiles`` of an even
     subsample of every voxel (every ``step``-th of the sequence in raster
     order); a constant sequence gets a unit window.  NaN/Inf voxels are an
     error naming their frames, or (``nan="fill"``) are replaced by the median
-    of their frame's finite values.
+    of their frame's finite values (in float32).  ``stats_dtype`` is the type
+    the values are measured in: float32 for inputs pfseg reads as float32
+    (volumes, DICOM, TIFF, image folders), float64 for those it decodes as
+    float64 (video, a single image, :func:`~pfseg.io.readers.normalise` of a
+    float64 array); a fill turns the measurement to float32, as filling the
+    whole array did.
     """
     T, M, N = source.shape
-    size = T * M * N
-    step = max(1, size // PERCENTILE_SAMPLES)
-    floating = np.issubdtype(source.dtype, np.floating)
+    step = max(1, T * M * N // PERCENTILE_SAMPLES)
     samples, fills, bad_frames, bad_count = [], {}, [], 0
     lo_all, hi_all = np.inf, -np.inf
     for t in range(T):
-        frame = _float32(source.frame(t)) if floating else None
-        if floating:
-            bad = ~np.isfinite(frame)
-            if bad.any():
-                bad_frames.append(t)
-                bad_count += int(bad.sum())
-                finite = frame[~bad]
-                if nan == "fill" and finite.size == 0:
+        with np.errstate(over="ignore"):
+            values = source.frame(t).astype(stats_dtype)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            bad_frames.append(t)
+            bad_count += int(bad.sum())
+            if nan == "fill":
+                values = _float32(values)
+                finite = values[np.isfinite(values)]
+                if finite.size == 0:
                     raise PfsegError(f"{what}: frame {t} holds no finite value at all; input.nan: fill cannot fill it")
-                if nan == "fill":
-                    fills[t] = np.median(finite)
-                    frame[bad] = fills[t]
+                fills[t] = np.median(finite)
+                values[~np.isfinite(values)] = fills[t]
         if window is not None or bad_frames and nan != "fill":
             continue
-        values = frame if floating else source.frame(t)
         # the voxels of the whole sequence's every step-th one that fall in this frame
         first = (-t * M * N) % step
-        samples.append(_float32(values.reshape(-1)[first::step]))
-        lo_all, hi_all = min(lo_all, float(values.min())), max(hi_all, float(values.max()))
+        samples.append(values.reshape(-1)[first::step])
+        lo_all, hi_all = min(lo_all, values.min()), max(hi_all, values.max())
     if bad_frames and nan != "fill":
         shown = ", ".join(str(t) for t in bad_frames[:SHOWN_FRAMES]) + (
             ", ..." if len(bad_frames) > SHOWN_FRAMES else ""
@@ -140,10 +145,11 @@ def intensity_of(source, what: str, window=None, percentiles=(1.0, 99.0), nan="r
         )
     if window is not None:
         lo, hi = float(window[0]), float(window[1])
-    else:
-        lo, hi = (float(v) for v in np.percentile(np.concatenate(samples), percentiles))
-        if hi <= lo:
-            lo, hi = lo_all, hi_all
+        return Intensity(lo, hi if hi > lo else lo + 1.0, fills)
+    measured = np.float32 if fills else stats_dtype  # after a fill the whole sequence was float32
+    lo, hi = (float(v) for v in np.percentile(np.concatenate(samples).astype(measured, copy=False), percentiles))
+    if hi <= lo:
+        lo, hi = float(np.asarray(lo_all).astype(measured)), float(np.asarray(hi_all).astype(measured))
     if hi <= lo:
         hi = lo + 1.0  # a constant sequence: any scale keeps it constant
     return Intensity(lo, hi, fills)

@@ -189,15 +189,20 @@ def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
     frames : (T, M, N) float32 ndarray
     (lo, hi) : the input intensities mapped to 0 and 1
     """
-    source = InMemory(np.asarray(frames))
-    intensity = intensity_of(source, "frames", window, percentiles)
+    frames = np.asarray(frames)
+    source = InMemory(frames)
+    # measured in the array's own precision: float32 stays float32, anything else as float64
+    stats = np.float32 if frames.dtype == np.float32 else np.float64
+    intensity = intensity_of(source, "frames", window, percentiles, stats_dtype=stats)
     return np.asarray(Frames(source, intensity)), (intensity.lo, intensity.hi)
 
 
 def _held(arr: np.ndarray) -> np.ndarray:
     """Raw frames as they are held: integers in their own type, floating point as float32 (what tracking reads)."""
-    if np.issubdtype(arr.dtype, np.integer) or arr.dtype == np.float32:
+    if np.issubdtype(arr.dtype, np.integer) and arr.dtype.itemsize < 8 or arr.dtype == np.float32:
         return arr
+    if np.issubdtype(arr.dtype, np.integer):  # 64-bit: through float64 to float32, as every frame once was
+        arr = arr.astype(np.float64)
     with np.errstate(over="ignore"):  # beyond float32 (a damaged file) becomes inf, refused as such
         return arr.astype(np.float32)
 
@@ -272,7 +277,7 @@ def read_video(path: Path):
         raise PfsegError(f"cannot read video {str(path)!r} ({short_reason(exc)})") from None
     if not arrays:
         raise PfsegError(f"video {str(path)!r} has no frames")
-    return _held(np.stack(arrays)), [f"frame {i}" for i in range(len(arrays))]
+    return np.stack(arrays).astype(np.float64), [f"frame {i}" for i in range(len(arrays))]
 
 
 def _source_of(path: Path, axis, series, stream_above_mb):
@@ -300,9 +305,9 @@ def _source_of(path: Path, axis, series, stream_above_mb):
         return source, "volume", [f"{axis}={i}" for i in range(source.shape[0])], geometry_kw, ext
     if ext in VIDEO_EXTS:
         raw, names = read_video(path)
-        return InMemory(raw), "video", names, {}, None
+        return InMemory(raw), "video", names, {}, None  # float64: measured so, then held as float32
     if ext in IMAGE_EXTS:
-        return InMemory(_held(read_image_2d(path)[None])), "image", [path.name], {}, None
+        return InMemory(read_image_2d(path)[None].astype(np.float64)), "image", [path.name], {}, None
     raise PfsegError(
         f"input {str(path)!r}: unknown file type {ext!r}; expected a folder, "
         f"{', '.join(VOLUME_EXTS + ('.tif',) + VIDEO_EXTS)}"
@@ -352,7 +357,12 @@ def read_sequence(
             f"input {str(path)!r}: frames of {source.shape[1]}x{source.shape[2]} pixels are too small "
             "(need at least 4x4); for a volume, check --axis"
         )
-    intensity = intensity_of(source, f"input {str(path)!r}", window, percentiles, nan)
+    # video and single images were decoded as float64 and measured so; everything else as float32
+    decoded = source.dtype == np.float64
+    stats = np.float64 if decoded else np.float32
+    intensity = intensity_of(source, f"input {str(path)!r}", window, percentiles, nan, stats_dtype=stats)
+    if decoded:
+        source = InMemory(_held(source.raw))
     geometry = Geometry(frame_shape=tuple(source.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)
     frames = Frames(source, intensity)
     return Sequence(frames, geometry, kind, str(path), names, (intensity.lo, intensity.hi))

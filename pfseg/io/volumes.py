@@ -1,9 +1,11 @@
 """Volumes and DICOM series as raw frames: read whole, or (a large volume sliced along z) a slab at a time.
 
-SimpleITK's ``ImageFileReader`` reads a region of the file without the
-rest for every format pfseg reads (measured: one 512 x 512 slice of a
-200-slice volume in 1.5-3 ms from .mha/.nii, 18 ms from .nii.gz, whose
-stream is decompressed up to the slice; the resident memory grew by 4 MB).
+SimpleITK's ``ImageFileReader`` reads a region of a file without the rest
+for some formats only (measured, one 512 x 512 slice of a 200-slice int16
+volume: 1.5 ms from .mha/.mhd, 2.9 ms from .nii, 18 ms on average from
+.nii.gz, whose stream is decompressed up to the slice, resident memory +4
+MB; but a compressed .mha and any .nrrd are read whole for every region,
+108 ms a slice).  Only the first three are streamed.
 """
 
 from __future__ import annotations
@@ -48,8 +50,32 @@ def volume_frames(img: sitk.Image, axis: str, what: str):
     return _held(np.array(frames, order="C")), _geometry(img)
 
 
+# the MetaImage header keys that end the header, and the one that says the data is compressed
+_META_DATA_KEY = "elementdatafile"
+_META_COMPRESSED_KEY = "compresseddata"
+
+
+def _streams(path: Path) -> bool:
+    """Whether SimpleITK reads a region of ``path`` without the rest of it (the module docstring)."""
+    name = path.name.lower()
+    if name.endswith((".nii", ".nii.gz")):
+        return True
+    if not name.endswith((".mha", ".mhd")):
+        return False
+    with open(path, "rb") as f:
+        for raw in f:
+            key, _, value = raw.decode("latin-1").partition("=")
+            key = key.strip().lower()
+            if key == _META_COMPRESSED_KEY:
+                return value.strip().lower() != "true"
+            if key == _META_DATA_KEY:
+                return True
+    return True
+
+
 def volume_source(path: Path, axis: str, stream_above_mb: float):
-    """(source, geometry) of a volume file: streamed along z when its frames as float32 exceed ``stream_above_mb``."""
+    """(source, geometry) of a volume file: streamed along z when its frames as float32 exceed ``stream_above_mb``
+    and SimpleITK can read the file a region at a time (:func:`_streams`)."""
     what = f"volume {str(path)!r}"
     reader = sitk.ImageFileReader()
     reader.SetFileName(str(path))
@@ -59,7 +85,7 @@ def volume_source(path: Path, axis: str, stream_above_mb: float):
         raise PfsegError(f"cannot read volume {str(path)!r} ({short_reason(exc)})") from None
     _check_volume(reader.GetDimension(), reader.GetNumberOfComponents(), what)
     size = [int(s) for s in reader.GetSize()]
-    if axis != "z" or 4.0 * np.prod(size) / 2**20 <= stream_above_mb:
+    if axis != "z" or 4.0 * np.prod(size) / 2**20 <= stream_above_mb or not _streams(path):
         raw, geometry = volume_frames(read_sitk_image(path), axis, what)
         return InMemory(raw), geometry
 

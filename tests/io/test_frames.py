@@ -11,16 +11,18 @@ from pfseg.io.readers import read_sequence
 from ..helpers import to_uint8, write_png_folder, write_volume
 
 
-def whole_array_normalised(raw, percentiles=(1.0, 99.0), samples=frames_mod.PERCENTILE_SAMPLES):
-    """The reference: the sequence as one float32 array, percentiles of every step-th voxel, normalised in place."""
-    frames = raw.astype(np.float32)
-    flat = frames.reshape(-1)
+def whole_array_normalised(raw, percentiles=(1.0, 99.0), samples=frames_mod.PERCENTILE_SAMPLES, stats=np.float32):
+    """The reference: the sequence as one array (``stats``: float32, or float64 as video and single images
+    were decoded), percentiles of every step-th voxel, then one float32 array normalised in place."""
+    measured = raw.astype(stats)
+    flat = measured.reshape(-1)
     step = max(1, flat.size // samples)
     lo, hi = (float(v) for v in np.percentile(flat[::step], percentiles))
     if hi <= lo:
-        lo, hi = float(frames.min()), float(frames.max())
+        lo, hi = float(measured.min()), float(measured.max())
     if hi <= lo:
         hi = lo + 1.0
+    frames = measured.astype(np.float32)
     frames -= np.float32(lo)
     frames /= np.float32(hi - lo)
     np.clip(frames, 0.0, 1.0, out=frames)
@@ -45,6 +47,37 @@ def test_frames_are_bitwise_the_whole_array_normalisation(monkeypatch, dtype):
         assert frames.shape == raw.shape and len(frames) == len(raw)
         assert all(np.array_equal(frames[t], want[t]) for t in (0, 4, 8, -1))
         assert np.array_equal(np.asarray(frames), want) and frames[2].dtype == np.float32
+
+
+def test_float64_input_is_measured_in_float64(monkeypatch):
+    monkeypatch.setattr(frames_mod, "PERCENTILE_SAMPLES", 97)
+    raw = np.random.default_rng(3).normal(120.0, 40.0, (5, 13, 11))
+    want, (lo, hi) = whole_array_normalised(raw, samples=97, stats=np.float64)
+    intensity = intensity_of(InMemory(raw), "t", stats_dtype=np.float64)
+    assert (intensity.lo, intensity.hi) == (lo, hi)
+    assert np.array_equal(np.asarray(Frames(InMemory(raw.astype(np.float32)), intensity)), want)
+    from pfseg.io.readers import normalise
+
+    assert np.array_equal(normalise(raw)[0], want) and normalise(raw)[1] == (lo, hi)
+
+
+def test_a_colour_image_is_measured_as_it_was_decoded(tmp_path):
+    from skimage import io as skio
+    from skimage.color import rgb2gray
+
+    rgb = (np.random.default_rng(4).random((30, 40, 3)) * 255).astype(np.uint8)
+    skio.imsave(tmp_path / "c.png", rgb, check_contrast=False)
+    want, _ = whole_array_normalised(rgb2gray(rgb.astype(np.float64))[None], stats=np.float64)
+    assert np.array_equal(np.asarray(read_sequence(tmp_path / "c.png").frames), want)
+
+
+def test_integers_beyond_float32s_precision_in_the_min_max_fallback():
+    raw = np.full((2, 6, 6), 2**24 + 4, np.int32)
+    raw[0, 0, 0], raw[1, 0, 0] = 2**24 + 1, 2**24 + 7
+    want, (lo, hi) = whole_array_normalised(raw, percentiles=(50, 50))
+    intensity = intensity_of(InMemory(raw), "t", percentiles=(50, 50))
+    assert (intensity.lo, intensity.hi) == (lo, hi)
+    assert np.array_equal(np.asarray(Frames(InMemory(raw), intensity)), want)
 
 
 def test_a_constant_sequence_and_a_fixed_window():
@@ -83,6 +116,16 @@ def test_a_volume_streamed_from_its_file_equals_it_read_whole(tmp_path, ext):
     assert held.geometry == streamed.geometry and held.intensity_range == streamed.intensity_range
     want, _ = whole_array_normalised(vol)
     assert np.array_equal(np.asarray(held.frames), want)
+
+
+@pytest.mark.parametrize("ext, compressed", [(".mha", True), (".nrrd", False)])
+def test_files_simpleitk_reads_whole_are_read_whole(tmp_path, ext, compressed):
+    import SimpleITK as sitk
+
+    vol = _raw_volume(np.int16, shape=(12, 8, 9))
+    sitk.WriteImage(sitk.GetImageFromArray(vol), str(tmp_path / f"v{ext}"), compressed)
+    seq = read_sequence(tmp_path / f"v{ext}", stream_above_mb=0)
+    assert not seq.frames.streamed and np.array_equal(np.asarray(seq.frames), whole_array_normalised(vol)[0])
 
 
 def test_other_axes_are_read_whole(tmp_path):
