@@ -230,10 +230,13 @@ def read_image_folder(folder: Path):
     return _folder_source(folder, files, stream=False).raw, [p.name for p in files]
 
 
-def _folder_source(folder: Path, files: list, stream: bool):
-    """The frames of ``files`` held in memory, or (``stream``) read from them a slab at a time."""
+def _folder_source(folder: Path, files: list, stream: bool, first=None):
+    """The frames of ``files`` held in memory, or (``stream``) read from them a slab at a time.
+
+    ``first`` is the first file already decoded, if it is.
+    """
     what = f"folder {str(folder)!r}"
-    first = read_image_2d(files[0])
+    first = read_image_2d(files[0]) if first is None else first
 
     def read(start, stop):
         arrays = [first if k == 0 else read_image_2d(files[k]) for k in range(start, stop)]
@@ -295,7 +298,7 @@ def _source_of(path: Path, axis, series, stream_above_mb):
         files = _image_files(path)
         first = read_image_2d(files[0])
         stream = 4.0 * len(files) * first.size / 2**20 > stream_above_mb
-        return _folder_source(path, files, stream), "folder", [p.name for p in files], {}, None
+        return _folder_source(path, files, stream, first), "folder", [p.name for p in files], {}, None
     ext = file_ext(path)
     if ext in (".tif", ".tiff"):
         raw, names = read_multipage_tiff(path)
