@@ -1105,3 +1105,41 @@ def test_a_slow_warm_up_says_it_is_compiling(monkeypatch):
     monkeypatch.setattr(base, "COMPILE_NOTICE_S", 600.0)
     base.warm_up(TRACKERS["single"], load_config(), told.append)
     assert told == []
+
+
+def test_run_on_a_streamed_folder_is_the_run_on_it_held(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    common = ["run", tmp_path / "in", "--init", "circle:16,15,7", "--set", "tracker.n_particles=8", "-q"]
+    assert run([*common, "-o", tmp_path / "held"], capsys)[0] == 0
+    code, _, err = run([*common, "--set", "input.stream_above_mb=0", "-o", tmp_path / "streamed"], capsys)
+    assert code == 0, err
+    for stage in ("track", "smooth"):
+        assert np.array_equal(read_masks(tmp_path / "held" / stage)[0], read_masks(tmp_path / "streamed" / stage)[0])
+    # how frames are read is not part of what a run is: a batch's resume rule sees the same case
+    from pfseg.config import load_config
+    from pfseg.reports import config_hash
+
+    streamed_config = load_config(overrides=["input.stream_above_mb=0"])
+    assert config_hash(streamed_config, tmp_path / "in", "x", 0) == config_hash(load_config(), tmp_path / "in", "x", 0)
+
+
+def test_a_broken_file_in_a_streamed_folder_is_a_clean_error(tmp_path, capsys, disk_seq):
+    frames, _ = disk_seq
+    write_png_folder(tmp_path / "in", frames)
+    (tmp_path / "in" / "4.png").write_bytes(b"not a png")
+    code, _, err = run(
+        [
+            "track",
+            tmp_path / "in",
+            "--init",
+            "circle:16,15,7",
+            "--set",
+            "input.stream_above_mb=0",
+            "-o",
+            tmp_path / "o",
+        ],
+        capsys,
+    )
+    assert code == 2 and err.startswith("error: ") and "4.png" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
