@@ -5,11 +5,18 @@ for some formats only (measured, one 512 x 512 slice of a 200-slice int16
 volume: 1.5 ms from .mha/.mhd, 2.9 ms from .nii, 18 ms on average from
 .nii.gz, whose stream is decompressed up to the slice, resident memory +4
 MB; but a compressed .mha and any .nrrd are read whole for every region,
-108 ms a slice).  Only the first three are streamed.
+108 ms a slice).  Only the first three are streamed, and a .nii.gz is first
+unpacked once into a temporary .nii (its slabs read from the gzip stream
+would decompress it up to each: 200 slices of 512 x 512 took 1.7 s a pass
+instead of 0.03 s, a cost that grows with the square of the length).
 """
 
 from __future__ import annotations
 
+import gzip
+import shutil
+import tempfile
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +95,9 @@ def volume_source(path: Path, axis: str, stream_above_mb: float):
     if axis != "z" or 4.0 * np.prod(size) / 2**20 <= stream_above_mb or not _streams(path):
         raw, geometry = volume_frames(read_sitk_image(path), axis, what)
         return InMemory(raw), geometry
+    unpacked = _unpacked(path) if path.name.lower().endswith(".gz") else None
+    if unpacked is not None:
+        reader.SetFileName(str(unpacked))
 
     def read(start, stop):
         reader.SetExtractIndex([0, 0, int(start)])
@@ -99,7 +109,30 @@ def volume_source(path: Path, axis: str, stream_above_mb: float):
 
     dtype = read(0, 1).dtype
     geometry = _geometry(reader)
-    return Streamed(size[2], (size[1], size[0]), dtype, read), geometry
+    source = Streamed(size[2], (size[1], size[0]), dtype, read)
+    if unpacked is not None:  # the unpacked copy lives as long as the frames read from it
+        weakref.finalize(source, shutil.rmtree, unpacked.parent, True)
+    return source, geometry
+
+
+# bytes copied at a time while unpacking
+_UNPACK_CHUNK = 16 << 20
+
+
+def _unpacked(path: Path) -> Path:
+    """``path`` (a .nii.gz) decompressed into a new temporary folder (the system's, TMPDIR); its .nii there."""
+    folder = Path(tempfile.mkdtemp(prefix="pfseg-frames-"))
+    target = folder / path.name[: -len(".gz")]
+    try:
+        with gzip.open(path, "rb") as packed, open(target, "wb") as out:
+            shutil.copyfileobj(packed, out, _UNPACK_CHUNK)
+    except (OSError, EOFError) as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise PfsegError(
+            f"cannot unpack volume {str(path)!r} to read it a slab at a time ({short_reason(exc)}); free space "
+            f"in {tempfile.gettempdir()!r} (or set TMPDIR), or raise input.stream_above_mb to hold it in memory"
+        ) from None
+    return target
 
 
 def dicom_series(folder: Path, series: str | None):

@@ -71,7 +71,7 @@ from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETEC
 from .regions import (
     distinct_modes,
     held_share,
-    moved_without_specks,
+    moved_each,
     neutral_frame,
     particle_polygons,
     presmoothed,
@@ -373,9 +373,7 @@ class ParticleTracker(Tracker):
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
         previous = window.take_each(state.phis, parents.tolist(), state.window, self.reach)
         speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.shape.area)
-        sampled = self._map(
-            lambda i: moved_without_specks(self.basis, previous[i], moved[i], self.reach, speck_area), range(self.n)
-        )
+        sampled = moved_each(self.basis, previous, moved, self.reach, speck_area, self._map)
         # where the evidence is weak, particles are also measured against the last estimate (its weight
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
         last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None

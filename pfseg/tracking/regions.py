@@ -90,6 +90,22 @@ def moved_without_specks(basis, phi, v, reach, speck_area):
     return moved
 
 
+def moved_each(basis, previous, states, reach, speck_area, map_fn) -> list:
+    """:func:`moved_without_specks` of ``previous[i]`` by ``states[i]`` for every particle, through ``map_fn``.
+
+    Each slot of ``previous`` is let go once its particle is moved, so a
+    level set shared by several particles is freed after the last of them
+    (the frame's peak memory held the parents' copies and the moved ones
+    at once: 27 MB each for 64 particles on a radius-80 object's window).
+    """
+
+    def move(i):
+        phi, previous[i] = previous[i], None
+        return moved_without_specks(basis, phi, states[i], reach, speck_area)
+
+    return map_fn(move, range(len(previous)))
+
+
 def drop_unsupported(phi, sampled, reach):
     """``phi`` without the inside components that lie mostly outside the sampled region, reinitialised.
 

@@ -171,3 +171,27 @@ def test_freed_memory_goes_back_to_the_system_where_there_is_glibc():
     blocks = [np.ones(20_000 + k) for k in range(300)]  # 50 MB of heap blocks under the mmap threshold
     del blocks
     assert memory.release_freed()
+
+
+def test_a_streamed_nii_gz_is_unpacked_once_and_the_copy_removed(tmp_path, monkeypatch):
+    import gc
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    vol = _raw_volume(np.int16, shape=(20, 12, 10))
+    write_volume(tmp_path / "v.nii.gz", vol)
+    seq = read_sequence(tmp_path / "v.nii.gz", stream_above_mb=0)
+    assert seq.frames.streamed and [p.suffix for p in (tmp_path / "tmp").glob("pfseg-frames-*/*")] == [".nii"]
+    assert np.array_equal(np.asarray(seq.frames), whole_array_normalised(vol)[0])
+    del seq
+    gc.collect()
+    assert not list((tmp_path / "tmp").iterdir())
+
+
+def test_a_truncated_nii_gz_streamed_is_a_clean_error(tmp_path):
+    write_volume(tmp_path / "v.nii.gz", _raw_volume(np.int16, shape=(40, 30, 30)))
+    data = (tmp_path / "v.nii.gz").read_bytes()
+    (tmp_path / "cut.nii.gz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(PfsegError, match="cannot (unpack|read) volume"):
+        read_sequence(tmp_path / "cut.nii.gz", stream_above_mb=0)
