@@ -33,3 +33,28 @@ def test_scores_and_suspect_quality():
     q = suspect_quality([row])
     assert q["poor_frames"] == 2 and q["flagged"] == 1 and q["recall"] == 0.5 and q["precision"] == 1.0
     assert parse_seeds("0-2,7") == [0, 1, 2, 7]
+
+
+def test_compare_flags_only_a_kind_moved_beyond_the_tolerance_and_the_seed_noise(tmp_path):
+    import json
+
+    from benchmarks.compare import per_kind, table
+
+    def run(path, means):
+        rows = [
+            {"case": f"{k}{i}", "kind": k, "method": "deform_pfmt", "mean": m, "dice": [m, m]}
+            for k, ms in means.items()
+            for i, m in enumerate(ms)
+        ]
+        path.write_text(json.dumps({"rows": rows}), encoding="utf-8")
+        return {r["case"]: r for r in rows}
+
+    before = run(tmp_path / "a.json", {"a": [0.9, 0.8], "b": [0.9, 0.9], "c": [0.5, 0.7]})
+    after = run(tmp_path / "b.json", {"a": [0.9, 0.8], "b": [0.9, 0.91], "c": [0.5, 0.8]})
+    noise = run(tmp_path / "n.json", {"a": [0.9, 0.8], "b": [0.9, 0.95], "c": [0.5, 0.71]})
+    rows = {r["kind"]: r for r in per_kind(before, after, noise)}
+    assert rows["a"]["identical"] == 2 and not rows["a"]["flag"]  # bit for bit the same
+    assert rows["b"]["change"] == pytest.approx(0.005) and not rows["b"]["flag"]  # within the seed noise (0.025)
+    assert rows["c"]["change"] == pytest.approx(0.05) and rows["c"]["flag"] and rows["c"]["identical"] == 1
+    assert "| c | 2 |" in table(list(rows.values()))
+    assert not per_kind(before, after)[0]["flag"]  # without noise only the tolerance counts: a unchanged
