@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from pfseg.config import load_config
+from pfseg.metrics import dice
 from pfseg.tracking import TRACKERS, run_schedule, warm_up
 
 from .challenges import star
@@ -86,17 +87,22 @@ def hard_sequence(size, n_frames, radius=HARD_RADIUS, seed=0):
     return np.stack(frames), np.stack(truth)
 
 
+def outline_length(truth) -> float:
+    """Mean perimeter (pixels) of the truth masks (T, M, N)."""
+    from skimage.measure import perimeter
+
+    return float(np.mean([perimeter(m) for m in truth]))
+
+
 def band_updates_per_second(per_frame, truth, n_particles=64):
     """(ms per particle-step, narrow-band pixel updates per second) of a track at ``per_frame`` seconds.
 
     A particle-step is one mode-tracking level-set step of one particle; its
     band is the truth's perimeter times the band's full width.
     """
-    from skimage.measure import perimeter
-
     config = load_config()
     steps = n_particles * config.tracker.mt_iterations
-    band = float(np.mean([perimeter(m) for m in truth])) * 2 * config.levelset.band_width
+    band = outline_length(truth) * 2 * config.levelset.band_width
     return 1000 * per_frame / steps, steps * band / per_frame
 
 
@@ -107,17 +113,15 @@ RADIUS_FRAME = 512
 
 def radius_table(n_frames):
     """Rows of ms per frame against the object's radius on a 512x512 frame: the cost should follow the contour."""
-    from skimage.measure import perimeter
-
     rows = [
         "| object radius | contour length (px) | ms per frame | ms per 100 px of contour | Dice |",
         "|---|---|---|---|---|",
     ]
     for radius in RADII:
         frames, truth = blob_sequence(RADIUS_FRAME, radius, n_frames)
-        pf, _, dice = time_pfseg(frames, truth)
-        length = float(np.mean([perimeter(m) for m in truth[1:]]))
-        rows.append(f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {dice:.3f} |")
+        pf, _, mean_dice = time_pfseg(frames, truth)
+        length = outline_length(truth[1:])
+        rows.append(f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {mean_dice:.3f} |")
         print(rows[-1], flush=True)
     return rows
 
@@ -151,8 +155,8 @@ def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT):
             phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
             best = per_frame, phases, result
     per_frame, phases, result = best
-    dice = np.mean([2 * (m & t).sum() / (m.sum() + t.sum()) for m, t in zip(result.masks[1:], truth[1:])])
-    return per_frame, phases, float(dice)
+    mean_dice = np.mean([dice(m, t) for m, t in zip(result.masks[1:], truth[1:])])
+    return per_frame, phases, float(mean_dice)
 
 
 def time_smoothing(n_frames=100, size=256, radius=40, trajectories=100):
@@ -300,11 +304,11 @@ def main(argv=None):
     for kind, size, radius in cases:
         make = blob_sequence if kind == "blob" else (lambda s, r, n: hard_sequence(s, n, r))
         frames, truth = make(size, radius, args.frames)
-        pf, phases, dice = time_pfseg(frames, truth)
+        pf, phases, mean_dice = time_pfseg(frames, truth)
         io_s = time_io(frames, truth)
         others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
         per[(kind, size, radius)] = pf
-        cells = [f"{1000 * pf:.0f} ms", f"{dice:.3f}"]
+        cells = [f"{1000 * pf:.0f} ms", f"{mean_dice:.3f}"]
         for t in others.values():
             cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
         step_ms, updates = band_updates_per_second(pf, truth[1:])

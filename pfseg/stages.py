@@ -8,6 +8,7 @@ loader in front that rebuilds their inputs from the files.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -79,6 +80,10 @@ class Smoothed:
         return [f["index"] for f in self.frames if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
 
 
+def _no_progress(total):
+    return contextlib.nullcontext(None)
+
+
 def track_sequence(
     sequence: Sequence,
     init: str,
@@ -127,16 +132,14 @@ def track_sequence(
     tracker = tracker_cls(config, np.random.default_rng(seed))
     t1 = time.perf_counter()
     try:
-        if progress_factory is None:
-            result = run_schedule(tracker, sequence.frames, keys, progress=lambda n: release_freed())
-        else:
-            with progress_factory(len(sequence)) as bar:
+        with (progress_factory or _no_progress)(len(sequence)) as bar:
 
-                def each_frame(n):
-                    release_freed()  # a long run's resident memory stays near its live data
+            def each_frame(n):
+                release_freed()  # a long run's resident memory stays near its live data
+                if bar is not None:
                     bar.update(n)
 
-                result = run_schedule(tracker, sequence.frames, keys, progress=each_frame)
+            result = run_schedule(tracker, sequence.frames, keys, progress=each_frame)
     finally:
         tracker.close()
     timings["track"] = time.perf_counter() - t1
