@@ -138,6 +138,9 @@ class LevelSetConfig:
     band_width: float = _num(4.0, 2.0, 50.0, "half width in pixels of the narrow band that is evolved")
     dt: float = _num(0.4, 0.0, 1.0, "time step (pixels per step at unit speed)", lo_open=True)
     reinit_every: int = _num(5, 1, 1000, "steps between reinitialisations of the signed distance")
+    scheme: str = _choice(
+        "narrow", ("narrow", "sparse"), "narrow: the whole band moves; sparse: the zero layer only (sparse field)"
+    )
 
 
 @dataclass(frozen=True)

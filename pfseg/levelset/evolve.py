@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import kernels
 from .energy import Flow, edge_map, potential_scale, region_stats
 from .sdf import drop_specks, reinitialise
+
+SCHEMES = ("narrow", "sparse")
 
 
 def band_indices(phi, width):
@@ -30,6 +32,7 @@ def evolve(
     reinit_start=True,
     speck_area=0.0,
     hold=None,
+    scheme="narrow",
 ):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
@@ -65,6 +68,13 @@ def evolve(
         Pixels without evidence (:func:`~pfseg.levelset.energy.unexplained`):
         there only the anchor's pull moves the contour, neither the image
         nor the length term.
+    scheme : {'narrow', 'sparse'}
+        ``'narrow'``: every pixel of the band moves, exact distances every
+        ``reinit_every`` steps.  ``'sparse'``: the sparse field of
+        :mod:`~pfseg.levelset.kernels.sparse`, the speed on the zero layer
+        only and one exact distance at the end (``band_width`` unused; with
+        updating statistics the means are measured every ``reinit_every``
+        steps, each stretch ending in an exact distance).
 
     Returns
     -------
@@ -72,8 +82,14 @@ def evolve(
         The evolved level set, a signed distance within ``max(band_width, flow.stats_band + 1)``
         of its zero level and clamped beyond.
     """
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     a = _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
                   reinit_start, hold)  # fmt: skip
+    if flow.stats == "fixed" and scheme == "sparse":
+        c_in, c_out, spread = region_stats(a.image, a.phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
+        return _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area)
     if flow.stats == "fixed":
         # the means never change: the whole evolution is one compiled call, free of the GIL
         c_in, c_out, spread = region_stats(a.image, a.phi, flow)
@@ -83,7 +99,31 @@ def evolve(
             flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
             int(iterations), int(reinit_every), float(speck_area),
         )  # fmt: skip
+    if scheme == "sparse":
+        return _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area)
     return _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area)
+
+
+def _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area):
+    """One compiled sparse-field evolution of ``a.phi`` with the given means."""
+    return kernels.evolve_sparse(
+        a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
+        flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(a.reach), int(iterations),
+        float(speck_area),
+    )  # fmt: skip
+
+
+def _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area):
+    """:func:`evolve` on the sparse field with region means measured again every ``reinit_every`` steps."""
+    phi, done = a.phi, 0
+    while done < iterations:
+        steps = min(reinit_every, iterations - done)
+        done += steps
+        c_in, c_out, spread = region_stats(a.image, phi, flow)
+        scale, norm = potential_scale(flow, c_in, c_out, spread)
+        phi = _sparse(replace(a, phi=phi), flow, c_in, c_out, scale, norm, anchor_weight, steps,
+                      speck_area if done == iterations else 0.0)  # fmt: skip
+    return phi
 
 
 def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area):

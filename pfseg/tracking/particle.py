@@ -223,7 +223,7 @@ class ParticleTracker(Tracker):
         tc, ls = self.config.tracker, self.config.levelset
         return ModeTracking(
             self.mode_tracking, tc.mt_iterations, tc.residual_var, tc.shape_weight, self.reach,
-            ls.band_width, ls.dt, ls.reinit_every,
+            ls.band_width, ls.dt, ls.reinit_every, ls.scheme,
         )  # fmt: skip
 
     def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):

@@ -30,6 +30,7 @@ class ModeTracking:
     band_width: float
     dt: float
     reinit_every: int
+    scheme: str  # levelset.scheme
 
 
 @dataclass(frozen=True)
@@ -148,6 +149,7 @@ def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotatio
         reinit_start=False,
         speck_area=work.speck_area,
         hold=hold,
+        scheme=mt.scheme,
     )
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
         # the hidden part is where the seen part says the object is: the key shape fitted to what is seen

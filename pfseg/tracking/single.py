@@ -81,5 +81,6 @@ class SingleTracker(Tracker):
             dt=ls.dt,
             reinit_every=ls.reinit_every,
             edges=edges,
+            scheme=ls.scheme,
         )
         return (phi, flow), self._result(index, image, phi, flow, False, edges)

@@ -213,3 +213,90 @@ def length_and_edge(phi, g):
     seg = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
     mid = 0.5 * (segs[:, :2] + segs[:, 2:])
     return seg.sum(), float(np.dot(ndimage.map_coordinates(g, mid.T, order=1, mode="nearest"), seg))
+
+
+def _neighbours4(p, shape):
+    i, j = p
+    for q in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)):
+        if 0 <= q[0] < shape[0] and 0 <= q[1] < shape[1]:
+            yield q
+
+
+def _from_inner(phi, label, p, inner, side):
+    """Unit step from the neighbours labelled ``inner``: nearest to the zero level, or None without one."""
+    values = [phi[q] + side for q in _neighbours4(p, phi.shape) if label[q] == inner]
+    if not values:
+        return None
+    return min(values) if side > 0 else max(values)
+
+
+def _points(label, value):
+    return [tuple(p) for p in np.argwhere(label == value)]
+
+
+def sparse_layers(phi):
+    """Whitaker's layers of a signed distance, as (phi with unit-step layer values, labels in -3..3)."""
+    phi = np.array(phi, dtype=float)
+    label = np.where(phi > 0, 3, -3)
+    label[np.abs(phi) <= 0.5] = 0
+    for layer in (1, 2):
+        for side in (-1, 1):
+            new = {
+                q
+                for p in _points(label, side * (layer - 1))
+                for q in _neighbours4(p, phi.shape)
+                if label[q] == 3 * side and (phi[q] > 0) == (side > 0)
+            }
+            for q in new:
+                label[q] = side * layer
+            for q in new:
+                phi[q] = _from_inner(phi, label, q, side * (layer - 1), side)
+    return phi, label
+
+
+def sparse_steps(phi, speed_of, iterations, dt, max_change=0.5):
+    """Sparse-field steps with sets and labels: ``speed_of(phi)`` is the dense speed, read on the zero layer.
+
+    Written from Whitaker (1998) step by step, independently of the kernel:
+    the zero layer moves; layers +-1 take unit steps from it and +-2 from
+    +-1, points out of their range change layer (labels change only after
+    every point is judged); new +-1 points bring their far neighbours into
+    +-2.  Returns (phi, labels).
+    """
+    phi, label = sparse_layers(phi)
+    for _ in range(iterations):
+        zero = _points(label, 0)
+        if not zero:
+            break
+        v = speed_of(phi)
+        moved = {k: set() for k in (-2, -1, 0, 1, 2)}
+        for p in zero:
+            phi[p] += np.clip(dt * v[p], -max_change, max_change)
+            if phi[p] > 0.5:
+                moved[1].add(p)
+            elif phi[p] < -0.5:
+                moved[-1].add(p)
+        for layer in (1, 2):
+            for side in (-1, 1):
+                for p in _points(label, side * layer):
+                    value = _from_inner(phi, label, p, side * (layer - 1), side)
+                    if value is not None:
+                        phi[p] = value
+                    s = np.inf if value is None else side * value
+                    if s <= layer - 0.5:
+                        moved[side * (layer - 1)].add(p)
+                    elif s > layer + 0.5 and layer == 1:
+                        moved[2 * side].add(p)
+                    elif s > layer + 0.5:
+                        label[p], phi[p] = 3 * side, 3.0 * side
+        for layer in (0, -1, 1, -2, 2):
+            for p in moved[layer]:
+                label[p] = layer
+            if abs(layer) == 1:
+                new = {q for p in moved[layer] for q in _neighbours4(p, phi.shape) if label[q] == 3 * layer}
+                for q in new:
+                    label[q] = 2 * layer
+                for q in new:
+                    phi[q] = _from_inner(phi, label, q, layer, layer)
+                moved[2 * layer] |= new
+    return phi, label

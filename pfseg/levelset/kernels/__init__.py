@@ -9,7 +9,7 @@ than their output; validation lives in the drivers.
 Sign convention: the level set ``phi`` is negative inside the region.
 
 Grouped by concern: :mod:`.measures`, :mod:`.distance`, :mod:`.contours`, :mod:`.components`,
-:mod:`.band`, :mod:`.moves`, :mod:`.interpolants`; this package gathers their public kernels so that
+:mod:`.band`, :mod:`.sparse`, :mod:`.moves`, :mod:`.interpolants`; this package gathers their public kernels so that
 ``kernels.<name>`` reads the same everywhere.  The smoother's kernel lives in
 :mod:`pfseg.smoothing.kernels`.
 """
@@ -36,6 +36,7 @@ from .measures import (
     window_energy,
 )
 from .moves import affine_move, deform_move, moved_level_set, warp_affine
+from .sparse import evolve_sparse, sparse_layers, sparse_steps
 
 __all__ = [
     "LECLERC",
@@ -54,6 +55,7 @@ __all__ = [
     "curvature_at",
     "deform_move",
     "evolve_fixed",
+    "evolve_sparse",
     "fill_isolated",
     "fill_polygons",
     "flip_specks",
@@ -67,6 +69,8 @@ __all__ = [
     "rho",
     "seen_sign_differences",
     "sign_differences",
+    "sparse_layers",
+    "sparse_steps",
     "signed_distance",
     "speck_pixels",
     "trigonometric_values",

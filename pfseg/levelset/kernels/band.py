@@ -16,12 +16,22 @@ from .measures import rho
 
 @njit(cache=True, nogil=True, inline="always")
 def curvature_at(phi, i, j):
-    """Mean curvature div(grad phi / |grad phi|) at (i, j), central differences, clipped to [-1, 1]."""
+    """Mean curvature div(grad phi / |grad phi|) at (i, j), central differences, clipped to [-1, 1].
+
+    Neighbours beyond the grid are taken as the nearest pixel of the grid;
+    returns ``(kappa, phi_r, phi_c, |grad phi|)``.
+    """
     m, n = phi.shape
-    ip = min(i + 1, m - 1)
-    im = max(i - 1, 0)
-    jp = min(j + 1, n - 1)
-    jm = max(j - 1, 0)
+    return curvature_within(phi, i, j, 0, m - 1, 0, n - 1)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def curvature_within(phi, i, j, r_lo, r_hi, c_lo, c_hi):
+    """:func:`curvature_at` with the neighbours clamped to rows r_lo..r_hi and columns c_lo..c_hi."""
+    ip = min(i + 1, r_hi)
+    im = max(i - 1, r_lo)
+    jp = min(j + 1, c_hi)
+    jm = max(j - 1, c_lo)
     pr = 0.5 * (phi[ip, j] - phi[im, j])
     pc = 0.5 * (phi[i, jp] - phi[i, jm])
     prr = phi[ip, j] - 2.0 * phi[i, j] + phi[im, j]
