@@ -138,9 +138,7 @@ class LevelSetConfig:
     band_width: float = _num(4.0, 2.0, 50.0, "half width in pixels of the narrow band that is evolved")
     dt: float = _num(0.4, 0.0, 1.0, "time step (pixels per step at unit speed)", lo_open=True)
     reinit_every: int = _num(5, 1, 1000, "steps between reinitialisations of the signed distance")
-    scheme: str = _choice(
-        "narrow", ("narrow", "sparse"), "narrow: the whole band moves; sparse: the zero layer only (sparse field)"
-    )
+    scheme: str = _choice("narrow", ("narrow", "sparse"), "narrow: the whole band moves; sparse: the zero layer only")
 
 
 @dataclass(frozen=True)
@@ -162,9 +160,7 @@ class TrackerConfig:
             "and a second pass with the K it measured",
         },
     )
-    interpolation: str = _choice(
-        "spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation between basis points"
-    )
+    interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation of the basis")
     ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
     motion: str = _choice(
         "measured",

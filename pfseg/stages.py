@@ -19,6 +19,7 @@ from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_masks
 from .io.readers import Sequence
+from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice
 from .smc import ParticleHistory
@@ -220,6 +221,10 @@ def compile_kernels(config: Config) -> dict:
     seconds = {}
     for name, cls in TRACKERS.items():
         seconds[name] = warm_up(cls, replace(config, tracker=replace(config.tracker, method=name)))
+    for scheme in SCHEMES:  # the other level-set scheme's kernels too, so switching it does not compile
+        if scheme != config.levelset.scheme:
+            levelset = replace(config.levelset, scheme=scheme)
+            seconds[f"levelset {scheme}"] = warm_up(TRACKERS["deform_pfmt"], replace(config, levelset=levelset))
     t0 = time.perf_counter()
     result, history = warm_run(TRACKERS["deform_pfmt"], config)
     assert history is not None  # a particle tracker keeps its particles

@@ -6,6 +6,7 @@ import yaml
 
 from pfseg.config import Config, config_from_dict, config_to_dict, load_config, parse_override
 from pfseg.errors import PfsegError
+from pfseg.levelset import SCHEMES
 from pfseg.tracking import TRACKERS
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -34,6 +35,11 @@ def test_config_is_frozen():
 def test_tracker_choices_match_registry():
     field = next(f for f in dataclasses.fields(type(Config().tracker)) if f.name == "method")
     assert set(field.metadata["choices"]) == set(TRACKERS)
+
+
+def test_scheme_choices_match_the_level_sets():
+    field = next(f for f in dataclasses.fields(type(Config().levelset)) if f.name == "scheme")
+    assert field.metadata["choices"] == SCHEMES
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ Knows nothing of configs, files or random generators.
 
 from .contour import closed_length, extract_contours, mask_polygons, polygon_area, resample_closed
 from .energy import STATS_MODES, Flow, edge_map, edges_for, energy, means_and_spread, region_stats
-from .evolve import evolve
+from .evolve import SCHEMES, evolve
 from .kernels import POTENTIAL_CODES
 from .sdf import area_preserving, band_sdf_from_polygons, drop_specks, reinitialise, sdf_from_mask, sdf_from_polygons
 
@@ -17,6 +17,7 @@ __all__ = [
     "band_sdf_from_polygons",
     "drop_specks",
     "POTENTIALS",
+    "SCHEMES",
     "STATS_MODES",
     "closed_length",
     "edge_map",

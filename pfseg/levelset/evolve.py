@@ -69,12 +69,9 @@ def evolve(
         there only the anchor's pull moves the contour, neither the image
         nor the length term.
     scheme : {'narrow', 'sparse'}
-        ``'narrow'``: every pixel of the band moves, exact distances every
-        ``reinit_every`` steps.  ``'sparse'``: the sparse field of
-        :mod:`~pfseg.levelset.kernels.sparse`, the speed on the zero layer
-        only and one exact distance at the end (``band_width`` unused; with
-        updating statistics the means are measured every ``reinit_every``
-        steps, each stretch ending in an exact distance).
+        ``'narrow'``: the band moves, exact distances every ``reinit_every`` steps; ``'sparse'``: the
+        zero layer moves (:mod:`~pfseg.levelset.kernels.sparse`), one exact distance at the end
+        (updating statistics: one every ``reinit_every`` steps).
 
     Returns
     -------
@@ -82,18 +79,14 @@ def evolve(
         The evolved level set, a signed distance within ``max(band_width, flow.stats_band + 1)``
         of its zero level and clamped beyond.
     """
-    if scheme not in SCHEMES:
-        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     a = _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
-                  reinit_start, hold)  # fmt: skip
-    if flow.stats == "fixed" and scheme == "sparse":
-        c_in, c_out, spread = region_stats(a.image, a.phi, flow)
-        scale, norm = potential_scale(flow, c_in, c_out, spread)
-        return _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area)
+                  reinit_start, hold, scheme)  # fmt: skip
     if flow.stats == "fixed":
         # the means never change: the whole evolution is one compiled call, free of the GIL
         c_in, c_out, spread = region_stats(a.image, a.phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
+        if scheme == "sparse":
+            return _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area)
         return kernels.evolve_fixed(
             a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
             flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
@@ -161,8 +154,10 @@ class _Inputs:
 
 
 def _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
-              reinit_start, hold) -> _Inputs:  # fmt: skip
+              reinit_start, hold, scheme) -> _Inputs:  # fmt: skip
     """Validate :func:`evolve`'s arguments and put them in the form its kernels take."""
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     image = np.ascontiguousarray(image, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     if image.ndim != 2 or image.shape != phi.shape:
