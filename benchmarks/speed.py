@@ -13,7 +13,8 @@ Chan-Vese and sparse-field geodesic active contour (100 iterations each)
 on the same frame, as ratios, with the ms per particle-step (one
 mode-tracking step of one particle) and the narrow-band pixel updates per
 second they come to (the truth's perimeter times the band's width, times
-particles and steps), so the distance to the machine's floor shows.  Also the cost against the object's
+particles and steps), so the distance to the machine's floor shows, and
+the same tracker with ``levelset.scheme: sparse`` (the sparse field).  Also the cost against the object's
 radius (10-120 px on a 512x512 frame: it should grow with the contour's length, not its area), against
 the number of particles, and with ``--memory`` the peak resident memory of ``pfseg track`` on a 200-frame
 512x512 volume and on a 1000-frame one (read a slab at a time).  ``make bench-speed`` runs it and writes
@@ -106,6 +107,9 @@ def band_updates_per_second(per_frame, truth, n_particles=64):
     return 1000 * per_frame / steps, steps * band / per_frame
 
 
+# the other level-set scheme, timed next to the default in the same run
+SPARSE = ("levelset.scheme=sparse",)
+
 # object radii of the contour-length table, on one frame size
 RADII = (10, 20, 40, 80, 120)
 RADIUS_FRAME = 512
@@ -114,14 +118,19 @@ RADIUS_FRAME = 512
 def radius_table(n_frames):
     """Rows of ms per frame against the object's radius on a 512x512 frame: the cost should follow the contour."""
     rows = [
-        "| object radius | contour length (px) | ms per frame | ms per 100 px of contour | Dice |",
-        "|---|---|---|---|---|",
+        "| object radius | contour length (px) | ms per frame | ms per 100 px of contour | Dice | "
+        "sparse: ms per frame | ms per 100 px | Dice |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for radius in RADII:
         frames, truth = blob_sequence(RADIUS_FRAME, radius, n_frames)
         pf, _, mean_dice = time_pfseg(frames, truth)
+        sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
         length = outline_length(truth[1:])
-        rows.append(f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {mean_dice:.3f} |")
+        rows.append(
+            f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {mean_dice:.3f} | "
+            f"{1000 * sp:.0f} | {100_000 * sp / length:.1f} | {sparse_dice:.3f} |"
+        )
         print(rows[-1], flush=True)
     return rows
 
@@ -135,13 +144,14 @@ def seconds(fn, repeat=REPEAT):
     return best
 
 
-def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT):
+def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT, overrides=()):
     """Seconds per tracked frame of deform_pfmt (the best of ``repeat`` runs), its phases in that run, and its Dice.
 
     A tracked frame's time is its filter step's; the key frame's start (distance maps of the outline, the
     key shape, done once per run) is left out, as it is spread over hundreds of frames in a real run.
+    ``overrides`` are ``section.key=value`` settings on top of the defaults.
     """
-    config = load_config(overrides=[f"tracker.n_particles={n_particles}"])
+    config = load_config(overrides=[f"tracker.n_particles={n_particles}", *overrides])
     warm_up(TRACKERS["deform_pfmt"], config)
     best = None
     for _ in range(repeat):
@@ -289,8 +299,8 @@ def main(argv=None):
     lines = [
         "| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
         "skimage morph. CV | ratio | SimpleITK dense CV | ratio | SimpleITK sparse GAC | ratio | "
-        "ms per particle-step | band pixel updates per s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "ms per particle-step | band pixel updates per s | sparse scheme | Dice | ratio to chan_vese |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     phase_lines = [
         "| frame | object radius | "
@@ -313,6 +323,8 @@ def main(argv=None):
             cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
         step_ms, updates = band_updates_per_second(pf, truth[1:])
         cells += [f"{step_ms:.3f}", f"{updates / 1e6:.1f} M"]
+        sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
+        cells += [f"{1000 * sp:.0f} ms", f"{sparse_dice:.3f}", f"{sp / others['skimage chan_vese']:.2f}"]
         lines.append(f"| {kind} {size}x{size} | {radius} | " + " | ".join(cells) + " |")
         phase_lines.append(
             f"| {kind} {size}x{size} | {radius} | "

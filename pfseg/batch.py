@@ -31,6 +31,7 @@ import yaml
 
 from .config import load_config
 from .errors import PfsegError
+from .io.html_report import batch_page
 from .reports import config_hash
 
 SUMMARY_FIELDS = (
@@ -212,6 +213,7 @@ def _write_summary(out: Path, cases: list) -> list:
         writer.writerow({**r, "suspect_frames": " ".join(str(t) for t in r.get("suspect_frames") or [])})
     lines = buf.getvalue()
     _write_atomic(out / "batch.csv", lines)
+    _write_atomic(out / "index.html", batch_page(out, rows))
     return rows
 
 

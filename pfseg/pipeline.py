@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import Config, config_from_dict, config_to_dict, updated
 from .errors import PfsegError
+from .io.html_report import PageInputs, write_html_report
 from .io.overview import write_overview
 from .io.readers import Sequence, read_sequence
 from .io.writers import (
@@ -105,6 +106,9 @@ def write_track(folder: Path, tracked: Tracked, input_path, command: str, timing
         tracked.history.save(folder / "particles.npz")
     report["outputs"]["particles"] = "particles.npz" if tracked.history is not None else None
     report["suspect_frames"] = [r.index for r in tracked.frames if r.extra.get("suspect")]
+    report["outputs"]["report_html"] = "report.html"
+    page = PageInputs(report, tracked.sequence.frames, tracked.masks, folder / "overview.png")
+    write_html_report(folder / "report.html", page, f"pfseg {tracked.method}: {name}")
     _finish(report, {**timings, **tracked.timings}, t0, t_write)
     write_json(folder / "report.json", report)
     return report
@@ -198,15 +202,19 @@ def load_track_output(track_out: Path) -> TrackOutput:
 
 
 def write_smooth(folder: Path, smoothed: Smoothed, config: Config, sequence, keys, report: dict, title: str,
-                 timings: dict, t0: float) -> dict:  # fmt: skip
+                 timings: dict, t0: float, tracked_report: dict) -> dict:  # fmt: skip
     """A smooth's outputs (as a track's, without particles) and ``report`` in ``folder``; returns the report.
 
-    ``timings`` so far and the stage's start ``t0``: the write and the total are added once the outputs are written.
+    ``timings`` so far and the stage's start ``t0``: the write and the total are added once the outputs are
+    written; ``tracked_report`` is the track's report (its page shows the track's confidence and ESS).
     """
     t_write = time.perf_counter()
     report["outputs"] = write_segmentation(
         folder, smoothed.masks, smoothed.probability, sequence, keys, config, title=title
     )
+    report["outputs"]["report_html"] = "report.html"
+    page = PageInputs(report, sequence.frames, smoothed.masks, folder / "overview.png", tracked_report, report)
+    write_html_report(folder / "report.html", page, title)
     _finish(report, {**timings, **smoothed.timings}, t0, t_write)
     write_json(folder / "report.json", report)
     return report
@@ -250,7 +258,9 @@ def smooth(
     )  # fmt: skip
     with atomic_output_dir(out, overwrite) as tmp:
         title = f"pfseg smooth ({config.smoother.method}): {source}"
-        return write_smooth(tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0)
+        return write_smooth(
+            tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0, loaded.report
+        )
 
 
 def identify_masks(masks, described: dict, command: str = "", **options) -> dict:
@@ -377,10 +387,11 @@ def run(
             used, stages["first_pass"] = _first_pass(tmp, out, config, track_stage, timed)
         tracked, rt = track_stage("track", used)
         stages["track"] = _track_summary(rt, used)
-        sysid_masks = tracked.masks
+        sysid_masks, masks, rs, ry, shown = tracked.masks, tracked.masks, None, None, "track"
         if pc.smooth:
-            smoothed = timed("smooth", _smooth_stage, tmp, out, tracked, used, command)
+            smoothed, rs = timed("smooth", _smooth_stage, tmp, out, tracked, used, command, rt)
             stages["smooth"] = _smooth_summary(smoothed)
+            masks, shown = smoothed.masks, "smooth"
             if pc.sysid_source == "smooth":
                 sysid_masks = smoothed.masks
         if pc.sysid:
@@ -399,6 +410,8 @@ def run(
             "stages": stages,
             "timings": timings,
         }
+        page = PageInputs(report, sequence.frames, masks, tmp / shown / "overview.png", rt, rs, ry)
+        write_html_report(tmp / "report.html", page, f"pfseg run: {Path(str(input_path)).name}")
         write_json(tmp / "report.json", report)
     return report
 
@@ -458,15 +471,14 @@ def _track_summary(rt: dict, used: Config) -> dict:
     }
 
 
-def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, command: str) -> Smoothed:
-    """pfseg run's smooth stage: the track's particles and masks in memory, the outputs in ``tmp/smooth``."""
+def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, command: str, rt: dict):
+    """pfseg run's smooth stage from the track in memory (``rt`` its report); (Smoothed, the smooth's report)."""
     t0 = time.perf_counter()
     smoothed = smooth_tracked(tracked.history, tracked.masks, tracked.init["key_frames"], config.smoother)
     smoothed_from = str((out / "track").resolve())
     report = smooth_report(smoothed, config, tracked.sequence, tracked.init, tracked.method, smoothed_from, command)
     title = f"pfseg smooth ({config.smoother.method}): {Path(str(tracked.sequence.path)).name}"
     folder = _stage_folder(tmp, "smooth")
-    write_smooth(
-        folder, smoothed, config, tracked.sequence, tracked.init["key_frames"], report, title, {"read": 0.0}, t0
-    )
-    return smoothed
+    keys = tracked.init["key_frames"]
+    write_smooth(folder, smoothed, config, tracked.sequence, keys, report, title, {"read": 0.0}, t0, rt)
+    return smoothed, report

@@ -711,6 +711,8 @@ def test_batch_of_20_with_2_broken_cases_then_resumed(tmp_path, capsys):
             assert int(r["frames"]) == 4 and r["seconds"]
     doc = json.loads((tmp_path / "out" / "batch.json").read_text())
     assert doc["counts"] == {"ok": 18, "skipped": 0, "failed": 2, "not run": 0}
+    index = (tmp_path / "out" / "index.html").read_text()  # a row per case, a link to each tracked case's page
+    assert index.count('/report.html">report</a>') == 18 and "broken_init" in index
     stamp = (tmp_path / "out" / "case00" / "report.json").stat().st_mtime_ns
     # again: no work for the 18, the 2 retried (and still failing)
     code, out, err = run(

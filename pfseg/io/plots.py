@@ -18,6 +18,21 @@ def _pyplot():
 
 def write_psd_plot(path: Path, result: dict):
     """The deformation's power per harmonic (log scale), f_min and the residual share above it marked."""
+    _saved(psd_figure(result), path)
+
+
+def write_k_plot(path: Path, result: dict):
+    """K of the sliding window centred on each frame, with the detected changes."""
+    _saved(k_figure(result), path)
+
+
+def _saved(fig, path):
+    fig.savefig(path)
+    _pyplot().close(fig)
+
+
+def psd_figure(result: dict):
+    """The figure of :func:`write_psd_plot` (a matplotlib Figure, for the caller to save and close)."""
     plt = _pyplot()
     freq = np.asarray(result["psd"]["freq"])
     power = np.asarray(result["psd"]["power"])
@@ -42,12 +57,11 @@ def write_psd_plot(path: Path, result: dict):
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
-def write_k_plot(path: Path, result: dict):
-    """K of the sliding window centred on each frame, with the detected changes."""
+def k_figure(result: dict):
+    """The figure of :func:`write_k_plot`."""
     plt = _pyplot()
     ks = result["k_over_time"]
     t = [i for i, k in enumerate(ks) if k is not None]
@@ -63,8 +77,7 @@ def write_k_plot(path: Path, result: dict):
     ax.set_ylabel("K")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 # frames whose fields are drawn as pictures in illumination.png
