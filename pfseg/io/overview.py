@@ -36,8 +36,22 @@ def crop_window(masks, shape, margin=0.6, min_size=48):
     return tuple(out)
 
 
+# room above each picture for its title, and above the montage for the montage's, in inches
+TITLE_INCHES = 0.32
+SUPTITLE_INCHES = 0.35
+
+
 def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labels=None):
     """Montage of up to ``n_show`` frames with the mask outlines in colour (key frames in yellow)."""
+    import matplotlib.pyplot as plt
+
+    fig = overview_figure(frames, masks, keys, n_show, title, labels)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def overview_figure(frames, masks, keys=(), n_show=12, title="", labels=None):
+    """The figure of :func:`write_overview` (for the caller to save and close)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -52,7 +66,10 @@ def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labe
     rows = int(np.ceil(len(shown) / cols))
     h, w = masks.shape[1:]
     size = 2.6
-    fig, axes = plt.subplots(rows, cols, figsize=(cols * size, rows * size * h / w + 0.5), squeeze=False)
+    # a wide picture is short: each row gets its title's height on top, or the titles of the second row
+    # hid under the first row's pictures (a 24-frame 16:9 video)
+    height = rows * (size * h / w + TITLE_INCHES) + (SUPTITLE_INCHES if title else 0.1)
+    fig, axes = plt.subplots(rows, cols, figsize=(cols * size, height), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
     for ax, t in zip(axes.ravel(), shown):
@@ -68,5 +85,4 @@ def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labe
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig

@@ -31,3 +31,24 @@ def test_streamed_contours_are_the_whole_document(tmp_path, n_frames, geometry):
         encoding="utf-8"
     )
     assert json.loads((tmp_path / "streamed.json").read_text(encoding="utf-8")) == document
+
+
+@pytest.mark.parametrize("shape", [(144, 256), (256, 144), (64, 64)])
+def test_overview_titles_stay_clear_of_the_pictures(shape):
+    """A 24-frame wide video drew its second row's titles under the first row's pictures."""
+    import matplotlib.pyplot as plt
+
+    from pfseg.io.overview import overview_figure
+
+    frames = np.zeros((24, *shape))
+    masks = np.zeros((24, *shape), bool)
+    masks[:, 10:30, 10:30] = True
+    fig = overview_figure(frames, masks, keys={0}, n_show=12, title="pfseg deform_pfmt: clip.mp4")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    pictures = [ax for ax in fig.axes if ax.images]
+    for ax in pictures:
+        title = ax.title.get_window_extent(renderer)
+        for other in pictures:
+            assert not title.overlaps(other.get_window_extent(renderer)), ax.get_title()
+    plt.close(fig)
