@@ -14,7 +14,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(PIP) -e '.[test,video]'
+	$(PIP) -e '.[test,video,dask]'
 	touch $@ $(VENV)/.installed
 
 install: $(VENV)/.installed

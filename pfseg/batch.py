@@ -23,7 +23,6 @@ import os
 import tempfile
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -129,8 +128,14 @@ def _complete(out: Path, digest: str) -> bool:
     return doc.get("config_hash") == digest and (out / "masks").is_dir()
 
 
-def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> dict:
-    """Track one case into ``out_root/<id>``; never raises: the outcome is a summary row."""
+def run_case(case: Case, out_root: str, config_path, overrides, seed, force, threads=None) -> dict:
+    """Track one case into ``out_root/<id>``; never raises: the outcome is a summary row.
+
+    ``threads``: the tracker's threads when the config leaves ``tracker.workers`` at 0 (all cores), so
+    cases run side by side share the cores (the number of threads does not change a track).
+    """
+    from dataclasses import replace
+
     from .pipeline import track  # here too: a spawned worker imports what it needs
 
     out = Path(out_root) / case.id
@@ -149,6 +154,8 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force) -> 
     t0 = time.perf_counter()
     try:
         config = load_config(config_path, [*overrides, *case.overrides])
+        if threads and config.tracker.workers == 0:
+            config = replace(config, tracker=replace(config.tracker, workers=int(threads)))
         digest = config_hash(config, case.input, case.init, seed)
         if not force and _complete(out, digest):
             doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
@@ -218,9 +225,23 @@ def _write_summary(out: Path, cases: list) -> list:
 
 
 def run_batch(
-    manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None, progress=None
-) -> dict:
-    """Track every case of ``manifest`` (or only case ``only``) into ``out``; returns the summary counts and rows."""
+    manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None, progress=None,
+    executor="local", scheduler=None, case_timeout=None,
+) -> dict:  # fmt: skip
+    """Track every case of ``manifest`` (or only case ``only``) into ``out``; returns the summary counts and rows.
+
+    ``executor`` is one of :data:`pfseg.executors.EXECUTORS`: ``local`` runs ``jobs`` cases at once in
+    this machine's processes, ``dask`` runs them as tasks on the Dask cluster at ``scheduler`` (or a
+    LocalCluster of ``jobs`` workers); ``case_timeout`` stops a case after that many seconds.
+    """
+    from .executors import EXECUTORS, run_dask, run_local
+
+    if executor not in EXECUTORS:
+        raise PfsegError(f"--executor {executor!r}: expected one of {', '.join(EXECUTORS)}")
+    if case_timeout is not None and not case_timeout > 0:
+        raise PfsegError(f"--case-timeout {case_timeout}: expected a number of seconds above 0")
+    if scheduler and executor != "dask":
+        raise PfsegError("--scheduler is for --executor dask")
     cases = read_manifest(manifest)
     load_config(config_path, list(overrides))  # a bad config fails the whole batch at once, before any work
     if only is not None:
@@ -234,32 +255,16 @@ def run_batch(
         raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
     (out / ".status").mkdir(parents=True, exist_ok=True)
     args = (str(out), config_path, tuple(overrides), seed, force)
-    if jobs > 1 and len(todo) > 1:
-        import multiprocessing
 
-        # spawn: a fresh interpreter per worker, never a fork of a process holding threads and numba state
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
-        try:
-            futures = [pool.submit(run_case, case, *args) for case in todo]
-            for future in futures:
-                row = future.result()
-                _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
-                if progress:
-                    progress(row)
-        except BaseException:
-            # interrupted (Ctrl-C, SIGTERM): stop the workers now rather than wait for their cases; what they
-            # leave is a hidden partial folder, removed by the next run into the same case
-            for proc in list(getattr(pool, "_processes", {}).values()):
-                proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
+    def on_row(row):
+        _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
+        if progress:
+            progress(row)
+
+    if executor == "dask":
+        run_dask(todo, args, jobs, case_timeout, on_row, scheduler)
     else:
-        for case in todo:
-            row = run_case(case, *args)
-            _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
-            if progress:
-                progress(row)
+        run_local(todo, args, jobs, case_timeout, on_row)
     rows = _write_summary(out, cases)
     ran = {c.index for c in todo}
     return {

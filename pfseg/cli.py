@@ -13,7 +13,16 @@ import click
 import yaml
 
 from . import __version__
-from .cli_options import Invocation, command_line, config_options, notice, pair, progress, run_options
+from .cli_options import (
+    Invocation,
+    batch_options,
+    command_line,
+    config_options,
+    notice,
+    pair,
+    progress,
+    run_options,
+)
 from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown, updated
 from .errors import PfsegError
 from .reports import LOST_SHOWN
@@ -326,47 +335,25 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
 
 @cli.command()
 @click.argument("manifest", metavar="MANIFEST", type=click.Path())
-@click.option(
-    "-o",
-    "--out",
-    "out",
-    required=True,
-    type=click.Path(),
-    help="Output folder: one folder per case, batch.json and batch.csv.",
-)
-@click.option(
-    "--jobs",
-    "-j",
-    type=click.IntRange(1, 256),
-    default=1,
-    show_default=True,
-    help="Cases tracked at once, each in its own process.",
-)
-@click.option(
-    "--only",
-    type=click.IntRange(0),
-    default=None,
-    metavar="INDEX",
-    help="Track only case INDEX (0-based), e.g. --only $SLURM_ARRAY_TASK_ID.",
-)
-@click.option("--force", is_flag=True, help="Redo cases whose outputs are complete for the same config.")
+@batch_options
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of every case's random draws.")
 @config_options
 @run_options
-def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet):
+def batch(manifest, out, jobs, only, force, executor, scheduler, case_timeout, seed, config_path, overrides, quiet):
     """Track every case of MANIFEST (CSV or YAML) into OUT, going on past failing cases.
 
     Each case (input, init, optional id and per-case `set` overrides) is
-    tracked into OUT/<id>/ as `pfseg track` would; OUT/batch.csv and
-    OUT/batch.json say per case: ok / skipped / failed with the reason,
-    frames, mean confidence, suspect frames and time.  Running it again
-    skips the cases already complete for the same config and retries the
-    rest.  Exit status 1 when a case failed, 0 otherwise.
+    tracked into OUT/<id>/ as `pfseg track` would; OUT/batch.csv,
+    OUT/batch.json and OUT/index.html say per case: ok / skipped / failed
+    with the reason, frames, mean confidence, suspect frames and time.
+    Running it again skips the cases already complete for the same config
+    and retries the rest.  Exit status 1 when a case failed, 0 otherwise.
 
     \b
     Examples:
       pfseg batch studies.csv -o out/batch --jobs 2 -c configs/mri.yaml
       pfseg batch studies.csv -o out/batch --only $SLURM_ARRAY_TASK_ID
+      pfseg batch studies.csv -o out/batch --executor dask --scheduler tcp://head:8786 --case-timeout 3600
     """
     from .batch import run_batch
 
@@ -385,6 +372,9 @@ def batch(manifest, out, jobs, only, force, seed, config_path, overrides, quiet)
         force=force,
         only=only,
         progress=report_case,
+        executor=executor,
+        scheduler=scheduler,
+        case_timeout=case_timeout,
     )
     ran = [r for r in result["rows"] if r["index"] in set(result["ran"])]
     counts = {s: sum(r["status"] == s for r in ran) for s in ("ok", "skipped", "failed")}

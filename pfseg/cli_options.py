@@ -64,6 +64,31 @@ def run_options(fn):
     return fn
 
 
+def batch_options(fn):
+    """Where and how a batch runs: -o, --jobs, --only, --force, --executor, --scheduler, --case-timeout."""
+    from .executors import EXECUTORS
+
+    options = [
+        click.option("-o", "--out", "out", required=True, type=click.Path(),
+                     help="Output folder: one folder per case, index.html, batch.json and batch.csv."),
+        click.option("--jobs", "-j", type=click.IntRange(1, 256), default=1, show_default=True,
+                     help="Cases tracked at once, each in its own process (dask: the LocalCluster's workers)."),
+        click.option("--only", type=click.IntRange(0), default=None, metavar="INDEX",
+                     help="Track only case INDEX (0-based), e.g. --only $SLURM_ARRAY_TASK_ID."),
+        click.option("--force", is_flag=True, help="Redo cases whose outputs are complete for the same config."),
+        click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
+                     help="local: this machine's processes; dask: tasks on a Dask cluster (pfseg[dask])."),
+        click.option("--scheduler", metavar="ADDRESS", default=None,
+                     help="--executor dask: the scheduler's address, e.g. tcp://10.0.0.5:8786 (default: a "
+                          "LocalCluster of --jobs workers)."),
+        click.option("--case-timeout", type=click.FloatRange(0, min_open=True), default=None, metavar="SECONDS",
+                     help="Stop a case after SECONDS; it is recorded as failed with the reason timeout."),
+    ]  # fmt: skip
+    for option in reversed(options):
+        fn = option(fn)
+    return fn
+
+
 @contextlib.contextmanager
 def progress(total, quiet):
     """A tqdm bar on stderr, drawn only on a terminal and without --quiet."""

@@ -67,8 +67,10 @@ def frame_report(result, geometry) -> dict:
 def config_hash(config: Config, input_path, init, seed) -> str:
     """What makes a track what it is: the resolved config, the input, the init spec and the seed (16 hex digits)."""
     resolved = config_to_dict(config)
-    # how the frames are read (held or streamed) does not change them, nor the track
+    # how the frames are read (held or streamed) does not change them, nor the track; nor does the number
+    # of threads the particles are tracked in (a batch sets it to each case's share of the cores)
     resolved["input"].pop("stream_above_mb", None)
+    resolved["tracker"].pop("workers", None)
     doc = {"config": resolved, "input": str(Path(str(input_path)).resolve()), "init": init, "seed": seed}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 

@@ -1,0 +1,176 @@
+"""Where a batch's cases run: local worker processes or a Dask cluster, each case within its time limit.
+
+Every executor takes the cases to run and calls ``on_row`` with each
+case's summary row as it ends (in the batch's own process, which writes
+the status files, so both executors keep the same folders, status files,
+resume rule and exit status).  A case with a time limit runs in a process
+of its own (``python -m pfseg.executors``) that is killed at the limit;
+its temporary output folder is then removed and it is recorded as failed
+with the reason ``timeout``.  The limit counts from that process's start
+(imports and numba's cache load included, about 2 s).
+
+Each case's tracker gets its share of the machine's cores (``tracker.workers``
+when the config leaves it at 0): two cases at once on two cores run one
+thread each, not two.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .errors import PfsegError
+
+EXECUTORS = ("local", "dask")
+# the reason a case stopped at its time limit is recorded with
+TIMEOUT_REASON = "timeout"
+_ROW_MARK = "PFSEG_CASE_ROW "
+
+
+def core_share(jobs: int) -> int:
+    """Threads for each of ``jobs`` cases run at once on this machine (at least 1)."""
+    return max(1, (os.cpu_count() or 1) // max(1, jobs))
+
+
+def failed_row(case, reason: str, seconds: float) -> dict:
+    """The summary row of a case that ended without a result of its own."""
+    return {
+        "index": case.index, "id": case.id, "input": case.input, "status": "failed", "reason": reason,
+        "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": round(seconds, 3),
+        "output": case.id,
+    }  # fmt: skip
+
+
+def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -> dict:
+    """:func:`pfseg.batch.run_case` of ``case``, stopped after ``timeout`` seconds (None: no limit).
+
+    With a limit the case runs in a child process (a plain subprocess, so a
+    daemonic Dask worker may start it too) that prints its row; at the limit
+    it is killed and its temporary output removed.
+    """
+    from .batch import run_case
+
+    if timeout is None:
+        return run_case(case, *args, threads=threads)
+    t0 = time.perf_counter()
+    payload = json.dumps({"case": dataclasses.asdict(case), "args": list(args), "threads": threads})
+    child = subprocess.Popen(
+        [sys.executable, "-m", "pfseg.executors"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        out, err = child.communicate(payload, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.communicate()
+        from .io.writers import remove_stale_partials  # (the CLI imports this module for its choices only)
+
+        # the killed process's temporary folder (.<id>.partial-<pid>-*) is stale now
+        remove_stale_partials(Path(args[0]) / case.id)
+        return failed_row(case, TIMEOUT_REASON, time.perf_counter() - t0)
+    rows = [line[len(_ROW_MARK) :] for line in out.splitlines() if line.startswith(_ROW_MARK)]
+    if child.returncode != 0 or not rows:
+        last = (err.strip().splitlines() or [f"exit status {child.returncode}"])[-1]
+        return failed_row(case, f"internal error: the case's process ended: {last}", time.perf_counter() - t0)
+    return json.loads(rows[-1])
+
+
+def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row) -> None:
+    """The cases in this machine's processes, ``jobs`` at once."""
+    from .batch import run_case
+
+    threads = core_share(min(jobs, len(todo)))
+    if jobs <= 1 or len(todo) <= 1:
+        for case in todo:
+            on_row(run_limited(case, args, timeout, threads))
+        return
+    if timeout is not None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        # each thread only waits on its case's own process
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(run_limited, case, args, timeout, threads) for case in todo]
+            for future in futures:
+                on_row(future.result())
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn: a fresh interpreter per worker, never a fork of a process holding threads and numba state
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = [pool.submit(run_case, case, *args, threads=threads) for case in todo]
+        for future in futures:
+            on_row(future.result())
+    except BaseException:
+        # interrupted (Ctrl-C, SIGTERM): stop the workers now rather than wait for their cases; what they
+        # leave is a hidden partial folder, removed by the next run into the same case
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
+def _dask_case(case, args, timeout, threads):
+    """A case as a Dask task; ``threads`` None: the worker's cores shared among its task threads."""
+    if threads is None:
+        from distributed import get_worker
+
+        threads = core_share(get_worker().state.nthreads)
+    return run_limited(case, args, timeout, threads)
+
+
+def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, scheduler: str | None) -> None:
+    """The cases as tasks on the Dask cluster at ``scheduler``, or on a LocalCluster of ``jobs`` workers."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:
+        raise PfsegError("--executor dask needs dask.distributed: pip install 'pfseg[dask]'") from exc
+    cluster = None
+    try:
+        if scheduler:
+            client, threads = Client(scheduler, timeout="30s"), None
+        else:
+            # one single-threaded worker process per job; the case's tracker gets the job's share of the cores
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
+            client, threads = Client(cluster), core_share(jobs)
+    except OSError as exc:
+        raise PfsegError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from exc
+    try:
+        futures = {
+            client.submit(_dask_case, case, args, timeout, threads, key=f"pfseg-case-{case.index}-{os.getpid()}"): case
+            for case in todo
+        }
+        for future in as_completed(futures):
+            case = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # a worker lost (killed, out of memory): that case fails, the batch goes on
+                row = failed_row(case, f"internal error: dask: {type(exc).__name__}: {exc}", 0.0)
+            on_row(row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _child_main() -> None:
+    """``python -m pfseg.executors``: one case from the JSON on stdin; its row printed after a marker."""
+    from .batch import Case, run_case
+
+    doc = json.loads(sys.stdin.read())
+    c = doc["case"]
+    case = Case(c["index"], c["id"], c["input"], c["init"], tuple(c["overrides"]))
+    out_root, config_path, overrides, seed, force = doc["args"]
+    row = run_case(case, out_root, config_path, tuple(overrides), seed, force, threads=doc["threads"])
+    print(_ROW_MARK + json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    _child_main()
