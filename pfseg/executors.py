@@ -19,9 +19,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+import threading
 import time
+import uuid
 from pathlib import Path
 
 from .errors import PfsegError
@@ -30,6 +34,11 @@ EXECUTORS = ("local", "dask")
 # the reason a case stopped at its time limit is recorded with
 TIMEOUT_REASON = "timeout"
 _ROW_MARK = "PFSEG_CASE_ROW "
+# a case's process checks this often (s) whether the process that started it is still there
+_PARENT_POLL = 1.0
+# the case processes running now (run_limited's children), so an interrupted batch can stop them
+_LIVE: set = set()
+_LIVE_LOCK = threading.Lock()
 
 
 def core_share(jobs: int) -> int:
@@ -50,31 +59,43 @@ def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -
     """:func:`pfseg.batch.run_case` of ``case``, stopped after ``timeout`` seconds (None: no limit).
 
     With a limit the case runs in a child process (a plain subprocess, so a
-    daemonic Dask worker may start it too) that prints its row; at the limit
-    it is killed and its temporary output removed.
+    daemonic Dask worker may start it too) that prints its row; at the limit,
+    or when this process is interrupted, it is killed and its temporary
+    output and its own TMPDIR (where a ``.nii.gz`` is unpacked) are removed.
     """
     from .batch import run_case
 
     if timeout is None:
         return run_case(case, *args, threads=threads)
     t0 = time.perf_counter()
-    payload = json.dumps({"case": dataclasses.asdict(case), "args": list(args), "threads": threads})
+    out_root, config_path, overrides, seed, force = args
+    doc = {"case": dataclasses.asdict(case), "threads": threads,
+           "args": [str(out_root), None if config_path is None else str(config_path), list(overrides), seed, force]}  # fmt: skip
+    scratch = tempfile.mkdtemp(prefix="pfseg-case-")
     child = subprocess.Popen(
         [sys.executable, "-m", "pfseg.executors"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True,
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": scratch},
     )  # fmt: skip
+    with _LIVE_LOCK:
+        _LIVE.add(child)
     try:
-        out, err = child.communicate(payload, timeout=timeout)
-    except subprocess.TimeoutExpired:
+        out, err = child.communicate(json.dumps(doc), timeout=timeout)
+    except BaseException as exc:  # the limit, or this process interrupted: the case goes with it
         child.kill()
         child.communicate()
         from .io.writers import remove_stale_partials  # (the CLI imports this module for its choices only)
 
         # the killed process's temporary folder (.<id>.partial-<pid>-*) is stale now
-        remove_stale_partials(Path(args[0]) / case.id)
+        remove_stale_partials(Path(out_root) / case.id)
+        if not isinstance(exc, subprocess.TimeoutExpired):
+            raise
         return failed_row(case, TIMEOUT_REASON, time.perf_counter() - t0)
+    finally:
+        with _LIVE_LOCK:
+            _LIVE.discard(child)
+        shutil.rmtree(scratch, ignore_errors=True)
     rows = [line[len(_ROW_MARK) :] for line in out.splitlines() if line.startswith(_ROW_MARK)]
-    if child.returncode != 0 or not rows:
+    if not rows:
         last = (err.strip().splitlines() or [f"exit status {child.returncode}"])[-1]
         return failed_row(case, f"internal error: the case's process ended: {last}", time.perf_counter() - t0)
     return json.loads(rows[-1])
@@ -90,13 +111,7 @@ def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row)
             on_row(run_limited(case, args, timeout, threads))
         return
     if timeout is not None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        # each thread only waits on its case's own process
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(run_limited, case, args, timeout, threads) for case in todo]
-            for future in futures:
-                on_row(future.result())
+        _run_threads(todo, args, jobs, timeout, threads, on_row)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -117,6 +132,37 @@ def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row)
     pool.shutdown()
 
 
+def _run_threads(todo, args, jobs, timeout, threads, on_row):
+    """The cases with a time limit, ``jobs`` at once: each thread waits on its case's own process.
+
+    Interrupted, the queued cases are dropped and the running ones' processes
+    killed before the interrupt goes on.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    stop = threading.Event()
+
+    def one(case):
+        if stop.is_set():
+            return None
+        return run_limited(case, args, timeout, threads)
+
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    try:
+        for future in [pool.submit(one, case) for case in todo]:
+            row = future.result()
+            if row is not None:
+                on_row(row)
+    except BaseException:
+        stop.set()
+        pool.shutdown(wait=False, cancel_futures=True)
+        with _LIVE_LOCK:  # the running cases' processes: their threads are blocked waiting on them
+            for child in _LIVE:
+                child.kill()
+        raise
+    pool.shutdown()
+
+
 def _dask_case(case, args, timeout, threads):
     """A case as a Dask task; ``threads`` None: the worker's cores shared among its task threads."""
     if threads is None:
@@ -132,21 +178,32 @@ def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, 
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
         raise PfsegError("--executor dask needs dask.distributed: pip install 'pfseg[dask]'") from exc
-    cluster = None
+    cluster = client = None
     try:
         if scheduler:
             client, threads = Client(scheduler, timeout="30s"), None
         else:
-            # one single-threaded worker process per job; the case's tracker gets the job's share of the cores
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
+            # one single-threaded worker process per job, the case's tracker the job's share of the cores; no
+            # memory limit per worker (dask's default splits the machine's memory, and killed cases that fit)
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   memory_limit=0)  # fmt: skip
             client, threads = Client(cluster), core_share(jobs)
     except OSError as exc:
+        if cluster is not None:
+            cluster.close()
         raise PfsegError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from exc
+    # a worker elsewhere reads and writes the same files: paths it cannot take relative to this folder
+    out_root, config_path, overrides, seed, force = args
+    config_path = None if config_path is None else str(Path(config_path).resolve())
+    args = (str(Path(out_root).resolve()), config_path, overrides, seed, force)
+    todo = [dataclasses.replace(c, input=_absolute(c.input), init=_absolute(c.init)) for c in todo]
+    run_id = uuid.uuid4().hex[:12]
     try:
         futures = {
-            client.submit(_dask_case, case, args, timeout, threads, key=f"pfseg-case-{case.index}-{os.getpid()}"): case
+            client.submit(_dask_case, case, args, timeout, threads, key=f"pfseg-case-{run_id}-{case.index}",
+                          retries=0): case
             for case in todo
-        }
+        }  # fmt: skip
         for future in as_completed(futures):
             case = futures[future]
             try:
@@ -160,10 +217,27 @@ def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, 
             cluster.close()
 
 
+def _absolute(value: str) -> str:
+    """A manifest path made absolute; init specs that are not paths (``circle:...``, ``auto``) stay."""
+    return str(Path(value).resolve()) if Path(value).exists() else value
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this process once the process that started it is gone (a Dask worker killed, a batch stopped)."""
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(_PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _child_main() -> None:
     """``python -m pfseg.executors``: one case from the JSON on stdin; its row printed after a marker."""
     from .batch import Case, run_case
 
+    _exit_with_parent(os.getppid())
     doc = json.loads(sys.stdin.read())
     c = doc["case"]
     case = Case(c["index"], c["id"], c["input"], c["init"], tuple(c["overrides"]))

@@ -81,6 +81,14 @@ def _finish(report: dict, timings: dict, t0: float, t_write: float) -> None:
     report["timings"] = {k: round(v, 4) if isinstance(v, float) else v for k, v in timings.items()}
 
 
+def _page(folder: Path, report: dict, page: PageInputs, title: str) -> None:
+    """``report.html`` into ``folder``, named in ``report``'s outputs; a page that fails is a warning."""
+    failed = write_html_report(folder / "report.html", page, title)
+    report.setdefault("outputs", {})["report_html"] = None if failed else "report.html"
+    if failed:
+        report.setdefault("warnings", []).append(failed)
+
+
 def write_track(folder: Path, tracked: Tracked, input_path, command: str, timings: dict, t0: float) -> dict:
     """A track's outputs and report in ``folder`` (masks, probabilities, contours, overview, particles); its report."""
     t_write = time.perf_counter()
@@ -106,9 +114,8 @@ def write_track(folder: Path, tracked: Tracked, input_path, command: str, timing
         tracked.history.save(folder / "particles.npz")
     report["outputs"]["particles"] = "particles.npz" if tracked.history is not None else None
     report["suspect_frames"] = [r.index for r in tracked.frames if r.extra.get("suspect")]
-    report["outputs"]["report_html"] = "report.html"
     page = PageInputs(report, tracked.sequence.frames, tracked.masks, folder / "overview.png")
-    write_html_report(folder / "report.html", page, f"pfseg {tracked.method}: {name}")
+    _page(folder, report, page, f"pfseg {tracked.method}: {name}")
     _finish(report, {**timings, **tracked.timings}, t0, t_write)
     write_json(folder / "report.json", report)
     return report
@@ -202,19 +209,19 @@ def load_track_output(track_out: Path) -> TrackOutput:
 
 
 def write_smooth(folder: Path, smoothed: Smoothed, config: Config, sequence, keys, report: dict, title: str,
-                 timings: dict, t0: float, tracked_report: dict) -> dict:  # fmt: skip
+                 timings: dict, t0: float, tracked: tuple) -> dict:  # fmt: skip
     """A smooth's outputs (as a track's, without particles) and ``report`` in ``folder``; returns the report.
 
     ``timings`` so far and the stage's start ``t0``: the write and the total are added once the outputs are
-    written; ``tracked_report`` is the track's report (its page shows the track's confidence and ESS).
+    written; ``tracked`` is the track's (report, masks): its page shows the track's confidence, ESS and
+    suspect frames.
     """
     t_write = time.perf_counter()
     report["outputs"] = write_segmentation(
         folder, smoothed.masks, smoothed.probability, sequence, keys, config, title=title
     )
-    report["outputs"]["report_html"] = "report.html"
-    page = PageInputs(report, sequence.frames, smoothed.masks, folder / "overview.png", tracked_report, report)
-    write_html_report(folder / "report.html", page, title)
+    page = PageInputs(report, sequence.frames, tracked[1], folder / "overview.png", tracked[0], report)
+    _page(folder, report, page, title)
     _finish(report, {**timings, **smoothed.timings}, t0, t_write)
     write_json(folder / "report.json", report)
     return report
@@ -259,8 +266,9 @@ def smooth(
     with atomic_output_dir(out, overwrite) as tmp:
         title = f"pfseg smooth ({config.smoother.method}): {source}"
         return write_smooth(
-            tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0, loaded.report
-        )
+            tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0,
+            (loaded.report, loaded.masks),
+        )  # fmt: skip
 
 
 def identify_masks(masks, described: dict, command: str = "", **options) -> dict:
@@ -387,11 +395,11 @@ def run(
             used, stages["first_pass"] = _first_pass(tmp, out, config, track_stage, timed)
         tracked, rt = track_stage("track", used)
         stages["track"] = _track_summary(rt, used)
-        sysid_masks, masks, rs, ry, shown = tracked.masks, tracked.masks, None, None, "track"
+        sysid_masks, rs, ry, shown = tracked.masks, None, None, "track"
         if pc.smooth:
             smoothed, rs = timed("smooth", _smooth_stage, tmp, out, tracked, used, command, rt)
             stages["smooth"] = _smooth_summary(smoothed)
-            masks, shown = smoothed.masks, "smooth"
+            shown = "smooth"
             if pc.sysid_source == "smooth":
                 sysid_masks = smoothed.masks
         if pc.sysid:
@@ -410,8 +418,8 @@ def run(
             "stages": stages,
             "timings": timings,
         }
-        page = PageInputs(report, sequence.frames, masks, tmp / shown / "overview.png", rt, rs, ry)
-        write_html_report(tmp / "report.html", page, f"pfseg run: {Path(str(input_path)).name}")
+        page = PageInputs(report, sequence.frames, tracked.masks, tmp / shown / "overview.png", rt, rs, ry)
+        _page(tmp, report, page, f"pfseg run: {Path(str(input_path)).name}")
         write_json(tmp / "report.json", report)
     return report
 
@@ -480,5 +488,7 @@ def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, comman
     title = f"pfseg smooth ({config.smoother.method}): {Path(str(tracked.sequence.path)).name}"
     folder = _stage_folder(tmp, "smooth")
     keys = tracked.init["key_frames"]
-    write_smooth(folder, smoothed, config, tracked.sequence, keys, report, title, {"read": 0.0}, t0, rt)
+    write_smooth(
+        folder, smoothed, config, tracked.sequence, keys, report, title, {"read": 0.0}, t0, (rt, tracked.masks)
+    )
     return smoothed, report

@@ -1010,7 +1010,9 @@ def test_a_splitting_object_and_degenerate_frames(tmp_path, capsys):
         assert json.loads((tmp_path / f"o_{name}" / "report.json").read_text())["status"] in ("complete", "lost")
 
 
-def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
+@pytest.mark.parametrize("limit", [[], ["--case-timeout", "600"]], ids=["pool", "case processes"])
+def test_sigterm_stops_a_batch_and_its_workers(tmp_path, limit):
+    """With a time limit each case runs in a process of its own: those too are stopped."""
     import signal
     import time
 
@@ -1018,7 +1020,7 @@ def test_sigterm_stops_a_batch_and_its_workers(tmp_path):
     (tmp_path / "m.csv").write_text("input,init\n" + "".join(f'{vol.name},"circle:16,15,10"\n' for _ in range(4)))
     exe = Path(sys.executable).with_name("pfseg")
     proc = subprocess.Popen(
-        [str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2"],
+        [str(exe), "batch", str(tmp_path / "m.csv"), "-o", str(tmp_path / "out"), "--jobs", "2", *limit],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

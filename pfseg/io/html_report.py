@@ -16,6 +16,7 @@ import html
 import io
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import quote
 
 import numpy as np
 
@@ -46,7 +47,8 @@ class PageInputs:
     """What one stage's page is built from.
 
     ``report`` is the stage's report (track or smooth layout); ``frames``
-    indexable by frame, each (M, N) in [0, 1]; ``masks`` (T, M, N) bool;
+    indexable by frame, each (M, N) in [0, 1]; ``masks`` (T, M, N) bool, the
+    track's (the suspect frames are the track's, so are their thumbnails);
     ``overview`` the path of the stage's ``overview.png``; ``tracked`` the
     track's report when this page is a smooth's or a run's (its per-frame
     confidence and ESS); ``smooth`` a smooth report (this page's, or a
@@ -62,9 +64,18 @@ class PageInputs:
     sysid: dict | None = None
 
 
-def write_html_report(path: Path, inputs: PageInputs, title: str) -> None:
-    """Write the page of :class:`PageInputs` to ``path``."""
-    path.write_text(page(inputs, title), encoding="utf-8")
+def write_html_report(path: Path, inputs: PageInputs, title: str) -> str | None:
+    """Write the page of :class:`PageInputs` to ``path``; None, or why it could not be made.
+
+    A page that cannot be drawn (a figure that fails) must not cost the run
+    whose outputs it shows: the caller records the message as a warning.
+    """
+    try:
+        path.write_text(page(inputs, title), encoding="utf-8")
+    except Exception as exc:  # any drawing failure: the track itself is fine
+        path.unlink(missing_ok=True)
+        return f"report.html not written: {type(exc).__name__}: {exc}"
+    return None
 
 
 def page(inputs: PageInputs, title: str) -> str:
@@ -136,7 +147,7 @@ def _status(report: dict, track: dict | None) -> str:
         ("lost frames (empty mask)", _frame_list(source.get("lost_frames", []))),
         ("suspect frames", _frame_list(source.get("suspect_frames", []))),
     ]
-    warnings = [*(source.get("warnings") or []), *(report.get("warnings") or [] if report is not source else [])]
+    warnings = [*(source.get("warnings") or []), *((report.get("warnings") or []) if report is not source else [])]
     for w in dict.fromkeys(warnings):
         pairs.append(("warning", f'<span class="warn">{html.escape(str(w))}</span>'))
     return _section("Status", _rows(pairs))
@@ -206,7 +217,7 @@ def _track_plots(track: dict) -> str:
         out.append(_image(png, "confidence per frame", "confidence"))
     else:
         out.append("<p>This method records no confidence per frame.</p>")
-    if _series(frames, "ess")[0]:
+    if _series(frames, "ess")[0] and track.get("method") != "single":  # (single: one contour, ESS 1)
         png = _plot(frames, [("ess", "effective sample size", "tab:purple")], "ESS",
                     "particles: effective sample size and distinct modes", twin=("modes", "distinct modes", "tab:orange"))  # fmt: skip
         out.append(_image(png, "ESS and distinct modes per frame", "ess_modes"))
@@ -276,8 +287,8 @@ def batch_page(root: Path, rows: list, title: str = "pfseg batch") -> str:
     for r in rows:
         status = str(r.get("status", ""))
         case_page = Path(root) / str(r.get("output", r.get("id", ""))) / "report.html"
-        link = (f'<a href="{html.escape(str(r.get("output")))}/report.html">report</a>' if case_page.is_file()
-                else "")  # fmt: skip
+        href = html.escape(f"./{quote(str(r.get('output')))}/report.html")  # an id may hold # ? % or :
+        link = f'<a href="{href}">report</a>' if case_page.is_file() else ""
         cells = [html.escape(str(r.get("id", ""))), f'<span class="status-{html.escape(status.replace(" ", "-"))}">'
                  f"{html.escape(status)}</span>", html.escape(str(r.get("reason") or "")),
                  html.escape(str(r.get("frames") if r.get("frames") is not None else "")),

@@ -109,14 +109,16 @@ def _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_
 def _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area):
     """:func:`evolve` on the sparse field with region means measured again every ``reinit_every`` steps."""
     phi, done = a.phi, 0
-    while done < iterations:
+    while True:  # at least once: with no steps the specks are still dropped, as the narrow band does
         steps = min(reinit_every, iterations - done)
         done += steps
+        last = done >= iterations
         c_in, c_out, spread = region_stats(a.image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         phi = _sparse(replace(a, phi=phi), flow, c_in, c_out, scale, norm, anchor_weight, steps,
-                      speck_area if done == iterations else 0.0)  # fmt: skip
-    return phi
+                      speck_area if last else 0.0)  # fmt: skip
+        if last:
+            return phi
 
 
 def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area):

@@ -5,6 +5,7 @@ import shutil
 import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 import pytest
@@ -57,7 +58,7 @@ def check_self_contained(path: Path) -> Page:
         if "href" in attrs:
             href = attrs["href"]
             assert ":" not in href and not href.startswith("/") and ".." not in href, href
-            assert (path.parent / href).is_file(), href
+            assert (path.parent / unquote(href)).is_file(), href
     return parsed
 
 
@@ -122,16 +123,16 @@ def test_many_suspect_frames_show_a_bounded_number_of_thumbnails():
 
 
 def test_batch_index_links_each_case_page(tmp_path):
-    (tmp_path / "a").mkdir()
-    (tmp_path / "a" / "report.html").write_text("<html></html>")
+    (tmp_path / "a#1").mkdir()  # a case id with a character that means something in a URL
+    (tmp_path / "a#1" / "report.html").write_text("<html></html>")
     rows = [
-        {"id": "a", "output": "a", "status": "ok", "frames": 4, "suspect_frames": [2], "seconds": 1.5},
+        {"id": "a#1", "output": "a#1", "status": "ok", "frames": 4, "suspect_frames": [2], "seconds": 1.5},
         {"id": "b<x>", "output": "b", "status": "failed", "reason": "error: no such file", "frames": None},
     ]
     (tmp_path / "index.html").write_text(batch_page(tmp_path, rows))
     parsed = check_self_contained(tmp_path / "index.html")
     links = [a["href"] for t, a in parsed.tags if t == "a"]
-    assert links == ["a/report.html"]  # the failed case has no page to link
+    assert links == ["./a%231/report.html"]  # the failed case has no page to link
     assert "b<x>" in " ".join(parsed.text)  # escaped in the page, read back as text
 
 
@@ -151,3 +152,30 @@ def test_the_page_renders_in_headless_chromium(tmp_path, capsys):
     )  # fmt: skip
     picture = skio.imread(shot)
     assert picture.shape[0] == 2400 and picture.std() > 10  # drawn, not a blank page
+
+
+def test_a_page_that_cannot_be_drawn_is_a_warning_not_a_lost_track(tmp_path, capsys, monkeypatch):
+    import pfseg.io.html_report as html_report
+
+    def broken(*args, **kwargs):
+        raise ValueError("no figure today")
+
+    monkeypatch.setattr(html_report, "page", broken)
+    frames, _ = moving_disk_sequence(n_frames=4, shape=(40, 48), noise=0.05)
+    write_png_folder(tmp_path / "in", frames)
+    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
+    code, _, err = run([*argv, "--set", "tracker.method=single"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["outputs"]["report_html"] is None and not (tmp_path / "out" / "report.html").exists()
+    assert any("report.html not written: ValueError: no figure today" in w for w in report["warnings"])
+
+
+def test_single_contour_page_has_no_particle_plot(tmp_path, capsys):
+    frames, _ = moving_disk_sequence(n_frames=4, shape=(40, 48), noise=0.05)
+    write_png_folder(tmp_path / "in", frames)
+    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
+    code, _, err = run([*argv, "--set", "tracker.method=single"], capsys)
+    assert code == 0, err
+    parsed = check_self_contained(tmp_path / "out" / "report.html")
+    assert "area" in parsed.quantities and "ess_modes" not in parsed.quantities

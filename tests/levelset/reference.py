@@ -239,6 +239,14 @@ def sparse_layers(phi):
     phi = np.array(phi, dtype=float)
     label = np.where(phi > 0, 3, -3)
     label[np.abs(phi) <= 0.5] = 0
+    m, n = phi.shape
+    for i in range(m):  # opposite-sign neighbours with no zero point between (not a distance): the nearer joins
+        for j in range(n):
+            for q in ((i, j - 1), (i - 1, j)):
+                if label[i, j] == 0 or q[0] < 0 or q[1] < 0 or label[q] != -label[i, j]:
+                    continue
+                nearer = (i, j) if abs(phi[i, j]) < abs(phi[q]) else q
+                phi[nearer], label[nearer] = np.clip(phi[nearer], -0.5, 0.5), 0
     for layer in (1, 2):
         for side in (-1, 1):
             new = {

@@ -38,6 +38,22 @@ def test_layers_match_reference(name):
         np.testing.assert_array_equal(np.sort(lists[layer + 2, : counts[layer + 2]]), (rows + 1) * (n + 2) + cols + 1)
 
 
+@pytest.mark.parametrize("name", ["disk", "two", "checks"])
+def test_a_steep_level_set_leaves_no_sign_change_without_a_zero_point(name):
+    """Twice a distance: neighbours of opposite signs can both lie beyond 0.5; one of them joins the zero layer."""
+    phi = 2.0 * sdf_from_mask(_starts()[name])
+    work, label, _, _ = kernels.sparse_layers(phi)
+    m, n = phi.shape
+    got = label.reshape(m + 2, n + 2)[1:-1, 1:-1]
+    expected_phi, expected_label = ref.sparse_layers(phi)
+    np.testing.assert_array_equal(got, expected_label)
+    np.testing.assert_allclose(work.reshape(m + 2, n + 2)[1:-1, 1:-1], expected_phi, atol=1e-12)
+    for a, b in ((got[:, :-1], got[:, 1:]), (got[:-1, :], got[1:, :])):
+        crossing = np.sign(a) * np.sign(b) < 0
+        assert crossing.sum() == 0  # every sign change passes through the zero layer
+    assert ((phi[:, :-1] < 0) != (phi[:, 1:] < 0)).any()
+
+
 def _flow_args(image, phi, hold, edge):
     """Arguments of sparse_steps after phi, and of the dense reference speed after phi and image."""
     g, g_r, g_c = (

@@ -49,6 +49,9 @@ def sparse_layers(phi):
 
     The zero layer is every pixel with |phi| <= 0.5: for a signed distance
     (1-Lipschitz) one of any two 4-neighbours of opposite signs is in it.
+    For a level set that is not one (steeper somewhere), the pixel nearer
+    zero of any opposite-sign pair without one joins it, its value clipped
+    to +-0.5 (in raster order), so no stretch of the outline is left out.
     Layers +-1 and +-2 are the pixels next to the layer before, with the
     unit-step values of :func:`_from_inner`.  Returns ``(work, label,
     lists, counts)``: ``work`` and ``label`` ((M + 2) * (N + 2),) float64
@@ -64,6 +67,7 @@ def sparse_layers(phi):
     label = np.full((m + 2) * w, BORDER, dtype=np.int8)
     lists = np.empty((5, START_CAPACITY * (m + n)), dtype=np.int64)
     counts = np.zeros(5, dtype=np.int64)
+    unbridged = False
     for i in range(m):
         for j in range(n):
             p = (i + 1) * w + j + 1
@@ -72,8 +76,13 @@ def sparse_layers(phi):
             if -0.5 <= v <= 0.5:
                 label[p] = 0
                 lists = _push(lists, counts, 2, p)
-            else:
-                label[p] = FAR if v > 0.0 else -FAR
+                continue
+            side = FAR if v > 0.0 else -FAR
+            label[p] = side
+            # a sign change with no zero point between (not a distance: steeper somewhere); rare
+            unbridged |= label[p - 1] == -side or label[p - w] == -side
+    if unbridged:
+        lists = _bridged(work, label, lists, counts, m, n)
     for layer in (1, 2):
         for side in (-1, 1):
             row = 2 + side * (layer - 1)
@@ -87,6 +96,26 @@ def sparse_layers(phi):
             for q in range(counts[out]):
                 work[lists[out, q]] = _from_inner(work, label, lists[out, q], w, side * (layer - 1), side)
     return work, label, lists, counts
+
+
+@njit(cache=True, nogil=True)
+def _bridged(work, label, lists, counts, m, n):
+    """Of each such pair the pixel nearer zero joins the zero layer, its value clipped to +-0.5.
+
+    In raster order, each pixel against its left then its upper neighbour
+    (a pixel the left pair put in the zero layer is not compared again).
+    """
+    w = n + 2
+    for i in range(m):
+        for j in range(n):
+            p = (i + 1) * w + j + 1
+            for q in (p - 1, p - w):
+                if label[p] != 0 and label[q] == -label[p]:
+                    nearer = p if abs(work[p]) < abs(work[q]) else q
+                    work[nearer] = min(0.5, max(-0.5, work[nearer]))
+                    label[nearer] = 0
+                    lists = _push(lists, counts, 2, nearer)
+    return lists
 
 
 @njit(cache=True, nogil=True, inline="always")
