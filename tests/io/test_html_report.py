@@ -45,6 +45,16 @@ class Page(HTMLParser):
         self.text.append(data)
 
 
+def _tracked(tmp_path, capsys, n_frames, *sets, out="t") -> Path:
+    """``pfseg track`` of a small moving disk into ``tmp_path / out`` with ``--set`` items; the output folder."""
+    frames, _ = moving_disk_sequence(n_frames=n_frames, shape=(40, 48), noise=0.05)
+    write_png_folder(tmp_path / "in", frames)
+    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / out, "-q"]
+    code, _, err = run([*argv, *(a for item in sets for a in ("--set", item))], capsys)
+    assert code == 0, err
+    return tmp_path / out
+
+
 def check_self_contained(path: Path) -> Page:
     """The page parses, runs no script, loads nothing and links only to pages under its own folder."""
     text = path.read_text(encoding="utf-8")
@@ -95,11 +105,7 @@ def test_run_page_holds_the_smoothing_and_the_spectrum(tmp_path, capsys):
 
 
 def test_smooth_command_writes_its_page(tmp_path, capsys):
-    frames, _ = moving_disk_sequence(n_frames=5, shape=(40, 48), noise=0.05)
-    write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "t", "-q",
-                        "--set", "tracker.n_particles=8"], capsys)  # fmt: skip
-    assert code == 0, err
+    _tracked(tmp_path, capsys, 5, "tracker.n_particles=8")
     code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "--trajectories", "10", "-q"], capsys)
     assert code == 0, err
     parsed = check_self_contained(tmp_path / "s" / "report.html")
@@ -139,15 +145,11 @@ def test_batch_index_links_each_case_page(tmp_path):
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="headless Chromium (Debian's chromium) not installed")
 def test_the_page_renders_in_headless_chromium(tmp_path, capsys):
     """Optional: the run page rendered by a real browser is a tall, non-blank picture."""
-    frames, _ = moving_disk_sequence(n_frames=6, shape=(40, 48), noise=0.05)
-    write_png_folder(tmp_path / "in", frames)
-    code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "t", "-q",
-                        "--set", "tracker.n_particles=8"], capsys)  # fmt: skip
-    assert code == 0, err
+    out = _tracked(tmp_path, capsys, 6, "tracker.n_particles=8")
     shot = tmp_path / "shot.png"
     subprocess.run(
         ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--window-size=1200,2400",
-         f"--screenshot={shot}", (tmp_path / "t" / "report.html").as_uri()],
+         f"--screenshot={shot}", (out / "report.html").as_uri()],
         capture_output=True, timeout=120, check=True,
     )  # fmt: skip
     picture = skio.imread(shot)
@@ -161,21 +163,12 @@ def test_a_page_that_cannot_be_drawn_is_a_warning_not_a_lost_track(tmp_path, cap
         raise ValueError("no figure today")
 
     monkeypatch.setattr(html_report, "page", broken)
-    frames, _ = moving_disk_sequence(n_frames=4, shape=(40, 48), noise=0.05)
-    write_png_folder(tmp_path / "in", frames)
-    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
-    code, _, err = run([*argv, "--set", "tracker.method=single"], capsys)
-    assert code == 0, err
-    report = json.loads((tmp_path / "out" / "report.json").read_text())
-    assert report["outputs"]["report_html"] is None and not (tmp_path / "out" / "report.html").exists()
+    out = _tracked(tmp_path, capsys, 4, "tracker.method=single")
+    report = json.loads((out / "report.json").read_text())
+    assert report["outputs"]["report_html"] is None and not (out / "report.html").exists()
     assert any("report.html not written: ValueError: no figure today" in w for w in report["warnings"])
 
 
 def test_single_contour_page_has_no_particle_plot(tmp_path, capsys):
-    frames, _ = moving_disk_sequence(n_frames=4, shape=(40, 48), noise=0.05)
-    write_png_folder(tmp_path / "in", frames)
-    argv = ["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out", "-q"]
-    code, _, err = run([*argv, "--set", "tracker.method=single"], capsys)
-    assert code == 0, err
-    parsed = check_self_contained(tmp_path / "out" / "report.html")
+    parsed = check_self_contained(_tracked(tmp_path, capsys, 4, "tracker.method=single") / "report.html")
     assert "area" in parsed.quantities and "ess_modes" not in parsed.quantities

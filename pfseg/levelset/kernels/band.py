@@ -80,26 +80,44 @@ def band_speed(
     leave the contour to its prior.
     """
     out = np.empty(rows.shape[0])
-    held = hold.shape[0] == phi.shape[0] and hold.shape[1] == phi.shape[1]
+    m, n = phi.shape
+    held = hold.shape[0] == m and hold.shape[1] == n
     for k in range(rows.shape[0]):
         i = rows[k]
         j = cols[k]
-        if held and hold[i, j]:
-            out[k] = -anchor_weight * (phi[i, j] - anchor[i, j]) if anchor_weight > 0.0 else 0.0
-            continue
-        kappa, pr, pc, grad = curvature_at(phi, i, j)
-        force = mu * kappa
-        if w_region > 0.0:
-            y = image[i, j]
-            f = (rho(y - c_in, potential, scale) - rho(y - c_out, potential, scale)) / norm
-            force += w_region * min(1.0, max(-1.0, f))
-        advect = 0.0
-        if w_edge > 0.0:
-            force += w_edge * g[i, j] * (kappa - balloon)
-            advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
-        out[k] = force * grad + advect
-        if anchor_weight > 0.0:
-            out[k] -= anchor_weight * (phi[i, j] - anchor[i, j])
+        out[k] = speed_at(
+            phi, i, j, 0, m - 1, 0, n - 1, image, i, j, g, g_r, g_c, c_in, c_out, potential, scale, norm,
+            w_region, w_edge, mu, balloon, anchor, anchor_weight, held and hold[i, j],
+        )  # fmt: skip
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def speed_at(
+    grid, gi, gj, r_lo, r_hi, c_lo, c_hi, image, i, j, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region,
+    w_edge, mu, balloon, anchor, anchor_weight, held,
+):  # fmt: skip
+    """:func:`band_speed` of one pixel: the level set ``grid`` at (gi, gj), neighbours clamped to the
+    rows r_lo..r_hi and columns c_lo..c_hi; the image, edge maps and anchor at (i, j); ``held``: only the pull.
+
+    (The sparse field keeps its level set on a framed grid, hence the two pairs of indices.)
+    """
+    value = grid[gi, gj]
+    if held:
+        return -anchor_weight * (value - anchor[i, j]) if anchor_weight > 0.0 else 0.0
+    kappa, pr, pc, grad = curvature_within(grid, gi, gj, r_lo, r_hi, c_lo, c_hi)
+    force = mu * kappa
+    if w_region > 0.0:
+        y = image[i, j]
+        f = (rho(y - c_in, potential, scale) - rho(y - c_out, potential, scale)) / norm
+        force += w_region * min(1.0, max(-1.0, f))
+    advect = 0.0
+    if w_edge > 0.0:
+        force += w_edge * g[i, j] * (kappa - balloon)
+        advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
+    out = force * grad + advect
+    if anchor_weight > 0.0:
+        out -= anchor_weight * (value - anchor[i, j])
     return out
 
 

@@ -18,10 +18,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .band import curvature_within
+from .band import speed_at
 from .components import flip_specks
 from .distance import signed_distance
-from .measures import rho
 
 # a step moves the zero layer's values by at most this much, so the interface crosses at most one pixel
 MAX_CHANGE = 0.5
@@ -183,22 +182,10 @@ def sparse_steps(
             gj = p - gi * w
             i = gi - 1
             j = gj - 1
-            if held and hold[i, j]:
-                speed[q] = -anchor_weight * (work[p] - anchor[i, j]) if anchor_weight > 0.0 else 0.0
-                continue
-            kappa, pr, pc, grad = curvature_within(grid, gi, gj, 1, m, 1, n)
-            force = mu * kappa
-            if w_region > 0.0:
-                y = image[i, j]
-                f = (rho(y - c_in, potential, scale) - rho(y - c_out, potential, scale)) / norm
-                force += w_region * min(1.0, max(-1.0, f))
-            advect = 0.0
-            if w_edge > 0.0:
-                force += w_edge * g[i, j] * (kappa - balloon)
-                advect = w_edge * (g_r[i, j] * pr + g_c[i, j] * pc)
-            speed[q] = force * grad + advect
-            if anchor_weight > 0.0:
-                speed[q] -= anchor_weight * (work[p] - anchor[i, j])
+            speed[q] = speed_at(
+                grid, gi, gj, 1, m, 1, n, image, i, j, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region,
+                w_edge, mu, balloon, anchor, anchor_weight, held and hold[i, j],
+            )  # fmt: skip
         n_moved[:] = 0
         moved = _move_zero_layer(work, lists, counts, moved, n_moved, speed, dt)
         moved = _update_layers(work, label, lists, counts, moved, n_moved, w)
