@@ -39,7 +39,7 @@ def test_dask_local_cluster_runs_the_cases_stops_a_slow_one_and_resumes(tmp_path
             ("data/seq", "slow", SLOW),
         ],
     )
-    argv = ["batch", manifest, "-o", tmp_path / "out", "--executor", "dask", "--jobs", "2", "--case-timeout", "40"]
+    argv = ["batch", manifest, "-o", tmp_path / "out", "--executor", "dask", "--jobs", "2", "--case-timeout", "20"]
     code, out, err = run(argv, capsys)
     assert code == 1, err
     table = _table(tmp_path / "out")
@@ -58,11 +58,11 @@ def test_dask_local_cluster_runs_the_cases_stops_a_slow_one_and_resumes(tmp_path
 def test_local_processes_stop_a_case_at_its_time_limit_while_the_others_complete(tmp_path, capsys):
     quick = "tracker.n_particles=4"
     manifest = _manifest(tmp_path, [("data/seq", "a", quick), ("data/seq", "slow", SLOW), ("data/seq", "b", quick)])
-    code, out, err = run(["batch", manifest, "-o", tmp_path / "out", "--jobs", "2", "--case-timeout", "30"], capsys)
+    code, out, err = run(["batch", manifest, "-o", tmp_path / "out", "--jobs", "2", "--case-timeout", "15"], capsys)
     assert code == 1, err
     table = _table(tmp_path / "out")
     assert [table[k]["status"] for k in ("a", "slow", "b")] == ["ok", "failed", "ok"]
-    assert table["slow"]["reason"] == TIMEOUT_REASON and 30 <= float(table["slow"]["seconds"]) < 60
+    assert table["slow"]["reason"] == TIMEOUT_REASON and 15 <= float(table["slow"]["seconds"]) < 45
     assert not (tmp_path / "out" / "slow").exists() and not list((tmp_path / "out").glob(".slow.partial-*"))
     assert "[1] slow: failed (timeout)" in err
     # a rerun skips the complete cases whatever the thread share: the number of threads is not in the hash
