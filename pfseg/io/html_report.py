@@ -293,7 +293,7 @@ def batch_page(root: Path, rows: list, title: str = "pfseg batch") -> str:
                  f"{html.escape(status)}</span>", html.escape(str(r.get("reason") or "")),
                  html.escape(str(r.get("frames") if r.get("frames") is not None else "")),
                  html.escape(str(r.get("mean_confidence") if r.get("mean_confidence") is not None else "")),
-                 _frame_list(r.get("suspect_frames") or []), html.escape(str(r.get("seconds") or "")), link]  # fmt: skip
+                 ("" if r.get("suspect_frames") is None else _frame_list(r["suspect_frames"])), html.escape(str(r.get("seconds") or "")), link]  # fmt: skip
         body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     counts = {}
     for r in rows:
