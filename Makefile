@@ -22,7 +22,7 @@ install: $(VENV)/.installed
 demo: $(VENV)/.installed
 	$(BIN)/pfseg track sample_data/colin27_ventricles.nii.gz \
 	    --init sample_data/colin27_ventricles_init.png -c configs/mri.yaml -o out/demo --overwrite --quiet
-	@echo "demo outputs in out/demo/: overview.png (look first), masks/, mask.nii.gz, contours.json, report.json"
+	@echo "demo outputs in out/demo/: report.html (open it first), overview.png, masks/, mask.nii.gz, contours.json, report.json"
 
 # lint, format and types first (seconds), then the suite
 test: $(VENV)/.installed-test
