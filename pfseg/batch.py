@@ -234,12 +234,12 @@ def run_batch(
     this machine's processes, ``dask`` runs them as tasks on the Dask cluster at ``scheduler`` (or a
     LocalCluster of ``jobs`` workers); ``case_timeout`` stops a case after that many seconds.
     """
-    from .executors import EXECUTORS, run_dask, run_local
+    from .executors import EXECUTORS, MAX_CASE_TIMEOUT, run_dask, run_local
 
     if executor not in EXECUTORS:
         raise PfsegError(f"--executor {executor!r}: expected one of {', '.join(EXECUTORS)}")
-    if case_timeout is not None and not case_timeout > 0:
-        raise PfsegError(f"--case-timeout {case_timeout}: expected a number of seconds above 0")
+    if case_timeout is not None and not 0 < case_timeout <= MAX_CASE_TIMEOUT:
+        raise PfsegError(f"--case-timeout {case_timeout}: expected seconds above 0, at most {MAX_CASE_TIMEOUT:g}")
     if scheduler and executor != "dask":
         raise PfsegError("--scheduler is for --executor dask")
     cases = read_manifest(manifest)

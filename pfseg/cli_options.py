@@ -66,7 +66,7 @@ def run_options(fn):
 
 def batch_options(fn):
     """Where and how a batch runs: -o, --jobs, --only, --force, --executor, --scheduler, --case-timeout."""
-    from .executors import EXECUTORS
+    from .executors import EXECUTORS, MAX_CASE_TIMEOUT
 
     options = [
         click.option("-o", "--out", "out", required=True, type=click.Path(),
@@ -81,7 +81,7 @@ def batch_options(fn):
         click.option("--scheduler", metavar="ADDRESS", default=None,
                      help="--executor dask: the scheduler's address, e.g. tcp://10.0.0.5:8786 (default: a "
                           "LocalCluster of --jobs workers)."),
-        click.option("--case-timeout", type=click.FloatRange(0, min_open=True), default=None, metavar="SECONDS",
+        click.option("--case-timeout", type=click.FloatRange(0, MAX_CASE_TIMEOUT, min_open=True), default=None, metavar="SECONDS",
                      help="Stop a case after SECONDS; it is recorded as failed with the reason timeout."),
     ]  # fmt: skip
     for option in reversed(options):

@@ -31,19 +31,32 @@ from pathlib import Path
 from .errors import PfsegError
 
 EXECUTORS = ("local", "dask")
+# the longest --case-timeout (about 11.6 days): the OS's poll cannot wait longer than a few weeks
+MAX_CASE_TIMEOUT = 1e6
 # the reason a case stopped at its time limit is recorded with
 TIMEOUT_REASON = "timeout"
 _ROW_MARK = "PFSEG_CASE_ROW "
+# the environment variable that tells a case's process which process started it
+_PARENT_ENV = "PFSEG_CASE_PARENT"
 # a case's process checks this often (s) whether the process that started it is still there
 _PARENT_POLL = 1.0
-# the case processes running now (run_limited's children), so an interrupted batch can stop them
+# the case processes running now (run_limited's children), so an interrupted batch can stop them; once
+# _STOPPING is set (under the lock) a child started meanwhile is killed at once
 _LIVE: set = set()
 _LIVE_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity: a SLURM allocation, taskset), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
 
 
 def core_share(jobs: int) -> int:
     """Threads for each of ``jobs`` cases run at once on this machine (at least 1)."""
-    return max(1, (os.cpu_count() or 1) // max(1, jobs))
+    return max(1, usable_cores() // max(1, jobs))
 
 
 def failed_row(case, reason: str, seconds: float) -> dict:
@@ -74,10 +87,12 @@ def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -
     scratch = tempfile.mkdtemp(prefix="pfseg-case-")
     child = subprocess.Popen(
         [sys.executable, "-m", "pfseg.executors"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": scratch},
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": scratch, _PARENT_ENV: str(os.getpid())},
     )  # fmt: skip
     with _LIVE_LOCK:
         _LIVE.add(child)
+        if _STOPPING.is_set():
+            child.kill()
     try:
         out, err = child.communicate(json.dumps(doc), timeout=timeout)
     except BaseException as exc:  # the limit, or this process interrupted: the case goes with it
@@ -120,8 +135,12 @@ def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row)
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
     try:
         futures = [pool.submit(run_case, case, *args, threads=threads) for case in todo]
-        for future in futures:
-            on_row(future.result())
+        for case, future in zip(todo, futures):
+            try:
+                row = future.result()
+            except Exception as exc:  # its worker died (out of memory, a crash): that case fails, the rest go on
+                row = failed_row(case, f"internal error: the worker process died: {type(exc).__name__}", 0.0)
+            on_row(row)
     except BaseException:
         # interrupted (Ctrl-C, SIGTERM): stop the workers now rather than wait for their cases; what they
         # leave is a hidden partial folder, removed by the next run into the same case
@@ -140,10 +159,8 @@ def _run_threads(todo, args, jobs, timeout, threads, on_row):
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    stop = threading.Event()
-
     def one(case):
-        if stop.is_set():
+        if _STOPPING.is_set():
             return None
         return run_limited(case, args, timeout, threads)
 
@@ -154,9 +171,9 @@ def _run_threads(todo, args, jobs, timeout, threads, on_row):
             if row is not None:
                 on_row(row)
     except BaseException:
-        stop.set()
         pool.shutdown(wait=False, cancel_futures=True)
         with _LIVE_LOCK:  # the running cases' processes: their threads are blocked waiting on them
+            _STOPPING.set()
             for child in _LIVE:
                 child.kill()
         raise
@@ -185,19 +202,28 @@ def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, 
         else:
             # one single-threaded worker process per job, the case's tracker the job's share of the cores; no
             # memory limit per worker (dask's default splits the machine's memory, and killed cases that fit)
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   memory_limit=0)  # fmt: skip
+            import dask
+
+            # a case whose worker died is failed, not run again (it would die again, or write twice)
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+                cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       memory_limit=0)  # fmt: skip
             client, threads = Client(cluster), core_share(jobs)
-    except OSError as exc:
+    except Exception as exc:
         if cluster is not None:
             cluster.close()
-        raise PfsegError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc})") from exc
+        where = (
+            f"--scheduler {scheduler}: cannot reach the Dask scheduler" if scheduler else "cannot start a LocalCluster"
+        )
+        raise PfsegError(f"{where} ({type(exc).__name__}: {exc})") from exc
     # a worker elsewhere reads and writes the same files: paths it cannot take relative to this folder
     out_root, config_path, overrides, seed, force = args
     config_path = None if config_path is None else str(Path(config_path).resolve())
     args = (str(Path(out_root).resolve()), config_path, overrides, seed, force)
-    todo = [dataclasses.replace(c, input=_absolute(c.input), init=_absolute(c.init)) for c in todo]
+    given = {c.index: c.input for c in todo}  # the summary keeps the manifest's paths
+    todo = [dataclasses.replace(c, input=os.path.abspath(c.input), init=_absolute_init(c.init)) for c in todo]
     run_id = uuid.uuid4().hex[:12]
+    futures: dict = {}
     try:
         futures = {
             client.submit(_dask_case, case, args, timeout, threads, key=f"pfseg-case-{run_id}-{case.index}",
@@ -210,24 +236,36 @@ def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, 
                 row = future.result()
             except Exception as exc:  # a worker lost (killed, out of memory): that case fails, the batch goes on
                 row = failed_row(case, f"internal error: dask: {type(exc).__name__}: {exc}", 0.0)
-            on_row(row)
+            on_row({**row, "input": given[case.index]})
+    except BaseException:
+        # interrupted: the queued tasks are dropped; on a LocalCluster closing it ends the running ones, on a
+        # remote cluster a case already running goes on to its end or its time limit
+        client.cancel(list(futures), force=True)
+        raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def _absolute(value: str) -> str:
-    """A manifest path made absolute; init specs that are not paths (``circle:...``, ``auto``) stay."""
-    return str(Path(value).resolve()) if Path(value).exists() else value
+def _absolute_init(spec: str) -> str:
+    """An ``--init`` that is a path made absolute; the specs that are not (``circle:``, ``box:``, ``auto``) stay."""
+    return spec if spec == "auto" or ":" in spec else os.path.abspath(spec)
 
 
 def _exit_with_parent(parent: int) -> None:
-    """End this process once the process that started it is gone (a Dask worker killed, a batch stopped)."""
+    """End this process, and remove its TMPDIR, once the process that started it is gone.
+
+    (A Dask worker killed, a batch stopped.)  ``parent`` comes from the
+    environment, so a parent gone before this process got here is noticed too.
+    """
 
     def watch():
         while os.getppid() == parent:
             time.sleep(_PARENT_POLL)
+        scratch = os.environ.get("TMPDIR", "")
+        if Path(scratch).name.startswith("pfseg-case-"):  # the folder run_limited made for this case only
+            shutil.rmtree(scratch, ignore_errors=True)
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True).start()
@@ -235,9 +273,9 @@ def _exit_with_parent(parent: int) -> None:
 
 def _child_main() -> None:
     """``python -m pfseg.executors``: one case from the JSON on stdin; its row printed after a marker."""
+    _exit_with_parent(int(os.environ.get(_PARENT_ENV, os.getppid())))
     from .batch import Case, run_case
 
-    _exit_with_parent(os.getppid())
     doc = json.loads(sys.stdin.read())
     c = doc["case"]
     case = Case(c["index"], c["id"], c["input"], c["init"], tuple(c["overrides"]))

@@ -2,11 +2,10 @@
 
 import csv
 import json
-import os
 
 import pytest
 
-from pfseg.executors import TIMEOUT_REASON, core_share
+from pfseg.executors import TIMEOUT_REASON, core_share, usable_cores
 
 from .helpers import moving_disk_sequence, write_png_folder
 from .test_cli import check_outputs, run
@@ -71,7 +70,7 @@ def test_local_processes_stop_a_case_at_its_time_limit_while_the_others_complete
 
 
 def test_core_share_never_oversubscribes():
-    cores = os.cpu_count() or 1
+    cores = usable_cores()
     for jobs in range(1, 2 * cores + 2):
         assert core_share(jobs) >= 1 and (core_share(jobs) * jobs <= cores or core_share(jobs) == 1)
 
@@ -81,6 +80,7 @@ def test_batch_refuses_bad_executor_options(tmp_path, capsys):
     for extra, message in [
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler is for --executor dask"),
         (["--case-timeout", "0"], "--case-timeout"),
+        (["--case-timeout", "inf"], "--case-timeout"),  # the OS cannot wait that long
         (["--executor", "slurm"], "--executor"),
     ]:
         code, _, err = run(["batch", manifest, "-o", tmp_path / "out", *extra], capsys)
