@@ -128,6 +128,14 @@ def _complete(out: Path, digest: str) -> bool:
     return doc.get("config_hash") == digest and (out / "masks").is_dir()
 
 
+def case_row(case: Case, status: str, reason: str = "", seconds: float | None = None) -> dict:
+    """A case's summary row (the keys of ``SUMMARY_FIELDS``) before anything of its track is known."""
+    return {
+        "index": case.index, "id": case.id, "input": case.input, "status": status, "reason": reason,
+        "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": seconds, "output": case.id,
+    }  # fmt: skip
+
+
 def run_case(case: Case, out_root: str, config_path, overrides, seed, force, threads=None) -> dict:
     """Track one case into ``out_root/<id>``; never raises: the outcome is a summary row.
 
@@ -139,18 +147,7 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force, thr
     from .pipeline import track  # here too: a spawned worker imports what it needs
 
     out = Path(out_root) / case.id
-    row = {
-        "index": case.index,
-        "id": case.id,
-        "input": case.input,
-        "status": "failed",
-        "reason": "",
-        "frames": None,
-        "mean_confidence": None,
-        "suspect_frames": None,
-        "seconds": 0.0,
-        "output": case.id,
-    }
+    row = case_row(case, "failed", seconds=0.0)
     t0 = time.perf_counter()
     try:
         config = load_config(config_path, [*overrides, *case.overrides])
@@ -197,20 +194,7 @@ def _write_summary(out: Path, cases: list) -> list:
         if status.is_file():
             rows.append(json.loads(status.read_text(encoding="utf-8")))
         else:
-            rows.append(
-                {
-                    "index": case.index,
-                    "id": case.id,
-                    "input": case.input,
-                    "status": "not run",
-                    "reason": "",
-                    "frames": None,
-                    "mean_confidence": None,
-                    "suspect_frames": None,
-                    "seconds": None,
-                    "output": case.id,
-                }
-            )
+            rows.append(case_row(case, "not run"))
     counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "skipped", "failed", "not run")}
     _write_atomic(out / "batch.json", json.dumps({"cases": rows, "counts": counts}, indent=1) + "\n")
     buf = io.StringIO()

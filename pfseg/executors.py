@@ -36,6 +36,8 @@ MAX_CASE_TIMEOUT = 1e6
 # the reason a case stopped at its time limit is recorded with
 TIMEOUT_REASON = "timeout"
 _ROW_MARK = "PFSEG_CASE_ROW "
+# the prefix of the TMPDIR each case's process gets (removed with the case)
+_SCRATCH_PREFIX = "pfseg-case-"
 # the environment variable that tells a case's process which process started it
 _PARENT_ENV = "PFSEG_CASE_PARENT"
 # a case's process checks this often (s) whether the process that started it is still there
@@ -61,11 +63,9 @@ def core_share(jobs: int) -> int:
 
 def failed_row(case, reason: str, seconds: float) -> dict:
     """The summary row of a case that ended without a result of its own."""
-    return {
-        "index": case.index, "id": case.id, "input": case.input, "status": "failed", "reason": reason,
-        "frames": None, "mean_confidence": None, "suspect_frames": None, "seconds": round(seconds, 3),
-        "output": case.id,
-    }  # fmt: skip
+    from .batch import case_row
+
+    return case_row(case, "failed", reason, round(seconds, 3))
 
 
 def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -> dict:
@@ -84,7 +84,7 @@ def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -
     out_root, config_path, overrides, seed, force = args
     doc = {"case": dataclasses.asdict(case), "threads": threads,
            "args": [str(out_root), None if config_path is None else str(config_path), list(overrides), seed, force]}  # fmt: skip
-    scratch = tempfile.mkdtemp(prefix="pfseg-case-")
+    scratch = tempfile.mkdtemp(prefix=_SCRATCH_PREFIX)
     child = subprocess.Popen(
         [sys.executable, "-m", "pfseg.executors"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, env={**os.environ, "TMPDIR": scratch, _PARENT_ENV: str(os.getpid())},
@@ -264,7 +264,7 @@ def _exit_with_parent(parent: int) -> None:
         while os.getppid() == parent:
             time.sleep(_PARENT_POLL)
         scratch = os.environ.get("TMPDIR", "")
-        if Path(scratch).name.startswith("pfseg-case-"):  # the folder run_limited made for this case only
+        if Path(scratch).name.startswith(_SCRATCH_PREFIX):  # the folder run_limited made for this case only
             shutil.rmtree(scratch, ignore_errors=True)
         os._exit(1)
 
@@ -277,8 +277,7 @@ def _child_main() -> None:
     from .batch import Case, run_case
 
     doc = json.loads(sys.stdin.read())
-    c = doc["case"]
-    case = Case(c["index"], c["id"], c["input"], c["init"], tuple(c["overrides"]))
+    case = Case(**{**doc["case"], "overrides": tuple(doc["case"]["overrides"])})
     out_root, config_path, overrides, seed, force = doc["args"]
     row = run_case(case, out_root, config_path, tuple(overrides), seed, force, threads=doc["threads"])
     print(_ROW_MARK + json.dumps(row), flush=True)

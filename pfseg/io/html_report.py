@@ -20,7 +20,7 @@ from urllib.parse import quote
 
 import numpy as np
 
-from .overview import crop_window
+from .overview import crop_window, draw_outlines
 from .plots import _pyplot, k_figure, psd_figure
 
 # suspect frames shown as thumbnails (the rest are listed by number)
@@ -242,17 +242,13 @@ def _suspects(track: dict, frames, masks) -> str:
 
 
 def _thumbnail(frames, masks, t: int) -> bytes:
-    from ..levelset import mask_polygons
-
     plt = _pyplot()
     near = masks[max(0, t - 1) : t + 2]  # an empty mask is shown where its neighbours put the object
     rows, cols = crop_window(near, masks.shape[1:])
     picture = np.asarray(frames[t])[rows, cols]
     fig, ax = plt.subplots(figsize=(THUMBNAIL_INCHES, THUMBNAIL_INCHES))
     ax.imshow(picture, cmap="gray", vmin=0, vmax=1, interpolation="nearest")
-    for p in mask_polygons(np.asarray(masks[t])[rows, cols]):
-        closed = np.vstack([p, p[:1]])
-        ax.plot(closed[:, 1], closed[:, 0], color="red", lw=1.0)
+    draw_outlines(ax, np.asarray(masks[t])[rows, cols], "red", 1.0)
     ax.axis("off")
     fig.tight_layout(pad=0.1)
     return _png(fig, dpi=80)

@@ -36,6 +36,13 @@ def crop_window(masks, shape, margin=0.6, min_size=48):
     return tuple(out)
 
 
+def draw_outlines(ax, mask, colour, width):
+    """The outlines of ``mask``'s regions drawn on ``ax`` (an image of the same rows and columns)."""
+    for p in mask_polygons(mask):
+        closed = np.vstack([p, p[:1]])
+        ax.plot(closed[:, 1], closed[:, 0], color=colour, linewidth=width)
+
+
 # room above each picture for its title, and above the montage for the montage's, in inches
 TITLE_INCHES = 0.32
 SUPTITLE_INCHES = 0.35
@@ -74,10 +81,7 @@ def overview_figure(frames, masks, keys=(), n_show=12, title="", labels=None):
         ax.axis("off")
     for ax, t in zip(axes.ravel(), shown):
         ax.imshow(pictures[t], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
-        colour = "yellow" if t in keys else "red"
-        for p in mask_polygons(masks[t]):
-            closed = np.vstack([p, p[:1]])
-            ax.plot(closed[:, 1], closed[:, 0], color=colour, linewidth=1.2)
+        draw_outlines(ax, masks[t], "yellow" if t in keys else "red", 1.2)
         text = f"{t}" + (" key" if t in keys else "")
         if labels is not None:
             text += f"  {labels[t]}"
