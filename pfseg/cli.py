@@ -13,21 +13,22 @@ import click
 import yaml
 
 from . import __version__
+from . import cli_messages as messages
 from .cli_options import (
     Invocation,
     batch_options,
     command_line,
     config_options,
+    labels_option,
     notice,
     pair,
     progress,
     run_options,
 )
-from .config import SECTIONS, config_to_dict, describe_schema, load_config, schema_markdown, updated
+from .config import SECTIONS, config_to_dict, load_config, updated
+from .config_schema import describe_schema, schema_markdown
 from .errors import PfsegError
-from .reports import LOST_SHOWN
 from .smc import BACKWARD
-from .stages import CHANGED_DICE
 from .tracking import TRACKERS
 
 
@@ -78,9 +79,12 @@ def cli():
 @click.option("--point", default=None, metavar="X,Y", help="With --init auto: keep the region under this pixel.")
 @click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of every random draw.")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@labels_option
 @config_options
 @run_options
-def track(input_path, init, out, method, axis, series, window, point, seed, overwrite, config_path, overrides, quiet):
+def track(
+    input_path, init, out, method, axis, series, window, point, seed, overwrite, labels, config_path, overrides, quiet
+):
     """Track the region through INPUT and write masks, contours, report and overview to OUT.
 
     INPUT is a folder of images (PNG, TIFF, JPEG, BMP; natural order), a
@@ -110,22 +114,9 @@ def track(input_path, init, out, method, axis, series, window, point, seed, over
         progress_factory=lambda n: progress(n, quiet),
         command=command_line(),
         notice=None if quiet else notice,
+        labels=labels,
     )
-    for w in report["warnings"]:  # even with --quiet: a batch log must show them
-        click.echo(f"warning: {w}", err=True)
-    if not quiet:
-        click.echo(
-            f"tracked {len(report['frames'])} frames with {report['method']} in "
-            f"{report['timings']['total']:.1f} s; outputs in {out}/ (overview.png, masks/, report.json)"
-        )
-        suspect = report["suspect_frames"]
-        if suspect:
-            shown = ", ".join(str(t) for t in suspect[:20]) + (", ..." if len(suspect) > 20 else "")
-            click.echo(
-                f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {shown} "
-                "(report.json: suspect_reasons)",
-                err=True,
-            )
+    messages.tracked(report, out, quiet)
 
 
 @cli.command()
@@ -172,21 +163,7 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
         overwrite=overwrite,
         command=command_line(),
     )
-    if not quiet:
-        changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
-        click.echo(
-            f"smoothed {len(report['frames'])} frames ({report['smoother']['method']}, "
-            f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
-            f"mean Dice tracked vs smoothed {report['mean_dice_tracked_vs_smoothed']:.3f}; outputs in {out}/"
-        )
-        if changed:
-            shown = ", ".join(str(t) for t in changed[:LOST_SHOWN]) + (", ..." if len(changed) > LOST_SHOWN else "")
-            click.echo(
-                f"note: smoothing changed {len(changed)} frame(s) (Dice with the track < {CHANGED_DICE}): {shown}",
-                err=True,
-            )
-        for w in report["warnings"]:
-            click.echo(f"warning: {w}", err=True)
+    messages.smoothed(report, out, quiet)
 
 
 @cli.command()
@@ -263,16 +240,7 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
         overwrite=overwrite,
         command=command_line(),
     )
-    if not quiet:
-        click.echo(
-            f"K = {result['K']} (f_min = {result['f_min']:.4f}, M = {result['M']} points, "
-            f"{result['frames']} frames); outputs in {out}/ (psd.png, k_over_time.png, sysid.json)"
-        )
-        if result["changes"]:
-            click.echo(f"note: the deformation changes at frame(s) {result['changes']} (see k_over_time.png)", err=True)
-        several = result["components"]["frames_with_several"]
-        if several:
-            click.echo(f"note: {len(several)} frame(s) hold several components; the largest was used", err=True)
+    messages.identified(result, out, quiet)
 
 
 @cli.command("run")
@@ -285,9 +253,10 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, overw
     "--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed of the tracker's random draws."
 )
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
+@labels_option
 @config_options
 @run_options
-def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides, quiet):
+def run_pipeline(input_path, out, init, seed, overwrite, labels, config_path, overrides, quiet):
     """Track, smooth and identify in one go, as the config's pipeline section says.
 
     Writes OUT/track/, OUT/smooth/, OUT/sysid/ (the outputs of each command)
@@ -311,26 +280,9 @@ def run_pipeline(input_path, out, init, seed, overwrite, config_path, overrides,
         progress_factory=lambda n: progress(n, quiet),
         command=command_line(),
         notice=None if quiet else notice,
+        labels=labels,
     )
-    if not quiet:
-        st = report["stages"]
-        parts = [
-            f"tracked {st['track']['frames']} frames ({st['track']['method']}"
-            + (f", K = {st['track']['K']}" if st["track"]["K"] is not None else "")
-            + ")"
-        ]
-        if "first_pass" in st:
-            parts.insert(0, f"first pass measured K = {st['first_pass']['K_measured']}")
-        if "smooth" in st:
-            parts.append(
-                f"smoothed (mean Dice tracked vs smoothed {st['smooth']['mean_dice_tracked_vs_smoothed']:.3f})"
-            )
-        if "sysid" in st:
-            parts.append(f"K = {st['sysid']['K']} on the {st['sysid']['source']} masks")
-        click.echo("; ".join(parts) + f"; {report['timings']['total']:.1f} s; outputs in {out}/")
-        suspect = st["track"]["suspect_frames"]
-        if suspect:
-            click.echo(f"note: {len(suspect)} frame(s) flagged suspect: {suspect[:20]}", err=True)
+    messages.ran(report, out, quiet)
 
 
 @cli.command()

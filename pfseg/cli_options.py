@@ -64,6 +64,15 @@ def run_options(fn):
     return fn
 
 
+def labels_option(fn):
+    """``--labels FILE``: names and colours of the objects of a labelled --init."""
+    return click.option(
+        "--labels", "labels", default=None, type=click.Path(), metavar="FILE",
+        help="Names (and colours) of the --init's label values: an ITK-SNAP label file, a Slicer colour "
+        "table, or VALUE NAME lines (default label_<value>).",
+    )(fn)  # fmt: skip
+
+
 def batch_options(fn):
     """Where and how a batch runs: -o, --jobs, --only, --force, --executor, --scheduler, --case-timeout."""
     from .executors import EXECUTORS, MAX_CASE_TIMEOUT

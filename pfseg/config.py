@@ -218,6 +218,18 @@ class TrackerConfig:
 class InitConfig:
     auto_iterations: int = _num(200, 1, 10000, "level-set steps of the Chan-Vese segmentation behind --init auto")
     min_area: int = _num(4, 1, 10**9, "smallest initial region in pixels")
+    labels: str = _choice(
+        "each",
+        ("each", "union"),
+        "a mask or label volume with several non-zero values: each value is its own object (each), or every "
+        "non-zero pixel is one object (union)",
+    )
+    coupling: str = _choice(
+        "outside",
+        ("outside", "none"),
+        "several objects: each object's frames show the others' latest estimates as its outside (outside), or "
+        "each is tracked alone and a pixel two claim goes to the more probable (none)",
+    )
 
 
 @dataclass(frozen=True)
@@ -440,59 +452,3 @@ def load_config(path: str | Path | None = None, overrides: tuple[str, ...] | lis
             current = data[section] = {}
         current[key] = value
     return config_from_dict(data)
-
-
-def describe_schema() -> str:
-    """Human-readable list of every key with its default and allowed values."""
-    lines = []
-    for name, cls in SECTIONS.items():
-        lines.append(f"{name}:")
-        for f in dataclasses.fields(cls):
-            meta = f.metadata
-            allowed = ""
-            if meta.get("choices"):
-                allowed = f" [{'|'.join(meta['choices'])}]"
-            elif meta.get("range", (None, None)) != (None, None):
-                lo, hi = meta["range"]
-                allowed = f" [{lo}..{hi}]"
-            lines.append(f"  {f.name}: {f.default!r}{allowed}  # {meta.get('doc', '')}")
-    return "\n".join(lines)
-
-
-def _allowed(cls, f) -> str:
-    """What a key accepts, for the reference: its choices, its range, or its type."""
-    meta = f.metadata
-    if meta.get("choices"):
-        return ", ".join(f"`{c}`" for c in meta["choices"])
-    words = ", ".join(f"`{k}`" for k in meta.get("keywords", ()))
-    lo, hi = meta.get("range", (None, None))
-    if lo is not None or hi is not None:
-        left = "(" if meta.get("lo_open") else "["
-        return f"{left}{lo}, {hi}]" + (f" or {words}" if words else "")
-    tp = get_type_hints(cls)[f.name]
-    optional = type(None) in getattr(tp, "__args__", ())
-    base = next((a for a in getattr(tp, "__args__", (tp,)) if a is not type(None)), tp)
-    name = "a pair of numbers [lo, hi]" if base is tuple else _type_name(base)
-    return name + (" or `null`" if optional else "")
-
-
-def schema_markdown() -> str:
-    """The configuration reference (docs/configuration.md): every section and key, default, allowed values, meaning."""
-    lines = [
-        "# Configuration reference",
-        "",
-        "Generated from the schema in `pfseg/config.py` by `make docs` (`pfseg config show --schema --markdown`);",
-        "a test fails when this file is out of date. Every key can be set in a YAML file (`-c FILE`) or with",
-        "`--set section.key=value`; unknown keys, wrong types and out-of-range values are errors naming the key.",
-        "",
-    ]
-    for name, cls in SECTIONS.items():
-        lines += [f"## `{name}`", "", "| key | default | allowed | meaning |", "|---|---|---|---|"]
-        for f in dataclasses.fields(cls):
-            meta = f.metadata
-            default = yaml.safe_dump(config_to_dict(Config())[name][f.name], default_flow_style=True).strip()
-            default = default.removesuffix("\n...").strip()
-            doc = meta.get("doc", "").replace("|", "\\|")
-            lines.append(f"| `{f.name}` | `{default}` | {_allowed(cls, f)} | {doc} |")
-        lines.append("")
-    return "\n".join(lines)

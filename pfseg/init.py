@@ -17,6 +17,7 @@ from skimage.filters import threshold_isodata
 from .errors import PfsegError
 from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_image_2d
 from .io.volumes import read_sitk_image
+from .labels import label_values
 from .levelset import Flow, evolve, sdf_from_mask
 
 INIT_KINDS = ("mask image", "label volume", "circle:X,Y,R", "box:X0,Y0,X1,Y1", "auto")
@@ -57,6 +58,7 @@ def _check_region(mask, spec, shape, min_area):
         raise PfsegError(
             f"--init {spec}: the region covers {area} pixel(s) of the image; "
             f"it needs at least {min_area} (init.min_area)"
+            + ("; if the mask's values are shades of one region, set init.labels: union" if "(value " in spec else "")
         )
     if mask.all():
         raise PfsegError(f"--init {spec}: the region covers the whole image; outline the object only")
@@ -84,17 +86,34 @@ def _shape_spec(spec, shape, min_area):
     return _check_region(mask, spec, shape, min_area)
 
 
-def _mask_image(path: Path, shape, min_area):
-    arr = read_image_2d(path)
+def _mask_image(path: Path, shape, min_area, labels="each"):
+    """``{value: {0: mask}}``: one object per non-zero value (``labels: each``) or every non-zero pixel (union)."""
+    arr = np.nan_to_num(read_image_2d(path))
     if arr.shape != tuple(shape):
         raise PfsegError(
             f"--init {str(path)!r}: mask is {arr.shape[1]}x{arr.shape[0]} (columns x rows) but frames are "
             f"{shape[1]}x{shape[0]}; give a mask of the first frame's size"
         )
-    mask = np.nan_to_num(arr) != 0
-    if not mask.any():
+    if not (arr != 0).any():
         raise PfsegError(f"--init {str(path)!r}: mask is empty (all zero); non-zero pixels mark the inside")
-    return _check_region(mask, str(path), shape, min_area)
+    return {
+        value: {0: _check_region(arr == value if value else arr != 0, _named(path, value), shape, min_area)}
+        for value in _object_values(arr, str(path), labels)
+    }
+
+
+def _object_values(arr, where, labels):
+    """The label values of the objects in ``arr``: its non-zero values, or (0,) for the union of them."""
+    if labels == "union":
+        return (0,)
+    values = label_values(arr, f"--init {where!r}")
+    return (0,) if len(values) == 1 else tuple(int(v) for v in values)
+
+
+def _named(path, value, frame=None):
+    where = [f"value {value}"] if value else []
+    where += [f"frame {frame}"] if frame is not None else []
+    return f"{path} ({', '.join(where)})" if where else str(path)
 
 
 def _grid_mismatch(label_img, geometry):
@@ -112,7 +131,8 @@ def _grid_mismatch(label_img, geometry):
     return diffs
 
 
-def _label_volume(path: Path, sequence: Sequence, min_area):
+def _label_volume(path: Path, sequence: Sequence, min_area, labels="each"):
+    """``{value: {frame: mask}}``: every slice where an object is drawn is one of its key frames."""
     geometry = sequence.geometry
     img = read_sitk_image(path)
     if img.GetDimension() != 3:
@@ -124,19 +144,22 @@ def _label_volume(path: Path, sequence: Sequence, min_area):
                 f"--init {str(path)!r}: label volume is not on the input's grid ({'; '.join(diffs)}); "
                 "resample it onto the input"
             )
-    arr = np.moveaxis(np.nan_to_num(sitk.GetArrayFromImage(img)), AXES[geometry.axis], 0) != 0
+    arr = np.moveaxis(np.nan_to_num(sitk.GetArrayFromImage(img)), AXES[geometry.axis], 0)
     if arr.shape != sequence.frames.shape:
         raise PfsegError(
             f"--init {str(path)!r}: label volume gives {arr.shape[0]} frames of {arr.shape[1]}x{arr.shape[2]}, "
             f"input has {len(sequence)} of {sequence.frames.shape[1]}x{sequence.frames.shape[2]}"
         )
-    keys = {
-        int(t): _check_region(arr[t], f"{path} (frame {t})", arr.shape[1:], min_area)
-        for t in np.flatnonzero(arr.reshape(len(arr), -1).any(axis=1))
-    }
-    if not keys:
+    if not (arr != 0).any():
         raise PfsegError(f"--init {str(path)!r}: label volume is empty (all zero)")
-    return keys
+    objects = {}
+    for value in _object_values(arr, str(path), labels):
+        inside = arr == value if value else arr != 0
+        objects[value] = {
+            int(t): _check_region(inside[t], _named(path, value, int(t)), arr.shape[1:], min_area)
+            for t in np.flatnonzero(inside.reshape(len(arr), -1).any(axis=1))
+        }
+    return objects
 
 
 def auto_mask(frame, point=None, iterations=200, min_area=4):
@@ -173,23 +196,36 @@ def auto_mask(frame, point=None, iterations=200, min_area=4):
 
 
 def initial_masks(spec: str, sequence: Sequence, point: str | None = None, auto_iterations=200, min_area=4) -> dict:
-    """Key-frame masks ``{frame index: (M, N) bool}`` from an ``--init`` spec."""
+    """Key-frame masks ``{frame index: (M, N) bool}`` of one object: every non-zero pixel of the spec."""
+    (keys,) = initial_objects(spec, sequence, point, auto_iterations, min_area, labels="union").values()
+    return keys
+
+
+def initial_objects(
+    spec: str, sequence: Sequence, point: str | None = None, auto_iterations=200, min_area=4, labels="each"
+) -> dict:
+    """The objects an ``--init`` spec outlines: ``{label value: {frame index: (M, N) bool}}``.
+
+    A mask image or label volume with several non-zero values holds one
+    object per value (``labels: each``); every other spec, and a single
+    value, is one object, under the key 0.
+    """
     shape = sequence.frames.shape[1:]
     if point is not None and spec != "auto":
         raise PfsegError("--point only applies to --init auto")
     if spec == "auto":
-        return {0: auto_mask(sequence.frames[0], parse_point(point, shape), auto_iterations, min_area)}
+        return {0: {0: auto_mask(sequence.frames[0], parse_point(point, shape), auto_iterations, min_area)}}
     if spec.startswith(("circle:", "box:")):
-        return {0: _shape_spec(spec, shape, min_area)}
+        return {0: {0: _shape_spec(spec, shape, min_area)}}
     path = Path(spec)
     if path.exists():
         if path.is_dir():
             raise PfsegError(f"--init {spec!r} is a folder; give a mask image, a label volume, circle:, box: or auto")
         ext = file_ext(path)
         if ext in VOLUME_EXTS:
-            return _label_volume(path, sequence, min_area)
+            return _label_volume(path, sequence, min_area, labels)
         if ext in IMAGE_EXTS:
-            return {0: _mask_image(path, shape, min_area)}
+            return _mask_image(path, shape, min_area, labels)
         raise PfsegError(
             f"--init {spec!r}: unknown file type {ext!r}; give a mask image ({', '.join(IMAGE_EXTS)}) "
             f"or a label volume ({', '.join(VOLUME_EXTS)})"
@@ -197,3 +233,25 @@ def initial_masks(spec: str, sequence: Sequence, point: str | None = None, auto_
     if ":" in spec and not spec.startswith(("/", ".")) and spec.split(":")[0].isalpha() and len(spec.split(":")[0]) > 1:
         raise PfsegError(f"--init {spec!r}: unknown kind {spec.split(':')[0]!r}; use one of {', '.join(INIT_KINDS)}")
     raise PfsegError(f"--init {spec!r}: no such file; use one of {', '.join(INIT_KINDS)}")
+
+
+def several_objects(spec: str | None, labels: str = "each") -> bool:
+    """Whether ``spec`` outlines several objects: a mask or label volume with several non-zero values.
+
+    A cheap look at the file before a run picks its layout; anything wrong
+    with it is left for :func:`initial_objects` to report.
+    """
+    if labels == "union" or not spec or not Path(spec).is_file():
+        return False
+    path = Path(spec)
+    try:
+        if file_ext(path) in VOLUME_EXTS:
+            arr = sitk.GetArrayViewFromImage(read_sitk_image(path))
+        elif file_ext(path) in IMAGE_EXTS:
+            arr = read_image_2d(path)
+        else:
+            return False
+    except PfsegError:
+        return False
+    arr = np.nan_to_num(arr)
+    return len(np.unique(arr[arr != 0])) > 1

@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import Config, config_from_dict, config_to_dict, updated
 from .errors import PfsegError
+from .init import several_objects
 from .io.html_report import PageInputs, write_html_report
 from .io.overview import write_overview
 from .io.readers import Sequence, read_sequence
@@ -29,7 +30,15 @@ from .io.writers import (
     write_mask_volume,
     write_masks,
 )
-from .reports import report_header, smooth_report, sysid_report, track_report
+from .reports import (
+    report_header,
+    smooth_report,
+    smooth_summary,
+    sysid_report,
+    sysid_summary,
+    track_report,
+    track_summary,
+)
 from .smc import ParticleHistory
 from .stages import Smoothed, Tracked, smooth_tracked, track_sequence
 
@@ -49,6 +58,13 @@ def read_input(input_path, config: Config) -> Sequence:
         nan=inp.nan,
         stream_above_mb=inp.stream_above_mb,
     )
+
+
+def label_names(path) -> dict | None:
+    """``--labels``: the objects' names and colours from ``path`` (None without one)."""
+    from .labels import read_label_names
+
+    return None if path is None else read_label_names(path)
 
 
 def write_segmentation(folder: Path, masks, probability, sequence, keys, config: Config, title: str) -> dict:
@@ -132,6 +148,7 @@ def track(
     progress_factory=None,
     command: str = "",
     notice=None,
+    labels=None,
 ) -> dict:
     """Segment the region through every frame of ``input_path`` and write the outputs to ``out``.
 
@@ -149,6 +166,9 @@ def track(
     progress_factory : callable(total) -> context manager with ``update(n)``, optional
     notice : callable(str), optional
         Told when the kernels are being compiled (a first run).
+    labels : str or Path, optional
+        ``--labels``: names (and colours) of the objects of a labelled ``init``
+        (:func:`pfseg.labels.read_label_names`).
 
     Returns
     -------
@@ -157,6 +177,7 @@ def track(
     """
     out = Path(out)
     check_output_dir(out, overwrite)  # fail before the slow part
+    label_names(labels)
     if config.tracker.K == "auto":
         raise PfsegError(
             "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
@@ -164,10 +185,12 @@ def track(
     t0 = time.perf_counter()
     sequence = read_input(input_path, config)
     timings = {"read": time.perf_counter() - t0}
-    tracked = track_sequence(
-        sequence, init, config, seed=seed, point=point, progress_factory=progress_factory, notice=notice
-    )
+    tracked = track_sequence(sequence, init, config, seed, point, progress_factory, notice, names=label_names(labels))
     with atomic_output_dir(out, overwrite) as tmp:
+        if not isinstance(tracked, Tracked):  # several objects (pfseg.objects)
+            from .objects_io import write_labelled_track
+
+            return write_labelled_track(tmp, tracked, input_path, command, timings, t0)
         return write_track(tmp, tracked, input_path, command, timings, t0)
 
 
@@ -253,6 +276,11 @@ def smooth(
     """
     track_out, out = Path(track_out), Path(out)
     check_output_dir(out, overwrite)
+    from .objects_io import is_labelled, smooth_labelled
+
+    if is_labelled(track_out):  # several objects: each smoothed, kept disjoint
+        overrides = {"trajectories": trajectories, "seed": seed, "method": method}
+        return smooth_labelled(track_out, out, overrides, overwrite, command)
     t0 = time.perf_counter()
     loaded = load_track_output(track_out)
     config = updated(loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method)
@@ -318,8 +346,12 @@ def sysid(
     source, out = Path(source), Path(out)
     check_output_dir(out, overwrite)
     t0 = time.perf_counter()
-    masks, described = read_mask_folder(source)
     options = {"residual": residual, "M": points, "signal": signal, "max_order": max_order, "window": window}
+    from .objects_io import is_labelled, sysid_labelled
+
+    if is_labelled(source):  # several objects: one result each
+        return sysid_labelled(source, out, options, segments, overwrite, command)
+    masks, described = read_mask_folder(source)
     report = identify_masks(masks, described, command, segments=segments, **options)
     report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
     with atomic_output_dir(out, overwrite) as tmp:
@@ -357,6 +389,7 @@ def run(
     progress_factory=None,
     command: str = "",
     notice=None,
+    labels=None,
 ) -> dict:
     """The whole pipeline into ``out``: track, then smooth and sysid as ``config.pipeline`` says.
 
@@ -380,7 +413,13 @@ def run(
         timings[name] = round(time.perf_counter() - t, 4)
         return result
 
+    names = label_names(labels)
     sequence = timed("read", read_input, input_path, config)
+    if several_objects(spec, config.init.labels):
+        from .objects_io import run_labelled
+
+        return run_labelled(sequence, input_path, out, config, spec, seed, overwrite, progress_factory,
+                            command, notice, names, timings, t0)  # fmt: skip
     with atomic_output_dir(out, overwrite) as tmp:
 
         def track_stage(name, cfg):
@@ -394,11 +433,11 @@ def run(
         if config.tracker.K == "auto":
             used, stages["first_pass"] = _first_pass(tmp, out, config, track_stage, timed)
         tracked, rt = track_stage("track", used)
-        stages["track"] = _track_summary(rt, used)
+        stages["track"] = track_summary(rt, used)
         sysid_masks, rs, ry, shown = tracked.masks, None, None, "track"
         if pc.smooth:
             smoothed, rs = timed("smooth", _smooth_stage, tmp, out, tracked, used, command, rt)
-            stages["smooth"] = _smooth_summary(smoothed)
+            stages["smooth"] = smooth_summary(smoothed)
             shown = "smooth"
             if pc.sysid_source == "smooth":
                 sysid_masks = smoothed.masks
@@ -407,7 +446,7 @@ def run(
             described = {"path": str(out / name), "kind": f"{name} output", "frames": len(sysid_masks)}
             ry = timed("sysid", identify_masks, sysid_masks, described, command, residual=pc.residual)
             write_sysid(tmp / "sysid", ry)
-            stages["sysid"] = _sysid_summary(ry, pc.sysid_source)
+            stages["sysid"] = sysid_summary(ry, pc.sysid_source)
         timings["total"] = round(time.perf_counter() - t0, 4)
         report = {
             **report_header("run", command),
@@ -442,41 +481,6 @@ def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timed):
         "outputs": "first_pass/",
     }
     return replace(config, tracker=replace(config.tracker, K=K)), summary
-
-
-def _smooth_summary(smoothed: Smoothed) -> dict:
-    return {
-        "method": smoothed.smoother.method,
-        "trajectories": smoothed.smoother.trajectories,
-        "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
-        "frames_changed": smoothed.changed,
-        "outputs": "smooth/",
-    }
-
-
-def _sysid_summary(ry: dict, source: str) -> dict:
-    return {
-        "source": source,
-        "K": ry["K"],
-        "f_min": ry["f_min"],
-        "M": ry["M"],
-        "changes": ry["changes"],
-        "ar_coef": ry["spatial_model"]["ar_coef"],
-        "outputs": "sysid/",
-    }
-
-
-def _track_summary(rt: dict, used: Config) -> dict:
-    conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
-    return {
-        "method": rt["method"],
-        "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
-        "frames": len(rt["frames"]),
-        "suspect_frames": rt["suspect_frames"],
-        "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
-        "warnings": rt["warnings"],
-        "outputs": "track/",
-    }
 
 
 def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, command: str, rt: dict):

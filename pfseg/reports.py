@@ -64,6 +64,10 @@ def frame_report(result, geometry) -> dict:
     return entry
 
 
+# init keys added later, with their defaults
+LATER_KEYS = {"labels": "each", "coupling": "outside"}
+
+
 def config_hash(config: Config, input_path, init, seed) -> str:
     """What makes a track what it is: the resolved config, the input, the init spec and the seed (16 hex digits)."""
     resolved = config_to_dict(config)
@@ -71,6 +75,10 @@ def config_hash(config: Config, input_path, init, seed) -> str:
     # of threads the particles are tracked in (a batch sets it to each case's share of the cores)
     resolved["input"].pop("stream_above_mb", None)
     resolved["tracker"].pop("workers", None)
+    # keys added later leave an earlier run's hash as it was while they are at their defaults (batch resume)
+    for key, default in LATER_KEYS.items():
+        if resolved["init"].get(key) == default:
+            resolved["init"].pop(key)
     doc = {"config": resolved, "input": str(Path(str(input_path)).resolve()), "init": init, "seed": seed}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -130,3 +138,41 @@ def smooth_report(
 def sysid_report(result: dict, described: dict, command: str) -> dict:
     """The sysid stage's report: what was read (``described``) and what :func:`pfseg.sysid.identify` found."""
     return {**report_header("sysid", command), "source": described, **result}
+
+
+# pfseg run's report: a summary of each stage
+
+
+def smooth_summary(smoothed: Smoothed) -> dict:
+    return {
+        "method": smoothed.smoother.method,
+        "trajectories": smoothed.smoother.trajectories,
+        "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
+        "frames_changed": smoothed.changed,
+        "outputs": "smooth/",
+    }
+
+
+def sysid_summary(ry: dict, source: str) -> dict:
+    return {
+        "source": source,
+        "K": ry["K"],
+        "f_min": ry["f_min"],
+        "M": ry["M"],
+        "changes": ry["changes"],
+        "ar_coef": ry["spatial_model"]["ar_coef"],
+        "outputs": "sysid/",
+    }
+
+
+def track_summary(rt: dict, used: Config) -> dict:
+    conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
+    return {
+        "method": rt["method"],
+        "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
+        "frames": len(rt["frames"]),
+        "suspect_frames": rt["suspect_frames"],
+        "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
+        "warnings": rt["warnings"],
+        "outputs": "track/",
+    }

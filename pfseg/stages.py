@@ -17,7 +17,7 @@ import numpy as np
 
 from .config import Config, SmootherConfig
 from .errors import PfsegError
-from .init import initial_masks
+from .init import initial_objects
 from .io.readers import Sequence
 from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
@@ -93,7 +93,8 @@ def track_sequence(
     point: str | None = None,
     progress_factory=None,
     notice=None,
-) -> Tracked:
+    names: dict | None = None,
+):
     """Track the region from the outline(s) ``init`` gives through every frame of ``sequence``.
 
     Parameters
@@ -110,10 +111,14 @@ def track_sequence(
     progress_factory : callable(total) -> context manager with ``update(n)``, optional
     notice : callable(str), optional
         Told, once, when the kernels are being compiled (a first run).
+    names : dict, optional
+        ``{label value: (name, colour or None)}`` of the objects of a labelled ``init`` (``--labels``).
 
     Returns
     -------
-    Tracked
+    Tracked, or LabelledTrack
+        A :class:`~pfseg.objects.LabelledTrack` when ``init`` holds several
+        objects (label values), a Tracked of each inside it.
     """
     if config.tracker.K == "auto":
         raise PfsegError(
@@ -121,26 +126,25 @@ def track_sequence(
         )
     timings: dict[str, float | dict] = {}
     t0 = time.perf_counter()
-    keys = initial_masks(
-        init, sequence, point=point, auto_iterations=config.init.auto_iterations, min_area=config.init.min_area
-    )
+    ic = config.init
+    objects = initial_objects(init, sequence, point, ic.auto_iterations, ic.min_area, labels=ic.labels)
     timings["init"] = time.perf_counter() - t0
 
     use_one_arena()  # before the tracker's worker threads start (pfseg.memory)
     tracker_cls = TRACKERS[config.tracker.method]
     # numba compiles on a first run (later runs load its cache): timed apart from tracking
     timings["compile"] = warm_up(tracker_cls, config, notice)
+    described = {"spec": init, "point": point}
+    if len(objects) > 1:
+        from .objects import track_objects
+
+        return track_objects(sequence, objects, config, seed, described, timings, progress_factory, names)
+    (keys,) = objects.values()
     tracker = tracker_cls(config, np.random.default_rng(seed))
     t1 = time.perf_counter()
     try:
         with (progress_factory or _no_progress)(len(sequence)) as bar:
-
-            def each_frame(n):
-                release_freed()  # a long run's resident memory stays near its live data
-                if bar is not None:
-                    bar.update(n)
-
-            result = run_schedule(tracker, sequence.frames, keys, progress=each_frame)
+            result = run_schedule(tracker, sequence.frames, keys, progress=frame_progress(bar))
     finally:
         tracker.close()
     timings["track"] = time.perf_counter() - t1
@@ -151,13 +155,24 @@ def track_sequence(
         sequence=sequence,
         config=config,
         seed=seed,
-        init={"spec": init, "point": point, "key_frames": sorted(int(k) for k in keys)},
+        init={**described, "key_frames": sorted(int(k) for k in keys)},
         keys=keys,
         frames=result.frames,
         history=tracker.history,
         method=tracker.name,
         timings=timings,
     )
+
+
+def frame_progress(bar):
+    """The callback a schedule calls after every step: memory given back, the progress bar moved."""
+
+    def each_frame(n):
+        release_freed()  # a long run's resident memory stays near its live data
+        if bar is not None:
+            bar.update(n)
+
+    return each_frame
 
 
 def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig) -> Smoothed:

@@ -111,6 +111,60 @@ def atlas_structures(ch2: Path, aal: Path):
         sitk.WriteImage(truth, str(out / f"{name}_truth.nii.gz"), useCompression=True)
 
 
+VENTRICLE_NAMES = {1: "lateral_ventricle_left", 2: "lateral_ventricle_right"}
+
+
+def ventricles_left_right():
+    """The ventricles' reference masks as two labels: 1 the left lateral ventricle, 2 the right.
+
+    Each slice's components are split by the side of the midline (x = 0 in
+    the world frame; ITK's x grows to the subject's left) their centroid lies
+    on; the septum keeps the two apart in every slice of the slab.
+    """
+    ref = sitk.ReadImage(str(HERE / "colin27_ventricles_reference.nii.gz"))
+    arr = sitk.GetArrayFromImage(ref) > 0
+    labels = np.zeros(arr.shape, np.uint8)
+    for t, s in enumerate(arr):
+        lab, n = ndimage.label(s)
+        for i, (_, col) in enumerate(ndimage.center_of_mass(s, lab, range(1, n + 1)), 1):
+            x = ref.TransformContinuousIndexToPhysicalPoint((float(col), 0.0, float(t)))[0]
+            labels[t][lab == i] = 1 if x > 0 else 2
+    out = sitk.GetImageFromArray(labels)
+    out.CopyInformation(ref)
+    sitk.WriteImage(out, str(HERE / "colin27_ventricles_lr_reference.nii.gz"), useCompression=True)
+    io.imsave(HERE / "colin27_ventricles_lr_init.png", labels[0], check_contrast=False)
+    _label_names(HERE / "colin27_ventricles_lr_labels.txt", VENTRICLE_NAMES)
+
+
+def _label_names(path: Path, names: dict):
+    path.write_text("".join(f"{v} {n}\n" for v, n in names.items()), encoding="utf-8")
+
+
+BASAL_GANGLIA = {73: (1, "putamen_l"), 71: (2, "caudate_l"), 77: (3, "thalamus_l")}  # AAL label: (value, name)
+
+
+def basal_ganglia_left(ch2: Path, aal: Path):
+    """One crop holding the left putamen, caudate and thalamus, their AAL labels as one label volume (1, 2, 3)."""
+    img = sitk.ReadImage(str(ch2))
+    atlas = sitk.ReadImage(str(aal))
+    arr = sitk.GetArrayFromImage(atlas)  # (z, y, x)
+    idx = np.nonzero(np.isin(arr, list(BASAL_GANGLIA)))
+    lo = [max(int(i.min()) - ATLAS_MARGIN, 0) for i in idx]
+    hi = [min(int(i.max()) + ATLAS_MARGIN + 1, n) for i, n in zip(idx, arr.shape)]
+    (z0, y0, x0), (z1, y1, x1) = lo, hi
+    crop = img[x0:x1, y0:y1, z0:z1]  # SimpleITK indexes (x, y, z)
+    sub = arr[z0:z1, y0:y1, x0:x1]
+    labels = np.zeros(sub.shape, np.uint8)
+    for aal_label, (value, _) in BASAL_GANGLIA.items():
+        labels[sub == aal_label] = value
+    truth = sitk.GetImageFromArray(labels)
+    truth.CopyInformation(crop)
+    out = HERE / "atlas"
+    sitk.WriteImage(crop, str(out / "basal_ganglia_l.nii.gz"), useCompression=True)
+    sitk.WriteImage(truth, str(out / "basal_ganglia_l_truth.nii.gz"), useCompression=True)
+    _label_names(out / "basal_ganglia_l_labels.txt", {v: n for v, n in BASAL_GANGLIA.values()})
+
+
 def synthetic(n_frames=10, size=64, seed=7):
     """A bright blob that moves and changes shape on a noisy background, with truth masks."""
     rng = np.random.default_rng(seed)
@@ -136,3 +190,5 @@ if __name__ == "__main__":
     if len(sys.argv) > 2:
         colin27_putamen(Path(sys.argv[1]), Path(sys.argv[2]))
         atlas_structures(Path(sys.argv[1]), Path(sys.argv[2]))
+        basal_ganglia_left(Path(sys.argv[1]), Path(sys.argv[2]))
+    ventricles_left_right()

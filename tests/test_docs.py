@@ -3,7 +3,7 @@
 import re
 from pathlib import Path
 
-from pfseg.config import schema_markdown
+from pfseg.config_schema import schema_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 

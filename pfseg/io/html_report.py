@@ -62,6 +62,8 @@ class PageInputs:
     tracked: dict | None = None
     smooth: dict | None = None
     sysid: dict | None = None
+    root: Path | None = None  # the page's folder, where the links of a labelled page start (else the overview's)
+    links: str = ""  # a run's stage folder whose objects' pages a labelled page links
 
 
 def write_html_report(path: Path, inputs: PageInputs, title: str) -> str | None:
@@ -81,10 +83,15 @@ def write_html_report(path: Path, inputs: PageInputs, title: str) -> str | None:
 def page(inputs: PageInputs, title: str) -> str:
     """The whole page as a string."""
     report = inputs.report
-    track = inputs.tracked if inputs.tracked is not None else (report if report.get("stage") == "track" else None)
+    labelled = bool(report.get("labels"))
+    own = report if report.get("stage") == "track" and not labelled else None
+    track = inputs.tracked if inputs.tracked is not None else own
     sections = [_run_table(report, track), _status(report, track)]
     if inputs.overview is not None and Path(inputs.overview).is_file():
         sections.append(_section("Overview", _image(Path(inputs.overview).read_bytes(), "overview", "overview")))
+    if labelled:
+        root = inputs.root if inputs.root is not None else Path(str(inputs.overview)).parent
+        sections.append(_section("Objects", _objects_table(report["labels"], Path(root), inputs.links)))
     if track is not None:
         sections.append(_section("Per frame", _track_plots(track)))
         sections.append(_section("Suspect frames", _suspects(track, inputs.frames, inputs.masks)))
@@ -93,6 +100,25 @@ def page(inputs: PageInputs, title: str) -> str:
     if inputs.sysid is not None:
         sections.append(_section("Deformation (sysid)", _sysid(inputs.sysid)))
     return _document(title, "".join(sections))
+
+
+def _objects_table(labels: list, root: Path, stage: str) -> str:
+    """A row per object of a labelled output: its colour, value, name, key frames, status, and its page."""
+    head = "".join(f"<th>{h}</th>" for h in ("", "value", "name", "key frames", "status", "mean confidence",
+                                              "suspect frames", "page"))  # fmt: skip
+    rows = []
+    for lab in labels:
+        folder = f"{stage}/{lab['folder']}" if stage else lab["folder"]
+        href = html.escape("./" + quote(folder) + "/report.html")
+        link = f'<a href="{href}">report</a>' if (root / folder / "report.html").is_file() else ""
+        r, g, b = lab["colour"]
+        swatch = f'<span style="display:inline-block;width:1em;height:1em;background:rgb({r},{g},{b})"></span>'
+        conf = lab.get("mean_confidence")
+        cells = [swatch, html.escape(str(lab["value"])), html.escape(str(lab["name"])),
+                 _frame_list(lab.get("key_frames") or []), html.escape(str(lab.get("status", ""))),
+                 "" if conf is None else html.escape(str(conf)), _frame_list(lab.get("suspect_frames") or []), link]  # fmt: skip
+        rows.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
 def _document(title: str, body: str) -> str:

@@ -46,18 +46,23 @@ def draw_outlines(ax, mask, colour, width):
 # room above each picture for its title, and above the montage for the montage's, in inches
 TITLE_INCHES = 0.32
 SUPTITLE_INCHES = 0.35
+# share of a row kept below the montage for the objects' legend
+LEGEND_SHARE = 0.12
 
 
-def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labels=None):
-    """Montage of up to ``n_show`` frames with the mask outlines in colour (key frames in yellow)."""
+def write_overview(path: Path, frames, masks, keys=(), n_show=12, title="", labels=None, objects=None):
+    """Montage of up to ``n_show`` frames with the mask outlines in colour (key frames in yellow).
+
+    ``objects``: several objects' outlines instead, as [(name, rgb, (T, M, N) bool)], each in its colour.
+    """
     import matplotlib.pyplot as plt
 
-    fig = overview_figure(frames, masks, keys, n_show, title, labels)
+    fig = overview_figure(frames, masks, keys, n_show, title, labels, objects)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def overview_figure(frames, masks, keys=(), n_show=12, title="", labels=None):
+def overview_figure(frames, masks, keys=(), n_show=12, title="", labels=None, objects=None):
     """The figure of :func:`write_overview` (for the caller to save and close)."""
     import matplotlib
 
@@ -81,12 +86,20 @@ def overview_figure(frames, masks, keys=(), n_show=12, title="", labels=None):
         ax.axis("off")
     for ax, t in zip(axes.ravel(), shown):
         ax.imshow(pictures[t], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
-        draw_outlines(ax, masks[t], "yellow" if t in keys else "red", 1.2)
+        if objects is None:
+            draw_outlines(ax, masks[t], "yellow" if t in keys else "red", 1.2)
+        for _, rgb, object_masks in objects or ():
+            draw_outlines(ax, np.asarray(object_masks[t])[rows_sl, cols_sl], rgb, 1.2)
         text = f"{t}" + (" key" if t in keys else "")
         if labels is not None:
             text += f"  {labels[t]}"
         ax.set_title(text, fontsize=8)
+    if objects:
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color=rgb, linewidth=2, label=name) for name, rgb, _ in objects]
+        fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 6), fontsize=7, frameon=False)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, LEGEND_SHARE / rows if objects else 0, 1, 1))
     return fig

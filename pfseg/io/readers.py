@@ -81,10 +81,14 @@ class Geometry:
         return np.asarray(self.origin) + (ijk * np.asarray(self.spacing)) @ d.T
 
     def mask_image(self, masks):
-        """Stack per-frame masks (T, M, N) back into a uint8 SimpleITK image on the input grid."""
+        """Stack per-frame masks (T, M, N) back into a SimpleITK image on the input grid: uint8, or uint16
+        for labels above 255."""
         masks = np.asarray(masks)
         # a bool stack is its own 0/1 uint8 volume: viewed, not copied (a long volume's masks are 100s of MB)
-        vol = masks.view(np.uint8) if masks.dtype == np.bool_ else masks.astype(np.uint8)
+        if masks.dtype == np.bool_:
+            vol = masks.view(np.uint8)
+        else:
+            vol = masks.astype(np.uint16 if masks.size and masks.max() > 255 else np.uint8, copy=False)
         vol = np.moveaxis(vol, 0, AXES[self.axis])
         img = sitk.GetImageFromArray(np.ascontiguousarray(vol))
         img.SetSpacing(self.spacing)

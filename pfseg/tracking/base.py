@@ -184,35 +184,63 @@ def flow_from_config(config: Config, fixed_means=None) -> Flow:
     )
 
 
+class ScheduledRun:
+    """One tracker's way through the frames: its schedule, the states still needed and the results so far."""
+
+    def __init__(self, tracker, n_frames: int, keys: dict):
+        self.tracker, self.keys = tracker, keys
+        self.order = schedule(n_frames, keys)
+        # how many frames still start from each frame's state; a state is dropped once unused
+        self.pending = Counter(source for _, source in self.order if source is not None)
+        self.states: dict = {}
+        self.results: dict = {}
+        self.position = 0
+
+    @property
+    def done(self) -> bool:
+        return self.position >= len(self.order)
+
+    @property
+    def next_step(self) -> tuple:
+        """(target, source) of the next step; source None at a key frame."""
+        return self.order[self.position]
+
+    def advance(self, image):
+        """Track the next target frame, given as ``image``; returns its FrameResult."""
+        target, source = self.next_step
+        t0 = time.perf_counter()
+        if source is None:
+            state, result = self.tracker.start(target, image, self.keys[target])
+        else:
+            state, result = self.tracker.step(target, image, self.states[source])
+        result.seconds = time.perf_counter() - t0
+        result.source = source
+        self.results[target] = result
+        if self.pending[target]:
+            self.states[target] = state
+        if source is not None:
+            self.pending[source] -= 1
+            if not self.pending[source]:
+                del self.states[source]
+        self.position += 1
+        return result
+
+    def track_result(self, n_frames: int) -> TrackResult:
+        return TrackResult(frames=[self.results[t] for t in range(n_frames)])
+
+
 def run_schedule(tracker, frames, keys: dict, progress=None) -> TrackResult:
     """Drive a tracker over every frame: ``start`` at key frames, ``step`` from the source frame's state.
 
     ``frames`` is anything with ``len`` whose ``frames[t]`` is frame ``t`` (an array, or
     :class:`~pfseg.io.frames.Frames`, which makes each frame when it is read).
     """
-    order = schedule(len(frames), keys)
-    # how many frames still start from each frame's state; a state is dropped once unused
-    pending = Counter(source for _, source in order if source is not None)
-    states = {}
-    results = {}
-    for target, source in order:
-        t0 = time.perf_counter()
-        if source is None:
-            state, result = tracker.start(target, frames[target], keys[target])
-        else:
-            state, result = tracker.step(target, frames[target], states[source])
-        result.seconds = time.perf_counter() - t0
-        result.source = source
-        results[target] = result
-        if pending[target]:
-            states[target] = state
-        if source is not None:
-            pending[source] -= 1
-            if not pending[source]:
-                del states[source]
+    run = ScheduledRun(tracker, len(frames), keys)
+    while not run.done:
+        run.advance(frames[run.next_step[0]])
         if progress is not None:
             progress(1)
-    return TrackResult(frames=[results[t] for t in range(len(frames))])
+    return run.track_result(len(frames))
 
 
 # a run whose warm-up takes longer than this is compiling (a cached one loads in about 0.3 s): say so

@@ -1,0 +1,110 @@
+"""What the commands print when they finish: a line of what was done, notes and warnings on stderr.
+
+One function per command, each reading the report the library returned
+(one object's or a labelled one's, :mod:`pfseg.objects_io`).
+"""
+
+from __future__ import annotations
+
+import click
+
+from .reports import LOST_SHOWN
+from .stages import CHANGED_DICE
+
+
+def _shown(frames) -> str:
+    return ", ".join(str(t) for t in frames[:LOST_SHOWN]) + (", ..." if len(frames) > LOST_SHOWN else "")
+
+
+def _objects(report) -> str:
+    labels = report.get("labels")
+    return f" of {len(labels)} objects ({', '.join(lab['name'] for lab in labels)})" if labels else ""
+
+
+def tracked(report: dict, out, quiet: bool) -> None:
+    for w in report["warnings"]:  # even with --quiet: a batch log must show them
+        click.echo(f"warning: {w}", err=True)
+    if quiet:
+        return
+    click.echo(
+        f"tracked {len(report['frames'])} frames{_objects(report)} with {report['method']} in "
+        f"{report['timings']['total']:.1f} s; outputs in {out}/ (report.html, overview.png, masks/, report.json)"
+    )
+    suspect = report["suspect_frames"]
+    if suspect:
+        click.echo(
+            f"note: {len(suspect)} frame(s) flagged suspect, check them in overview.png: {_shown(suspect)} "
+            "(report.json: suspect_reasons)",
+            err=True,
+        )
+
+
+def smoothed(report: dict, out, quiet: bool) -> None:
+    if not quiet:
+        if report.get("labels"):
+            dice = ", ".join(f"{e['name']} {e['mean_dice_tracked_vs_smoothed']:.3f}" for e in report["labels"])
+            changed = []
+        else:
+            dice = f"{report['mean_dice_tracked_vs_smoothed']:.3f}"
+            changed = [f["index"] for f in report["frames"] if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
+        click.echo(
+            f"smoothed {len(report['frames'])} frames{_objects(report)} ({report['smoother']['method']}, "
+            f"{report['smoother']['trajectories']} trajectories) in {report['timings']['total']:.1f} s; "
+            f"mean Dice tracked vs smoothed {dice}; outputs in {out}/"
+        )
+        if changed:
+            click.echo(
+                f"note: smoothing changed {len(changed)} frame(s) (Dice with the track < {CHANGED_DICE}): "
+                f"{_shown(changed)}",
+                err=True,
+            )
+    for w in report["warnings"]:
+        click.echo(f"warning: {w}", err=True)
+
+
+def identified(result: dict, out, quiet: bool) -> None:
+    if quiet:
+        return
+    if result.get("labels"):
+        found = ", ".join(f"{e['name']} K = {e['K']} (f_min = {e['f_min']:.4f})" for e in result["labels"])
+        click.echo(f"{found}; outputs in {out}/ (sysid.json, labels/<object>/)")
+        return
+    click.echo(
+        f"K = {result['K']} (f_min = {result['f_min']:.4f}, M = {result['M']} points, "
+        f"{result['frames']} frames); outputs in {out}/ (psd.png, k_over_time.png, sysid.json)"
+    )
+    if result["changes"]:
+        click.echo(f"note: the deformation changes at frame(s) {result['changes']} (see k_over_time.png)", err=True)
+    several = result["components"]["frames_with_several"]
+    if several:
+        click.echo(f"note: {len(several)} frame(s) hold several components; the largest was used", err=True)
+
+
+def ran(report: dict, out, quiet: bool) -> None:
+    if quiet:
+        return
+    st = report["stages"]
+    if report.get("labels"):
+        parts = [f"tracked {st['track']['frames']} frames{_objects(report)} ({st['track']['method']})"]
+        if "smooth" in st:
+            parts.append("smoothed")
+        if "sysid" in st:
+            parts.append(", ".join(f"{e['name']} K = {e['K']}" for e in st["sysid"]["labels"]))
+    else:
+        parts = [
+            f"tracked {st['track']['frames']} frames ({st['track']['method']}"
+            + (f", K = {st['track']['K']}" if st["track"]["K"] is not None else "")
+            + ")"
+        ]
+        if "first_pass" in st:
+            parts.insert(0, f"first pass measured K = {st['first_pass']['K_measured']}")
+        if "smooth" in st:
+            parts.append(
+                f"smoothed (mean Dice tracked vs smoothed {st['smooth']['mean_dice_tracked_vs_smoothed']:.3f})"
+            )
+        if "sysid" in st:
+            parts.append(f"K = {st['sysid']['K']} on the {st['sysid']['source']} masks")
+    click.echo("; ".join(parts) + f"; {report['timings']['total']:.1f} s; outputs in {out}/")
+    suspect = st["track"]["suspect_frames"]
+    if suspect:
+        click.echo(f"note: {len(suspect)} frame(s) flagged suspect: {suspect[:20]}", err=True)

@@ -1,0 +1,155 @@
+"""Several objects tracked together: every object's tracker steps through the frames side by side.
+
+Each object keeps its own tracker, key frames and schedule
+(:func:`~pfseg.tracking.base.schedule`); :func:`run_joint` advances them one
+step each in turn, so they work on the same frames at about the same time.
+Two things couple them:
+
+- ``coupling="outside"``: the frame an object's tracker sees shows the other
+  objects' latest estimates (of that frame if already tracked, else of the
+  frame they are tracked from, or their outline on a key frame) filled with
+  the object's own outside intensity, measured in a band around its latest
+  estimate.  To its likelihood those pixels are background, so a contour
+  does not leak into a neighbour of the same intensity;
+- always: a pixel two objects claim goes to the one whose particles cover
+  it more (its probability), a tie to the object listed first, so no pixel
+  carries two labels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .base import ScheduledRun
+
+COUPLINGS = ("outside", "none")
+
+
+def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: float = 6.0, progress=None) -> list:
+    """Track several objects through ``frames`` together; one TrackResult per object, masks disjoint.
+
+    Parameters
+    ----------
+    trackers : list of Tracker
+        One per object, each with its own random generator.
+    frames : sequence of (M, N) arrays
+        Anything with ``len`` whose ``frames[t]`` is frame ``t``.
+    keys : list of dict
+        Each object's key frames ``{index: (M, N) bool}``.
+    coupling : {"outside", "none"}
+        See the module's docstring.
+    band : float
+        Width in pixels of the band around an object where its outside intensity is measured.
+    progress : callable(int), optional
+        Called with 1 after every step of every object.
+    """
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling must be one of {COUPLINGS}, got {coupling!r}")
+    if len(trackers) != len(keys):
+        raise ValueError(f"need one key-frame dict per tracker, got {len(keys)} for {len(trackers)}")
+    n = len(frames)
+    runs = [ScheduledRun(tr, n, k) for tr, k in zip(trackers, keys)]
+    while not all(r.done for r in runs):
+        cached: dict = {}  # the frames of this round, each read once (a streamed frame is made when read)
+        for j, run in enumerate(runs):
+            if run.done:
+                continue
+            target, source = run.next_step
+            if target not in cached:
+                cached[target] = np.asarray(frames[target])
+            image = cached[target]
+            if coupling == "outside" and len(runs) > 1:
+                others = _others(runs, j, target)
+                if others is not None:
+                    image = outside_painted(image, others, _latest(run, target, source), band)
+            result = run.advance(image)
+            _resolve(runs, j, target, result)
+            if progress is not None:
+                progress(1)
+    return [r.track_result(n) for r in runs]
+
+
+def _latest(run: ScheduledRun, target: int, source):
+    """An object's latest outline before its step to ``target``: its key outline there, or its source's mask."""
+    if source is None:
+        return np.asarray(run.keys[target], bool)
+    return run.results[source].mask
+
+
+def _others(runs, j: int, target: int):
+    """The union of the other objects' latest estimates of frame ``target`` (None when there are none)."""
+    union = None
+    for k, other in enumerate(runs):
+        if k == j:
+            continue
+        if target in other.results:
+            mask = other.results[target].mask
+        elif target in other.keys:
+            mask = np.asarray(other.keys[target], bool)
+        elif not other.done and other.next_step[1] in other.results:
+            mask = other.results[other.next_step[1]].mask
+        else:
+            continue
+        union = mask.copy() if union is None else union | mask
+    return None if union is None or not union.any() else union
+
+
+def outside_painted(image, others, own, band: float):
+    """``image`` with the pixels of ``others`` set to the outside intensity around ``own`` (both (M, N) bool).
+
+    The outside intensity is the mean over the pixels within ``band`` of
+    ``own`` that neither it nor ``others`` covers (the band the region
+    statistics use); with no such pixels, over every pixel of neither.
+    """
+    image = np.asarray(image)
+    free = ~(others | own)
+    ring = _ring(own, int(np.ceil(band))) & free
+    sel = ring if ring.any() else free
+    if not sel.any():
+        return image
+    fill = image[sel].mean(dtype=np.float64)
+    return np.where(others, image.dtype.type(fill), image)
+
+
+def _ring(own, width: int):
+    """Pixels within ``width`` of ``own`` (dilated on the object's box only: a frame-wide dilation per object
+    and frame is the slow part on large frames)."""
+    out = np.zeros(own.shape, bool)
+    rows, cols = np.nonzero(own.any(axis=1))[0], np.nonzero(own.any(axis=0))[0]
+    if len(rows) == 0:
+        return out
+    r0, r1 = max(rows[0] - width, 0), min(rows[-1] + width + 1, own.shape[0])
+    c0, c1 = max(cols[0] - width, 0), min(cols[-1] + width + 1, own.shape[1])
+    box = own[r0:r1, c0:c1]
+    out[r0:r1, c0:c1] = ndimage.binary_dilation(box, iterations=width) & ~box
+    return out
+
+
+def _resolve(runs, j: int, target: int, result) -> None:
+    """Give each pixel that object ``j`` and an earlier-tracked object claim in ``target`` to one of them."""
+    mask = result.mask
+    if not mask.any():
+        return
+    changed = False
+    for k, other in enumerate(runs):
+        if k == j or target not in other.results:
+            continue
+        theirs = other.results[target].mask
+        both = mask & theirs
+        if not both.any():
+            continue
+        mine_p, their_p = _probability(result), _probability(other.results[target])
+        # more covered wins; a tie goes to the object listed first
+        mine = (mine_p > their_p) | ((mine_p == their_p) & (j < k))
+        theirs = theirs & ~(both & mine)
+        mask = mask & ~(both & ~mine)
+        other.results[target].mask = theirs
+        changed = True
+    if changed:
+        result.mask = mask
+
+
+def _probability(result):
+    prob = result.probability
+    return (result.mask * 255).astype(np.uint8) if prob is None else prob
