@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination bench-objects docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -57,6 +57,10 @@ bench-illumination: $(VENV)/.installed-test
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md
+
+# several objects in one run against each tracked alone, real anatomy (docs/benchmarks.md)
+bench-objects: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.objects --seeds 0-4 --cli --markdown benchmarks/objects.md
 
 bench-speed: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.speed --memory --markdown benchmarks/speed.md

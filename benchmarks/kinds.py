@@ -129,7 +129,8 @@ def kind_d(rng):
     return frames, truth, {"bar_width": width, "darker": darker, "middle": mid}
 
 
-def kind_e(rng):
+def look_alike_pair(rng):
+    """Kind (e)'s sequence with the look-alike's own masks: (frames, truth, look-alike masks, params)."""
     scene = draw_scene(rng, "e")
     r2 = _draw(rng, "e", "other_radius") * scene.radius
     centres = path(rng, scene, _margin(scene) + r2)
@@ -139,14 +140,20 @@ def kind_e(rng):
     contact = scene.radius + r2 - _draw(rng, "e", "overlap") * scene.radius
     ang = rng.uniform(0, 2 * np.pi)
     rel_speed = rng.uniform(0.2, 0.6) * scene.radius
-    frames = []
+    frames, others = [], []
     for t, m in enumerate(truth):
         away = max(t0 - t, t - (t0 + length - 1), 0)
         d = contact + rel_speed * away
         a = ang + 0.05 * (t - t0)
         other = disk(scene.shape, centres[t] + d * np.array([np.sin(a), np.cos(a)]), r2)
+        others.append(other)
         frames.append(render(scene, rng, scene.background + scene.contrast * (m | other)))
-    return np.array(frames), truth, {"contact": [t0, t0 + length - 1]}
+    return np.array(frames), truth, np.array(others), {"contact": [t0, t0 + length - 1]}
+
+
+def kind_e(rng):
+    frames, truth, _, params = look_alike_pair(rng)
+    return frames, truth, params
 
 
 def kind_f(rng):

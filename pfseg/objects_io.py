@@ -173,6 +173,7 @@ def write_labelled_smooth(folder, labels, loaded, smoothed, config, track_report
                             f"{smoothed_from}/{lab.folder}", command)  # fmt: skip
         rep["label"] = lab.as_dict()
         title = f"pfseg smooth ({config.smoother.method}): {lab.name}"
+        (folder / lab.folder).mkdir(parents=True)
         write_smooth(folder / lab.folder, s, config, sequence, x.key_frames, rep, title, {}, time.perf_counter(),
                      (x.report, x.masks))  # fmt: skip
         reports.append(rep)

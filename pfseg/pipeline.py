@@ -30,6 +30,7 @@ from .io.writers import (
     write_mask_volume,
     write_masks,
 )
+from .labels import read_label_names
 from .reports import (
     report_header,
     smooth_report,
@@ -58,13 +59,6 @@ def read_input(input_path, config: Config) -> Sequence:
         nan=inp.nan,
         stream_above_mb=inp.stream_above_mb,
     )
-
-
-def label_names(path) -> dict | None:
-    """``--labels``: the objects' names and colours from ``path`` (None without one)."""
-    from .labels import read_label_names
-
-    return None if path is None else read_label_names(path)
 
 
 def write_segmentation(folder: Path, masks, probability, sequence, keys, config: Config, title: str) -> dict:
@@ -177,7 +171,7 @@ def track(
     """
     out = Path(out)
     check_output_dir(out, overwrite)  # fail before the slow part
-    label_names(labels)
+    names = None if labels is None else read_label_names(labels)
     if config.tracker.K == "auto":
         raise PfsegError(
             "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
@@ -185,7 +179,7 @@ def track(
     t0 = time.perf_counter()
     sequence = read_input(input_path, config)
     timings = {"read": time.perf_counter() - t0}
-    tracked = track_sequence(sequence, init, config, seed, point, progress_factory, notice, names=label_names(labels))
+    tracked = track_sequence(sequence, init, config, seed, point, progress_factory, notice, names=names)
     with atomic_output_dir(out, overwrite) as tmp:
         if not isinstance(tracked, Tracked):  # several objects (pfseg.objects)
             from .objects_io import write_labelled_track
@@ -413,7 +407,7 @@ def run(
         timings[name] = round(time.perf_counter() - t, 4)
         return result
 
-    names = label_names(labels)
+    names = None if labels is None else read_label_names(labels)
     sequence = timed("read", read_input, input_path, config)
     if several_objects(spec, config.init.labels):
         from .objects_io import run_labelled
@@ -442,10 +436,7 @@ def run(
             if pc.sysid_source == "smooth":
                 sysid_masks = smoothed.masks
         if pc.sysid:
-            name = "smooth" if pc.sysid_source == "smooth" else "track"
-            described = {"path": str(out / name), "kind": f"{name} output", "frames": len(sysid_masks)}
-            ry = timed("sysid", identify_masks, sysid_masks, described, command, residual=pc.residual)
-            write_sysid(tmp / "sysid", ry)
+            ry = timed("sysid", _sysid_stage, tmp, out, sysid_masks, pc, command)
             stages["sysid"] = sysid_summary(ry, pc.sysid_source)
         timings["total"] = round(time.perf_counter() - t0, 4)
         report = {
@@ -461,6 +452,13 @@ def run(
         _page(tmp, report, page, f"pfseg run: {Path(str(input_path)).name}")
         write_json(tmp / "report.json", report)
     return report
+
+
+def _sysid_stage(tmp: Path, out: Path, masks, pc, command: str) -> dict:
+    """pfseg run's sysid stage on the track's or the smooth's masks, written to ``tmp/sysid``; its report."""
+    name = "smooth" if pc.sysid_source == "smooth" else "track"
+    described = {"path": str(out / name), "kind": f"{name} output", "frames": len(masks)}
+    return write_sysid(tmp / "sysid", identify_masks(masks, described, command, residual=pc.residual))
 
 
 def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timed):

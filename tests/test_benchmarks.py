@@ -58,3 +58,33 @@ def test_compare_flags_only_a_kind_moved_beyond_the_tolerance_and_the_seed_noise
     assert rows["c"]["change"] == pytest.approx(0.05) and rows["c"]["flag"] and rows["c"]["identical"] == 1
     assert "| c | 2 |" in table(list(rows.values()))
     assert not per_kind(before, after)[0]["flag"]  # without noise only the tolerance counts: a unchanged
+
+
+def test_labelled_cases_hold_every_object_with_its_own_key_slice():
+    from benchmarks.anatomy import MIN_TRUTH_PX
+    from benchmarks.objects import CASES, labelled_case, overlap_px, table
+
+    bg = labelled_case("basal_ganglia_l_axial")
+    assert sorted(bg.names) == [1, 2, 3] and len(bg.frames) == len(bg.truth)
+    keys = {v: next(iter(k)) for v, k in bg.keys.items()}
+    assert len(set(keys.values())) == 3  # three different key slices
+    for v, k in keys.items():
+        assert np.array_equal(bg.keys[v][k], bg.truth[k] == v)
+    present = np.stack([(bg.truth == v).sum(axis=(1, 2)) >= MIN_TRUTH_PX for v in bg.names]).any(axis=0)
+    assert present[0] and present[-1]  # the slices where some object is, no more
+    lr = labelled_case("ventricles_lr_axial")
+    assert list(lr.names.values()) == ["lateral_ventricle_left", "lateral_ventricle_right"]
+    assert all(list(k) == [0] for k in lr.keys.values())
+    a = np.zeros((2, 4, 4), bool)
+    a[:, :2] = True
+    assert overlap_px({1: a, 2: a.copy()}) == 16 and overlap_px({1: a, 2: ~a}) == 0
+    rows = {("ventricles_lr_axial", "names"): lr.names}
+    for run in ("single", "outside", "none"):
+        rows[("ventricles_lr_axial", run)] = {
+            "dice": {1: [0.9, 0.8], 2: [0.7, 0.7]},
+            "overlap": [3, 0],
+            "seconds": [1.0, 1.0],
+        }
+    text = table(rows, ["ventricles_lr_axial"], [0, 1])
+    assert "| ventricles_lr_axial | lateral_ventricle_left | 0.8500 (0.8000) |" in text and "| 1.00x |" in text
+    assert set(CASES) >= {"ventricles_lr_axial", "basal_ganglia_l_axial"}

@@ -6,14 +6,21 @@ step each in turn, so they work on the same frames at about the same time.
 Two things couple them:
 
 - ``coupling="outside"``: the frame an object's tracker sees shows the other
-  objects' latest estimates (of that frame if already tracked, else of the
-  frame they are tracked from, or their outline on a key frame) filled with
-  the object's own outside intensity, measured in a band around its latest
-  estimate.  To its likelihood those pixels are background, so a contour
-  does not leak into a neighbour of the same intensity;
-- always: a pixel two objects claim goes to the one whose particles cover
-  it more (its probability), a tie to the object listed first, so no pixel
-  carries two labels.
+  objects' latest estimates (of that frame if already tracked, or their
+  outline on a key frame, else of a neighbouring frame), less the pixels of
+  the object's own last estimate, filled with the object's own outside
+  intensity (measured in a band around its last estimate).  To its
+  likelihood those pixels are background, so a contour does not leak into
+  a neighbour of the same intensity; what it held itself it keeps or loses
+  by the image, so a neighbour that leaked into it does not push it out;
+- always: a pixel two objects claim goes to the one whose key frame this
+  is (an outline the user drew is never cut), else to the one that held it in its
+  last estimate (a pixel newly claimed is more often a leak than a move),
+  else to the one whose particles cover it more (its probability), a tie to
+  the object listed first; so no pixel carries two labels.
+
+Measured on real anatomy against each object tracked alone in
+``benchmarks/objects.py`` (``make bench-objects``).
 """
 
 from __future__ import annotations
@@ -59,12 +66,15 @@ def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: flo
             if target not in cached:
                 cached[target] = np.asarray(frames[target])
             image = cached[target]
+            own = _latest(run, target, source)
             if coupling == "outside" and len(runs) > 1:
                 others = _others(runs, j, target)
-                if others is not None:
-                    image = outside_painted(image, others, _latest(run, target, source), band)
+                # what this object held in its last estimate stays its own to keep or lose by the image: a
+                # neighbour that leaked into it must not push it out
+                if others is not None and (others & ~own).any():
+                    image = outside_painted(image, others & ~own, own, band)
             result = run.advance(image)
-            _resolve(runs, j, target, result)
+            _resolve(runs, j, target, result, own)
             if progress is not None:
                 progress(1)
     return [r.track_result(n) for r in runs]
@@ -78,20 +88,27 @@ def _latest(run: ScheduledRun, target: int, source):
 
 
 def _others(runs, j: int, target: int):
-    """The union of the other objects' latest estimates of frame ``target`` (None when there are none)."""
+    """The union of the other objects' latest estimates of frame ``target`` (None when there are none).
+
+    An object's estimate of ``target`` itself (or its outline there, on a key
+    frame), else of a neighbouring frame it has tracked (the slice or frame
+    before or after, as close as the schedule gives); an object tracked
+    nowhere near ``target`` yet is left out: its estimate of a far frame
+    says nothing of this one.
+    """
     union = None
     for k, other in enumerate(runs):
         if k == j:
             continue
-        if target in other.results:
-            mask = other.results[target].mask
-        elif target in other.keys:
+        mask = None
+        if target in other.keys:
             mask = np.asarray(other.keys[target], bool)
-        elif not other.done and other.next_step[1] in other.results:
-            mask = other.results[other.next_step[1]].mask
         else:
-            continue
-        union = mask.copy() if union is None else union | mask
+            near = [t for t in (target, target - 1, target + 1) if t in other.results]
+            if near:
+                mask = other.results[near[0]].mask
+        if mask is not None:
+            union = mask.copy() if union is None else union | mask
     return None if union is None or not union.any() else union
 
 
@@ -126,8 +143,15 @@ def _ring(own, width: int):
     return out
 
 
-def _resolve(runs, j: int, target: int, result) -> None:
-    """Give each pixel that object ``j`` and an earlier-tracked object claim in ``target`` to one of them."""
+def _resolve(runs, j: int, target: int, result, own) -> None:
+    """Give each pixel that object ``j`` and an earlier-tracked object claim in ``target`` to one of them.
+
+    An object's outline on its key frame keeps every pixel (the user drew
+    it).  Else the object that held the pixel in its last estimate (``own``
+    for ``j``) keeps it: a pixel newly claimed is more often a leak than a move; if
+    both or neither held it, the one whose particles cover it more, a tie
+    going to the object listed first.
+    """
     mask = result.mask
     if not mask.any():
         return
@@ -139,9 +163,13 @@ def _resolve(runs, j: int, target: int, result) -> None:
         both = mask & theirs
         if not both.any():
             continue
+        source = other.results[target].source
+        held = other.results[source].mask if source is not None else np.asarray(other.keys[target], bool)
         mine_p, their_p = _probability(result), _probability(other.results[target])
-        # more covered wins; a tie goes to the object listed first
         mine = (mine_p > their_p) | ((mine_p == their_p) & (j < k))
+        mine = np.where(own != held, own, mine)
+        if result.is_key != other.results[target].is_key:  # an outline the user drew is never cut
+            mine = np.full(mine.shape, result.is_key)
         theirs = theirs & ~(both & mine)
         mask = mask & ~(both & ~mine)
         other.results[target].mask = theirs

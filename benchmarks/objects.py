@@ -1,0 +1,270 @@
+"""Several objects in one run against each object tracked alone, on real anatomy with independent truth.
+
+Cases (``sample_data/``, made by ``sample_data/make_sample_data.py``):
+
+- ``ventricles_lr_axial``: the Colin27 left and right lateral ventricles as
+  labels 1 and 2 (the reference masks split at the midline), both drawn on
+  the first slice;
+- ``basal_ganglia_l_axial`` / ``_coronal``: the AAL left putamen (1),
+  caudate (2) and thalamus (3) in one crop of the Colin27 T1, the slices
+  where any of them covers ``MIN_TRUTH_PX`` pixels, each drawn on the slice
+  where it is largest (three different key frames).
+
+Per case and seed, with pfseg's defaults: every object tracked alone (its
+own key frames, the same seed), the joint run (``init.coupling: outside``)
+and the joint run without coupling (``none``: tracked alone, a pixel two
+claim given to the more probable).  The table gives per object the mean
+per-frame Dice over the slices where its truth covers ``MIN_TRUTH_PX``
+pixels (mean and worst over seeds), the pixels claimed by two objects,
+and the tracking time of the joint run over the single runs added up,
+timed in the same process.  ``--cli`` also times whole ``pfseg track``
+commands (reading, compiling check, tracking, writing) for one seed.
+
+    python -m benchmarks.objects --seeds 0-4 --markdown benchmarks/objects.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .anatomy import MIN_TRUTH_PX, SAMPLE
+from .markdown import emit
+
+CASES = ("ventricles_lr_axial", "basal_ganglia_l_axial", "basal_ganglia_l_coronal")
+RUNS = ("single", "outside", "none")
+
+
+@dataclass
+class LabelledCase:
+    name: str
+    source: Path  # the volume pfseg reads
+    axis: str
+    frames: np.ndarray  # (T, M, N) in [0, 1] as pfseg reads them
+    truth: np.ndarray  # (T, M, N) label values
+    keys: dict  # {value: {frame: mask}}
+    names: dict  # {value: name}
+    lo: int  # first slice of the volume the case holds
+
+
+def _names(path: Path) -> dict:
+    from pfseg.labels import read_label_names
+
+    return {v: n for v, (n, _) in read_label_names(path).items()}
+
+
+def labelled_case(name: str) -> LabelledCase:
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import read_sequence
+    from pfseg.io.volumes import volume_frames
+
+    if name == "ventricles_lr_axial":
+        source, truth_path, axis = (
+            SAMPLE / "colin27_ventricles.nii.gz",
+            SAMPLE / "colin27_ventricles_lr_reference.nii.gz",
+            "z",
+        )
+        names = _names(SAMPLE / "colin27_ventricles_lr_labels.txt")
+    elif name.startswith("basal_ganglia_l_"):
+        source, truth_path = (
+            SAMPLE / "atlas" / "basal_ganglia_l.nii.gz",
+            SAMPLE / "atlas" / "basal_ganglia_l_truth.nii.gz",
+        )
+        axis = {"axial": "z", "coronal": "y"}[name.rsplit("_", 1)[1]]
+        names = _names(SAMPLE / "atlas" / "basal_ganglia_l_labels.txt")
+    else:
+        raise ValueError(f"unknown case {name!r}; expected one of {', '.join(CASES)}")
+    frames = np.asarray(read_sequence(source, axis=axis).frames)
+    truth = volume_frames(sitk.ReadImage(str(truth_path)), axis, truth_path.name)[0].astype(np.int64)
+    values = sorted(names)
+    present = np.stack([(truth == v).sum(axis=(1, 2)) >= MIN_TRUTH_PX for v in values]).any(axis=0)
+    lo, hi = (
+        (0, len(truth))
+        if name.startswith("ventricles")
+        else (int(np.argmax(present)), len(present) - int(np.argmax(present[::-1])))
+    )
+    frames, truth = frames[lo:hi], truth[lo:hi]
+    keys = {}
+    for v in values:
+        k = 0 if name.startswith("ventricles") else int(np.argmax((truth == v).sum(axis=(1, 2))))
+        keys[v] = {k: truth[k] == v}
+    return LabelledCase(name, source, axis, frames, truth, keys, names, lo)
+
+
+def track(case: LabelledCase, run: str, seed: int):
+    """({value: (T, M, N) bool}, tracking seconds) of one run of the case."""
+    from pfseg.config import load_config
+    from pfseg.tracking import TRACKERS, run_schedule
+    from pfseg.tracking.joint import run_joint
+
+    config = load_config(overrides=[f"init.coupling={'outside' if run == 'single' else run}"])
+    cls = TRACKERS[config.tracker.method]
+    values = sorted(case.keys)
+    trackers = [cls(config, np.random.default_rng(seed)) for _ in values]
+    t0 = time.perf_counter()
+    try:
+        if run == "single":
+            results = [run_schedule(tr, case.frames, case.keys[v]) for tr, v in zip(trackers, values)]
+        else:
+            keys = [case.keys[v] for v in values]
+            results = run_joint(trackers, case.frames, keys, config.init.coupling, config.energy.stats_band)
+    finally:
+        for tr in trackers:
+            tr.close()
+    seconds = time.perf_counter() - t0
+    return {v: r.masks for v, r in zip(values, results)}, seconds
+
+
+def object_dice(case: LabelledCase, value: int, masks) -> float:
+    from pfseg.metrics import dice
+
+    frames = [t for t in range(len(case.truth)) if (case.truth[t] == value).sum() >= MIN_TRUTH_PX]
+    return float(np.mean([dice(masks[t], case.truth[t] == value) for t in frames]))
+
+
+def overlap_px(masks: dict) -> int:
+    """Pixels (over all frames) that two or more objects' masks claim."""
+    return int((np.sum([m.astype(np.int32) for m in masks.values()], axis=0) > 1).sum())
+
+
+def measure(cases, seeds):
+    rows = {}
+    for name in cases:
+        case = labelled_case(name)
+        for seed in seeds:
+            for run in RUNS:
+                masks, seconds = track(case, run, seed)
+                row = rows.setdefault((name, run), {"dice": {v: [] for v in case.keys}, "overlap": [], "seconds": []})
+                for v in case.keys:
+                    row["dice"][v].append(object_dice(case, v, masks[v]))
+                row["overlap"].append(overlap_px(masks))
+                row["seconds"].append(seconds)
+                print(f"{name} seed {seed} {run}: " + ", ".join(f"{case.names[v]} {row['dice'][v][-1]:.4f}" for v in case.keys)
+                      + f"; overlap {row['overlap'][-1]} px; {seconds:.1f} s", file=sys.stderr, flush=True)  # fmt: skip
+        rows[(name, "names")] = case.names
+    return rows
+
+
+def table(rows, cases, seeds) -> str:
+    lines = [
+        f"Seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), pfseg's defaults; Dice: mean per-frame Dice of each object over "
+        f"the slices where its truth covers >= {MIN_TRUTH_PX} px, mean over seeds (worst seed); `joint - single`: "
+        "the mean difference; overlap: pixels two objects claim, summed over frames and seeds; time: tracking time "
+        "over the single runs added up, same process.",
+        "",
+        "| case | object | single | joint (outside) | joint - single | joint (none) | none - single |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in cases:
+        names = rows[(name, "names")]
+        single, joint, none = (rows[(name, r)] for r in RUNS)
+        for v, label in names.items():
+            s, j, n = (np.array(x["dice"][v]) for x in (single, joint, none))
+            lines.append(
+                f"| {name} | {label} | {s.mean():.4f} ({s.min():.4f}) | {j.mean():.4f} ({j.min():.4f}) | "
+                f"{(j - s).mean():+.4f} | {n.mean():.4f} ({n.min():.4f}) | {(n - s).mean():+.4f} |"
+            )
+    lines += ["", "| case | overlap px: single / outside / none | time outside / singles | time none / singles |",
+              "|---|---|---|---|"]  # fmt: skip
+    for name in cases:
+        single, joint, none = (rows[(name, r)] for r in RUNS)
+        t = sum(single["seconds"])
+        lines.append(
+            f"| {name} | {sum(single['overlap'])} / {sum(joint['overlap'])} / {sum(none['overlap'])} | "
+            f"{sum(joint['seconds']) / t:.2f}x | {sum(none['seconds']) / t:.2f}x |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def cli_times(cases) -> str:
+    """Wall time of whole ``pfseg track`` commands: the joint run against one run per object, one seed."""
+    import SimpleITK as sitk
+
+    lines = ["", "Whole `pfseg track` commands, wall time (one seed): the joint run against one command per object.", "",
+             "| case | joint | singles added up | ratio |", "|---|---|---|---|"]  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in cases:
+            case = labelled_case(name)
+            src = Path(tmp) / f"{name}_frames.nii.gz"
+            grid = _sub_volume(case, sitk.ReadImage(str(case.source)), src)
+            inits = {}
+            for v in [*case.keys, 0]:  # 0: every object
+                vol = np.zeros(case.truth.shape, np.uint8)
+                for w, keys in case.keys.items():
+                    if v in (0, w):
+                        for k, m in keys.items():
+                            vol[k][m] = w
+                inits[v] = _volume(vol, case, grid, Path(tmp) / f"{name}_{v}.nii.gz")
+            joint = _timed(src, inits[0], case.axis, Path(tmp) / f"{name}_joint")
+            singles = sum(_timed(src, inits[v], case.axis, Path(tmp) / f"{name}_{v}") for v in case.keys)
+            lines.append(f"| {name} | {joint:.1f} s | {singles:.1f} s | {joint / singles:.2f}x |")
+    return "\n".join(lines) + "\n"
+
+
+def _sub_volume(case, ref, path):
+    """The slices of the case as a volume of their own (geometry kept), written to ``path``."""
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import AXES
+
+    sl = [slice(None)] * 3
+    sl[AXES[case.axis]] = slice(case.lo, case.lo + len(case.truth))
+    idx = [0, 0, 0]
+    idx[2 - AXES[case.axis]] = case.lo  # SimpleITK indexes (x, y, z), the array (z, y, x)
+    out = sitk.GetImageFromArray(sitk.GetArrayFromImage(ref)[tuple(sl)])
+    out.SetSpacing(ref.GetSpacing())
+    out.SetDirection(ref.GetDirection())
+    out.SetOrigin(ref.TransformIndexToPhysicalPoint(idx))
+    sitk.WriteImage(out, str(path))
+    return out
+
+
+def _volume(frames_vol, case, grid, path):
+    """(T, M, N) labels of the case's frames as a label volume on ``grid``, written to ``path``."""
+    import SimpleITK as sitk
+
+    from pfseg.io.readers import AXES
+
+    out = sitk.GetImageFromArray(np.ascontiguousarray(np.moveaxis(frames_vol, 0, AXES[case.axis])))
+    out.CopyInformation(grid)
+    sitk.WriteImage(out, str(path))
+    return path
+
+
+def _timed(source, init, axis, out) -> float:
+    t0 = time.perf_counter()
+    pfseg = str(Path(sys.executable).parent / "pfseg")
+    cmd = [pfseg, "track", str(source), "--axis", axis, "--init", str(init), "-o", str(out), "-q"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _seeds(text: str) -> list:
+    lo, _, hi = text.partition("-")
+    return list(range(int(lo), int(hi or lo) + 1))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--seeds", default="0-4", help="first-last")
+    ap.add_argument("--cli", action="store_true", help="also time whole pfseg track commands (one seed)")
+    ap.add_argument("--markdown", type=Path, default=None)
+    args = ap.parse_args(argv)
+    cases, seeds = args.cases.split(","), _seeds(args.seeds)
+    text = table(measure(cases, seeds), cases, seeds)
+    if args.cli:
+        text += cli_times(cases)
+    emit(text, args.markdown)
+
+
+if __name__ == "__main__":
+    main()

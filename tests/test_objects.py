@@ -1,0 +1,148 @@
+"""Several objects end to end: labelled --init, the labelled outputs, and smooth, sysid, run and batch on them."""
+
+import json
+
+import numpy as np
+import pytest
+import SimpleITK as sitk
+from skimage import io as skio
+
+from pfseg.io.html_report import page  # noqa: F401  (the page is checked through its file)
+from pfseg.labels import read_label_names
+
+from .helpers import dice, disk, write_volume
+from .test_cli import run
+
+FAST = ["--set", "tracker.n_particles=8", "--set", "smoother.trajectories=8"]
+GEOMETRY = {"spacing": (0.8, 0.9, 2.5), "origin": (10.0, -20.0, 5.0), "direction": (0, 1, 0, 1, 0, 0, 0, 0, -1.0)}
+
+
+def two_objects(n_frames=6, shape=(44, 60), seed=0):
+    """A bright disk and a darker ellipse-ish disk that drift apart; (frames, truth labels 3 and 7)."""
+    rng = np.random.default_rng(seed)
+    labels = np.zeros((n_frames, *shape), np.uint8)
+    for t in range(n_frames):
+        labels[t][disk(shape, 22, 18 - 0.5 * t, 9)] = 3
+        labels[t][disk(shape, 22, 40 + 0.5 * t, 8)] = 7
+    frames = 0.2 + 0.6 * (labels == 3) + 0.45 * (labels == 7) + rng.normal(0, 0.04, labels.shape)
+    return np.clip(frames, 0, 1), labels
+
+
+@pytest.fixture
+def labelled(tmp_path):
+    frames, truth = two_objects()
+    write_volume(tmp_path / "v.nii.gz", (frames * 1000).astype(np.int16), **GEOMETRY)
+    init = np.zeros_like(truth)
+    init[0][truth[0] == 3] = 3
+    init[4][truth[4] == 7] = 7  # each object drawn on its own slice
+    write_volume(tmp_path / "init.nii.gz", init, **GEOMETRY)
+    (tmp_path / "names.txt").write_text("3 liver\n7 spleen\n", encoding="utf-8")
+    return tmp_path, truth
+
+
+def test_track_writes_a_label_volume_viewers_open(labelled, capsys):
+    tmp, truth = labelled
+    out = tmp / "o"
+    code, stdout, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "--labels", tmp / "names.txt",
+                             "-o", out, *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "2 objects (liver, spleen)" in stdout
+    vol, src = sitk.ReadImage(str(out / "mask.nii.gz")), sitk.ReadImage(str(tmp / "v.nii.gz"))
+    assert vol.GetPixelID() == sitk.sitkUInt8
+    for get in ("GetSize", "GetSpacing", "GetOrigin", "GetDirection"):
+        assert np.allclose(getattr(vol, get)(), getattr(src, get)())
+    arr = sitk.GetArrayFromImage(vol)
+    assert set(np.unique(arr)) == {0, 3, 7}
+    for v in (3, 7):
+        assert min(dice(arr[t] == v, truth[t] == v) for t in range(len(truth))) > 0.85
+    pngs = np.stack([skio.imread(out / "masks" / f"{t:04d}.png") for t in range(len(truth))])
+    assert np.array_equal(pngs, arr)
+    assert read_label_names(out / "labels.txt") == {3: ("liver", (255, 0, 0)), 7: ("spleen", (0, 255, 0))}
+    assert read_label_names(out / "labels.ctbl") == {3: ("liver", (255, 0, 0)), 7: ("spleen", (0, 255, 0))}
+    report = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    assert [e["name"] for e in report["labels"]] == ["liver", "spleen"]
+    assert [e["key_frames"] for e in report["labels"]] == [[0], [4]]
+    assert report["init"]["key_frames"] == [0, 4] and len(report["frames"]) == len(truth)
+    for e in report["labels"]:  # each object's own complete output
+        sub = out / e["folder"]
+        own = json.loads((sub / "report.json").read_text(encoding="utf-8"))
+        assert own["label"]["value"] == e["value"] and (sub / "contours.json").is_file()
+        assert set(np.unique(skio.imread(sub / "masks" / "0000.png"))) <= {0, 255}
+        one = sitk.GetArrayFromImage(sitk.ReadImage(str(sub / "mask.nii.gz")))
+        assert np.array_equal(one > 0, arr == e["value"])
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'href="./labels/3_liver/report.html"' in html and 'href="./labels/7_spleen/report.html"' in html
+
+
+def test_smooth_and_sysid_take_a_labelled_track(labelled, capsys):
+    tmp, truth = labelled
+    code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", tmp / "t", *FAST], capsys)
+    assert code == 0, err
+    code, stdout, err = run(["smooth", tmp / "t", "-o", tmp / "s", "--trajectories", "8"], capsys)
+    assert code == 0, err
+    assert "2 objects (label_3, label_7)" in stdout
+    arr = sitk.GetArrayFromImage(sitk.ReadImage(str(tmp / "s" / "mask.nii.gz")))
+    assert set(np.unique(arr)) == {0, 3, 7}
+    report = json.loads((tmp / "s" / "report.json").read_text(encoding="utf-8"))
+    assert report["stage"] == "smooth" and len(report["labels"]) == 2
+    assert all(0.8 < e["mean_dice_tracked_vs_smoothed"] <= 1 for e in report["labels"])
+    for e in report["labels"]:
+        assert (tmp / "s" / e["folder"] / "report.json").is_file()
+    code, stdout, err = run(["sysid", tmp / "s", "-o", tmp / "y"], capsys)
+    assert code == 0, err
+    doc = json.loads((tmp / "y" / "sysid.json").read_text(encoding="utf-8"))
+    assert [e["value"] for e in doc["labels"]] == [3, 7] and all(e["K"] >= 1 for e in doc["labels"])
+    for e in doc["labels"]:
+        assert (tmp / "y" / e["folder"] / "sysid.json").is_file() and (tmp / "y" / e["folder"] / "psd.png").is_file()
+    assert "label_3 K = " in stdout
+
+
+def test_run_and_batch_take_a_labelled_init(labelled, capsys):
+    tmp, truth = labelled
+    code, stdout, err = run(["run", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", tmp / "r", *FAST], capsys)
+    assert code == 0, err
+    report = json.loads((tmp / "r" / "report.json").read_text(encoding="utf-8"))
+    assert set(report["stages"]) == {"track", "smooth", "sysid"} and len(report["labels"]) == 2
+    for stage in ("track", "smooth"):
+        arr = sitk.GetArrayFromImage(sitk.ReadImage(str(tmp / "r" / stage / "mask.nii.gz")))
+        assert set(np.unique(arr)) == {0, 3, 7}
+    assert 'href="./smooth/labels/3_label_3/report.html"' in (tmp / "r" / "report.html").read_text(encoding="utf-8")
+    manifest = tmp / "m.csv"
+    manifest.write_text(f"input,init\n{tmp / 'v.nii.gz'},{tmp / 'init.nii.gz'}\n", encoding="utf-8")
+    code, _, err = run(["batch", manifest, "-o", tmp / "b", *FAST], capsys)
+    assert code == 0, err
+    rows = json.loads((tmp / "b" / "batch.json").read_text(encoding="utf-8"))["cases"]
+    assert rows[0]["status"] == "ok" and rows[0]["frames"] == len(truth)
+    code, _, err = run(["batch", manifest, "-o", tmp / "b", *FAST], capsys)
+    rows = json.loads((tmp / "b" / "batch.json").read_text(encoding="utf-8"))["cases"]
+    assert code == 0 and rows[0]["status"] == "skipped"
+
+
+def test_union_keeps_one_object(labelled, capsys):
+    tmp, truth = labelled
+    code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", tmp / "u",
+                        "--set", "init.labels=union", *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    report = json.loads((tmp / "u" / "report.json").read_text(encoding="utf-8"))
+    assert "labels" not in report and report["init"]["key_frames"] == [0, 4]
+    assert set(np.unique(skio.imread(tmp / "u" / "masks" / "0000.png"))) <= {0, 255}
+
+
+def test_an_antialiased_mask_is_refused_with_the_way_out(tmp_path, capsys):
+    frames, truth = two_objects(n_frames=3)
+    write_volume(tmp_path / "v.nii.gz", (frames * 1000).astype(np.int16))
+    mask = (truth[0] > 0).astype(np.uint8) * 255
+    mask[20, 5:12] = [1, 2, 3, 200, 201, 202, 203]  # a few pixels of edge shades
+    skio.imsave(tmp_path / "m.png", mask, check_contrast=False)
+    code, _, err = run(["track", tmp_path / "v.nii.gz", "--init", tmp_path / "m.png", "-o", tmp_path / "o"], capsys)
+    assert code == 2
+    (line,) = [x for x in err.splitlines() if x.startswith("error:")]
+    assert "init.labels: union" in line
+
+
+def test_bad_labels_file_exits_2(labelled, capsys):
+    tmp, _ = labelled
+    (tmp / "bad.txt").write_text("liver 3\n", encoding="utf-8")
+    code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "--labels", tmp / "bad.txt",
+                        "-o", tmp / "o"], capsys)  # fmt: skip
+    assert code == 2 and "line 1" in err and not (tmp / "o").exists()
