@@ -60,7 +60,7 @@ bench-css: $(VENV)/.installed-test
 
 # several objects in one run against each tracked alone, real anatomy (docs/benchmarks.md)
 bench-objects: $(VENV)/.installed-test
-	$(BIN)/python -m benchmarks.objects --seeds 0-4 --cli --markdown benchmarks/objects.md
+	$(BIN)/python -m benchmarks.objects --seeds 0-9 --cli --markdown benchmarks/objects.md
 
 bench-speed: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.speed --memory --markdown benchmarks/speed.md

@@ -1,7 +1,12 @@
 """Several objects in one run against each object tracked alone, on real anatomy with independent truth.
 
-Cases (``sample_data/``, made by ``sample_data/make_sample_data.py``):
+Cases:
 
+- ``lookalike_pairs``: kind (e) of the robust benchmark (``make bench-robust``)
+  as two objects, the object and its look-alike of the same intensity that
+  touches or overlaps it for up to 5 frames, each drawn on the first frame where it is whole; a
+  new sequence per seed, from the held-out seeds 1000 on;
+- real anatomy (``sample_data/``, made by ``sample_data/make_sample_data.py``):
 - ``ventricles_lr_axial``: the Colin27 left and right lateral ventricles as
   labels 1 and 2 (the reference masks split at the midline), both drawn on
   the first slice;
@@ -10,17 +15,19 @@ Cases (``sample_data/``, made by ``sample_data/make_sample_data.py``):
   where any of them covers ``MIN_TRUTH_PX`` pixels, each drawn on the slice
   where it is largest (three different key frames).
 
-Per case and seed, with pfseg's defaults: every object tracked alone (its
-own key frames, the same seed), the joint run (``init.coupling: outside``)
-and the joint run without coupling (``none``: tracked alone, a pixel two
-claim given to the more probable).  The table gives per object the mean
+Per case and seed (the tracker's seed; for the synthetic case also the
+sequence), with pfseg's defaults: every object tracked alone (its own key
+frames, the same seed), the joint run (``init.coupling: settle``, the
+default: the objects tracked on the frames as they are, a pixel two claim
+settled) and the joint run with ``outside`` (each object's frames show
+the others' estimates as background).  The table gives per object the mean
 per-frame Dice over the slices where its truth covers ``MIN_TRUTH_PX``
 pixels (mean and worst over seeds), the pixels claimed by two objects,
 and the tracking time of the joint run over the single runs added up,
 timed in the same process.  ``--cli`` also times whole ``pfseg track``
 commands (reading, compiling check, tracking, writing) for one seed.
 
-    python -m benchmarks.objects --seeds 0-4 --markdown benchmarks/objects.md
+    python -m benchmarks.objects --seeds 0-9 --cli --markdown benchmarks/objects.md
 """
 
 from __future__ import annotations
@@ -38,8 +45,12 @@ import numpy as np
 from .anatomy import MIN_TRUTH_PX, SAMPLE
 from .markdown import emit
 
-CASES = ("ventricles_lr_axial", "basal_ganglia_l_axial", "basal_ganglia_l_coronal")
-RUNS = ("single", "outside", "none")
+CASES = ("lookalike_pairs", "ventricles_lr_axial", "basal_ganglia_l_axial", "basal_ganglia_l_coronal")
+# the synthetic case draws a new sequence per seed from these (the robust benchmark's held-out seeds)
+SYNTHETIC_SEEDS = 1000
+# an object counts as whole in a frame where it covers this share of its largest area
+WHOLE_SHARE = 0.9
+RUNS = ("single", "settle", "outside")
 
 
 @dataclass
@@ -60,12 +71,32 @@ def _names(path: Path) -> dict:
     return {v: n for v, (n, _) in read_label_names(path).items()}
 
 
-def labelled_case(name: str) -> LabelledCase:
+def lookalike_pair(seed: int) -> LabelledCase:
+    """Kind (e) of the robust benchmark as two objects: the object (1) and its same-intensity look-alike (2),
+    which touch or overlap for up to 5 frames; each drawn on the first frame where it is whole.  Sequence seed 1000 + ``seed``."""
+    from .kinds import KIND_INDEX, look_alike_pair
+
+    rng = np.random.default_rng([KIND_INDEX["e"], SYNTHETIC_SEEDS + seed])
+    frames, truth, others, _ = look_alike_pair(rng)
+    labels = np.where(truth, 1, np.where(others, 2, 0)).astype(np.int64)
+    keys = {}
+    for v in (1, 2):  # drawn on the first frame where it is whole (the look-alike may enter later)
+        area = (labels == v).sum(axis=(1, 2))
+        k = int(np.argmax(area >= WHOLE_SHARE * area.max()))
+        keys[v] = {k: labels[k] == v}
+    return LabelledCase("lookalike_pairs", Path(""), "z", frames.astype(np.float32), labels, keys,
+                        {1: "object", 2: "look_alike"}, 0)  # fmt: skip
+
+
+def labelled_case(name: str, seed: int = 0) -> LabelledCase:
+    """A case of ``CASES``; ``seed`` picks the synthetic case's sequence (the real cases are one each)."""
     import SimpleITK as sitk
 
     from pfseg.io.readers import read_sequence
     from pfseg.io.volumes import volume_frames
 
+    if name == "lookalike_pairs":
+        return lookalike_pair(seed)
     if name == "ventricles_lr_axial":
         source, truth_path, axis = (
             SAMPLE / "colin27_ventricles.nii.gz",
@@ -105,7 +136,7 @@ def track(case: LabelledCase, run: str, seed: int):
     from pfseg.tracking import TRACKERS, run_schedule
     from pfseg.tracking.joint import run_joint
 
-    config = load_config(overrides=[f"init.coupling={'outside' if run == 'single' else run}"])
+    config = load_config(overrides=[f"init.coupling={'settle' if run == 'single' else run}"])
     cls = TRACKERS[config.tracker.method]
     values = sorted(case.keys)
     trackers = [cls(config, np.random.default_rng(seed)) for _ in values]
@@ -138,8 +169,8 @@ def overlap_px(masks: dict) -> int:
 def measure(cases, seeds):
     rows = {}
     for name in cases:
-        case = labelled_case(name)
         for seed in seeds:
+            case = labelled_case(name, seed)
             for run in RUNS:
                 masks, seconds = track(case, run, seed)
                 row = rows.setdefault((name, run), {"dice": {v: [] for v in case.keys}, "overlap": [], "seconds": []})
@@ -156,30 +187,29 @@ def measure(cases, seeds):
 def table(rows, cases, seeds) -> str:
     lines = [
         f"Seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), pfseg's defaults; Dice: mean per-frame Dice of each object over "
-        f"the slices where its truth covers >= {MIN_TRUTH_PX} px, mean over seeds (worst seed); `joint - single`: "
-        "the mean difference; overlap: pixels two objects claim, summed over frames and seeds; time: tracking time "
-        "over the single runs added up, same process.",
+        f"the slices where its truth covers >= {MIN_TRUTH_PX} px, mean over seeds (worst seed); `- single`: the "
+        "mean difference from each object tracked alone; overlap: pixels two objects claim, summed over frames "
+        "and seeds; time: tracking time over the single runs added up, same process.",
         "",
-        "| case | object | single | joint (outside) | joint - single | joint (none) | none - single |",
+        "| case | object | single | joint, `settle` (default) | - single | joint, `outside` | - single |",
         "|---|---|---|---|---|---|---|",
     ]
     for name in cases:
         names = rows[(name, "names")]
-        single, joint, none = (rows[(name, r)] for r in RUNS)
         for v, label in names.items():
-            s, j, n = (np.array(x["dice"][v]) for x in (single, joint, none))
+            s, j, o = (np.array(rows[(name, r)]["dice"][v]) for r in RUNS)
             lines.append(
                 f"| {name} | {label} | {s.mean():.4f} ({s.min():.4f}) | {j.mean():.4f} ({j.min():.4f}) | "
-                f"{(j - s).mean():+.4f} | {n.mean():.4f} ({n.min():.4f}) | {(n - s).mean():+.4f} |"
+                f"{(j - s).mean():+.4f} | {o.mean():.4f} ({o.min():.4f}) | {(o - s).mean():+.4f} |"
             )
-    lines += ["", "| case | overlap px: single / outside / none | time outside / singles | time none / singles |",
+    lines += ["", "| case | overlap px: single / settle / outside | time settle / singles | time outside / singles |",
               "|---|---|---|---|"]  # fmt: skip
     for name in cases:
-        single, joint, none = (rows[(name, r)] for r in RUNS)
+        single, settle, outside = (rows[(name, r)] for r in RUNS)
         t = sum(single["seconds"])
         lines.append(
-            f"| {name} | {sum(single['overlap'])} / {sum(joint['overlap'])} / {sum(none['overlap'])} | "
-            f"{sum(joint['seconds']) / t:.2f}x | {sum(none['seconds']) / t:.2f}x |"
+            f"| {name} | {sum(single['overlap'])} / {sum(settle['overlap'])} / {sum(outside['overlap'])} | "
+            f"{sum(settle['seconds']) / t:.2f}x | {sum(outside['seconds']) / t:.2f}x |"
         )
     return "\n".join(lines) + "\n"
 
@@ -191,7 +221,7 @@ def cli_times(cases) -> str:
     lines = ["", "Whole `pfseg track` commands, wall time (one seed): the joint run against one command per object.", "",
              "| case | joint | singles added up | ratio |", "|---|---|---|---|"]  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        for name in cases:
+        for name in [c for c in cases if c != "lookalike_pairs"]:  # the real cases, read from their files
             case = labelled_case(name)
             src = Path(tmp) / f"{name}_frames.nii.gz"
             grid = _sub_volume(case, sitk.ReadImage(str(case.source)), src)
@@ -255,7 +285,7 @@ def _seeds(text: str) -> list:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", default=",".join(CASES))
-    ap.add_argument("--seeds", default="0-4", help="first-last")
+    ap.add_argument("--seeds", default="0-9", help="first-last")
     ap.add_argument("--cli", action="store_true", help="also time whole pfseg track commands (one seed)")
     ap.add_argument("--markdown", type=Path, default=None)
     args = ap.parse_args(argv)

@@ -225,10 +225,11 @@ class InitConfig:
         "non-zero pixel is one object (union)",
     )
     coupling: str = _choice(
-        "outside",
-        ("outside", "none"),
-        "several objects: each object's frames show the others' latest estimates as its outside (outside), or "
-        "each is tracked alone and a pixel two claim goes to the more probable (none)",
+        "settle",
+        ("settle", "outside"),
+        "several objects: each is tracked on the frames as they are and a pixel two claim is settled (to the key "
+        "frame's outline, the one that held it, the more probable), or each object's frames also show the others' "
+        "latest estimates as its outside (outside; measured in docs/benchmarks.md)",
     )
 
 

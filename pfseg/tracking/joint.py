@@ -30,10 +30,10 @@ from scipy import ndimage
 
 from .base import ScheduledRun
 
-COUPLINGS = ("outside", "none")
+COUPLINGS = ("settle", "outside")
 
 
-def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: float = 6.0, progress=None) -> list:
+def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: float = 6.0, progress=None) -> list:
     """Track several objects through ``frames`` together; one TrackResult per object, masks disjoint.
 
     Parameters
@@ -44,7 +44,7 @@ def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: flo
         Anything with ``len`` whose ``frames[t]`` is frame ``t``.
     keys : list of dict
         Each object's key frames ``{index: (M, N) bool}``.
-    coupling : {"outside", "none"}
+    coupling : {"settle", "outside"}
         See the module's docstring.
     band : float
         Width in pixels of the band around an object where its outside intensity is measured.

@@ -56,7 +56,7 @@ def test_others_use_this_frame_or_a_neighbour_only():
         tr.close()
 
 
-@pytest.mark.parametrize("coupling", ["outside", "none"])
+@pytest.mark.parametrize("coupling", ["settle", "outside"])
 def test_joint_masks_are_disjoint(coupling):
     frames, left, right = two_touching_disks()
     results = run_joint(trackers(2), frames, [{0: left[0]}, {0: right[0]}], coupling=coupling)
@@ -67,7 +67,7 @@ def test_outside_coupling_keeps_touching_look_alikes_apart():
     """Alone (or coupled only by giving shared pixels to the more probable) one disk swallows the other."""
     frames, left, right = two_touching_disks()
     coupled = run_joint(trackers(2), frames, [{0: left[0]}, {0: right[0]}], coupling="outside")
-    apart = run_joint(trackers(2), frames, [{0: left[0]}, {0: right[0]}], coupling="none")
+    apart = run_joint(trackers(2), frames, [{0: left[0]}, {0: right[0]}], coupling="settle")
     worst = [min(min(dice(m, t) for m, t in zip(r.masks, truth)) for r, truth in zip(rs, (left, right)))
              for rs in (coupled, apart)]  # fmt: skip
     assert worst[0] > 0.85
