@@ -2,6 +2,9 @@
 
 Cases:
 
+- ``touching_pairs``: two disks of one intensity that touch in every frame
+  and move together, both in view throughout (ranges in ``TOUCHING``), a
+  new sequence per seed;
 - ``lookalike_pairs``: kind (e) of the robust benchmark (``make bench-robust``)
   as two objects, the object and its look-alike of the same intensity that
   touches or overlaps it for up to 5 frames, each drawn on the first frame where it is whole; a
@@ -45,7 +48,11 @@ import numpy as np
 from .anatomy import MIN_TRUTH_PX, SAMPLE
 from .markdown import emit
 
-CASES = ("lookalike_pairs", "ventricles_lr_axial", "basal_ganglia_l_axial", "basal_ganglia_l_coronal")
+CASES = ("touching_pairs", "lookalike_pairs", "ventricles_lr_axial", "basal_ganglia_l_axial", "basal_ganglia_l_coronal")
+SYNTHETIC = ("touching_pairs", "lookalike_pairs")
+# the touching pairs' ranges: frames, frame rows and columns, radii, contrast, noise std, gap between the disks
+TOUCHING = {"n_frames": (12, 20), "rows": (64, 96), "cols": (80, 120), "radius": (8.0, 16.0),
+            "contrast": (0.3, 0.6), "noise": (0.03, 0.08), "gap": (-2.0, 1.0)}  # fmt: skip
 # the synthetic case draws a new sequence per seed from these (the robust benchmark's held-out seeds)
 SYNTHETIC_SEEDS = 1000
 # an object counts as whole in a frame where it covers this share of its largest area
@@ -88,6 +95,31 @@ def lookalike_pair(seed: int) -> LabelledCase:
                         {1: "object", 2: "look_alike"}, 0)  # fmt: skip
 
 
+def touching_pair(seed: int) -> LabelledCase:
+    """Two disks of one intensity that touch (or overlap by up to 2 px) in every frame and drift and turn
+    together, both in view throughout, drawn on the first frame; ranges in ``TOUCHING``, sequence seed
+    1000 + ``seed``."""
+    from .generators import disk
+
+    rng = np.random.default_rng([len(CASES), SYNTHETIC_SEEDS + seed])
+    n = int(rng.integers(TOUCHING["n_frames"][0], TOUCHING["n_frames"][1] + 1))
+    shape = tuple(int(rng.integers(TOUCHING[k][0], TOUCHING[k][1] + 1)) for k in ("rows", "cols"))
+    r1, r2, contrast, noise, gap = (rng.uniform(*TOUCHING[k]) for k in ("radius", "radius", "contrast", "noise", "gap"))
+    centre = np.array(shape, float) / 2 + rng.uniform(-3, 3, 2)
+    drift, angle, turn = rng.uniform(-0.8, 0.8, 2), rng.uniform(0, 2 * np.pi), rng.uniform(-0.06, 0.06)
+    labels = np.zeros((n, *shape), np.int64)
+    for t in range(n):
+        a = angle + turn * t
+        offset = 0.5 * (r1 + r2 + gap) * np.array([np.sin(a), np.cos(a)])
+        one = disk(shape, centre + drift * t - offset, r1)
+        labels[t][disk(shape, centre + drift * t + offset, r2)] = 2
+        labels[t][one] = 1
+    frames = 0.5 - contrast / 2 + contrast * (labels > 0) + rng.normal(0, noise, labels.shape)
+    keys = {v: {0: labels[0] == v} for v in (1, 2)}
+    return LabelledCase("touching_pairs", Path(""), "z", np.clip(frames, 0, 1).astype(np.float32), labels, keys,
+                        {1: "first", 2: "second"}, 0)  # fmt: skip
+
+
 def labelled_case(name: str, seed: int = 0) -> LabelledCase:
     """A case of ``CASES``; ``seed`` picks the synthetic case's sequence (the real cases are one each)."""
     import SimpleITK as sitk
@@ -97,6 +129,8 @@ def labelled_case(name: str, seed: int = 0) -> LabelledCase:
 
     if name == "lookalike_pairs":
         return lookalike_pair(seed)
+    if name == "touching_pairs":
+        return touching_pair(seed)
     if name == "ventricles_lr_axial":
         source, truth_path, axis = (
             SAMPLE / "colin27_ventricles.nii.gz",
@@ -221,7 +255,7 @@ def cli_times(cases) -> str:
     lines = ["", "Whole `pfseg track` commands, wall time (one seed): the joint run against one command per object.", "",
              "| case | joint | singles added up | ratio |", "|---|---|---|---|"]  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [c for c in cases if c != "lookalike_pairs"]:  # the real cases, read from their files
+        for name in [c for c in cases if c not in SYNTHETIC]:  # the real cases, read from their files
             case = labelled_case(name)
             src = Path(tmp) / f"{name}_frames.nii.gz"
             grid = _sub_volume(case, sitk.ReadImage(str(case.source)), src)

@@ -28,9 +28,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .base import ScheduledRun
+from .base import Patch, ScheduledRun
 
 COUPLINGS = ("settle", "outside")
+# the tenure of an outline on a key frame: longer than any track's
+KEY_TENURE = np.iinfo(np.uint16).max
+# outside coupling shows an object the pixels its neighbours have held for at least this many steps in a row
+PAINT_TENURE = 3
 
 
 def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: float = 6.0, progress=None) -> list:
@@ -57,6 +61,8 @@ def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: floa
         raise ValueError(f"need one key-frame dict per tracker, got {len(keys)} for {len(trackers)}")
     n = len(frames)
     runs = [ScheduledRun(tr, n, k) for tr, k in zip(trackers, keys)]
+    # per object and frame: for how many of its steps in a row each pixel has been its (a Patch)
+    tenures: list[dict] = [{} for _ in runs]
     while not all(r.done for r in runs):
         cached: dict = {}  # the frames of this round, each read once (a streamed frame is made when read)
         for j, run in enumerate(runs):
@@ -68,13 +74,13 @@ def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: floa
             image = cached[target]
             own = _latest(run, target, source)
             if coupling == "outside" and len(runs) > 1:
-                others = _others(runs, j, target)
+                others = _others(runs, tenures, j, target)
                 # what this object held in its last estimate stays its own to keep or lose by the image: a
                 # neighbour that leaked into it must not push it out
                 if others is not None and (others & ~own).any():
                     image = outside_painted(image, others & ~own, own, band)
             result = run.advance(image)
-            _resolve(runs, j, target, result, own)
+            _resolve(runs, tenures, j, target, result)
             if progress is not None:
                 progress(1)
     return [r.track_result(n) for r in runs]
@@ -87,7 +93,7 @@ def _latest(run: ScheduledRun, target: int, source):
     return run.results[source].mask
 
 
-def _others(runs, j: int, target: int):
+def _others(runs, tenures, j: int, target: int):
     """The union of the other objects' latest estimates of frame ``target`` (None when there are none).
 
     An object's estimate of ``target`` itself (or its outline there, on a key
@@ -106,7 +112,9 @@ def _others(runs, j: int, target: int):
         else:
             near = [t for t in (target, target - 1, target + 1) if t in other.results]
             if near:
-                mask = other.results[near[0]].mask
+                # only what it has held for a while: a tracker whose object left the view and that went over
+                # to this one holds each new pixel for a step or two, a neighbour its inside for many
+                mask = _tenure(tenures, k, near[0], other.results[near[0]].mask.shape) >= PAINT_TENURE
         if mask is not None:
             union = mask.copy() if union is None else union | mask
     return None if union is None or not union.any() else union
@@ -143,39 +151,47 @@ def _ring(own, width: int):
     return out
 
 
-def _resolve(runs, j: int, target: int, result, own) -> None:
+def _tenure(tenures, j: int, frame, shape) -> np.ndarray:
+    patch = tenures[j].get(frame)
+    return np.zeros(shape, np.uint16) if patch is None else patch.full()
+
+
+def _resolve(runs, tenures, j: int, target: int, result) -> None:
     """Give each pixel that object ``j`` and an earlier-tracked object claim in ``target`` to one of them.
 
-    An object's outline on its key frame keeps every pixel (the user drew
-    it).  Else the object that held the pixel in its last estimate (``own``
-    for ``j``) keeps it: a pixel newly claimed is more often a leak than a move; if
-    both or neither held it, the one whose particles cover it more, a tie
-    going to the object listed first.
+    The one that has held it for more of its steps in a row keeps it (an
+    outline on a key frame counts as held for ever: the user drew it): a
+    pixel newly claimed is more often a leak, or a tracker whose object left
+    the view going over to its neighbour, than a move.  On a tie the one
+    whose particles cover it more, then the object listed first.  Records
+    every changed object's tenure of ``target``.
     """
     mask = result.mask
-    if not mask.any():
-        return
+    if result.is_key:
+        mine_t = np.where(mask, KEY_TENURE, 0).astype(np.uint16)
+    else:
+        before = _tenure(tenures, j, result.source, mask.shape)
+        mine_t = np.where(mask, np.minimum(before.astype(np.int64) + 1, KEY_TENURE - 1), 0).astype(np.uint16)
     changed = False
     for k, other in enumerate(runs):
-        if k == j or target not in other.results:
+        if k == j or target not in other.results or not mask.any():
             continue
         theirs = other.results[target].mask
         both = mask & theirs
         if not both.any():
             continue
-        source = other.results[target].source
-        held = other.results[source].mask if source is not None else np.asarray(other.keys[target], bool)
+        their_t = _tenure(tenures, k, target, mask.shape)
         mine_p, their_p = _probability(result), _probability(other.results[target])
-        mine = (mine_p > their_p) | ((mine_p == their_p) & (j < k))
-        mine = np.where(own != held, own, mine)
-        if result.is_key != other.results[target].is_key:  # an outline the user drew is never cut
-            mine = np.full(mine.shape, result.is_key)
+        tie = (mine_p > their_p) | ((mine_p == their_p) & (j < k))
+        mine = (mine_t > their_t) | ((mine_t == their_t) & tie)
         theirs = theirs & ~(both & mine)
         mask = mask & ~(both & ~mine)
         other.results[target].mask = theirs
+        tenures[k][target] = Patch.of(np.where(theirs, their_t, 0).astype(np.uint16))
         changed = True
     if changed:
         result.mask = mask
+    tenures[j][target] = Patch.of(np.where(mask, mine_t, 0).astype(np.uint16))
 
 
 def _probability(result):
