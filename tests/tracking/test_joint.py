@@ -6,8 +6,8 @@ import pytest
 from pfseg.config import load_config
 from pfseg.metrics import dice
 from pfseg.tracking import TRACKERS, run_schedule
-from pfseg.tracking.base import ScheduledRun
-from pfseg.tracking.joint import _others, _ring, outside_painted, run_joint
+from pfseg.tracking.base import Patch, ScheduledRun
+from pfseg.tracking.joint import PAINT_TENURE, _others, _ring, outside_painted, run_joint
 
 from ..helpers import disk
 
@@ -43,17 +43,33 @@ def test_outside_painted_fills_the_others_with_the_ring_mean():
     assert np.array_equal(ring, ndimage.binary_dilation(own, iterations=2) & ~own)
 
 
-def test_others_use_this_frame_or_a_neighbour_only():
+def test_others_use_this_frame_or_a_neighbour_only_and_what_they_held():
     frames, left, right = two_touching_disks()
     a, b = trackers(2)
     ra, rb = ScheduledRun(a, 5, {0: left[0]}), ScheduledRun(b, 5, {3: right[3]})
-    runs = [ra, rb]
-    assert np.array_equal(_others(runs, 0, 3), right[3])  # b's outline on its key frame
-    assert _others(runs, 0, 0) is None  # b is nowhere near frame 0 yet
+    runs, tenures = [ra, rb], [{}, {}]
+    assert np.array_equal(_others(runs, tenures, 0, 3), right[3])  # b's outline on its key frame
+    assert _others(runs, tenures, 0, 0) is None  # b is nowhere near frame 0 yet
     rb.advance(frames[3])
-    assert np.array_equal(_others(runs, 0, 4), rb.results[3].mask)  # a neighbouring frame
+    mask = rb.results[3].mask
+    held = np.where(mask, PAINT_TENURE, 0)
+    held[: mask.shape[0] // 2] = np.where(mask[: mask.shape[0] // 2], PAINT_TENURE - 1, 0)  # the top half is new
+    tenures[1][3] = Patch.of(held.astype(np.uint16))
+    expected = mask.copy()
+    expected[: mask.shape[0] // 2] = False
+    assert np.array_equal(_others(runs, tenures, 0, 4), expected)  # a neighbouring frame, what it held long
     for tr in (a, b):
         tr.close()
+
+
+def test_the_longer_holder_keeps_a_shared_pixel():
+    """A second object that goes over to the first (its own object gone) does not take the first's pixels."""
+    frames, left, right = two_touching_disks()
+    frames = frames.copy()
+    frames[2:] = np.clip(0.2 + 0.6 * left[2:] + 0.04 * np.random.default_rng(1).normal(size=left[2:].shape), 0, 1)
+    for coupling in ("settle", "outside"):
+        results = run_joint(trackers(2), frames, [{0: left[0]}, {0: right[0]}], coupling=coupling)
+        assert min(dice(m, t) for m, t in zip(results[0].masks, left)) > 0.9
 
 
 @pytest.mark.parametrize("coupling", ["settle", "outside"])
