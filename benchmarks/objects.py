@@ -20,10 +20,10 @@ Cases:
 
 Per case and seed (the tracker's seed; for the synthetic case also the
 sequence), with pfseg's defaults: every object tracked alone (its own key
-frames, the same seed), the joint run (``init.coupling: settle``, the
-default: the objects tracked on the frames as they are, a pixel two claim
-settled) and the joint run with ``outside`` (each object's frames show
-the others' estimates as background).  The table gives per object the mean
+frames, the same seed), the joint run (``init.coupling: outside``, the
+default: each object's frames show what the others hold as background,
+and a pixel two claim is settled) and the joint run with ``settle`` (the
+settling alone).  The table gives per object the mean
 per-frame Dice over the slices where its truth covers ``MIN_TRUTH_PX``
 pixels (mean and worst over seeds), the pixels claimed by two objects,
 and the tracking time of the joint run over the single runs added up,
@@ -57,7 +57,7 @@ TOUCHING = {"n_frames": (12, 20), "rows": (64, 96), "cols": (80, 120), "radius":
 SYNTHETIC_SEEDS = 1000
 # an object counts as whole in a frame where it covers this share of its largest area
 WHOLE_SHARE = 0.9
-RUNS = ("single", "settle", "outside")
+RUNS = ("single", "outside", "settle")
 
 
 @dataclass
@@ -170,7 +170,7 @@ def track(case: LabelledCase, run: str, seed: int):
     from pfseg.tracking import TRACKERS, run_schedule
     from pfseg.tracking.joint import run_joint
 
-    config = load_config(overrides=[f"init.coupling={'settle' if run == 'single' else run}"])
+    config = load_config(overrides=[f"init.coupling={'outside' if run == 'single' else run}"])
     cls = TRACKERS[config.tracker.method]
     values = sorted(case.keys)
     trackers = [cls(config, np.random.default_rng(seed)) for _ in values]
@@ -225,7 +225,7 @@ def table(rows, cases, seeds) -> str:
         "mean difference from each object tracked alone; overlap: pixels two objects claim, summed over frames "
         "and seeds; time: tracking time over the single runs added up, same process.",
         "",
-        "| case | object | single | joint, `settle` (default) | - single | joint, `outside` | - single |",
+        "| case | object | single | joint, `outside` (default) | - single | joint, `settle` | - single |",
         "|---|---|---|---|---|---|---|",
     ]
     for name in cases:
@@ -236,14 +236,14 @@ def table(rows, cases, seeds) -> str:
                 f"| {name} | {label} | {s.mean():.4f} ({s.min():.4f}) | {j.mean():.4f} ({j.min():.4f}) | "
                 f"{(j - s).mean():+.4f} | {o.mean():.4f} ({o.min():.4f}) | {(o - s).mean():+.4f} |"
             )
-    lines += ["", "| case | overlap px: single / settle / outside | time settle / singles | time outside / singles |",
+    lines += ["", "| case | overlap px: single / outside / settle | time outside / singles | time settle / singles |",
               "|---|---|---|---|"]  # fmt: skip
     for name in cases:
-        single, settle, outside = (rows[(name, r)] for r in RUNS)
+        single, outside, settle = (rows[(name, r)] for r in RUNS)
         t = sum(single["seconds"])
         lines.append(
-            f"| {name} | {sum(single['overlap'])} / {sum(settle['overlap'])} / {sum(outside['overlap'])} | "
-            f"{sum(settle['seconds']) / t:.2f}x | {sum(outside['seconds']) / t:.2f}x |"
+            f"| {name} | {sum(single['overlap'])} / {sum(outside['overlap'])} / {sum(settle['overlap'])} | "
+            f"{sum(outside['seconds']) / t:.2f}x | {sum(settle['seconds']) / t:.2f}x |"
         )
     return "\n".join(lines) + "\n"
 

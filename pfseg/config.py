@@ -225,11 +225,11 @@ class InitConfig:
         "non-zero pixel is one object (union)",
     )
     coupling: str = _choice(
-        "settle",
-        ("settle", "outside"),
-        "several objects: each is tracked on the frames as they are and a pixel two claim is settled (to the key "
-        "frame's outline, the one that held it, the more probable), or each object's frames also show the others' "
-        "latest estimates as its outside (outside; measured in docs/benchmarks.md)",
+        "outside",
+        ("outside", "settle"),
+        "several objects: each object's frames show what the others have held for 3 steps as its outside, and a "
+        "pixel two claim is settled (outside), or only the settling (settle): to the longer holder (a key frame's "
+        "outline for ever), then the more probable",
     )
 
 

@@ -65,7 +65,7 @@ def frame_report(result, geometry) -> dict:
 
 
 # init keys added later, with their defaults
-LATER_KEYS = {"labels": "each", "coupling": "settle"}
+LATER_KEYS = {"labels": "each", "coupling": "outside"}
 
 
 def config_hash(config: Config, input_path, init, seed) -> str:

@@ -79,7 +79,7 @@ def test_labelled_cases_hold_every_object_with_its_own_key_slice():
     a[:, :2] = True
     assert overlap_px({1: a, 2: a.copy()}) == 16 and overlap_px({1: a, 2: ~a}) == 0
     rows = {("ventricles_lr_axial", "names"): lr.names}
-    for run in ("single", "settle", "outside"):
+    for run in ("single", "outside", "settle"):
         rows[("ventricles_lr_axial", run)] = {
             "dice": {1: [0.9, 0.8], 2: [0.7, 0.7]},
             "overlap": [3, 0],

@@ -3,24 +3,26 @@
 Each object keeps its own tracker, key frames and schedule
 (:func:`~pfseg.tracking.base.schedule`); :func:`run_joint` advances them one
 step each in turn, so they work on the same frames at about the same time.
-Two things couple them:
+Each object's *tenure* of a pixel is for how many of its steps in a row the
+pixel has been inside its estimate (an outline on a key frame: for ever,
+the user drew it).  Two things couple the objects:
 
-- ``coupling="outside"``: the frame an object's tracker sees shows the other
-  objects' latest estimates (of that frame if already tracked, or their
-  outline on a key frame, else of a neighbouring frame), less the pixels of
-  the object's own last estimate, filled with the object's own outside
-  intensity (measured in a band around its last estimate).  To its
-  likelihood those pixels are background, so a contour does not leak into
-  a neighbour of the same intensity; what it held itself it keeps or loses
-  by the image, so a neighbour that leaked into it does not push it out;
-- always: a pixel two objects claim goes to the one whose key frame this
-  is (an outline the user drew is never cut), else to the one that held it in its
-  last estimate (a pixel newly claimed is more often a leak than a move),
-  else to the one whose particles cover it more (its probability), a tie to
-  the object listed first; so no pixel carries two labels.
+- always (alone: ``coupling="settle"``): a pixel two objects claim goes to the
+  longer holder (a pixel newly claimed is more often a leak, or a tracker
+  whose object left the view going over to its neighbour, than a move),
+  then to the one whose particles cover it more (its probability), then
+  to the object listed first; so no pixel carries two labels;
+- ``coupling="outside"`` (the default) also shows each object's tracker the pixels the
+  other objects have held for ``PAINT_TENURE`` steps or more (in their
+  estimate of the same frame if already tracked, or their outline on a key
+  frame, else of a neighbouring frame), less the object's own last
+  estimate, filled with the object's own outside intensity (measured in a
+  band around its last estimate).  To its likelihood those pixels are
+  background, so a contour does not leak into a neighbour of the same
+  intensity; what it held itself it keeps or loses by the image.
 
-Measured on real anatomy against each object tracked alone in
-``benchmarks/objects.py`` (``make bench-objects``).
+Measured against each object tracked alone in ``benchmarks/objects.py``
+(``make bench-objects``).
 """
 
 from __future__ import annotations
@@ -30,14 +32,14 @@ from scipy import ndimage
 
 from .base import Patch, ScheduledRun
 
-COUPLINGS = ("settle", "outside")
+COUPLINGS = ("outside", "settle")
 # the tenure of an outline on a key frame: longer than any track's
 KEY_TENURE = np.iinfo(np.uint16).max
 # outside coupling shows an object the pixels its neighbours have held for at least this many steps in a row
 PAINT_TENURE = 3
 
 
-def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: float = 6.0, progress=None) -> list:
+def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: float = 6.0, progress=None) -> list:
     """Track several objects through ``frames`` together; one TrackResult per object, masks disjoint.
 
     Parameters
@@ -48,7 +50,7 @@ def run_joint(trackers, frames, keys: list, coupling: str = "settle", band: floa
         Anything with ``len`` whose ``frames[t]`` is frame ``t``.
     keys : list of dict
         Each object's key frames ``{index: (M, N) bool}``.
-    coupling : {"settle", "outside"}
+    coupling : {"outside", "settle"}
         See the module's docstring.
     band : float
         Width in pixels of the band around an object where its outside intensity is measured.
@@ -94,13 +96,13 @@ def _latest(run: ScheduledRun, target: int, source):
 
 
 def _others(runs, tenures, j: int, target: int):
-    """The union of the other objects' latest estimates of frame ``target`` (None when there are none).
+    """The pixels the other objects have held for ``PAINT_TENURE`` steps or more in frame ``target``.
 
-    An object's estimate of ``target`` itself (or its outline there, on a key
-    frame), else of a neighbouring frame it has tracked (the slice or frame
-    before or after, as close as the schedule gives); an object tracked
-    nowhere near ``target`` yet is left out: its estimate of a far frame
-    says nothing of this one.
+    In an object's estimate of ``target`` itself (or its outline there, on a
+    key frame), else of a neighbouring frame it has tracked (the slice or
+    frame before or after, as close as the schedule gives); an object
+    tracked nowhere near ``target`` yet is left out: its estimate of a far
+    frame says nothing of this one.  None when there are none.
     """
     union = None
     for k, other in enumerate(runs):
