@@ -31,7 +31,7 @@ import yaml
 from .config import load_config
 from .errors import PfsegError
 from .io.html_report import batch_page
-from .reports import config_hash
+from .reports import config_hash, hashed_init
 
 SUMMARY_FIELDS = (
     "index",
@@ -54,6 +54,7 @@ class Case:
     input: str
     init: str
     overrides: tuple
+    labels: str | None = None  # --labels: names of a labelled init's objects
 
 
 def _resolve(base: Path, value: str) -> str:
@@ -91,9 +92,9 @@ def read_manifest(path) -> list:
         where = f"manifest {path.name}, case {k}"
         if not isinstance(row, dict):
             raise PfsegError(f"{where}: expected a mapping with input and init, got {row!r}")
-        unknown = set(row) - {"input", "init", "id", "set"}
+        unknown = set(row) - {"input", "init", "id", "set", "labels"}
         if unknown:
-            raise PfsegError(f"{where}: unknown field(s) {sorted(unknown)}; allowed: input, init, id, set")
+            raise PfsegError(f"{where}: unknown field(s) {sorted(unknown)}; allowed: input, init, id, set, labels")
         if not row.get("input") or not row.get("init"):
             raise PfsegError(f"{where}: needs both input and init")
         sets = row.get("set") or ()
@@ -112,6 +113,7 @@ def read_manifest(path) -> list:
                 _resolve(path.parent, str(row["input"])),
                 _resolve(path.parent, str(row["init"])),
                 tuple(str(s) for s in sets),
+                _resolve(path.parent, str(row["labels"])) if row.get("labels") else None,
             )
         )
     return cases
@@ -153,13 +155,20 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force, thr
         config = load_config(config_path, [*overrides, *case.overrides])
         if threads and config.tracker.workers == 0:
             config = replace(config, tracker=replace(config.tracker, workers=int(threads)))
-        digest = config_hash(config, case.input, case.init, seed)
+        digest = config_hash(config, case.input, hashed_init(case.init, case.labels), seed)
         if not force and _complete(out, digest):
             doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
             row.update(_summary(doc), status="skipped", reason="complete for this config")
             return row
         report = track(
-            case.input, case.init, out, config, seed=seed, overwrite=True, command=f"pfseg batch (case {case.index})"
+            case.input,
+            case.init,
+            out,
+            config,
+            seed=seed,
+            overwrite=True,
+            command=f"pfseg batch (case {case.index})",
+            labels=case.labels,
         )
         row.update(_summary(report), status="ok")
     except PfsegError as exc:

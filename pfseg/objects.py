@@ -33,6 +33,7 @@ class LabelledTrack:
     labels: list[Label]
     tracks: list[Tracked]
     timings: dict = field(default_factory=dict)
+    labels_file: str | None = None  # the --labels file the names came from
 
     @property
     def sequence(self):
@@ -55,7 +56,8 @@ class LabelledTrack:
         """The ``--init`` spec and point, and every object's key frames."""
         first = self.tracks[0].init
         keys = {lab.name: t.init["key_frames"] for lab, t in zip(self.labels, self.tracks)}
-        return {"spec": first["spec"], "point": first["point"], "key_frames": union_keys(keys), "labels": keys}
+        described = {"spec": first["spec"], "point": first["point"], "key_frames": union_keys(keys), "labels": keys}
+        return {**described, "labels_file": self.labels_file}
 
     @cached_property
     def label_masks(self) -> np.ndarray:

@@ -26,7 +26,7 @@ from .io.overview import write_overview
 from .io.writers import write_json, write_mask_volume
 from .labels import Label, write_itksnap_labels, write_slicer_colours
 from .objects import LabelledTrack, label_masks, smooth_objects, union_keys
-from .reports import config_hash, report_header
+from .reports import config_hash, hashed_init, report_header
 
 LABEL_FILES = {"itksnap": "labels.txt", "slicer": "labels.ctbl"}
 
@@ -121,7 +121,7 @@ def write_labelled_track(folder: Path, lt: LabelledTrack, input_path, command: s
         "input": lt.sequence.describe(),
         "init": lt.init,
         "config": config_to_dict(lt.config),
-        "config_hash": config_hash(lt.config, input_path, lt.init["spec"], lt.seed),
+        "config_hash": config_hash(lt.config, input_path, hashed_init(lt.init["spec"], lt.labels_file), lt.seed),
         "seed": lt.seed,
         "method": lt.method,
     }

@@ -184,6 +184,7 @@ def track(
         if not isinstance(tracked, Tracked):  # several objects (pfseg.objects)
             from .objects_io import write_labelled_track
 
+            tracked.labels_file = None if labels is None else str(labels)
             return write_labelled_track(tmp, tracked, input_path, command, timings, t0)
         return write_track(tmp, tracked, input_path, command, timings, t0)
 

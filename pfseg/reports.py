@@ -68,6 +68,11 @@ def frame_report(result, geometry) -> dict:
 LATER_KEYS = {"labels": "each", "coupling": "outside"}
 
 
+def hashed_init(spec: str, labels=None) -> str:
+    """The init as the config hash sees it: the spec, with the objects' names file when one is given."""
+    return spec if labels is None else f"{spec} --labels {labels}"
+
+
 def config_hash(config: Config, input_path, init, seed) -> str:
     """What makes a track what it is: the resolved config, the input, the init spec and the seed (16 hex digits)."""
     resolved = config_to_dict(config)

@@ -108,11 +108,13 @@ def test_run_and_batch_take_a_labelled_init(labelled, capsys):
         assert set(np.unique(arr)) == {0, 3, 7}
     assert 'href="./smooth/labels/3_label_3/report.html"' in (tmp / "r" / "report.html").read_text(encoding="utf-8")
     manifest = tmp / "m.csv"
-    manifest.write_text(f"input,init\n{tmp / 'v.nii.gz'},{tmp / 'init.nii.gz'}\n", encoding="utf-8")
+    manifest.write_text(f"input,init,labels\n{tmp / 'v.nii.gz'},{tmp / 'init.nii.gz'},names.txt\n", encoding="utf-8")
     code, _, err = run(["batch", manifest, "-o", tmp / "b", *FAST], capsys)
     assert code == 0, err
     rows = json.loads((tmp / "b" / "batch.json").read_text(encoding="utf-8"))["cases"]
     assert rows[0]["status"] == "ok" and rows[0]["frames"] == len(truth)
+    case = tmp / "b" / rows[0]["output"]
+    assert read_label_names(case / "labels.txt")[3][0] == "liver" and (case / "labels" / "7_spleen").is_dir()
     code, _, err = run(["batch", manifest, "-o", tmp / "b", *FAST], capsys)
     rows = json.loads((tmp / "b" / "batch.json").read_text(encoding="utf-8"))["cases"]
     assert code == 0 and rows[0]["status"] == "skipped"
