@@ -30,6 +30,7 @@ import yaml
 
 from .config import load_config
 from .errors import PfsegError
+from .init import several_objects
 from .io.html_report import batch_page
 from .reports import config_hash, hashed_init
 
@@ -155,7 +156,9 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force, thr
         config = load_config(config_path, [*overrides, *case.overrides])
         if threads and config.tracker.workers == 0:
             config = replace(config, tracker=replace(config.tracker, workers=int(threads)))
-        digest = config_hash(config, case.input, hashed_init(case.init, case.labels), seed)
+        # the names file makes a labelled case what it is; a case of one object ignores it (pipeline.track)
+        labels = case.labels if several_objects(case.init, config.init.labels) else None
+        digest = config_hash(config, case.input, hashed_init(case.init, labels), seed)
         if not force and _complete(out, digest):
             doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
             row.update(_summary(doc), status="skipped", reason="complete for this config")

@@ -246,7 +246,7 @@ def several_objects(spec: str | None, labels: str = "each") -> bool:
     path = Path(spec)
     try:
         if file_ext(path) in VOLUME_EXTS:
-            arr = sitk.GetArrayViewFromImage(read_sitk_image(path))
+            arr = sitk.GetArrayFromImage(read_sitk_image(path))  # a copy: a view would outlive its image
         elif file_ext(path) in IMAGE_EXTS:
             arr = read_image_2d(path)
         else:

@@ -92,16 +92,16 @@ def read_label_names(path) -> dict:
 
     ITK-SNAP: ``IDX R G B A VIS MSH "NAME"``; Slicer: ``VALUE NAME R G B A``;
     plain: ``VALUE NAME`` (the name may be quoted, or the rest of the line).
-    ``#`` starts a comment; value 0 (the background) is skipped.
+    A line starting with ``#`` is a comment; value 0 (the background) is skipped.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (Windows editors) is not part of line 1
     except (OSError, UnicodeDecodeError) as exc:
         raise PfsegError(f"--labels {str(path)!r}: cannot read it ({exc})") from None
     out = {}
     for number, line in enumerate(text.splitlines(), 1):
-        line = line.split("#", 1)[0].strip() if not line.lstrip().startswith("#") else ""
+        line = "" if line.lstrip().startswith("#") else line.strip()  # a name may hold '#'
         if not line:
             continue
         value, name, colour = _label_line(line, f"--labels {str(path)!r}, line {number}")
@@ -113,8 +113,8 @@ def read_label_names(path) -> dict:
 def _label_line(line: str, where: str):
     try:
         parts = shlex.split(line)
-    except ValueError:
-        parts = []
+    except ValueError:  # an apostrophe in a plain name (Ammon's horn)
+        parts = line.split(None, 1)
     if len(parts) < 2 or not parts[0].isdigit() or int(parts[0]) > MAX_LABEL_VALUE:
         raise PfsegError(f"{where}: expected VALUE NAME (a label value 0-{MAX_LABEL_VALUE} and a name), got {line!r}")
     value = int(parts[0])
@@ -151,7 +151,7 @@ def write_slicer_colours(path: Path, labels) -> None:
     lines = ["# Color table file written by pfseg", f"# {len(labels) + 1} values", "0 Background 0 0 0 0"]
     for lab in labels:
         r, g, b = lab.colour
-        name = re.sub(r"\s+", "_", lab.name)
+        name = re.sub(r"[\s'\"]+", "_", lab.name)
         lines.append(f"{lab.value} {name} {r} {g} {b} 255")
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 

@@ -120,7 +120,7 @@ def smooth_objects(histories, tracked_masks, key_frames, smoother) -> list[Smoot
     per-frame numbers are then measured again.
     """
     smoothed = [smooth_tracked(h, m, k, smoother) for h, m, k in zip(histories, tracked_masks, key_frames)]
-    masks = disjoint([s.masks for s in smoothed], [s.probability for s in smoothed])
+    masks = disjoint([s.masks for s in smoothed], [s.probability for s in smoothed], key_frames)
     for s, m, tracked in zip(smoothed, masks, tracked_masks):
         s.masks = m
         for f in s.frames:
@@ -130,13 +130,22 @@ def smooth_objects(histories, tracked_masks, key_frames, smoother) -> list[Smoot
     return smoothed
 
 
-def disjoint(masks, probabilities) -> list:
-    """Each object's (T, M, N) masks with every pixel two claim given to the more probable (first on a tie)."""
+# above any probability (0-255): an outline drawn on a key frame is never cut
+KEY_PRIORITY = 256
+
+
+def disjoint(masks, probabilities, key_frames=None) -> list:
+    """Each object's (T, M, N) masks with every pixel two claim given to the more probable (first on a tie).
+
+    ``key_frames`` (one iterable per object): on those frames the object's outline wins every pixel.
+    """
     masks = [np.asarray(m, bool).copy() for m in masks]
     best = np.full(masks[0].shape, -1, dtype=np.int16)
     owner = np.full(masks[0].shape, -1, dtype=np.int16)
     for j, (m, p) in enumerate(zip(masks, probabilities)):
-        p = (m * 255).astype(np.int16) if p is None else np.asarray(p, np.int16)
+        p = (m * 255).astype(np.int16) if p is None else np.asarray(p, np.int16).copy()
+        for k in key_frames[j] if key_frames is not None else ():
+            p[int(k)][m[int(k)]] = KEY_PRIORITY
         wins = m & (p > best)
         owner[wins], best[wins] = j, p[wins]
     for j, m in enumerate(masks):

@@ -231,7 +231,10 @@ def write_labelled_sysid(folder: Path, results, described: dict, command: str, t
 
 def run_labelled(sequence, input_path, out: Path, config, spec, seed, overwrite, progress_factory, command,
                  notice, names, timings: dict, t0: float) -> dict:  # fmt: skip
-    """``pfseg run`` of several objects: the labelled track, each object smoothed and identified, into ``out``."""
+    """``pfseg run`` of several objects: the labelled track, each object smoothed and identified, into ``out``.
+
+    ``names`` is (the ``--labels`` file's names, its path), both None without one.
+    """
     from types import SimpleNamespace
 
     from .io.writers import atomic_output_dir
@@ -244,7 +247,8 @@ def run_labelled(sequence, input_path, out: Path, config, spec, seed, overwrite,
     stages = {}
     with atomic_output_dir(out, overwrite) as tmp:
         t = time.perf_counter()
-        lt = track_sequence(sequence, spec, config, seed, None, progress_factory, notice, names=names)
+        lt = track_sequence(sequence, spec, config, seed, None, progress_factory, notice, names=names[0])
+        lt.labels_file = None if names[1] is None else str(names[1])
         rt = write_labelled_track(_stage_folder(tmp, "track"), lt, input_path, command, {"read": 0.0}, t)
         timings["track"] = round(time.perf_counter() - t, 4)
         stages["track"] = {"method": rt["method"], "frames": len(rt["frames"]), "labels": rt["labels"],

@@ -414,7 +414,7 @@ def run(
         from .objects_io import run_labelled
 
         return run_labelled(sequence, input_path, out, config, spec, seed, overwrite, progress_factory,
-                            command, notice, names, timings, t0)  # fmt: skip
+                            command, notice, (names, labels), timings, t0)  # fmt: skip
     with atomic_output_dir(out, overwrite) as tmp:
 
         def track_stage(name, cfg):

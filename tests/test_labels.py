@@ -73,3 +73,13 @@ def test_label_dtype_and_folder_names():
     assert label_dtype([1, 255]) == np.uint8 and label_dtype([256]) == np.uint16
     assert Label(3, "left / right?", (0, 0, 0)).folder == "labels/3_left_right"
     assert Label(4, "***", (0, 0, 0)).folder == "labels/4_label"
+
+
+def test_names_with_apostrophes_hashes_and_a_byte_order_mark(tmp_path):
+    (tmp_path / "n.txt").write_text("\ufeff1 Ammon's horn\n2 area #4\n", encoding="utf-8")
+    assert read_label_names(tmp_path / "n.txt") == {1: ("Ammon's horn", None), 2: ("area #4", None)}
+    labels = [Label(1, "Ammon's horn", (1, 2, 3)), Label(2, 'area #4 "x"', (4, 5, 6))]
+    write_itksnap_labels(tmp_path / "l.txt", labels)
+    assert read_label_names(tmp_path / "l.txt") == {1: ("Ammon's horn", (1, 2, 3)), 2: ("area #4 'x'", (4, 5, 6))}
+    write_slicer_colours(tmp_path / "l.ctbl", labels)
+    assert read_label_names(tmp_path / "l.ctbl") == {1: ("Ammon_s_horn", (1, 2, 3)), 2: ("area_#4_x_", (4, 5, 6))}

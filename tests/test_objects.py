@@ -148,3 +148,25 @@ def test_bad_labels_file_exits_2(labelled, capsys):
     code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "--labels", tmp / "bad.txt",
                         "-o", tmp / "o"], capsys)  # fmt: skip
     assert code == 2 and "line 1" in err and not (tmp / "o").exists()
+
+
+def test_smoothed_objects_never_cut_a_key_outline():
+    from pfseg.objects import disjoint
+
+    a = np.zeros((2, 6, 6), bool)
+    a[:, 1:4, 1:4] = True
+    b = np.zeros_like(a)
+    b[:, 2:5, 2:5] = True
+    full = [np.where(m, 255, 0).astype(np.uint8) for m in (a, b)]
+    first, second = disjoint([a, b], full, key_frames=[[], [0]])
+    assert np.array_equal(second[0], b[0]) and not (first[0] & second[0]).any()  # b's key outline kept whole
+    assert np.array_equal(first[1], a[1]) and not (first[1] & second[1]).any()  # a tie elsewhere: the first
+
+
+def test_several_objects_reads_a_large_label_volume(tmp_path):
+    from pfseg.init import several_objects
+
+    vol = np.zeros((40, 128, 128), np.float32)
+    vol[3, 10:20, 10:20], vol[5, 40:50, 40:50] = 1, 2
+    write_volume(tmp_path / "l.nii.gz", vol)
+    assert several_objects(str(tmp_path / "l.nii.gz")) and not several_objects(str(tmp_path / "l.nii.gz"), "union")
