@@ -197,21 +197,16 @@ def sysid_labelled(source: Path, out: Path, options: dict, segments: int, overwr
     """``pfseg sysid`` of a labelled output: one result per object in its sub-folder, a summary in sysid.json."""
     from .io.outputs import read_mask_folder
     from .io.writers import atomic_output_dir
+    from .pipeline import identify_masks
 
     t0 = time.perf_counter()
     _, labels = read_labels(source)
     results = []
     for lab in labels:
         masks, described = read_mask_folder(source / lab.folder)
-        results.append((lab, identify_object(masks, described, command, segments=segments, **options)))
+        results.append((lab, identify_masks(masks, described, command, segments=segments, **options)))
     with atomic_output_dir(out, overwrite) as tmp:
         return write_labelled_sysid(tmp, results, {"path": str(source), "kind": "labelled output"}, command, t0)
-
-
-def identify_object(masks, described, command, **options) -> dict:
-    from .pipeline import identify_masks
-
-    return identify_masks(masks, described, command, **options)
 
 
 def write_labelled_sysid(folder: Path, results, described: dict, command: str, t0: float) -> dict:

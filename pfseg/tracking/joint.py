@@ -74,8 +74,8 @@ def run_joint(trackers, frames, keys: list, coupling: str = "outside", band: flo
             if target not in cached:
                 cached[target] = np.asarray(frames[target])
             image = cached[target]
-            own = _latest(run, target, source)
             if coupling == "outside" and len(runs) > 1:
+                own = _latest(run, target, source)
                 others = _others(runs, tenures, j, target)
                 # what this object held in its last estimate stays its own to keep or lose by the image: a
                 # neighbour that leaked into it must not push it out
