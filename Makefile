@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination bench-objects docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -57,6 +57,12 @@ bench-illumination: $(VENV)/.installed-test
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md
+
+# the smoother with and without its moves, held-out seeds: 20 of the outlier kind, 5 of every other, real anatomy
+bench-smooth: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.smoothing --split heldout \
+		--kinds c,a:1000-1004,b:1000-1004,d:1000-1004,e:1000-1004,f:1000-1004,g:1000-1004,h:1000-1004,i:1000-1004,real \
+		--markdown benchmarks/smoothing.md --json benchmarks/smoothing.json
 
 # several objects in one run against each tracked alone, real anatomy (docs/benchmarks.md)
 bench-objects: $(VENV)/.installed-test

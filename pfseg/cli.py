@@ -127,7 +127,7 @@ def track(
     "-R",
     type=click.IntRange(1, 100000),
     default=None,
-    help="Smoothed trajectories per run (overrides smoother.trajectories, default 100).",
+    help="Smoothed trajectories per run (overrides smoother.trajectories, default 32).",
 )
 @click.option(
     "--method",
@@ -135,10 +135,17 @@ def track(
     default=None,
     help="Backward sampler (overrides smoother.method, default ffbsi).",
 )
+@click.option(
+    "--moves",
+    type=click.IntRange(0, 100),
+    default=None,
+    help="Sweeps of Metropolis-Hastings moves after backward simulation (overrides smoother.moves, default 2; "
+    "0 = backward simulation alone).",
+)
 @click.option("--seed", type=click.IntRange(0), default=None, help="Seed of the smoother's draws (default 0).")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")
 @run_options
-def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
+def smooth(track_out, out, trajectories, method, moves, seed, overwrite, quiet):
     """Smooth a track offline: later frames correct earlier ones (outlier frames, hesitations between modes).
 
     TRACK_OUT is a folder `pfseg track` wrote with a particle method; its
@@ -160,6 +167,7 @@ def smooth(track_out, out, trajectories, method, seed, overwrite, quiet):
         trajectories=trajectories,
         seed=seed,
         method=method,
+        moves=moves,
         overwrite=overwrite,
         command=command_line(),
     )

@@ -141,7 +141,7 @@ def write_labelled_track(folder: Path, lt: LabelledTrack, input_path, command: s
 def smooth_labelled(track_out: Path, out: Path, overrides: dict, overwrite: bool, command: str) -> dict:
     """``pfseg smooth`` of a labelled track: each object smoothed, the smoothed masks kept disjoint."""
     from .io.writers import atomic_output_dir
-    from .pipeline import load_track_output
+    from .stages import load_track_output
 
     t0 = time.perf_counter()
     report, labels = read_labels(track_out)
@@ -159,7 +159,7 @@ def write_labelled_smooth(folder, labels, loaded, smoothed, config, track_report
                           timings, t0) -> dict:  # fmt: skip
     """Each object's smooth output in its sub-folder and the combined outputs; the report.
 
-    ``loaded`` holds each object's track (:class:`~pfseg.pipeline.TrackOutput`, or anything with its
+    ``loaded`` holds each object's track (:class:`~pfseg.stages.TrackOutput`, or anything with its
     ``report``, ``sequence``, ``masks`` and ``key_frames``).
     """
     from .pipeline import _finish, _page, write_smooth

@@ -4,19 +4,17 @@
 stages of :mod:`pfseg.stages` and write what they return into a temporary
 folder renamed at the end.  ``run`` hands frames, config, particles and
 masks from stage to stage as objects; ``smooth`` and ``sysid`` on a folder
-rebuild their inputs from the files first (:func:`load_track_output`,
+rebuild their inputs from the files first (:func:`pfseg.stages.load_track_output`,
 :func:`read_mask_folder`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from .config import Config, config_from_dict, config_to_dict, updated
+from .config import Config, config_to_dict, updated
 from .errors import PfsegError
 from .init import several_objects
 from .io.html_report import PageInputs, write_html_report
@@ -40,8 +38,8 @@ from .reports import (
     track_report,
     track_summary,
 )
-from .smc import ParticleHistory
-from .stages import Smoothed, Tracked, smooth_tracked, track_sequence
+from .stages import Smoothed, Tracked, load_track_output, smooth_tracked, track_sequence
+from .tracking.frame_terms import rebuildable
 
 # pfseg run: the K a second pass uses is what sysid measured, within these bounds
 AUTO_K_RANGE = (3, 256)
@@ -189,43 +187,6 @@ def track(
         return write_track(tmp, tracked, input_path, command, timings, t0)
 
 
-@dataclass
-class TrackOutput:
-    """What ``pfseg smooth`` needs of a track output folder, read back from its files."""
-
-    report: dict
-    history: ParticleHistory
-    config: Config
-    sequence: Sequence
-    masks: np.ndarray
-    key_frames: list
-
-
-def load_track_output(track_out: Path) -> TrackOutput:
-    """The report, particles, config, input frames and masks of a ``pfseg track`` output, or a PfsegError."""
-    from .io.outputs import read_track_report, tracked_masks
-
-    report, history = read_track_report(track_out)
-    config = config_from_dict(report.get("config"))
-    recorded = report.get("input") or {}
-    source = recorded.get("absolute_path") or recorded.get("path")
-    if not source or not Path(source).exists():
-        raise PfsegError(
-            f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
-            "put them back where they were tracked from"
-        )
-    sequence = read_input(source, config)
-    shape = list(sequence.frames.shape[1:])
-    if shape != list(recorded.get("frame_shape", shape)) or len(sequence) != recorded.get("n_frames", len(sequence)):
-        raise PfsegError(
-            f"the input {source!r} changed since it was tracked ({len(sequence)} frames of {shape}, "
-            f"tracked {recorded.get('n_frames')} of {recorded.get('frame_shape')}); track it again"
-        )
-    masks = tracked_masks(track_out, len(sequence), sequence.frames.shape[1:])
-    keys = [int(k) for k in (report.get("init") or {}).get("key_frames", [])]
-    return TrackOutput(report, history, config, sequence, masks, keys)
-
-
 def write_smooth(folder: Path, smoothed: Smoothed, config: Config, sequence, keys, report: dict, title: str,
                  timings: dict, t0: float, tracked: tuple) -> dict:  # fmt: skip
     """A smooth's outputs (as a track's, without particles) and ``report`` in ``folder``; returns the report.
@@ -253,14 +214,15 @@ def smooth(
     method: str | None = None,
     overwrite: bool = False,
     command: str = "",
+    moves: int | None = None,
 ) -> dict:
     """Smooth what ``pfseg track`` wrote to ``track_out`` and write the same output layout to ``out``.
 
     The forward particles, weights and transition model come from
     ``track_out/particles.npz``; the frames are read again from the input
     the track recorded (for the overview and the mask volume's geometry).
-    ``trajectories``, ``seed`` and ``method`` override the ``smoother``
-    section of the track's resolved config.
+    ``trajectories``, ``seed``, ``method`` and ``moves`` override the
+    ``smoother`` section of the track's resolved config.
 
     Returns
     -------
@@ -274,13 +236,15 @@ def smooth(
     from .objects_io import is_labelled, smooth_labelled
 
     if is_labelled(track_out):  # several objects: each smoothed, kept disjoint
-        overrides = {"trajectories": trajectories, "seed": seed, "method": method}
+        overrides = {"trajectories": trajectories, "seed": seed, "method": method, "moves": moves}
         return smooth_labelled(track_out, out, overrides, overwrite, command)
     t0 = time.perf_counter()
     loaded = load_track_output(track_out)
-    config = updated(loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method)
+    config = updated(loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method, moves=moves)
     timings = {"read": time.perf_counter() - t0}
-    smoothed = smooth_tracked(loaded.history, loaded.masks, loaded.key_frames, config.smoother)
+    smoothed = smooth_tracked(
+        loaded.history, loaded.masks, loaded.key_frames, config.smoother, loaded.sequence.frames, config
+    )
     source = Path(str(loaded.sequence.path)).name
     report = smooth_report(
         smoothed, config, loaded.sequence, loaded.report.get("init"), loaded.report["method"],
@@ -364,6 +328,11 @@ def _check_run(config: Config, spec) -> None:
         )
     if pc.sysid and pc.sysid_source == "smooth" and not pc.smooth:
         raise PfsegError("pipeline.sysid_source: smooth needs pipeline.smooth: true (or set sysid_source: track)")
+    if pc.smooth and config.smoother.moves > 0 and rebuildable(config) is not None:
+        raise PfsegError(
+            f"smoother.moves re-evaluates the image, which it cannot under {rebuildable(config)}; "
+            "set smoother.moves: 0 (or pipeline.smooth: false)"
+        )
     if config.tracker.K == "auto" and (config.tracker.method != "deform_pfmt" or not pc.sysid):
         raise PfsegError("tracker.K: auto needs tracker.method: deform_pfmt and pipeline.sysid: true")
 
@@ -485,7 +454,8 @@ def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timed):
 def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, command: str, rt: dict):
     """pfseg run's smooth stage from the track in memory (``rt`` its report); (Smoothed, the smooth's report)."""
     t0 = time.perf_counter()
-    smoothed = smooth_tracked(tracked.history, tracked.masks, tracked.init["key_frames"], config.smoother)
+    keys = tracked.init["key_frames"]
+    smoothed = smooth_tracked(tracked.history, tracked.masks, keys, config.smoother, tracked.sequence.frames, config)
     smoothed_from = str((out / "track").resolve())
     report = smooth_report(smoothed, config, tracked.sequence, tracked.init, tracked.method, smoothed_from, command)
     title = f"pfseg smooth ({config.smoother.method}): {Path(str(tracked.sequence.path)).name}"

@@ -133,11 +133,24 @@ def smooth_report(
         "config": config_to_dict(config),
         "seed": smoothed.smoother.seed,
         "method": method,
-        "smoother": {"method": smoothed.smoother.method, "trajectories": smoothed.smoother.trajectories},
-        "warnings": [w for w in [lost_frames_note(smoothed.masks)] if w],
+        "smoother": {
+            "method": smoothed.smoother.method,
+            "trajectories": smoothed.smoother.trajectories,
+            "moves": smoothed.moves,
+        },
+        "warnings": [w for w in [lost_frames_note(smoothed.masks), _unmoved_note(smoothed)] if w],
         "frames": smoothed.frames,
         "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
     }
+
+
+def _unmoved_note(smoothed: Smoothed) -> str | None:
+    if smoothed.smoother.moves > 0 and smoothed.moves is None:
+        return (
+            f"smoother.moves: {smoothed.smoother.moves} was not applied: several objects in one run are smoothed "
+            "by backward simulation alone (their trackers saw each other's outlines painted into the frames)"
+        )
+    return None
 
 
 def sysid_report(result: dict, described: dict, command: str) -> dict:
@@ -152,6 +165,7 @@ def smooth_summary(smoothed: Smoothed) -> dict:
     return {
         "method": smoothed.smoother.method,
         "trajectories": smoothed.smoother.trajectories,
+        "moves": smoothed.moves,
         "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
         "frames_changed": smoothed.changed,
         "outputs": "smooth/",

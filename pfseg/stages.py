@@ -12,10 +12,11 @@ import contextlib
 import time
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 
-from .config import Config, SmootherConfig
+from .config import Config, SmootherConfig, config_from_dict
 from .errors import PfsegError
 from .init import initial_objects
 from .io.readers import Sequence
@@ -24,7 +25,7 @@ from .memory import release_freed, use_one_arena
 from .metrics import dice
 from .smc import ParticleHistory
 from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
-from .tracking.base import warm_run
+from .tracking.base import warm_frames, warm_run
 
 # a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
 CHANGED_DICE = 0.95
@@ -69,6 +70,7 @@ class Smoothed:
     frames: list[dict]
     smoother: SmootherConfig
     timings: dict = field(default_factory=dict)
+    moves: dict | None = None  # sweeps, proposals and acceptance of the moves; None when there were none
 
     @property
     def mean_dice(self) -> float:
@@ -175,7 +177,9 @@ def frame_progress(bar):
     return each_frame
 
 
-def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig) -> Smoothed:
+def smooth_tracked(
+    history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig, frames=None, config=None
+) -> Smoothed:
     """Smooth a track: ``smoother.trajectories`` backward trajectories per run, drawn with ``smoother.method``.
 
     Parameters
@@ -187,6 +191,11 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
         compared with the smoothed masks).
     key_frames : iterable of int
     smoother : SmootherConfig
+    frames : (T, M, N) ndarray, optional
+        The frames the track was made from, with ``config`` its config:
+        needed for ``smoother.moves`` > 0, which re-evaluate the image.
+        Without them the trajectories are not moved.
+    config : Config, optional
 
     Returns
     -------
@@ -196,14 +205,19 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
 
     tracked_masks = np.asarray(tracked_masks, dtype=bool)
     t0 = time.perf_counter()
+    key_masks = {int(k): tracked_masks[int(k)] for k in key_frames}
+    moves = None
+    if smoother.moves > 0 and frames is not None and config is not None:
+        moves = smoothing_moves(config, smoother.moves, frames, key_masks, tracked_masks, history)
     try:
         result = smooth_history(
             history,
             tracked_masks.shape[1:],
-            {int(k): tracked_masks[int(k)] for k in key_frames},
+            key_masks,
             trajectories=smoother.trajectories,
             method=smoother.method,
             rng=np.random.default_rng(smoother.seed),
+            moves=moves,
         )
     except ValueError as exc:  # a history without a transition model, or one this pfseg cannot read
         raise PfsegError(f"cannot smooth this track: {exc}") from None
@@ -218,9 +232,30 @@ def smooth_tracked(history: ParticleHistory, tracked_masks, key_frames, smoother
                 "tracked_area_px": int(a.sum()),
                 "dice_tracked_vs_smoothed": round(float(dice(a, b)), 6),
                 "distinct_particles": info["distinct"] if info else 0,
+                "moved_trajectories": info.get("moved", 0) if info else 0,
             }
         )
-    return Smoothed(result.masks, result.probability, frames, smoother, {"smooth": time.perf_counter() - t0})
+    summary = None
+    if result.moves is not None:
+        m = result.moves
+        summary = {"sweeps": moves.sweeps, "proposals": m.proposals, "acceptance": round(m.acceptance, 4)}
+    timings = {"smooth": time.perf_counter() - t0}
+    return Smoothed(result.masks, result.probability, frames, smoother, timings, summary)
+
+
+def smoothing_moves(config: Config, sweeps: int, frames, key_masks: dict, tracked_masks, history: ParticleHistory):
+    """What the smoother's moves need (:class:`pfseg.smoothing.Moves`), or a PfsegError naming what to change."""
+    from .smoothing import Moves
+    from .tracking.frame_terms import ImageTerms, mode_tracking, rebuildable, speck_area
+
+    reason = rebuildable(config)
+    if reason is not None:
+        raise PfsegError(
+            f"smoother.moves re-evaluates the image, which it cannot under {reason}; set smoother.moves: 0"
+        )
+    mt = mode_tracking(config, bool((history.model or {}).get("mode_tracking", True)))
+    terms = ImageTerms(config, frames, key_masks, tracked_masks)
+    return Moves(sweeps, terms, mt, {k: speck_area(m) for k, m in key_masks.items()})
 
 
 # the warm-up track is smoothed with this many trajectories: enough to run every kernel of the smoother
@@ -243,6 +278,45 @@ def compile_kernels(config: Config) -> dict:
     t0 = time.perf_counter()
     result, history = warm_run(TRACKERS["deform_pfmt"], config)
     assert history is not None  # a particle tracker keeps its particles
-    smooth_tracked(history, result.masks, {0}, replace(config.smoother, trajectories=_WARM_TRAJECTORIES))
+    smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES)
+    smooth_tracked(history, result.masks, {0}, smoother, warm_frames()[0], config)
     seconds["smoother"] = time.perf_counter() - t0  # with the tiny track it smooths
     return seconds
+
+
+@dataclass
+class TrackOutput:
+    """What ``pfseg smooth`` needs of a track output folder, read back from its files."""
+
+    report: dict
+    history: ParticleHistory
+    config: Config
+    sequence: Sequence
+    masks: np.ndarray
+    key_frames: list
+
+
+def load_track_output(track_out: Path) -> TrackOutput:
+    """The report, particles, config, input frames and masks of a ``pfseg track`` output, or a PfsegError."""
+    from .io.outputs import read_track_report, tracked_masks
+    from .pipeline import read_input
+
+    report, history = read_track_report(track_out)
+    config = config_from_dict(report.get("config"))
+    recorded = report.get("input") or {}
+    source = recorded.get("absolute_path") or recorded.get("path")
+    if not source or not Path(source).exists():
+        raise PfsegError(
+            f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
+            "put them back where they were tracked from"
+        )
+    sequence = read_input(source, config)
+    shape = list(sequence.frames.shape[1:])
+    if shape != list(recorded.get("frame_shape", shape)) or len(sequence) != recorded.get("n_frames", len(sequence)):
+        raise PfsegError(
+            f"the input {source!r} changed since it was tracked ({len(sequence)} frames of {shape}, "
+            f"tracked {recorded.get('n_frames')} of {recorded.get('frame_shape')}); track it again"
+        )
+    masks = tracked_masks(track_out, len(sequence), sequence.frames.shape[1:])
+    keys = [int(k) for k in (report.get("init") or {}).get("key_frames", [])]
+    return TrackOutput(report, history, config, sequence, masks, keys)

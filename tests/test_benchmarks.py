@@ -6,6 +6,7 @@ import pytest
 from benchmarks.generators import COMMON, KINDS
 from benchmarks.kinds import GENERATORS, make_sequence
 from benchmarks.robust import case_row, parse_seeds, suspect_quality
+from benchmarks.smoothing import summary
 
 
 @pytest.mark.parametrize("kind", list(GENERATORS))
@@ -88,3 +89,22 @@ def test_labelled_cases_hold_every_object_with_its_own_key_slice():
     text = table(rows, ["ventricles_lr_axial"], [0, 1])
     assert "| ventricles_lr_axial | lateral_ventricle_left | 0.8500 (0.8000) |" in text and "| 1.00x |" in text
     assert set(CASES) >= {"ventricles_lr_axial", "basal_ganglia_l_axial"}
+
+
+def test_smoothing_summary_counts_outlier_frames_apart_and_leaves_key_frames_out():
+    """Kind c's outlier frames (and each kind of them) are summarised apart; key frames never count."""
+    row = {
+        "case": "c1000",
+        "keys": [0],
+        "track_s": 2.0,
+        "smooth_s_0": 0.5,
+        "smooth_s_2": 3.0,
+        "outliers": [None, "blob", None, "hole"],
+        "dice": {"track": [1.0, 0.8, 0.9, 0.7], "moves_0": [1.0, 0.8, 0.9, 0.72], "moves_2": [1.0, 0.9, 0.88, 0.8]},
+    }
+    s = summary([row], [0, 2])
+    assert s["c"]["track"] == pytest.approx(0.8) and s["c"]["moves_2"] == pytest.approx((0.9 + 0.88 + 0.8) / 3)
+    assert s["c: outlier frames"]["moves_2"] == pytest.approx(0.85)
+    assert s["c: outlier frames"]["worst_moves_2"] == pytest.approx(0.85 - 0.75)
+    assert s["c: blob frames"]["track"] == pytest.approx(0.8) and "c: noise frames" not in s
+    assert s["c"]["ratio_2"] == pytest.approx(1.5)

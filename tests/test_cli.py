@@ -498,7 +498,10 @@ def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, 
     assert "smoothed 6 frames" in out and "mean Dice tracked vs smoothed" in out
     masks, report, _ = check_outputs(tmp_path / "s", 6)
     assert (tmp_path / "s" / "mask.nii.gz").is_file() and len(list((tmp_path / "s" / "probability").glob("*.png"))) == 6
-    assert report["stage"] == "smooth" and report["smoother"] == {"method": "ffbsi", "trajectories": 20}
+    assert report["stage"] == "smooth" and report["smoother"]["method"] == "ffbsi"
+    assert report["smoother"]["trajectories"] == 20 and report["smoother"]["moves"]["sweeps"] == 2
+    assert 0 < report["smoother"]["moves"]["acceptance"] <= 1 and report["smoother"]["moves"]["proposals"] > 0
+    assert all("moved_trajectories" in f for f in report["frames"])
     assert report["config"]["smoother"]["seed"] == 3
     assert all(0.0 <= f["dice_tracked_vs_smoothed"] <= 1.0 for f in report["frames"])
     assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > 0.9
@@ -510,6 +513,12 @@ def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, 
             ["smooth", tmp_path / "t", "-o", tmp_path / method, "-R", "10", "--method", method, "-q"], capsys
         )
         assert code == 0, err
+    # --moves 0: backward simulation alone, and the report says there were no moves
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "m0", "-R", "20", "--moves", "0", "-q"], capsys)
+    assert code == 0, err
+    unmoved = json.loads((tmp_path / "m0" / "report.json").read_text(encoding="utf-8"))
+    assert unmoved["smoother"]["moves"] is None and unmoved["config"]["smoother"]["moves"] == 0
+    assert not any(f["moved_trajectories"] for f in unmoved["frames"])
 
 
 def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
@@ -542,6 +551,8 @@ def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
         assert code == 2 and err.startswith("error: ") and message in err and len(err.strip().splitlines()) == 1, err
     code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "x", "--trajectories", "0"], capsys)
     assert code == 2 and "--trajectories" in err
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "x", "--moves", "-1"], capsys)
+    assert code == 2 and "--moves" in err
     # a smooth output is not a track output
     code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "-R", "5", "-q"], capsys)
     assert code == 0, err

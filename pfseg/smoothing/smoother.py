@@ -17,17 +17,36 @@ import numpy as np
 
 from ..levelset import area_preserving, band_sdf_from_polygons
 from ..smc import BACKWARD, ParticleHistory
+from ..smc.rejuvenation import MoveStats, rejuvenate
 from ..tracking.dynamics import GaussMarkovModel
+from ..tracking.frame_terms import ImageTerms
+from ..tracking.particle_work import ModeTracking
+from .moves import ContourMoveKernel, filter_candidates
 from .transition import FrameContours, transition_matrix
 
 
 @dataclass
 class SmoothResult:
-    """Smoothed masks (T, M, N) bool, probabilities (T, M, N) uint8, and per frame what the draws held."""
+    """Smoothed masks (T, M, N) bool, probabilities (T, M, N) uint8, per frame what the draws held, the moves' stats."""
 
     masks: np.ndarray
     probability: np.ndarray
     frames: list
+    moves: MoveStats | None = None
+
+
+@dataclass(frozen=True)
+class Moves:
+    """What the Metropolis-Hastings moves after backward simulation need (:mod:`.moves`).
+
+    ``sweeps`` passes over every run; ``terms`` the frames' image terms;
+    ``mt`` the filter's mode tracking; ``speck_area`` per key frame.
+    """
+
+    sweeps: int
+    terms: ImageTerms
+    mt: ModeTracking
+    speck_area: dict
 
 
 def chains(history: ParticleHistory) -> list:
@@ -97,7 +116,7 @@ def smoothed_estimate(polygons_of, draws, shape, reach):
 
 
 def smooth_history(
-    history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi", rng=None
+    history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi", rng=None, moves=None
 ) -> SmoothResult:
     """R smoothed trajectories along every run of a track, and the smoothed masks they give.
 
@@ -114,6 +133,9 @@ def smooth_history(
     method : str
         One of :data:`pfseg.smc.BACKWARD`.
     rng : numpy.random.Generator
+    moves : Moves, optional
+        Metropolis-Hastings moves of the drawn trajectories after backward
+        simulation (:mod:`.moves`); None or 0 sweeps: none.
 
     Returns
     -------
@@ -129,7 +151,7 @@ def smooth_history(
     masks = np.zeros((T, *shape), dtype=bool)
     probability = np.zeros((T, *shape), dtype=np.uint8)
     report = [None] * T
-    reach = model.reach
+    stats = MoveStats() if moves is not None and moves.sweeps > 0 else None
     for run in chains(history):
         key = run[0]
         masks[key] = key_masks[key]
@@ -148,8 +170,18 @@ def smooth_history(
             log_bound=lambda t, key=key: model.log_bound(key),
             ancestors=ancestors,
         )
+        pools = [filter_candidates(c) for c in contours]
+        if stats is not None:
+            kernel = ContourMoveKernel(run, model, moves.terms, moves.mt, moves.speck_area[key], shape)
+            paths, run_stats = rejuvenate(paths, pools, kernel, rng, moves.sweeps, fixed=[0])
+            stats.proposals += run_stats.proposals
+            stats.tried += run_stats.tried
+            stats.accepted += run_stats.accepted
         for step, t in enumerate(run[1:], start=1):
             draws = paths[step]
-            masks[t], probability[t] = smoothed_estimate(lambda i, c=contours[step]: c.polygons[i], draws, shape, reach)
+            pool = pools[step]
+            masks[t], probability[t] = smoothed_estimate(lambda i, p=pool: p[i].polygons, draws, shape, model.reach)
             report[t] = {"index": t, "key": False, "distinct": int(len(np.unique(draws)))}
-    return SmoothResult(masks=masks, probability=probability, frames=report)
+            if stats is not None:
+                report[t]["moved"] = int(sum(pool[i].made != "filter" for i in draws))
+    return SmoothResult(masks=masks, probability=probability, frames=report, moves=stats)

@@ -102,12 +102,35 @@ def prepared_contour(polygons) -> PreparedContour:
 
 
 class FrameContours:
-    """Every particle of one stored frame, prepared once for the transition density."""
+    """Contours of one frame (every stored particle, or any list of them), prepared once for the transition density.
+
+    Build it from a stored frame (``FrameContours(frame)``) or from each
+    contour's polygons and basis state (:meth:`of`).
+    """
 
     def __init__(self, frame: FrameParticles):
         n = len(frame.offsets) - 1
-        self.polygons = [frame.polygons(i) for i in range(n)]
-        prepared = [prepared_contour(p) for p in self.polygons]
+        self._prepare(int(frame.index), [frame.polygons(i) for i in range(n)], frame.states, frame.log_weights)
+
+    @classmethod
+    def of(cls, index: int, polygons: list, states, log_weights=None, prepared=None) -> FrameContours:
+        """Contours of frame ``index``: ``polygons[i]`` is contour i's list of (P, 2) polygons, ``states`` (n, d).
+
+        ``prepared`` may hold each contour's :func:`prepared_contour`, made once by the caller.
+        """
+        self = cls.__new__(cls)
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        if len(states) != len(polygons):
+            raise ValueError(f"expected one state per contour, got {len(states)} states for {len(polygons)} contours")
+        lw = np.zeros(len(polygons)) if log_weights is None else log_weights
+        self._prepare(int(index), list(polygons), states, lw, prepared)
+        return self
+
+    def _prepare(self, index, polygons, states, log_weights, prepared=None):
+        n = len(polygons)
+        self.polygons = polygons
+        prepared = [prepared_contour(p) for p in self.polygons] if prepared is None else list(prepared)
+        self.prepared = prepared
         self.n = n
         self.points = np.vstack([p.points for p in prepared])
         self.normals = np.vstack([p.normals for p in prepared])
@@ -118,15 +141,23 @@ class FrameContours:
         self.following = np.concatenate([p.following + o for p, o in zip(prepared, self.offsets[:-1])]).astype(np.int64)
         self.areas = np.array([p.area for p in prepared])
         self.centres = np.array([p.centre for p in prepared])
-        self.index = int(frame.index)
-        self.states = np.asarray(frame.states, dtype=float)
-        self.log_weights = np.asarray(frame.log_weights, dtype=float)
+        self.index = index
+        self.states = np.asarray(states, dtype=float)
+        self.log_weights = np.asarray(log_weights, dtype=float)
 
     def distance_maps(self, margin):
         """Unsigned distance to each particle's contour, capped, on one window around all of them.
 
-        Returns (maps (N, H, W), origin (row, column)).
+        Returns (maps (N, H, W), origin (row, column)); kept for the last ``margin`` asked for.
         """
+        cached = getattr(self, "_maps", None)
+        if cached is not None and cached[0] == margin:
+            return cached[1]
+        out = self._distance_maps(margin)
+        self._maps = (margin, out)
+        return out
+
+    def _distance_maps(self, margin):
         if len(self.points) == 0:
             return np.full((self.n, 1, 1), DISTANCE_CAP), np.zeros(2)
         lo = np.floor(self.points.min(axis=0) - margin)

@@ -275,12 +275,17 @@ def warm_up(tracker_cls, config: Config, notice=None) -> float:
     return time.perf_counter() - t0
 
 
+def warm_frames():
+    """The tiny two-frame sequence warm-ups track: frames (2, 40, 40) and the first frame's disk."""
+    rr, cc = np.mgrid[:40, :40]
+    disk = (rr - 20) ** 2 + (cc - 19) ** 2 < 64
+    return np.stack([0.3 + 0.4 * disk, 0.3 + 0.4 * np.roll(disk, 1, axis=1)]), disk
+
+
 def warm_run(tracker_cls, config: Config):
     """(TrackResult, particle history or None) of ``tracker_cls`` with 2 particles on a tiny two-frame disk."""
     small = replace(config, tracker=replace(config.tracker, n_particles=2, workers=1))
-    rr, cc = np.mgrid[:40, :40]
-    disk = (rr - 20) ** 2 + (cc - 19) ** 2 < 64
-    frames = np.stack([0.3 + 0.4 * disk, 0.3 + 0.4 * np.roll(disk, 1, axis=1)])
+    frames, disk = warm_frames()
     tracker = tracker_cls(small, np.random.default_rng(0))
     try:
         result = run_schedule(tracker, frames, {0: disk})

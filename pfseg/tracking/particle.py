@@ -62,6 +62,7 @@ from .filter_state import (
     key_flow,
     step_result,
 )
+from .frame_terms import mode_tracking
 from .illumination import Illumination, illuminated
 from .motion import MAX_AREA_CHANGE, Persistence
 from .particle_fields import carried, check_sampled, key_particle_fields, particle_work
@@ -220,11 +221,7 @@ class ParticleTracker(Tracker):
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
     def _mode_tracking(self) -> ModeTracking:
-        tc, ls = self.config.tracker, self.config.levelset
-        return ModeTracking(
-            self.mode_tracking, tc.mt_iterations, tc.residual_var, tc.shape_weight, self.reach,
-            ls.band_width, ls.dt, ls.reinit_every, ls.scheme,
-        )  # fmt: skip
+        return mode_tracking(self.config, self.mode_tracking)
 
     def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
         """css: the posterior's modes as the next proposal (:func:`~pfseg.tracking.css_proposal.posterior_mixture`)."""
