@@ -5,7 +5,8 @@ tracker:
   K: auto
 smoother:
   method: ffbsi
-  trajectories: 100
+  trajectories: 32
+  moves: 2
 pipeline:
   smooth: true
   sysid: true

@@ -139,6 +139,11 @@ def _halfway(previous, following, box, reach, full):
     )
 
 
+def _extent(points) -> float:
+    """The larger side of the points' bounding box (pixels); 0 for none."""
+    return float(np.ptp(points, axis=0).max()) if len(points) else 0.0
+
+
 def _gap(p, q):
     """The largest difference between the bounding boxes of two point sets (pixels); 0 if either is empty."""
     if not len(p) or not len(q):
@@ -165,7 +170,9 @@ class ContourProposal:
 
     def sample(self, rng):
         v = self.mean + self.std * rng.normal(size=self.mean.shape)
-        between = self.following is not None and rng.uniform() >= CARRY_SHARE
+        # halfway needs two regions; from an empty neighbour the contour is carried (or stays empty)
+        both = self.following is not None and len(self.previous.points) and len(self.following.points)
+        between = bool(both) and rng.uniform() >= CARRY_SHARE
         return self.kernel.proposed(self.t, self.previous, self.following, v, between)
 
     def log_density(self, states):
@@ -203,7 +210,7 @@ class ContourMoveKernel:
         """The contour a proposed state ``v`` gives: carried from ``previous`` or between the neighbours, mode-tracked."""
         mt, basis = self.mt, self.model.basis
         around = [previous] if following is None else [previous, following]
-        extent = max(float(np.ptp(c.points, axis=0).max(initial=0.0)) for c in around)
+        extent = max(_extent(c.points) for c in around)
         evolved = 2.0 * mt.iterations * mt.dt if mt.enabled else 0.0
         margin = mt.reach + basis.max_displacement(v[None], extent) + evolved + 2.0
         box = _box(around, margin, self.shape)
@@ -243,7 +250,7 @@ class ContourMoveKernel:
         for s in states:
             if s.energy is None:  # on a box around it, measured so that every candidate of the frame compares
                 terms = self.terms.frame(index, self.run[t - 1], self.key) if terms is None else terms
-                extent = float(np.ptp(s.points, axis=0).max(initial=0.0))
+                extent = _extent(s.points)
                 box = _box([s], self.mt.reach + 2.0 + COST_MARGIN * extent, self.shape)
                 s.energy = terms.cost(_sdf(s, box, self.mt.reach), box)
         energies = np.array([s.energy for s in states])

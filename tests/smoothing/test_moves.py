@@ -137,3 +137,22 @@ def test_the_proposals_state_is_the_dynamics_conditional_given_both_neighbours(o
     last = ContourProposal(kernel, 9, prev, None)
     assert {last.sample(rng).made for _ in range(5)} == {"carried"}
     assert speck_area(truth[0]) >= 3.0
+
+
+def test_an_empty_neighbour_or_state_is_carried_and_weighed(outlier_track):
+    """A region gone (an object that shrank away) is a neighbour and a state like any other."""
+    config, frames, truth, result, history = outlier_track
+    from pfseg.tracking.dynamics import GaussMarkovModel
+
+    model = GaussMarkovModel.from_dict(history.model)
+    terms = ImageTerms(config, frames, {0: truth[0]}, result.masks)
+    kernel = ContourMoveKernel(list(range(10)), model, terms, mode_tracking(config, True), 3.0, frames.shape[1:])
+    empty = Candidate([], np.zeros(model.dim))
+    full = Candidate(polygons_of(truth[4]), np.zeros(model.dim))
+    rng = np.random.default_rng(1)
+    for previous, following in ((empty, full), (full, empty), (empty, empty)):
+        q = ContourProposal(kernel, 3, previous, following)
+        made = [q.sample(rng) for _ in range(4)]
+        assert {c.made for c in made} == {"carried"}
+        log_p = kernel.log_target(3, [full, *made], previous, following)
+        assert log_p.shape == (5,) and not np.isnan(log_p).any()
