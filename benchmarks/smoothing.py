@@ -1,12 +1,13 @@
 """Smoothing benchmark: what ``pfseg smooth`` adds to a track, with and without the Metropolis-Hastings moves.
 
     python -m benchmarks.smoothing [--split dev|heldout] [--kinds c,a:1000-1004,...,real] [--seeds 1000-1019]
-                                   [--sweeps 0,2] [--markdown FILE] [--json FILE]
+                                   [--sweeps 0,2] [--trajectories 32] [--markdown FILE] [--json FILE]
 
 Each case (a robust-benchmark sequence, ``benchmarks/robust.py``, or a real
 structure) is tracked once with pfseg's defaults (``deform_pfmt``), then
 smoothed from that one track with ``smoother.moves`` = each of ``--sweeps``
-(0 is backward simulation alone), every other setting the default.
+(0 is backward simulation alone) and ``--trajectories`` draws (32), every
+other setting the default.
 ``--kinds`` takes ``KIND`` (the ``--seeds``, by default the split's) or
 ``KIND:SEEDS`` (e.g. ``a:1000-1004``: fewer seeds for the kinds whose
 question is only whether smoothing costs anything).
@@ -32,9 +33,12 @@ from .kinds import make_sequence
 from .robust import SPLITS, parse_seeds
 
 DEFAULT_KINDS = "c"
+# R of every smoothing: with moves 32 draws match 100 on development outlier sequences at a third of the cost,
+# and without them 32 match 100 too (0.9661 against 0.9662, seeds 0, 1, 3, 4 of kind c)
+TRAJECTORIES = 32
 
 
-def run_case(case, sweeps):
+def run_case(case, sweeps, trajectories):
     """One case: the track's and each smoothing's per-frame Dice, and their seconds."""
     from pfseg.config import load_config
     from pfseg.stages import smooth_tracked
@@ -51,7 +55,7 @@ def run_case(case, sweeps):
     row = {"case": case, "track_s": time.perf_counter() - t0, "keys": sorted(int(k) for k in keys)}
     row["dice"] = {"track": per_frame(result.masks, truth).round(4).tolist()}
     for n in sweeps:
-        smoother = replace(config.smoother, moves=n)
+        smoother = replace(config.smoother, moves=n, trajectories=trajectories)
         t1 = time.perf_counter()
         smoothed = smooth_tracked(tracker.history, result.masks, keys, smoother, frames, config)
         row[f"smooth_s_{n}"] = time.perf_counter() - t1
@@ -126,6 +130,7 @@ def main(argv=None):
     p.add_argument("--kinds", default=DEFAULT_KINDS, help="comma-separated kinds a-i and/or real")
     p.add_argument("--seeds", default=None, help="e.g. 1000-1019 (default: the split's seeds)")
     p.add_argument("--sweeps", default="0,2", help="smoother.moves values to compare")
+    p.add_argument("--trajectories", type=int, default=TRAJECTORIES, help="smoother.trajectories of every smoothing")
     p.add_argument("--markdown")
     p.add_argument("--json")
     args = p.parse_args(argv)
@@ -137,7 +142,7 @@ def main(argv=None):
         cases += real_case_names() if kind == "real" else [f"{kind}{s}" for s in (parse_seeds(own) if own else seeds)]
     rows = []
     for case in cases:
-        rows.append(run_case(case, sweeps))
+        rows.append(run_case(case, sweeps, args.trajectories))
         r = rows[-1]
         keep = _frames(r)
         cells = "  ".join(f"{k} {np.mean(np.array(v)[keep]):.4f}" for k, v in r["dice"].items())

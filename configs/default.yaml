@@ -59,8 +59,8 @@ output:
   probability: false      # write probability/NNNN.png
 smoother:
   method: ffbsi           # ffbsi | rejection | mcmc (backward simulation)
-  trajectories: 32        # R, smoothed trajectories per run
-  moves: 2                # sweeps of Metropolis-Hastings moves after backward simulation (0 = none)
+  trajectories: 100       # R, smoothed trajectories per run
+  moves: 0                # sweeps of Metropolis-Hastings moves after backward simulation (0 = none)
   seed: 0
 pipeline:                 # pfseg run
   init: null              # --init spec (pfseg run --init overrides it)

@@ -5,8 +5,8 @@ tracker:
   K: auto
 smoother:
   method: ffbsi
-  trajectories: 32
-  moves: 2
+  trajectories: 100
+  moves: 0
 pipeline:
   smooth: true
   sysid: true

@@ -127,7 +127,7 @@ def track(
     "-R",
     type=click.IntRange(1, 100000),
     default=None,
-    help="Smoothed trajectories per run (overrides smoother.trajectories, default 32).",
+    help="Smoothed trajectories per run (overrides smoother.trajectories, default 100).",
 )
 @click.option(
     "--method",
@@ -139,8 +139,8 @@ def track(
     "--moves",
     type=click.IntRange(0, 100),
     default=None,
-    help="Sweeps of Metropolis-Hastings moves after backward simulation (overrides smoother.moves, default 2; "
-    "0 = backward simulation alone).",
+    help="Sweeps of Metropolis-Hastings moves after backward simulation (overrides smoother.moves, default 0: "
+    "backward simulation alone; 2 with -R 32 corrects outlier frames, see docs/usage.md).",
 )
 @click.option("--seed", type=click.IntRange(0), default=None, help="Seed of the smoother's draws (default 0).")
 @click.option("--overwrite", is_flag=True, help="Replace a non-empty output folder.")

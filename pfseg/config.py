@@ -250,9 +250,9 @@ class SmootherConfig:
         "backward simulation: exact (ffbsi), by rejection with an exact fallback, or by a few "
         "Metropolis-Hastings moves from the filter's ancestor",
     )
-    trajectories: int = _num(32, 1, 100000, "R, smoothed trajectories drawn per run")
+    trajectories: int = _num(100, 1, 100000, "R, smoothed trajectories drawn per run")
     moves: int = _num(
-        2,
+        0,
         0,
         100,
         "sweeps of Metropolis-Hastings moves after backward simulation: each trajectory's contour may be replaced "

@@ -278,7 +278,7 @@ def compile_kernels(config: Config) -> dict:
     t0 = time.perf_counter()
     result, history = warm_run(TRACKERS["deform_pfmt"], config)
     assert history is not None  # a particle tracker keeps its particles
-    smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES)
+    smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES, moves=1)  # the moves' kernels too
     smooth_tracked(history, result.masks, {0}, smoother, warm_frames()[0], config)
     seconds["smoother"] = time.perf_counter() - t0  # with the tiny track it smooths
     return seconds

@@ -498,10 +498,8 @@ def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, 
     assert "smoothed 6 frames" in out and "mean Dice tracked vs smoothed" in out
     masks, report, _ = check_outputs(tmp_path / "s", 6)
     assert (tmp_path / "s" / "mask.nii.gz").is_file() and len(list((tmp_path / "s" / "probability").glob("*.png"))) == 6
-    assert report["stage"] == "smooth" and report["smoother"]["method"] == "ffbsi"
-    assert report["smoother"]["trajectories"] == 20 and report["smoother"]["moves"]["sweeps"] == 2
-    assert 0 < report["smoother"]["moves"]["acceptance"] <= 1 and report["smoother"]["moves"]["proposals"] > 0
-    assert all("moved_trajectories" in f for f in report["frames"])
+    assert report["stage"] == "smooth" and report["smoother"] == {"method": "ffbsi", "trajectories": 20, "moves": None}
+    assert not any(f["moved_trajectories"] for f in report["frames"])
     assert report["config"]["smoother"]["seed"] == 3
     assert all(0.0 <= f["dice_tracked_vs_smoothed"] <= 1.0 for f in report["frames"])
     assert min(dice(m, t) for m, t in zip(masks[1:], truth[1:])) > 0.9
@@ -513,12 +511,13 @@ def test_smooth_writes_the_track_layout_and_says_what_changed(tmp_path, capsys, 
             ["smooth", tmp_path / "t", "-o", tmp_path / method, "-R", "10", "--method", method, "-q"], capsys
         )
         assert code == 0, err
-    # --moves 0: backward simulation alone, and the report says there were no moves
-    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "m0", "-R", "20", "--moves", "0", "-q"], capsys)
+    # --moves: Metropolis-Hastings moves after backward simulation, and the report says what they did
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "m2", "-R", "8", "--moves", "2", "-q"], capsys)
     assert code == 0, err
-    unmoved = json.loads((tmp_path / "m0" / "report.json").read_text(encoding="utf-8"))
-    assert unmoved["smoother"]["moves"] is None and unmoved["config"]["smoother"]["moves"] == 0
-    assert not any(f["moved_trajectories"] for f in unmoved["frames"])
+    moved = json.loads((tmp_path / "m2" / "report.json").read_text(encoding="utf-8"))
+    assert moved["smoother"]["moves"]["sweeps"] == 2 and moved["config"]["smoother"]["moves"] == 2
+    assert 0 < moved["smoother"]["moves"]["acceptance"] <= 1 and moved["smoother"]["moves"]["proposals"] > 0
+    assert any(f["moved_trajectories"] for f in moved["frames"])
 
 
 def test_smooth_refuses_what_it_cannot_smooth(tmp_path, capsys, disk_seq):
@@ -681,6 +680,10 @@ def test_run_pipeline_stages_and_refusals(tmp_path, capsys, disk_seq):
         (
             ["--init", "circle:16,15,7", "--set", "tracker.K=auto", "--set", "tracker.method=affine_pfmt"],
             "tracker.K: auto needs",
+        ),
+        (
+            ["--init", "circle:16,15,7", "--set", "energy.illumination=field", "--set", "smoother.moves=2"],
+            "set smoother.moves: 0",
         ),
     ]
     for extra, message in refusals:
@@ -1074,6 +1077,11 @@ def test_a_track_with_illumination_fields_plots_them(tmp_path, capsys):
     assert report["outputs"]["illumination"] == "illumination.png"
     assert (tmp_path / "out" / "illumination.png").stat().st_size > 5000
     assert all(len(f["illumination"]) == 12 for f in report["frames"])
+    # the smoother's moves re-evaluate the image, which they cannot without the fitted fields: one error line
+    code, _, err = run(["smooth", tmp_path / "out", "-o", tmp_path / "s", "--moves", "2"], capsys)
+    assert code == 2 and err.startswith("error: ") and "smoother.moves: 0" in err and len(err.splitlines()) == 1
+    code, _, err = run(["smooth", tmp_path / "out", "-o", tmp_path / "s", "-R", "4", "-q"], capsys)
+    assert code == 0, err  # backward simulation alone (the default) smooths it
     # without fields there is no such plot
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:20,32,9", "-o", tmp_path / "plain"], capsys)
     assert code == 0 and not (tmp_path / "plain" / "illumination.png").exists()

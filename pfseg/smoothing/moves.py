@@ -11,29 +11,33 @@ proposed from its smoothed neighbours at t-1 and t+1:
   a Gaussian (per component);
 - the contour, with probability 1/2 each:
   - *carried*: the neighbour at t-1 moved by ``v'``, then mode-tracked on
-    frame t as the filter mode-tracks (the pull towards that start is the
-    residual's prior): a fit to frame t from where the dynamics lead;
-  - *between*: the contour halfway between the two neighbours (the mean of
-    their signed distances), not mode-tracked: on an outlier frame (a blob
+    frame t as the filter mode-tracks (pulled towards that start and the
+    key shape carried to its pose): a fit to frame t from where the
+    dynamics lead;
+  - *between*: the contour halfway between the two neighbours (their
+    signed distances averaged with their centroids aligned, placed at the
+    centroids' midpoint), not mode-tracked: on an outlier frame (a blob
     glued on, a hole, a noise burst) mode tracking pulls it back to what
     the frame wrongly shows (measured on development sequences of the
     outlier kind: 0.960 mode-tracked against 0.980 not, Dice on the
     outlier frames), and the target's image term still weighs it.
 
 The target is the full conditional ``g_t(C) f_t(x | x_{t-1}) f_{t+1}(x_{t+1} | x)``:
-the image energy of frame t as the filter weighed it
+the image energy and the shape memory of frame t as the filter weighed them
 (:class:`~pfseg.tracking.frame_terms.ImageTerms`) and the contour
-transition density (:mod:`.transition`) into and out of the frame.  The
-filter's shape memory and its pull towards the last estimate, terms of its
-weights, are not part of it: the two transition densities hold the contour
-to its neighbours instead.
+transition density (:mod:`.transition`) into and out of the frame.  Not
+part of it: the filter's pull towards the last estimate (a weak-evidence
+term) and its refit of the key shape to what an occluder leaves seen.
 
-The proposal density counts the sampled basis state only: mode tracking
-is taken as the deterministic map PF-MT takes it for (its residual is
-charged in the transition density), the approximation the filter's own
-weights make.  Without mode tracking (``condensation``) and for the states
-themselves the moves are exact; the linear-Gaussian test of
-:mod:`pfseg.smc.rejuvenation` checks the sampler.
+The proposal density counts the sampled basis state only: a contour made
+from it (mode-tracked, or halfway between the neighbours, which does not
+depend on it) is taken as the deterministic map PF-MT takes mode tracking
+for, the approximation the filter's own weights make (the residual is
+charged in the transition density).  So on contours the moves are not
+exact; the sampler itself is, on a model where the proposal's density is
+the state's: the linear-Gaussian test of :mod:`pfseg.smc.rejuvenation`.
+And the target is not quite the one backward simulation drew for (the
+filter's weights): the moves draw towards this one.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import numpy as np
 
 from ..levelset import band_sdf_from_polygons, evolve, reinitialise
 from ..smc.gaussian import log_diagonal_normal
-from ..tracking.dynamics import GaussMarkovModel
+from ..tracking.dynamics import MIN_STD, GaussMarkovModel
 from ..tracking.frame_terms import ImageTerms
 from ..tracking.particle_work import ModeTracking
 from ..tracking.regions import drop_unsupported, particle_polygons
@@ -55,8 +59,6 @@ from .transition import FrameContours, PreparedContour, prepared_contour, transi
 CARRY_SHARE = 0.5
 # a candidate's cost is measured on its box grown by this share of its extent (room for its carried key shape)
 COST_MARGIN = 0.25
-# a component the dynamics hold still (noise 0) is proposed within this of its conditional mean
-MIN_STD = 1e-6
 
 
 @dataclass
@@ -152,7 +154,7 @@ def _gap(p, q):
 
 
 class ContourProposal:
-    """``q_t(. | x_{t-1}, x_{t+1})``: a basis state from the dynamics' conditional, a contour from it, mode-tracked."""
+    """``q_t(. | x_{t-1}, x_{t+1})``: a basis state from the dynamics' conditional, a contour carried or between."""
 
     def __init__(self, kernel: ContourMoveKernel, t, previous, following):
         self.kernel, self.t, self.previous, self.following = kernel, t, previous, following
@@ -202,12 +204,13 @@ class ContourMoveKernel:
         self.run, self.key = list(run), int(run[0])
         self.model, self.terms, self.mt, self.speck_area, self.shape = model, terms, mt, speck_area, shape
         self.scale = model.runs[self.key].scale
+        terms.rotations_along(self.run)  # which half turn the key shape is carried at, frame by frame
 
     def proposal(self, t, previous, following):
         return ContourProposal(self, t, previous, following)
 
     def proposed(self, t, previous, following, v, between) -> Candidate:
-        """The contour a proposed state ``v`` gives: carried from ``previous`` or between the neighbours, mode-tracked."""
+        """The contour of a proposed state ``v``: carried from ``previous`` and mode-tracked, or between the neighbours."""
         mt, basis = self.mt, self.model.basis
         around = [previous] if following is None else [previous, following]
         extent = max(_extent(c.points) for c in around)

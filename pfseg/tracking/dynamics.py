@@ -26,6 +26,8 @@ from .bases import AffineBasis, DeformBasis
 from .motion import MAX_HIDDEN, Persistence
 
 BASES = {"deform": DeformBasis, "affine": AffineBasis}
+# the smallest noise std a density is evaluated with (pixels, or affine fractions)
+MIN_STD = 1e-6
 
 
 @dataclass(frozen=True)
@@ -41,9 +43,14 @@ class StepDynamics:
         return self.a * v + rng.normal(size=v.shape) * self.std
 
     def log_density(self, following, previous):
-        """(N_previous, N_following) matrix of ``log N(following_j; a previous_i, diag(std^2))``."""
+        """(N_previous, N_following) matrix of ``log N(following_j; a previous_i, diag(std^2))``.
+
+        A component without noise (std 0: the config allows it) is given ``MIN_STD``: the density of a
+        point mass would be NaN for every pair, and the smoother would weigh nothing.
+        """
         following, previous = np.asarray(following, dtype=float), np.asarray(previous, dtype=float)
-        return log_diagonal_normal(following[None, :, :], self.a * previous[:, None, :], self.std)
+        std = np.maximum(self.std, MIN_STD)
+        return log_diagonal_normal(following[None, :, :], self.a * previous[:, None, :], std)
 
 
 @dataclass(frozen=True)
@@ -131,7 +138,7 @@ class GaussMarkovModel:
     def log_bound(self, key: int) -> float:
         """An upper bound of the dynamics' density over a run: the highest of its steps' Gaussian peaks."""
         stds = [self.runs[int(key)].noise_std, *self.std.values()]
-        return max(log_diagonal_peak(std) for std in stds)
+        return max(log_diagonal_peak(np.maximum(std, MIN_STD)) for std in stds)
 
     # --- saved with the particle history, as plain JSON values --------------------------------------------
 

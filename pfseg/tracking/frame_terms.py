@@ -49,6 +49,7 @@ class FrameTerms:
     shape: ShapeMemory | None = None
     rotation: float = 0.0
     shape_weight: float = 0.0
+    size: float = 0.0  # the size the object is believed to have: the track's area at the frame before
 
     def on(self, box) -> FrameTerms:
         """The terms on the window ``box`` = (r0, r1, c0, c1) (the shape memory is left out: it needs the frame)."""
@@ -72,7 +73,8 @@ class FrameTerms:
         of the box with no region in it: the same for any box holding the
         contour, so contours measured on different boxes compare.  The key
         shape is carried to the contour's own affine pose, as the filter
-        carries it; a region gone costs the key's whole area.
+        carries it; a region gone differs from the key shape by all of it,
+        at the size the object was believed to have (as the filter charges it).
         """
         box = (0, self.image.shape[0], 0, self.image.shape[1]) if box is None else tuple(int(b) for b in box)
         on = self.on(box)
@@ -81,7 +83,7 @@ class FrameTerms:
             return total
         carried, _ = self.shape.carried(phi, self.rotation, Window(*box))
         if carried is None:
-            return total + self.shape_weight * self.shape.area
+            return total + self.shape_weight * self.size
         return total + self.shape_weight * symmetric_difference(phi, carried, on.hold)
 
 
@@ -138,8 +140,16 @@ class ImageTerms:
         self.rotations = {}  # (key, frame) -> the track's pose rotation there
         self._last = None
 
+    def rotations_along(self, run) -> None:
+        """The track's pose rotations along a run (its key frame first), each from the one before."""
+        for source, index in zip(run[:-1], run[1:]):
+            self.rotation(index, source, run[0])
+
     def rotation(self, index: int, source: int, key: int) -> float:
-        """The pose rotation of the track's mask at ``index``, the half turn closest to its source's."""
+        """The pose rotation of the track's mask at ``index``, the half turn closest to its source's.
+
+        The source's must be known (:meth:`rotations_along` the run); else it is taken as 0.
+        """
         if index == key or (key, index) in self.rotations:
             return self.rotations.get((key, index), 0.0)
         previous = self.rotations.get((key, source), 0.0)
@@ -162,6 +172,7 @@ class ImageTerms:
         image, hold = neutral_frame(np.asarray(image, dtype=np.float64), flow, kf.explained)
         shape = self.shapes.get(int(key))
         rotation = self.rotation(index, source, key)
-        terms = FrameTerms(image, flow, edges, hold, shape, rotation, self.config.tracker.shape_weight)
+        size = float(np.count_nonzero(self.tracked[source])) or (0.0 if shape is None else float(shape.area))
+        terms = FrameTerms(image, flow, edges, hold, shape, rotation, self.config.tracker.shape_weight, size)
         self._last = ((index, source, key), terms)
         return terms

@@ -48,8 +48,9 @@ def test_moves_correct_an_outlier_frame_the_filter_followed(outlier_track):
     """The filter glues the blob on at the outlier frame; moves take it off, and no other frame gets worse."""
     config, frames, truth, result, history = outlier_track
     assert dice(result.masks[OUTLIER], truth[OUTLIER]) < 0.93  # the case the moves are for
-    plain = smooth_tracked(history, result.masks, [0], replace(config.smoother, moves=0), frames, config)
-    moved = smooth_tracked(history, result.masks, [0], config.smoother, frames, config)
+    plain = smooth_tracked(history, result.masks, [0], replace(config.smoother, trajectories=32), frames, config)
+    smoother = replace(config.smoother, moves=2, trajectories=32)
+    moved = smooth_tracked(history, result.masks, [0], smoother, frames, config)
     d_plain = [dice(m, t) for m, t in zip(plain.masks, truth)]
     d_moved = [dice(m, t) for m, t in zip(moved.masks, truth)]
     assert d_moved[OUTLIER] > d_plain[OUTLIER] + 0.03, (d_plain[OUTLIER], d_moved[OUTLIER])
@@ -60,14 +61,15 @@ def test_moves_correct_an_outlier_frame_the_filter_followed(outlier_track):
     # the key frame is the given outline, moves or not
     np.testing.assert_array_equal(moved.masks[0], truth[0])
     # reproducible from the smoother's seed
-    again = smooth_tracked(history, result.masks, [0], config.smoother, frames, config)
+    again = smooth_tracked(history, result.masks, [0], smoother, frames, config)
     np.testing.assert_array_equal(again.masks, moved.masks)
 
 
 def test_no_frames_no_moves(outlier_track):
     config, frames, truth, result, history = outlier_track
-    unmoved = smooth_tracked(history, result.masks, [0], config.smoother)
-    plain = smooth_tracked(history, result.masks, [0], replace(config.smoother, moves=0), frames, config)
+    unmoved = smooth_tracked(history, result.masks, [0], replace(config.smoother, moves=2))
+    plain = smooth_tracked(history, result.masks, [0], config.smoother, frames, config)
+    assert config.smoother.moves == 0  # the default: backward simulation alone
     assert unmoved.moves is None
     np.testing.assert_array_equal(unmoved.masks, plain.masks)
 

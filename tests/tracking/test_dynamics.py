@@ -56,3 +56,13 @@ def test_the_smoother_reads_the_model_the_filter_used():
     loaded = GaussMarkovModel.from_dict(tracker.history.model)
     assert loaded.to_dict() == tracker.dynamics.to_dict()
     assert sorted(loaded.ar) == [1, 2, 3, 4] and loaded.basis.dim == tracker.basis.dim
+
+
+def test_a_component_without_noise_has_a_finite_density_and_bound():
+    """translation_noise 0 is allowed: the density and its bound stay finite (a point mass would be NaN)."""
+    step = StepDynamics(np.array([0.8, 0.8, 1.0]), np.array([0.0, 1.0, 1.0]))
+    L = step.log_density(np.array([[0.0, 0.5, 0.2], [0.1, 0.5, 0.2]]), np.array([[0.0, 0.0, 0.0]]))
+    assert np.isfinite(L).all() and L[0, 0] > L[0, 1]
+    model = GaussMarkovModel(DeformBasis(4, "spline"), 0.8, 7.0)
+    model.add_run(0, [0.0, 0.0, 1.0, 1.0, 1.0, 1.0], 10.0)
+    assert np.isfinite(model.log_bound(0))
