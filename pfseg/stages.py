@@ -236,7 +236,7 @@ def smooth_tracked(
             }
         )
     summary = None
-    if result.moves is not None:
+    if result.moves is not None and moves is not None:
         m = result.moves
         summary = {"sweeps": moves.sweeps, "proposals": m.proposals, "acceptance": round(m.acceptance, 4)}
     timings = {"smooth": time.perf_counter() - t0}
