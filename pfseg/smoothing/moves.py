@@ -46,11 +46,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..levelset import band_sdf_from_polygons, evolve, reinitialise
+from ..levelset import band_sdf_from_polygons, reinitialise
 from ..smc.gaussian import log_diagonal_normal
 from ..tracking.dynamics import MIN_STD, GaussMarkovModel
 from ..tracking.frame_terms import ImageTerms
-from ..tracking.particle_work import ModeTracking
+from ..tracking.particle_work import ModeTracking, pulled_evolution
 from ..tracking.regions import drop_unsupported, particle_polygons
 from ..tracking.window import Window
 from .transition import FrameContours, PreparedContour, prepared_contour, transition_matrix
@@ -71,14 +71,13 @@ class Candidate:
     energy: float | None = None  # the image and shape cost at its own frame, once measured
     _points: np.ndarray | None = field(default=None, repr=False)
     _prepared: PreparedContour | None = field(default=None, repr=False)
+    _alone: FrameContours | None = field(default=None, repr=False)
 
     @property
     def points(self) -> np.ndarray:
         if self._points is None:
             self._points = np.vstack(self.polygons) if self.polygons else np.empty((0, 2))
         return self._points
-
-    _alone: FrameContours | None = field(default=None, repr=False)
 
     @property
     def prepared(self) -> PreparedContour:
@@ -135,10 +134,8 @@ def _halfway(previous, following, box, reach, full):
     a = Candidate([p + half for p in previous.polygons], previous.v)
     b = Candidate([p - half for p in following.polygons], following.v)
     # aligned, they differ by their change of shape only: exact distances out to their boxes' gap suffice
-    gap = max(_gap(a.points, b.points), 0.0)
-    return reinitialise(
-        0.5 * (_sdf(a, box, min(full, reach + gap + 2.0)) + _sdf(b, box, min(full, reach + gap + 2.0))), reach
-    )
+    width = min(full, reach + _gap(a.points, b.points) + 2.0)
+    return reinitialise(0.5 * (_sdf(a, box, width) + _sdf(b, box, width)), reach)
 
 
 def _extent(points) -> float:
@@ -232,19 +229,11 @@ class ContourMoveKernel:
         """The filter's mode tracking of ``start`` (on ``box``) on frame t: towards the data, ``start`` and the key shape."""
         mt, full = self.mt, self.terms.frame(self.run[t], self.run[t - 1], self.key)
         terms = full.on(box)
-        anchor, weight = start, 1.0
-        if full.shape is not None and full.shape_weight > 0:
-            window = Window(box[0], box[1], box[2], box[3])
-            carried, _ = full.shape.carried(start, full.rotation, window)
-            if carried is not None:  # two quadratic pulls make one, towards their weighted mean
-                anchor = (start + full.shape_weight * carried) / (1.0 + full.shape_weight)
-                weight = 1.0 + full.shape_weight
-        phi = evolve(
-            start, terms.image, terms.flow, mt.iterations, band_width=mt.band_width, dt=mt.dt,
-            reinit_every=mt.reinit_every, edges=terms.edges, anchor=anchor,
-            anchor_weight=weight / (mt.residual_var * mt.reach), reinit_start=False, speck_area=self.speck_area,
-            hold=terms.hold, scheme=mt.scheme,
-        )  # fmt: skip
+        shape_phi = start
+        if full.shape is not None and mt.shape_weight > 0:
+            carried, _ = full.shape.carried(start, full.rotation, Window(*box))
+            shape_phi = start if carried is None else carried
+        phi = pulled_evolution(mt, start, shape_phi, terms.image, terms.flow, terms.edges, terms.hold, self.speck_area)
         return drop_unsupported(phi, start, mt.reach)
 
     def log_target(self, t, states, previous, following):

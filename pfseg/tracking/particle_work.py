@@ -130,27 +130,38 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta)
 
 
-def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):
-    """A few narrow-band steps from ``sampled`` towards the data and the pull of the sampled and carried shapes."""
+def pulled_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges, hold, speck_area):
+    """Mode tracking's level-set steps: from ``sampled`` towards the data and the pull of the sampled and carried shapes.
+
+    ``shape_phi`` is the key shape carried to the sampled contour's pose
+    (``sampled`` itself when there is none); two quadratic pulls make one,
+    towards their weighted mean.  The filter and the smoother's moves both
+    mode-track with it.
+    """
     pull = 1.0 / (mt.residual_var * mt.reach)
     anchor = (sampled + mt.shape_weight * shape_phi) / (1.0 + mt.shape_weight)
-    hold, prior = work.hold, work.prior
-    phi = evolve(
+    return evolve(
         sampled,
-        work.frame,
-        work.flow,
+        frame,
+        flow,
         mt.iterations,
         band_width=mt.band_width,
         dt=mt.dt,
         reinit_every=mt.reinit_every,
-        edges=work.edges,
+        edges=edges,
         anchor=anchor,
         anchor_weight=pull * (1.0 + mt.shape_weight),
         reinit_start=False,
-        speck_area=work.speck_area,
+        speck_area=speck_area,
         hold=hold,
         scheme=mt.scheme,
     )
+
+
+def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):
+    """A few narrow-band steps from ``sampled`` towards the data and the pull of the sampled and carried shapes."""
+    hold, prior = work.hold, work.prior
+    phi = pulled_evolution(mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
         # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
         fitted = work.state.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)
