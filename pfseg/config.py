@@ -206,6 +206,9 @@ class TrackerConfig:
         8.0, 1.0, 16.0, "css: inflation s of the modes' covariances (samples from N(mode, s^2 H^-1))"
     )
     css_max_modes: int = _num(4, 1, 64, "css: distinct modes kept in the posterior mixture")
+    css_iterations: int = _num(
+        60, 1, 1000, "css: most level-set steps optimising a sample to its minimum (it stops once the region settles)"
+    )
     css_max_spread: float = _num(
         5.0,
         0.1,

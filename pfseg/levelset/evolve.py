@@ -33,6 +33,9 @@ def evolve(
     speck_area=0.0,
     hold=None,
     scheme="narrow",
+    settle_share=0.0,
+    settle_min_px=2,
+    return_steps=False,
 ):
     """Evolve a level set by gradient descent on the flow's energy, in a narrow band.
 
@@ -72,13 +75,21 @@ def evolve(
         ``'narrow'``: the band moves, exact distances every ``reinit_every`` steps; ``'sparse'``: the
         zero layer moves (:mod:`~pfseg.levelset.kernels.sparse`), one exact distance at the end
         (updating statistics: one every ``reinit_every`` steps).
+    settle_share, settle_min_px : float, int
+        With ``settle_share`` > 0 (narrow band only), stop before ``iterations`` once the region
+        settles: fewer than ``max(settle_min_px, settle_share * area)`` pixels changed side over
+        the last ``reinit_every`` steps (a descent run to convergence).
+    return_steps : bool
+        Also return the number of steps run.
 
     Returns
     -------
     (M, N) float64 ndarray
         The evolved level set, a signed distance within ``max(band_width, flow.stats_band + 1)``
-        of its zero level and clamped beyond.
+        of its zero level and clamped beyond; with ``return_steps``, (it, steps run).
     """
+    if settle_share > 0 and scheme != "narrow":
+        raise ValueError(f"settle_share needs scheme='narrow', got {scheme!r}")
     a = _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
                   reinit_start, hold, scheme)  # fmt: skip
     if flow.stats == "fixed":
@@ -86,15 +97,19 @@ def evolve(
         c_in, c_out, spread = region_stats(a.image, a.phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         if scheme == "sparse":
-            return _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area)
-        return kernels.evolve_fixed(
-            a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
-            flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
-            int(iterations), int(reinit_every), float(speck_area),
-        )  # fmt: skip
-    if scheme == "sparse":
-        return _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area)
-    return _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area)
+            out = _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area), iterations
+        else:
+            out = kernels.evolve_fixed(
+                a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
+                flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
+                int(iterations), int(reinit_every), float(speck_area), float(settle_share), int(settle_min_px),
+            )  # fmt: skip
+    elif scheme == "sparse":
+        out = _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area), iterations
+    else:
+        settle = (float(settle_share), int(settle_min_px))
+        out = _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, settle)
+    return out if return_steps else out[0]
 
 
 def _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area):
@@ -121,10 +136,11 @@ def _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_are
             return phi
 
 
-def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area):
-    """:func:`evolve` with region means measured again at every reinitialisation."""
+def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, settle):
+    """:func:`evolve` with region means measured again at every reinitialisation; (phi, steps run)."""
     phi = a.phi
     done = 0
+    share, min_px = settle
     while done < iterations:
         rows, cols = band_indices(phi, band_width)
         if len(rows) == 0:
@@ -132,13 +148,18 @@ def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weigh
         c_in, c_out, spread = region_stats(a.image, phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         steps = min(reinit_every, iterations - done)
+        before = phi[rows, cols] < 0 if share > 0 else None
         kernels.band_steps(
             phi, a.image, *a.edges, rows, cols, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge,
             flow.mu, flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, a.reach, steps,
         )  # fmt: skip
         done += steps
         phi = np.ascontiguousarray(reinitialise(phi, a.reach))
-    return drop_specks(phi, speck_area, a.reach) if speck_area > 0 else phi
+        if before is not None:
+            changed = np.count_nonzero((phi[rows, cols] < 0) != before)
+            if changed < max(min_px, share * np.count_nonzero(phi < 0)):
+                break
+    return (drop_specks(phi, speck_area, a.reach) if speck_area > 0 else phi), done
 
 
 @dataclass(frozen=True)

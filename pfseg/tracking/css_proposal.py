@@ -1,12 +1,26 @@
-"""Covariance scaled sampling for the particle tracker: the posterior's modes as the next step's proposal.
+"""Covariance scaled sampling for the particle tracker: the distinct minima of each frame as its posterior.
 
-``tracker.proposal: css`` (docs/method.md): instead of the state-transition
-prior, the next step draws from a Gaussian mixture over the basis state, one
-component per heavy mode of this frame's particles, with the mode's
-posterior covariance inflated by ``css_scale``; the weights are corrected
-by p/q so the filter stays a valid importance sampler.  The mixture and its
-densities are in :mod:`pfseg.smc.css`; this module measures the modes on
-the image.
+``tracker.proposal: css`` (docs/method.md) follows Sminchisescu & Triggs:
+
+1. the next step draws from a Gaussian mixture over the basis state, one
+   component per mode of the last frame, its posterior covariance carried
+   by the dynamics and inflated by ``css_scale`` (the inflation is there to
+   reach the next basin);
+2. every sample is optimised to its minimum: mode tracking to convergence,
+   without the PF-MT pull towards the sample (:mod:`.particle_work`);
+3. samples whose optimised regions agree (Dice > 0.9) are one minimum;
+4. each minimum is weighed by its posterior mass, a Laplace approximation:
+   the height at the minimum, ``exp(-cost / sigma_obs^2)``, times the volume
+   of its covariance, ``sqrt(det Sigma)``, times the weight of the last
+   frame's mode its best sample was drawn from (the temporal prior); the
+   ``css_max_modes`` heaviest are kept, the particles of a minimum share
+   its mass, the rest weigh nothing;
+5. the kept minima, with the covariances of their Hessians, are the next
+   step's mixture.
+
+The optimisation, not a p/q weight, decides where a sample ends.  The
+mixture and its densities are in :mod:`pfseg.smc.css`; this module measures
+the modes on the image.
 """
 
 from __future__ import annotations
@@ -15,9 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..levelset import energy
+from ..levelset import energy, kernels
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .regions import mode_groups
+
+DICE_SAME_MINIMUM = 0.9  # optimised regions this close are one minimum
+PRUNE_NATS = 30.0  # a minimum this far below the highest in height weighs nothing whatever its volume
 
 
 @dataclass(frozen=True)
@@ -30,44 +47,114 @@ class CssSettings:
     ar_coef: float
 
 
-def posterior_mixture(frame, flow, edges, phis, v, W, std, scale, basis, reach, css: CssSettings, map_fn):
-    """The heaviest modes of this frame's particles as a Gaussian mixture over the next basis state.
+@dataclass(frozen=True)
+class CssModes:
+    """The kept minima of one frame.
 
-    Each mode's posterior covariance is the inverse of the cost's Hessian
-    (energy / sigma_obs^2 of the mode's contour moved by a basis state,
-    forward finite differences with the dynamics' noise ``std`` as steps)
-    plus the dynamics' prior precision, its eigenvalues floored so that,
-    inflated by ``css.scale``, no direction's std exceeds ``css.max_spread``
-    noise std; the proposal's covariance is that carried one step by the
-    dynamics (``a^2 Sigma_post + Sigma_s``).  ``map_fn(fn, items)`` maps
-    over the tracker's workers.
-
-    Returns
-    -------
-    (GaussianMixture, (m,) int ndarray of the particle each mode's contour is)
+    Attributes
+    ----------
+    reps : (m,) int ndarray
+        The particle whose contour is each minimum (its lowest-cost sample).
+    members : tuple of m int ndarrays
+        The particles that reached each minimum.
+    log_mass : (m,) ndarray
+        Normalised log posterior masses.
+    posterior : (m, d, d) ndarray
+        Each minimum's posterior covariance over the basis state.
     """
-    # inflated by css.scale, no direction may spread wider than css.max_spread noise std
-    floor = (css.scale / (css.max_spread * float(std.max()))) ** 2
-    window = (0, frame.shape[0], 0, frame.shape[1])
-    groups = mode_groups(np.asarray(phis), W)[: css.max_modes]
-    means, covs, masses, reps = [], [], [], []
-    for rep, members in groups:
 
-        def cost(points, rep=rep):
+    reps: np.ndarray
+    members: tuple
+    log_mass: np.ndarray
+    posterior: np.ndarray
+
+    def particle_log_weights(self, n):
+        """(n,) log-weights: a minimum's mass shared by its particles, -inf for the particles of pruned minima."""
+        lw = np.full(n, -np.inf)
+        for members, mass in zip(self.members, self.log_mass):
+            lw[members] = mass - np.log(len(members))
+        return lw
+
+    def mixture(self, v, std, ar_coef):
+        """The next step's proposal: each minimum's state and covariance carried one step by the dynamics.
+
+        ``v`` (N, d) are the particles' basis states, ``std`` (d,) the
+        dynamics' noise: mean ``a v_rep``, covariance ``a^2 Sigma + Sigma_s``.
+        """
+        means = ar_coef * np.asarray(v)[self.reps]
+        covs = ar_coef**2 * self.posterior + np.diag(np.asarray(std) ** 2)[None]
+        return GaussianMixture(means, covs, self.log_mass.copy())
+
+
+def found_modes(frame, flow, edges, phis, costs, prior_log_w, std, scale, basis, reach, css: CssSettings, map_fn):
+    """Steps 3-4: the optimised particles merged into minima, each weighed by its Laplace mass.
+
+    Parameters
+    ----------
+    frame : (M, N) ndarray
+        The frame on the step's window.
+    phis : (N, M, N) ndarray
+        The optimised level sets; ``costs`` (N,) their costs (energy and
+        shape terms, in pixels).
+    prior_log_w : (N,) ndarray
+        Log weight of the last frame's mode each particle was drawn from.
+    std : (d,) ndarray
+        The dynamics' noise std: the finite-difference steps, and the prior
+        precision added to the Hessian.
+    scale : float
+        sigma_obs^2.
+    map_fn : callable
+        ``map_fn(fn, items)`` maps over the tracker's workers.
+
+    The Hessian is the image energy's (forward differences in the basis,
+    at the minimum's contour) plus the dynamics' prior precision, its
+    eigenvalues floored so that, inflated by ``css.scale``, no direction's
+    std exceeds ``css.max_spread`` noise std.
+    """
+    costs = np.asarray(costs, dtype=float)
+    height = -costs / scale + np.asarray(prior_log_w, dtype=float)
+    phis = np.asarray(phis)
+    groups = mode_groups(phis, np.exp(height - height.max()), DICE_SAME_MINIMUM)
+    # each group is represented by its highest member: its minimum; the highest minima are kept, and a minimum
+    # PRUNE_NATS below the highest is dropped before its Hessian is measured (no volume makes up e^-30)
+    groups = sorted(groups, key=lambda g: -height[g[0]])[: css.max_modes]
+    groups = [g for g in groups if height[g[0]] >= height[groups[0][0]] - PRUNE_NATS]
+    floor = (css.scale / (css.max_spread * float(np.max(std)))) ** 2
+    reps, members, log_mass, posterior = [], [], [], []
+    for rep, group in groups:
+        box = _hessian_box(phis[rep], basis, std, reach)
+        crop = (slice(box[0], box[1]), slice(box[2], box[3]))
+        rep_phi, rep_frame = np.ascontiguousarray(phis[rep][crop]), np.ascontiguousarray(frame[crop])
+        rep_edges = None if edges is None else tuple(np.ascontiguousarray(a[crop]) for a in edges)
+        window = (0, rep_frame.shape[0], 0, rep_frame.shape[1])
+
+        def cost(points, rep_phi=rep_phi, rep_frame=rep_frame, rep_edges=rep_edges, window=window):
             def one(x):
-                moved = basis.apply(phis[rep], x, reach)
-                return energy(frame, moved, flow, edges=edges, window=window)["total"] / scale
+                moved = basis.apply(rep_phi, x, reach)
+                return energy(rep_frame, moved, flow, edges=rep_edges, window=window)["total"] / scale
 
             return np.array(map_fn(one, points))
 
         H = hessian(cost, np.zeros(basis.dim), std, scheme="forward")
-        w = W[members]
-        means.append(css.ar_coef * (w @ v[members]) / max(w.sum(), 1e-300))
-        # the mode's posterior covariance (the cost's Hessian and the dynamics' prior together), carried
-        # one step by the dynamics: a^2 Sigma_post + Sigma_s
-        posterior = covariance_from_hessian(H + np.diag(1.0 / std**2), floor)
-        covs.append(css.ar_coef**2 * posterior + np.diag(std**2))
-        masses.append(max(w.sum(), 1e-300))
+        cov = covariance_from_hessian(H + np.diag(1.0 / np.asarray(std) ** 2), floor)
         reps.append(rep)
-    mixture = GaussianMixture(np.array(means), np.array(covs), np.log(np.array(masses) / np.sum(masses)))
-    return mixture, np.array(reps)
+        members.append(np.array(group))
+        log_mass.append(height[rep] + 0.5 * np.linalg.slogdet(cov)[1])
+        posterior.append(cov)
+    lm = np.array(log_mass)
+    return CssModes(np.array(reps), tuple(members), lm - np.logaddexp.reduce(lm), np.array(posterior))
+
+
+def _hessian_box(phi, basis, std, reach):
+    """(r0, r1, c0, c1): the region of ``phi`` grown by as far as the finite-difference points move it, plus reach.
+
+    Outside it no difference step changes the energy, so the Hessian is
+    the same on the crop (measured: whole-window Hessians cost 2-5x as much).
+    """
+    r0, r1, c0, c1 = kernels.region_box(np.ascontiguousarray(phi))
+    if r1 <= r0:
+        return 0, phi.shape[0], 0, phi.shape[1]
+    extent = max(r1 - r0, c1 - c0)
+    # forward differences reach x0 + 2 h_i and x0 + h_i + h_j
+    margin = int(np.ceil(reach + 2.0 + basis.max_displacement(2.0 * np.asarray(std)[None], extent)))
+    return max(r0 - margin, 0), min(r1 + margin, phi.shape[0]), max(c0 - margin, 0), min(c1 + margin, phi.shape[1])

@@ -105,7 +105,7 @@ class Proposal:
     v: np.ndarray  # (N, d) states drawn from the dynamics (or the css mixture)
     moved: np.ndarray  # (N, d) the same with the re-detected particles' jump
     parents: np.ndarray  # (N,) the particle of the last state each one was moved from
-    correction: np.ndarray | None  # css: log p/q of each draw; None for the prior
+    sources: np.ndarray | None  # css: the last frame's mode each draw came from; None for the prior
     redetected: np.ndarray | None  # the particles sent to a detection, or None
     hidden_on: bool  # the search ran because an occluder hides the object (not after a slip)
     work: FrameWork

@@ -5,8 +5,8 @@ reweight -> estimate -> resample:
 
 1. propose: ``v_t = A v_{t-1} + n_t`` in the effective basis, applied to
    each particle's contour (``proposal: stp``), or a draw from the last
-   frame's posterior modes with inflated Hessian covariances, weighted by
-   p/q (``proposal: css``).  While an occluder hides most of the object
+   frame's posterior modes with inflated Hessian covariances (``proposal:
+   css``, :mod:`pfseg.tracking.css_proposal`).  While an occluder hides most of the object
    the translation noise is the one measured from the seen track, and a
    share of the particles is sent to where the seen part of the frame
    shows the object (:mod:`pfseg.tracking.redetect`); so after a slip
@@ -23,8 +23,12 @@ reweight -> estimate -> resample:
 4. estimate: the weighted-mean SDF shifted to the particles' weighted
    median area (or the MAP particle), a probability map, ESS and the
    number of distinct modes;
-5. resample when ESS < ess_threshold * N (under css the modes' mixture
-   takes its place).
+5. resample when ESS < ess_threshold * N.
+
+Under css, step 2 optimises each sample to convergence without the pull
+towards it, and steps 3 and 5 are replaced: the optimised samples are merged
+into distinct minima, each weighed by its Laplace mass, and the minima's
+mixture is the next proposal.
 
 All per-particle work (move, mode tracking, cost, polygons) runs in one
 worker job per particle, in compiled code free of the GIL; every random
@@ -47,10 +51,9 @@ from ..config import Config
 from ..levelset import area_preserving, edges_for, energy, kernels, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import region_gain
 from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
-from ..smc.gaussian import log_diagonal_normal
 from .base import FrameResult, Tracker, flow_from_config
 from .bases import AffineBasis, DeformBasis
-from .css_proposal import CssSettings, posterior_mixture
+from .css_proposal import CssModes, CssSettings, found_modes
 from .dynamics import GaussMarkovModel, StepDynamics
 from .filter_state import (
     MIN_SPECK_PX,
@@ -188,8 +191,10 @@ class ParticleTracker(Tracker):
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = self._edges(image)
             edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
-            state.mixture, state.reps = self._posterior_mixture(
-                frame, flow, edges, phis[:1], v[:1], np.ones(1), shape, scale
+            modes = self._found_modes(frame, flow, edges, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
+            state.mixture, state.reps = (
+                modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef),
+                modes.reps,
             )
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
@@ -221,14 +226,21 @@ class ParticleTracker(Tracker):
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
     def _mode_tracking(self) -> ModeTracking:
-        return mode_tracking(self.config, self.mode_tracking)
+        mt = mode_tracking(self.config, self.mode_tracking)
+        tc = self.config.tracker
+        if tc.proposal == "css" and self.mode_tracking:
+            # each sample optimised to its minimum: the source's local descent to convergence
+            return replace(mt, iterations=tc.css_iterations, to_convergence=True)
+        return mt
 
-    def _posterior_mixture(self, frame, flow, edges, phis, v, W, shape, scale):
-        """css: the posterior's modes as the next proposal (:func:`~pfseg.tracking.css_proposal.posterior_mixture`)."""
+    def _found_modes(self, frame, flow, edges, phis, costs, prior_log_w, shape, scale) -> CssModes:
+        """css: the optimised particles merged into minima and weighed (:func:`~pfseg.tracking.css_proposal.found_modes`)."""
         tc = self.config.tracker
         css = CssSettings(tc.css_scale, tc.css_max_spread, tc.css_max_modes, tc.ar_coef)
         std = self._noise_std(shape)
-        return posterior_mixture(frame, flow, edges, phis, v, W, std, scale, self.basis, self.reach, css, self._map)
+        return found_modes(
+            frame, flow, edges, phis, costs, prior_log_w, std, scale, self.basis, self.reach, css, self._map
+        )
 
     @property
     def history(self) -> ParticleHistory:
@@ -237,23 +249,18 @@ class ParticleTracker(Tracker):
         return self._history
 
     def _propose(self, state, step: StepDynamics):
-        """Basis states of the new particles, the particle each moves, and log p/q (None for the prior).
+        """Basis states of the new particles, the particle each moves, and the mode each came from (None: the prior).
 
         ``step`` is this step's dynamics (:meth:`_step_dynamics`).  ``stp``
         samples the state-transition prior ``v = A v_prev + n`` from every
-        particle.  ``css`` samples the mixture of the last frame's
-        modes, covariances inflated by ``css_scale^2``: a (mode, v) pair has
-        prior density ``W_m N(v; A v_m, Sigma_s)`` and proposal density
-        ``W_m N(v; A v_m, s^2 Sigma_m)``, whose ratio corrects the weights
-        so the filter stays a valid importance sampler.
+        particle.  ``css`` samples the mixture of the last frame's modes,
+        covariances inflated by ``css_scale^2``; where a sample ends is
+        decided by its optimisation, so no p/q weight is kept.
         """
         tc = self.config.tracker
         if tc.proposal == "css" and state.mixture is not None:
             v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
-            mean = state.mixture.means[modes]
-            run_std = self._noise_std(state.shape)
-            log_prior = np.log(state.mixture.weights[modes]) + log_diagonal_normal(v, mean, run_std)
-            return v, state.reps[modes], log_prior - state.mixture.log_density(v, tc.css_scale, modes)
+            return v, state.reps[modes], modes
         return step.sample(state.v, self.rng), np.arange(self.n), None
 
     def _step_dynamics(self, state) -> StepDynamics:
@@ -311,11 +318,19 @@ class ParticleTracker(Tracker):
             stack, tracked = self._mode_tracked(p)
         with self.timer("weight"):
             # 3. reweight: log of exp(-cost / sigma_obs^2)
-            delta = -np.array([t.cost for t in tracked]) / state.scale
-            if p.correction is None:
+            costs = np.array([t.cost for t in tracked])
+            modes = None
+            if p.sources is None:
+                delta = -costs / state.scale
                 weights = state.weights.add(delta - delta.max())
-            else:  # css: the mixture carries the previous weights; p/q corrects for sampling from it
-                weights = Weights(delta + p.correction - np.max(delta + p.correction))
+            else:  # css: the minima found, each weighed by its mass
+                with self.timer("css"):
+                    w = p.work
+                    prior_log_w = state.mixture.log_weights[p.sources]
+                    modes = self._found_modes(
+                        w.frame, w.flow, w.edges, stack, costs, prior_log_w, state.shape, state.scale
+                    )
+                weights = Weights(modes.particle_log_weights(self.n))
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)
         with self.timer("history"):
@@ -324,7 +339,7 @@ class ParticleTracker(Tracker):
             # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
             # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
             est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
-        new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights)
+        new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights, modes)
         # what the key frame fixed stays (the illumination may have faded this frame's evidence)
         new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
         # a faded search ends once a search found the object
@@ -346,11 +361,11 @@ class ParticleTracker(Tracker):
         full_edges = self._edges(image)
         flow = self._frame_flow(image, state.flow, state.estimate)
         step = self._step_dynamics(state)
-        v, parents, correction = self._propose(state, step)
-        if correction is None:  # what the smoother's transition density needs of this step
+        v, parents, sources = self._propose(state, step)
+        if sources is None:  # what the smoother's transition density needs of this step
             self.dynamics.record(index, step)
         moved, redetected = v, None
-        if state.faded and correction is None:
+        if state.faded and sources is None:
             # the contrast faded: the object may have moved anywhere meanwhile; the whole frame is searched
             full = Window.full(image.shape)
             seen, _ = neutral_frame(np.asarray(image, dtype=np.float64), flow, state.explained)
@@ -364,7 +379,7 @@ class ParticleTracker(Tracker):
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
         # outlier frame more often than an occluder)
         hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-        if (hidden_on or state.slipped) and correction is None and redetected is None:
+        if (hidden_on or state.slipped) and sources is None and redetected is None:
             moved, redetected = self._redetected(frame, flow, state, window, v, parents)
         edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
@@ -377,7 +392,7 @@ class ParticleTracker(Tracker):
         lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
         prior = (state.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
-        return Proposal(v, moved, parents, correction, redetected, hidden_on, work, sampled, predicted)
+        return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted)
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
@@ -430,25 +445,21 @@ class ParticleTracker(Tracker):
             shape_from_key=shape_from_key, slipped=slipped,
         )  # fmt: skip
 
-    def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights):
-        """5. resample (or, under css, the posterior's modes as the next proposal); (FilterState, resampled)."""
+    def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights, modes=None):
+        """5. resample (or, under css, the minima's mixture as the next proposal); (FilterState, resampled)."""
         tc = self.config.tracker
         boxes = np.array([t.box for t in tracked], dtype=np.int64)
         common = dict(
             index=index, window=p.work.window, estimate=est.estimate, size=est.size, motion=est.motion,
             hidden=est.hidden, slipped=est.slipped,
         )  # fmt: skip
-        if tc.proposal == "css":
-            with self.timer("css"):
-                w = p.work
-                mixture, reps = self._posterior_mixture(
-                    w.frame, w.flow, w.edges, phis, est.v, weights.W, state.shape, state.scale
-                )
-                new = replace(
-                    state, **common, phis=phis, v=est.v, weights=weights, ancestors=np.arange(self.n),
-                    rotations=est.rotations, centres=est.centres, boxes=boxes, mixture=mixture, reps=reps,
-                    areas=est.areas,
-                )  # fmt: skip
+        if modes is not None:
+            mixture = modes.mixture(est.v, self._noise_std(state.shape), tc.ar_coef)
+            new = replace(
+                state, **common, phis=phis, v=est.v, weights=weights, ancestors=np.arange(self.n),
+                rotations=est.rotations, centres=est.centres, boxes=boxes, mixture=mixture, reps=modes.reps,
+                areas=est.areas,
+            )  # fmt: skip
             return new, False
         with self.timer("resample"):
             ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)

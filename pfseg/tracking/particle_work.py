@@ -31,6 +31,16 @@ class ModeTracking:
     dt: float
     reinit_every: int
     scheme: str  # levelset.scheme
+    # css: the sample is a starting point only: no pull towards it, and steps until the region settles
+    # (at most ``iterations``), so samples in one basin reach one minimum
+    to_convergence: bool = False
+
+
+# mode tracking to convergence: checked every CONVERGE_CHUNK steps; settled when fewer pixels than
+# CONVERGED_SHARE of the region (and at least CONVERGED_MIN_PX) changed side over a chunk
+CONVERGE_CHUNK = 5
+CONVERGED_SHARE = 0.002
+CONVERGED_MIN_PX = 2
 
 
 @dataclass(frozen=True)
@@ -112,7 +122,7 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     cost = energy(work.frame, phi, work.flow, edges=work.edges, window=window_box, hold=hold)["total"]
     if lit is not None:
         cost += lit.change_cost(theta, predicted)
-    if mt.enabled:
+    if mt.enabled and not mt.to_convergence:
         cost += symmetric_difference(phi, sampled, hold)
     if mt.shape_weight > 0:
         # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
@@ -135,33 +145,71 @@ def pulled_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges, h
 
     ``shape_phi`` is the key shape carried to the sampled contour's pose
     (``sampled`` itself when there is none); two quadratic pulls make one,
-    towards their weighted mean.  The filter and the smoother's moves both
+    towards their weighted mean.  Under ``mt.to_convergence`` only the
+    carried shape pulls.  The filter and the smoother's moves both
     mode-track with it.
     """
+    return _evolution(mt, sampled, shape_phi, frame, flow, edges, hold, speck_area, mt.iterations, 0.0)[0]
+
+
+def converged_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges, hold, speck_area):
+    """:func:`pulled_evolution` until the region settles, at most ``mt.iterations`` steps; (phi, steps run).
+
+    Settled: fewer than ``max(CONVERGED_MIN_PX, CONVERGED_SHARE * area)``
+    pixels changed side over the last ``CONVERGE_CHUNK`` steps.  The narrow
+    band checks inside its one compiled call (chunks of separate calls cost
+    2.3x as much on a 128 x 128 window, measured); the sparse field runs
+    chunks.
+    """
+    args = (mt, sampled, shape_phi, frame, flow, edges, hold, speck_area)
+    if mt.scheme == "narrow" and mt.reinit_every == CONVERGE_CHUNK:
+        return _evolution(*args, mt.iterations, CONVERGED_SHARE)
+    phi, done = sampled, 0
+    while done < mt.iterations:
+        n = min(CONVERGE_CHUNK, mt.iterations - done)
+        nxt = _evolution(mt, phi, *args[2:], n, 0.0)[0]
+        done += n
+        changed = kernels.sign_differences(np.ascontiguousarray(nxt), np.ascontiguousarray(phi))
+        phi = nxt
+        if changed < max(CONVERGED_MIN_PX, CONVERGED_SHARE * np.count_nonzero(phi < 0)):
+            break
+    return phi, done
+
+
+def _evolution(mt, sampled, shape_phi, frame, flow, edges, hold, speck_area, iterations, settle_share):
+    """(phi, steps run) of mode tracking's evolution from ``sampled``; ``settle_share`` > 0 stops once settled."""
     pull = 1.0 / (mt.residual_var * mt.reach)
-    anchor = (sampled + mt.shape_weight * shape_phi) / (1.0 + mt.shape_weight)
+    if mt.to_convergence:
+        anchor, weight = shape_phi, pull * mt.shape_weight
+    else:
+        anchor = (sampled + mt.shape_weight * shape_phi) / (1.0 + mt.shape_weight)
+        weight = pull * (1.0 + mt.shape_weight)
     return evolve(
         sampled,
         frame,
         flow,
-        mt.iterations,
+        iterations,
         band_width=mt.band_width,
         dt=mt.dt,
         reinit_every=mt.reinit_every,
         edges=edges,
         anchor=anchor,
-        anchor_weight=pull * (1.0 + mt.shape_weight),
+        anchor_weight=weight,
         reinit_start=False,
         speck_area=speck_area,
         hold=hold,
         scheme=mt.scheme,
+        settle_share=settle_share,
+        settle_min_px=CONVERGED_MIN_PX,
+        return_steps=True,
     )
 
 
 def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):
     """A few narrow-band steps from ``sampled`` towards the data and the pull of the sampled and carried shapes."""
     hold, prior = work.hold, work.prior
-    phi = pulled_evolution(mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
+    args = (mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
+    phi = converged_evolution(*args)[0] if mt.to_convergence else pulled_evolution(*args)
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
         # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
         fitted = work.state.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)

@@ -227,3 +227,33 @@ def test_band_of_matches_nonzero():
     want_r, want_c = np.nonzero(np.abs(phi) < 3.0)
     np.testing.assert_array_equal(rows, want_r)
     np.testing.assert_array_equal(cols, want_c)
+
+
+@pytest.mark.parametrize("stats", ["fixed", "band"])
+def test_settling_stops_where_the_chunked_loop_does(stats):
+    """settle_share: the one-call evolution stops at the first quiet segment, as separate 5-step calls would."""
+    from pfseg.levelset import reinitialise
+
+    image, truth = noisy_blob(seed=3)
+    kw = dict(potential="truncated", mu=0.2)
+    flow = Flow(stats="fixed", fixed_means=(0.7, 0.3), fixed_spread=0.1, **kw) if stats == "fixed" else Flow(**kw)
+    start = reinitialise(sdf_from_mask(disk(image.shape, 30, 30, 10)), 7.0)
+    run = dict(band_width=4.0, dt=0.4, reinit_every=5, reinit_start=False)
+    got, steps = evolve(start, image, flow, 400, settle_share=0.002, settle_min_px=2, return_steps=True, **run)
+    assert 10 <= steps < 400 and steps % 5 == 0
+    # the reference: 5 steps at a time, the sides compared between calls
+    phi, done = start, 0
+    while done < 400:
+        nxt = evolve(phi, image, flow, 5, **run)
+        done += 5
+        changed = np.count_nonzero((nxt < 0) != (phi < 0))
+        phi = nxt
+        if changed < max(2, 0.002 * np.count_nonzero(phi < 0)):
+            break
+    assert done == steps
+    assert dice(got < 0, phi < 0) > 0.995
+    assert dice(got < 0, truth) > dice(start < 0, truth) + 0.05
+    # without settling it runs every step; the sparse field refuses it
+    assert evolve(start, image, flow, 30, return_steps=True, **run)[1] == 30
+    with pytest.raises(ValueError, match="settle_share needs scheme='narrow'"):
+        evolve(start, image, flow, 30, settle_share=0.01, scheme="sparse", **run)

@@ -141,7 +141,7 @@ def test_quality_flags_drift(sequence):
 
 
 def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
-    """proposal: css runs end to end (modes, Hessians, inflated mixture, p/q weights) and is seeded."""
+    """proposal: css runs end to end (samples optimised, minima merged and weighed, their mixture) and is seeded."""
     frames, truth = sequence
     extra = ("tracker.proposal=css", "tracker.css_scale=2", "tracker.css_max_modes=2")
     tracker, result = track("deform_pfmt", frames, truth, extra=extra)
@@ -149,9 +149,11 @@ def test_css_proposal_tracks_a_tiny_sequence_reproducibly(sequence):
     assert "css" in tracker.timer.seconds and "resample" not in tracker.timer.seconds
     _, again = track("deform_pfmt", frames, truth, extra=extra)
     np.testing.assert_array_equal(result.masks, again.masks)
-    # the stored weights are proper (finite, normalisable) importance weights
+    # the stored weights are a minimum's mass shared among its particles; pruned minima weigh nothing
     for f in tracker.history.frames.values():
-        assert np.isfinite(f.log_weights).all()
+        lw = np.asarray(f.log_weights)
+        assert not np.isnan(lw).any() and np.isfinite(lw).any()
+        assert np.isclose(np.exp(lw - np.logaddexp.reduce(lw)).sum(), 1.0)
 
 
 def test_area_preserving_mean_keeps_the_particles_size():

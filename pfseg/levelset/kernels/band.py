@@ -182,35 +182,58 @@ def band_steps(
 @njit(cache=True, nogil=True)
 def evolve_fixed(
     phi, image, g, g_r, g_c, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon, anchor,
-    anchor_weight, hold, dt, band_width, reach, iterations, reinit_every, speck_area,
+    anchor_weight, hold, dt, band_width, reach, iterations, reinit_every, speck_area, settle_share, settle_min_px,
 ):  # fmt: skip
     """A whole narrow-band evolution with fixed region means, in one call (no GIL, no interpreter).
 
     ``reinit_every`` steps of :func:`band_steps` on the band |phi| < band_width,
     then :func:`signed_distance` and a new band, until ``iterations`` steps
     are done; components and holes below ``speck_area`` pixels are dropped
-    (:func:`flip_specks`) before the last reinitialisation.  ``phi`` must be
-    a signed distance out to ``reach`` already; it is not modified (a new
-    array is returned, a signed distance out to ``reach``).
+    (:func:`flip_specks`) before the last reinitialisation.  With
+    ``settle_share`` > 0 it stops early once the region settles: fewer than
+    ``max(settle_min_px, settle_share * area)`` pixels changed side over
+    the last ``reinit_every`` steps.  ``phi`` must be a signed distance out
+    to ``reach`` already; it is not modified.  Returns (a new array, a
+    signed distance out to ``reach``; the number of steps run).
     """
     phi = phi.copy()
     # between steps the band and its neighbours (up to a diagonal step beyond) need exact distances, no more:
     # the same evolution as reinitialising out to reach, on a smaller box per segment
     inner = min(reach, band_width + 1.5)
     done = 0
+    area = 0
+    if settle_share > 0.0:
+        for i in range(phi.shape[0]):
+            for j in range(phi.shape[1]):
+                if phi[i, j] < 0.0:
+                    area += 1
     while done < iterations:
         rows, cols = band_of(phi, band_width)
         if rows.shape[0] == 0:
             break
         steps = min(reinit_every, iterations - done)
+        before = np.empty(rows.shape[0] if settle_share > 0.0 else 0, dtype=np.bool_)
+        for k in range(before.shape[0]):
+            before[k] = phi[rows[k], cols[k]] < 0.0
         band_steps(
             phi, image, g, g_r, g_c, rows, cols, c_in, c_out, potential, scale, norm, w_region, w_edge, mu, balloon,
             anchor, anchor_weight, hold, dt, reach, steps,
         )  # fmt: skip
         done += steps
+        settled = False
+        if settle_share > 0.0:
+            changed = 0
+            for k in range(before.shape[0]):
+                now = phi[rows[k], cols[k]] < 0.0
+                if now != before[k]:
+                    changed += 1
+                    area += 1 if now else -1
+            settled = changed < max(settle_min_px, settle_share * area)
+        if settled:
+            break
         if done < iterations:
             phi = signed_distance(phi, inner)
     specks = flip_specks(phi, speck_area) if speck_area > 0.0 else 0
     if done == 0 and specks == 0:
-        return phi
-    return signed_distance(phi, reach)
+        return phi, done
+    return signed_distance(phi, reach), done
