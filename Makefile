@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -57,6 +57,11 @@ bench-illumination: $(VENV)/.installed-test
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md
+
+# covariance scaled sampling against the state-transition prior, 16 particles each, held-out seeds 1000-1004
+bench-css-tracking: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.css_tracking --split heldout --seeds 1000-1004 \
+		--markdown benchmarks/css_tracking.md --json benchmarks/css_tracking.json
 
 # the smoother with and without its moves, held-out seeds: 20 of the outlier kind, 5 of every other, real anatomy
 bench-smooth: $(VENV)/.installed-test
