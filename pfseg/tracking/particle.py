@@ -379,7 +379,7 @@ class ParticleTracker(Tracker):
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
         # outlier frame more often than an occluder)
         hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-        if (hidden_on or state.slipped) and redetected is None:
+        if (hidden_on or (state.slipped and sources is None)) and redetected is None:
             moved, redetected = self._redetected(frame, flow, state, window, v, parents)
         edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves

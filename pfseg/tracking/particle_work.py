@@ -208,11 +208,33 @@ def _evolution(mt, sampled, shape_phi, frame, flow, edges, hold, speck_area, ite
 def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotation):
     """A few narrow-band steps from ``sampled`` towards the data and the pull of the sampled and carried shapes."""
     hold, prior = work.hold, work.prior
-    args = (mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
-    phi = converged_evolution(*args)[0] if mt.to_convergence else pulled_evolution(*args)
+    if mt.to_convergence:
+        # css descends the cost it weighs: the shape memory and, where the evidence is weak, the last estimate
+        # (its (1 - evidence) d^2 term) pull as their cost terms weigh them
+        mt, anchor = _static_priors(mt, work, shape_phi)
+        args = (mt, sampled, anchor, work.frame, work.flow, work.edges, hold, work.speck_area)
+        phi = converged_evolution(*args)[0]
+    else:
+        phi = pulled_evolution(mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
         # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
         fitted = work.state.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)
         if fitted is not None:
             phi = reinitialise(np.where(hold > 0, fitted, phi), mt.reach)
     return drop_unsupported(phi, sampled, mt.reach)
+
+
+def _static_priors(mt: ModeTracking, work: FrameWork, shape_phi):
+    """(mode tracking, anchor) whose one pull is the shape memory's and the last estimate's together.
+
+    Two quadratic pulls make one towards their weighted mean: weights
+    ``shape_weight`` and ``1 - evidence`` (the last estimate, where
+    ``work.last_estimate`` is given), as in the cost.
+    """
+    if work.last_estimate is None:
+        return mt, shape_phi
+    shape_w, last_w = mt.shape_weight, 1.0 - work.state.evidence
+    if shape_w + last_w <= 0:
+        return mt, shape_phi
+    anchor = (shape_w * shape_phi + last_w * work.last_estimate) / (shape_w + last_w)
+    return replace(mt, shape_weight=shape_w + last_w), anchor

@@ -116,3 +116,20 @@ def test_a_wider_minimum_weighs_more_at_equal_height():
     mix = modes.mixture(np.array([[1.0, 2, 3], [4, 5, 6]]), np.full(d, 0.5), 0.9)
     np.testing.assert_allclose(mix.means, [[0.9, 1.8, 2.7], [3.6, 4.5, 5.4]])
     np.testing.assert_allclose(mix.covs[1], 0.81 * wide + 0.25 * np.eye(d))
+
+
+def test_css_descends_the_priors_it_weighs():
+    """Under css the one pull is the shape memory's and, with weak evidence, the last estimate's, as the cost weighs them."""
+    from types import SimpleNamespace
+
+    from pfseg.tracking.particle_work import FrameWork, _static_priors
+
+    mt = replace(optimiser(), shape_weight=0.5)
+    shape_phi, last = np.full((4, 4), 2.0), np.full((4, 4), -1.0)
+    work = FrameWork(np.zeros((4, 4)), flow(), None, None, SimpleNamespace(evidence=0.75), 0.0, last_estimate=last)
+    pulled, anchor = _static_priors(mt, work, shape_phi)
+    assert pulled.shape_weight == 0.75  # 0.5 + (1 - 0.75)
+    np.testing.assert_allclose(anchor, (0.5 * 2.0 + 0.25 * -1.0) / 0.75)
+    # full evidence (no last estimate given): the shape memory alone
+    strong = replace(work, last_estimate=None)
+    assert _static_priors(mt, strong, shape_phi) == (mt, shape_phi)
