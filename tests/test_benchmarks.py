@@ -116,7 +116,12 @@ def test_css_tracking_summary_pairs_the_proposals_per_kind_and_over_all():
     def row(case, method, mean, seconds):
         return {"case": case, "kind": case[0], "method": method, "mean": mean, "seconds": seconds}
 
-    rows = [row("d1", "stp", 0.9, 2.0), row("d1", "css", 0.8, 6.0), row("e1", "stp", 0.7, 1.0), row("e1", "css", 0.9, 2.0)]
+    rows = [
+        row("d1", "stp", 0.9, 2.0),
+        row("d1", "css", 0.8, 6.0),
+        row("e1", "stp", 0.7, 1.0),
+        row("e1", "css", 0.9, 2.0),
+    ]
     s = css_summary(rows)
     assert s["d"]["diff"] == pytest.approx(-0.1) and s["d"]["time_ratio"] == pytest.approx(3.0)
     assert s["all"]["n"] == 2 and s["all"]["css"] == pytest.approx(0.85) and s["all"]["stp_worst"] == 0.7
@@ -132,7 +137,10 @@ def test_css_minima_counts_distinct_and_low_minima_per_frame():
     b[5:9, 5:9] = True
     # the same mask twice is one minimum, represented by its lower cost
     assert distinct([a, b, a.copy()], np.array([3.0, 1.0, 2.0])) == [1, 2]
-    frame = {(1, "css"): (np.array([1.0, 9.0]), np.array([5.0]), 0), (1, "spherical"): (np.array([2.0]), np.array([7.0]), 1)}
+    frame = {
+        (1, "css"): (np.array([1.0, 9.0]), np.array([5.0]), 0),
+        (1, "spherical"): (np.array([2.0]), np.array([7.0]), 1),
+    }
     rows = {(r["scale"], r["sampling"]): r for r in summarise([frame], n_samples=2)}
     assert rows[(1, "css")]["minima"] == 2 and rows[(1, "css")]["low"] == 1  # 9 is more than 5 nats above 1
     assert rows[(1, "spherical")]["low"] == 1 and rows[(1, "spherical")]["unsettled"] == 0.5

@@ -25,10 +25,8 @@ reweight -> estimate -> resample:
    number of distinct modes;
 5. resample when ESS < ess_threshold * N.
 
-Under css, step 2 optimises each sample to convergence without the pull
-towards it, and steps 3 and 5 are replaced: the optimised samples are merged
-into distinct minima, each weighed by its Laplace mass, and the minima's
-mixture is the next proposal.
+Under css, step 2 optimises each sample to convergence without the pull towards it, and steps 3 and 5
+are replaced: the samples are merged into minima weighed by Laplace mass, whose mixture is the next proposal.
 
 All per-particle work (move, mode tracking, cost, polygons) runs in one
 worker job per particle, in compiled code free of the GIL; every random
@@ -192,10 +190,8 @@ class ParticleTracker(Tracker):
             edges = self._edges(image)
             edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
             modes = self._found_modes(frame, flow, edges, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
-            state.mixture, state.reps = (
-                modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef),
-                modes.reps,
-            )
+            state.mixture = modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef)
+            state.reps = modes.reps
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(
@@ -235,9 +231,8 @@ class ParticleTracker(Tracker):
 
     def _found_modes(self, frame, flow, edges, phis, costs, prior_log_w, shape, scale) -> CssModes:
         """css: the optimised particles merged into minima and weighed (:func:`~pfseg.tracking.css_proposal.found_modes`)."""
-        tc = self.config.tracker
+        tc, std = self.config.tracker, self._noise_std(shape)
         css = CssSettings(tc.css_scale, tc.css_max_spread, tc.css_max_modes, tc.ar_coef)
-        std = self._noise_std(shape)
         return found_modes(
             frame, flow, edges, phis, costs, prior_log_w, std, scale, self.basis, self.reach, css, self._map
         )
@@ -325,11 +320,8 @@ class ParticleTracker(Tracker):
                 weights = state.weights.add(delta - delta.max())
             else:  # css: the minima found, each weighed by its mass
                 with self.timer("css"):
-                    w = p.work
-                    prior_log_w = state.mixture.log_weights[p.sources]
-                    modes = self._found_modes(
-                        w.frame, w.flow, w.edges, stack, costs, prior_log_w, state.shape, state.scale
-                    )
+                    w, prior = p.work, state.mixture.log_weights[p.sources]
+                    modes = self._found_modes(w.frame, w.flow, w.edges, stack, costs, prior, state.shape, state.scale)
                 weights = Weights(modes.particle_log_weights(self.n))
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)
