@@ -92,24 +92,27 @@ def evolve(
         raise ValueError(f"settle_share needs scheme='narrow', got {scheme!r}")
     a = _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges, anchor, anchor_weight,
                   reinit_start, hold, scheme)  # fmt: skip
+    settle = (float(settle_share), int(settle_min_px))
+    out = _run(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, scheme, settle)
+    return out if return_steps else out[0]
+
+
+def _run(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, scheme, settle):
+    """:func:`evolve` on prepared inputs, by scheme and statistics; (phi, steps run)."""
     if flow.stats == "fixed":
         # the means never change: the whole evolution is one compiled call, free of the GIL
         c_in, c_out, spread = region_stats(a.image, a.phi, flow)
         scale, norm = potential_scale(flow, c_in, c_out, spread)
         if scheme == "sparse":
-            out = _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area), iterations
-        else:
-            out = kernels.evolve_fixed(
-                a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
-                flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
-                int(iterations), int(reinit_every), float(speck_area), float(settle_share), int(settle_min_px),
-            )  # fmt: skip
-    elif scheme == "sparse":
-        out = _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area), iterations
-    else:
-        settle = (float(settle_share), int(settle_min_px))
-        out = _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, settle)
-    return out if return_steps else out[0]
+            return _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area), iterations
+        return kernels.evolve_fixed(
+            a.phi, a.image, *a.edges, c_in, c_out, a.code, scale, norm, flow.w_region, flow.w_edge, flow.mu,
+            flow.balloon, a.anchor, float(anchor_weight), a.hold, a.dt, float(band_width), float(a.reach),
+            int(iterations), int(reinit_every), float(speck_area), *settle,
+        )  # fmt: skip
+    if scheme == "sparse":
+        return _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_area), iterations
+    return _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, settle)
 
 
 def _sparse(a, flow, c_in, c_out, scale, norm, anchor_weight, iterations, speck_area):

@@ -13,8 +13,9 @@
    the height at the minimum, ``exp(-cost / sigma_obs^2)``, times the volume
    of its covariance, ``sqrt(det Sigma)``, times the weight of the last
    frame's mode its best sample was drawn from (the temporal prior); the
-   ``css_max_modes`` heaviest are kept, the particles of a minimum share
-   its mass, the rest weigh nothing;
+   ``css_max_modes`` highest (by height and prior, before the volumes are
+   measured) are kept, the particles of a minimum share its mass, the rest
+   weigh nothing;
 5. the kept minima, with the covariances of their Hessians, are the next
    step's mixture.
 
@@ -34,6 +35,7 @@ from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
 from .regions import mode_groups
 
 DICE_SAME_MINIMUM = 0.9  # optimised regions this close are one minimum
+LOCAL_STATS = ("fixed", "band")  # region statistics a crop around the contour leaves unchanged
 PRUNE_NATS = 30.0  # a minimum this far below the highest in height weighs nothing whatever its volume
 
 
@@ -54,7 +56,8 @@ class CssModes:
     Attributes
     ----------
     reps : (m,) int ndarray
-        The particle whose contour is each minimum (its lowest-cost sample).
+        The particle whose contour is each minimum: its member of greatest
+        height (``-cost / sigma_obs^2`` plus its prior component's log weight).
     members : tuple of m int ndarrays
         The particles that reached each minimum.
     log_mass : (m,) ndarray
@@ -86,13 +89,15 @@ class CssModes:
         return GaussianMixture(means, covs, self.log_mass.copy())
 
 
-def found_modes(frame, flow, edges, phis, costs, prior_log_w, std, scale, basis, reach, css: CssSettings, map_fn):
+def found_modes(frame, flow, edges, hold, phis, costs, prior_log_w, std, scale, basis, reach, css: CssSettings, map_fn):
     """Steps 3-4: the optimised particles merged into minima, each weighed by its Laplace mass.
 
     Parameters
     ----------
     frame : (M, N) ndarray
-        The frame on the step's window.
+        The frame on the step's window; ``hold`` the pixels an occluder
+        hides there (or None), left out of the Hessian's energy as they are
+        out of the particles' costs.
     phis : (N, M, N) ndarray
         The optimised level sets; ``costs`` (N,) their costs (energy and
         shape terms, in pixels).
@@ -122,16 +127,20 @@ def found_modes(frame, flow, edges, phis, costs, prior_log_w, std, scale, basis,
     floor = (css.scale / (css.max_spread * float(np.max(std)))) ** 2
     reps, members, log_mass, posterior = [], [], [], []
     for rep, group in groups:
-        box = _hessian_box(phis[rep], basis, std, reach)
+        # region statistics measured over the window or the frame would change on a crop
+        local = flow.stats in LOCAL_STATS
+        box = _hessian_box(phis[rep], basis, std, reach) if local else (0, frame.shape[0], 0, frame.shape[1])
         crop = (slice(box[0], box[1]), slice(box[2], box[3]))
         rep_phi, rep_frame = np.ascontiguousarray(phis[rep][crop]), np.ascontiguousarray(frame[crop])
         rep_edges = None if edges is None else tuple(np.ascontiguousarray(a[crop]) for a in edges)
+        rep_hold = None if hold is None else np.ascontiguousarray(hold[crop])
         window = (0, rep_frame.shape[0], 0, rep_frame.shape[1])
 
-        def cost(points, rep_phi=rep_phi, rep_frame=rep_frame, rep_edges=rep_edges, window=window):
+        def cost(points, rep_phi=rep_phi, rep_frame=rep_frame, rep_edges=rep_edges, rep_hold=rep_hold, window=window):
             def one(x):
                 moved = basis.apply(rep_phi, x, reach)
-                return energy(rep_frame, moved, flow, edges=rep_edges, window=window)["total"] / scale
+                e = energy(rep_frame, moved, flow, edges=rep_edges, window=window, hold=rep_hold)
+                return e["total"] / scale
 
             return np.array(map_fn(one, points))
 

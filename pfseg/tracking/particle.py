@@ -189,7 +189,7 @@ class ParticleTracker(Tracker):
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = self._edges(image)
             edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
-            modes = self._found_modes(frame, flow, edges, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
+            modes = self._found_modes(frame, flow, edges, None, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
             state.mixture = modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef)
             state.reps = modes.reps
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
@@ -229,13 +229,12 @@ class ParticleTracker(Tracker):
             return replace(mt, iterations=tc.css_iterations, to_convergence=True)
         return mt
 
-    def _found_modes(self, frame, flow, edges, phis, costs, prior_log_w, shape, scale) -> CssModes:
+    def _found_modes(self, frame, flow, edges, hold, phis, costs, prior_log_w, shape, scale) -> CssModes:
         """css: the optimised particles merged into minima and weighed (:func:`~pfseg.tracking.css_proposal.found_modes`)."""
         tc, std = self.config.tracker, self._noise_std(shape)
         css = CssSettings(tc.css_scale, tc.css_max_spread, tc.css_max_modes, tc.ar_coef)
-        return found_modes(
-            frame, flow, edges, phis, costs, prior_log_w, std, scale, self.basis, self.reach, css, self._map
-        )
+        args = (frame, flow, edges, hold, phis, costs, prior_log_w, std, scale, self.basis, self.reach, css)
+        return found_modes(*args, self._map)
 
     @property
     def history(self) -> ParticleHistory:
@@ -291,9 +290,9 @@ class ParticleTracker(Tracker):
 
     def _window(self, state, v, frame_shape):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
-        tc, ls = self.config.tracker, self.config.levelset
+        ls = self.config.levelset
         # level-set speeds stay near a pixel per unit time
-        evolved = 2.0 * tc.mt_iterations * ls.dt if self.mode_tracking else 0.0
+        evolved = 2.0 * self._mode_tracking().iterations * ls.dt if self.mode_tracking else 0.0
 
         def margin(extent):
             return self.reach + (self.basis.max_displacement(v, extent) + evolved) + 2.0
@@ -321,7 +320,8 @@ class ParticleTracker(Tracker):
             else:  # css: the minima found, each weighed by its mass
                 with self.timer("css"):
                     w, prior = p.work, state.mixture.log_weights[p.sources]
-                    modes = self._found_modes(w.frame, w.flow, w.edges, stack, costs, prior, state.shape, state.scale)
+                    on_window = (w.frame, w.flow, w.edges, w.hold)
+                    modes = self._found_modes(*on_window, stack, costs, prior, state.shape, state.scale)
                 weights = Weights(modes.particle_log_weights(self.n))
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)

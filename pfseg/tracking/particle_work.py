@@ -211,9 +211,8 @@ def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotatio
     if mt.to_convergence:
         # css descends the cost it weighs: the shape memory and, where the evidence is weak, the last estimate
         # (its (1 - evidence) d^2 term) pull as their cost terms weigh them
-        mt, anchor = _static_priors(mt, work, shape_phi)
-        args = (mt, sampled, anchor, work.frame, work.flow, work.edges, hold, work.speck_area)
-        phi = converged_evolution(*args)[0]
+        pulled, anchor = _static_priors(mt, work, shape_phi)
+        phi = converged_evolution(pulled, sampled, anchor, work.frame, work.flow, work.edges, hold, work.speck_area)[0]
     else:
         phi = pulled_evolution(mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:

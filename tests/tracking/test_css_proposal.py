@@ -81,7 +81,7 @@ def test_found_modes_merges_a_basin_and_weighs_by_height_volume_and_prior():
     phis = np.stack([left, left, left, right])
     basis = DeformBasis(4, "spline")
     std = np.r_[1.0, 1.0, np.full(4, 0.5)]
-    args = (frame, flow(), None, phis)
+    args = (frame, flow(), None, None, phis)
     # equal costs and priors: three particles in one minimum, one in the other
     modes = found_modes(*args, np.zeros(4), np.zeros(4), std, 10.0, basis, REACH, SETTINGS, serial)
     assert sorted(len(m) for m in modes.members) == [1, 3]
