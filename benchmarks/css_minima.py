@@ -41,6 +41,7 @@ from pfseg.tracking.base import flow_from_config
 from pfseg.tracking.bases import DeformBasis
 from pfseg.tracking.frame_terms import mode_tracking
 from pfseg.tracking.particle_work import converged_evolution
+from pfseg.tracking.regions import mode_groups
 from pfseg.tracking.single import fixed_flow
 
 from .challenges import make
@@ -91,13 +92,9 @@ class FrameCost:
 
 
 def distinct(masks, costs):
-    """Indices of the distinct minima: each mask's first occurrence within Dice DICE_SAME."""
-    reps = []
-    for i in np.argsort(costs, kind="stable"):
-        m = masks[i]
-        if not any(2 * (m & masks[r]).sum() / max(m.sum() + masks[r].sum(), 1) > DICE_SAME for r in reps):
-            reps.append(int(i))
-    return reps
+    """Indices of the distinct minima, cheapest first: masks within Dice DICE_SAME are one, the cheapest kept."""
+    groups = mode_groups(np.array(masks), -np.asarray(costs, dtype=float), DICE_SAME)
+    return sorted((rep for rep, _ in groups), key=lambda i: costs[i])
 
 
 def run_frame(name, t, n_samples, seed):

@@ -36,9 +36,8 @@ class ModeTracking:
     to_convergence: bool = False
 
 
-# mode tracking to convergence: checked every CONVERGE_CHUNK steps; settled when fewer pixels than
-# CONVERGED_SHARE of the region (and at least CONVERGED_MIN_PX) changed side over a chunk
-CONVERGE_CHUNK = 5
+# mode tracking to convergence: checked every reinitialisation (levelset.reinit_every steps); settled when
+# fewer pixels than CONVERGED_SHARE of the region (and at least CONVERGED_MIN_PX) changed side since the last
 CONVERGED_SHARE = 0.002
 CONVERGED_MIN_PX = 2
 
@@ -156,17 +155,17 @@ def converged_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges
     """:func:`pulled_evolution` until the region settles, at most ``mt.iterations`` steps; (phi, steps run).
 
     Settled: fewer than ``max(CONVERGED_MIN_PX, CONVERGED_SHARE * area)``
-    pixels changed side over the last ``CONVERGE_CHUNK`` steps.  The narrow
+    pixels changed side over the last ``mt.reinit_every`` steps.  The narrow
     band checks inside its one compiled call (chunks of separate calls cost
-    2.3x as much on a 128 x 128 window, measured); the sparse field runs
-    chunks.
+    2.3x as much on a 128 x 128 window, measured); the sparse field, which
+    has no such check, runs chunks of that many steps.
     """
     args = (mt, sampled, shape_phi, frame, flow, edges, hold, speck_area)
-    if mt.scheme == "narrow" and mt.reinit_every == CONVERGE_CHUNK:
+    if mt.scheme == "narrow":
         return _evolution(*args, mt.iterations, CONVERGED_SHARE)
     phi, done = sampled, 0
     while done < mt.iterations:
-        n = min(CONVERGE_CHUNK, mt.iterations - done)
+        n = min(mt.reinit_every, mt.iterations - done)
         nxt = _evolution(mt, phi, *args[2:], n, 0.0)[0]
         done += n
         changed = kernels.sign_differences(np.ascontiguousarray(nxt), np.ascontiguousarray(phi))
