@@ -69,7 +69,8 @@ bench-pfmt: $(VENV)/.installed-test
 		--plot docs/images/sensor_field_rmse.png
 
 bench-shapes: $(VENV)/.installed-test
-	$(BIN)/python -m benchmarks.shape_activity --split heldout --seeds 20 --markdown benchmarks/shape_activity.md
+	$(BIN)/python -m benchmarks.shape_activity --split heldout --seeds 20 --markdown benchmarks/shape_activity.md \
+		--plot docs/images/shape_activity_sweep.png
 
 bench-smooth: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.smoothing --split heldout \

@@ -1,20 +1,21 @@
 """NSSA against the Active Shape Model on landmark sequences with a known answer (`make bench-shapes`).
 
-    python -m benchmarks.shape_activity [--split dev|heldout] [--seeds 20] [--markdown FILE]
+    python -m benchmarks.shape_activity [--split dev|heldout] [--seeds 20] [--markdown FILE] [--plot PNG]
 
 Each sequence is ``FRAMES`` closed curves of ``LANDMARKS`` landmarks at
 equal steps of a Fourier-descriptor curve ``z(s) = e^{is} + sum_k a_k(t) e^{iks}``.
-Three kinds, each over the split's seeds (dev 0.., held-out 1000..):
+Four kinds, each over the split's seeds (dev 0.., held-out 1000..):
 
 - **stationary**: the shape fluctuates around one mean (the circle):
   ``a_k = f_k`` with ``f_k`` AR(1) (coefficient drawn in ``PHI``) on harmonics
   ``FLUCTUATING`` (5 complex, 10 real dimensions: what a 10-dim PCA holds);
-- **drifting**: the mean itself drifts slowly: on the same harmonics each
-  coefficient moves with a velocity that is AR(1) with coefficient
-  ``DRIFT_PERSISTENCE`` (drawn in 0.9-0.98: it keeps its direction for 10-50 frames)
-  and stationary sd ``DRIFT_SPEED`` (drawn) per frame, so the mean shape
-  wanders far from where it started; the fluctuation is ``QUIET`` (a
-  fiftieth) as large, so the drift is the shape's main change;
+- **drift_alone**: the mean itself drifts slowly and nothing else moves: on
+  the same harmonics each coefficient moves with a velocity that is AR(1)
+  with coefficient ``DRIFT_PERSISTENCE`` (drawn in 0.9-0.98: it keeps its
+  direction for 10-50 frames) and stationary sd ``DRIFT_SPEED`` (drawn) per
+  frame, so the mean shape wanders far from where it started;
+- **drifting**: the same drift with a fluctuation ``QUIET`` (a fiftieth) as
+  large as the stationary kind's, so the drift is the shape's main change;
 - **drifting_noisy**: the same drift with the stationary kind's full
   fluctuation, where the fluctuation's unpredictable part dominates
   either model's error.
@@ -33,6 +34,13 @@ furthest from 1), and for the drifting kinds the ratio a drift without any
 fluctuation would give, ``1 / (1 - rho^2)``: keeping the last shape errs
 by the velocity, continuing it by its innovation (an idealised ceiling:
 ASM's fitted AR near 1 and NSSA's equal to rho).
+
+With ``--plot``, also the **fluctuation sweep**: the same drifts (same seeds,
+so the same draws) with the fluctuation scaled by each of ``SWEEP_SCALES``,
+the ratio plotted against ``F / I``, ``F = 2 sd_f^2 (1 - phi)`` the
+expected squared one-frame change of the fluctuation and
+``I = sd_v^2 (1 - rho^2)`` that of the drift velocity's innovation (what
+NSSA cannot foresee of the drift): where NSSA's advantage ends.
 """
 
 from __future__ import annotations
@@ -57,7 +65,12 @@ QUIET = 0.02  # kind drifting: the fluctuation's amplitude times this
 DRIFT_PERSISTENCE = (0.9, 0.98)
 SPLITS = {"dev": 0, "heldout": 1000}
 MIN_PX = 20  # real structures: the slices where the truth holds at least this many pixels
-KINDS = ("stationary", "drifting", "drifting_noisy")
+KINDS = ("stationary", "drift_alone", "drifting", "drifting_noisy")
+# the fluctuation's amplitude per kind, times the drawn AMPLITUDE
+FLUCTUATION_SCALE = {"stationary": 1.0, "drift_alone": 0.0, "drifting": QUIET, "drifting_noisy": 1.0}
+# fluctuation sweep: the drifts of drift_alone with the fluctuation scaled by each of these
+SWEEP_SCALES = (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
+GAIN_BAR = 5.0  # the ratio the issue asked of NSSA under a drift, drawn as a line on the sweep's plot
 
 
 def fourier_shapes(coefficients, landmarks=LANDMARKS):
@@ -84,21 +97,26 @@ def _ar1(rng, frames, phi, sd):
     return x
 
 
-def make_sequence(kind, seed, frames=FRAMES):
-    """(landmarks (T, M, 2), drawn parameters) of one sequence of ``kind``."""
+def make_sequence(kind, seed, frames=FRAMES, scale=None):
+    """(landmarks (T, M, 2), drawn parameters) of one sequence of ``kind``.
+
+    ``scale`` overrides the kind's fluctuation scale (the sweep); the draws
+    do not depend on it, so one seed gives the same drift at every scale.
+    """
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     rng = np.random.default_rng(seed)
     phi, amp = rng.uniform(*PHI), rng.uniform(*AMPLITUDE)
-    if kind == "drifting":
-        amp *= QUIET  # the drift is the shape's main change
+    amp *= FLUCTUATION_SCALE[kind] if scale is None else scale
     coef = {k: _ar1(rng, frames, phi, amp) for k in FLUCTUATING}
     params = {"kind": kind, "phi": phi, "amplitude": amp}
     if kind != "stationary":
         speed, rho = rng.uniform(*DRIFT_SPEED), rng.uniform(*DRIFT_PERSISTENCE)
         for k in FLUCTUATING:
             coef[k] = coef[k] + np.cumsum(_ar1(rng, frames, rho, speed))
-        params.update(drift_speed=speed, drift_persistence=rho)
+        change = 2 * amp**2 * (1 - phi)  # E|f_t - f_{t-1}|^2 of the AR(1) fluctuation
+        innovation = speed**2 * (1 - rho**2)  # E|e_t|^2 of the drift velocity
+        params.update(drift_speed=speed, drift_persistence=rho, fluctuation_over_innovation=change / innovation)
     return fourier_shapes(coef), params
 
 
@@ -129,6 +147,60 @@ def run(split, n_seeds, real=True):
     if real:
         rows += [_row({"kind": "real", "case": case}, points) for case, points in real_sequences()]
     return rows
+
+
+def sweep(split, n_seeds, scales=SWEEP_SCALES):
+    """Rows of the drift_alone sequences with the fluctuation scaled by each of ``scales``."""
+    rows = []
+    for scale in scales:
+        for i in range(n_seeds):
+            points, params = make_sequence("drift_alone", SPLITS[split] + i, scale=scale)
+            rows.append(_row({**params, "scale": scale}, points))
+    return rows
+
+
+def sweep_markdown(rows):
+    lines = [
+        "fluctuation sweep: the drift_alone sequences with the fluctuation scaled (1 = the stationary kind's)",
+        "",
+        f"| fluctuation scale | F / I, median | ratio, mean | ratio, smallest | sequences at {GAIN_BAR:g}x or more |",
+        "|---|---|---|---|---|",
+    ]
+    for scale in sorted({r["scale"] for r in rows}):
+        g = [r for r in rows if r["scale"] == scale]
+        ratio = np.array([r["ratio"] for r in g])
+        share = np.median([r["fluctuation_over_innovation"] for r in g])
+        lines.append(
+            f"| {scale:g} | {share:.3g} | {ratio.mean():.2f} | {ratio.min():.2f} "
+            f"| {int((ratio >= GAIN_BAR).sum())} of {len(g)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_sweep(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    share = np.array([r["fluctuation_over_innovation"] for r in rows])
+    ratio = np.array([r["ratio"] for r in rows])
+    rho = np.array([r["drift_persistence"] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    # no fluctuation (F = 0) is drawn at the left edge of the log axis
+    floor = max(share[share > 0].min() / 3, 1e-6) if np.any(share > 0) else 1e-6
+    dots = ax.scatter(np.maximum(share, floor), ratio, c=rho, s=14, cmap="viridis")
+    ax.axhline(GAIN_BAR, color="k", ls=":", lw=1)
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("F / I: the fluctuation's one-frame change over the drift's innovation (left edge: F = 0)")
+    ax.set_ylabel("ASM error / NSSA error")
+    ax.set_title("NSSA against ASM under a slow drift of the mean shape")
+    fig.colorbar(dots, ax=ax, label="drift velocity's AR coefficient rho")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def _pure_drift_ratio(rows):
@@ -164,8 +236,14 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--no-real", action="store_true", help="leave out the real structures' truth outlines")
     p.add_argument("--markdown")
+    p.add_argument("--plot", help="also run the fluctuation sweep, its table added, its plot written here")
     args = p.parse_args(argv)
-    emit(markdown(run(args.split, args.seeds, real=not args.no_real), args.split), args.markdown)
+    text = markdown(run(args.split, args.seeds, real=not args.no_real), args.split)
+    if args.plot:
+        rows = sweep(args.split, args.seeds)
+        text += "\n" + sweep_markdown(rows)
+        plot_sweep(rows, args.plot)
+    emit(text, args.markdown)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,24 @@ def test_nssa_is_far_better_under_a_drift_and_close_on_a_stationary_shape():
     assert all(0.5 < r < 2 for r in stationary), stationary
 
 
+def test_a_drift_alone_gains_5x_and_a_fluctuation_takes_the_gain_away():
+    """Development seeds: the drift with nothing else moving, then the same drift under a growing fluctuation."""
+    alone = [shape_models(make_sequence("drift_alone", s)[0])["asm_over_nssa"] for s in range(3)]
+    assert min(alone) > 5, alone
+    ratios = [shape_models(make_sequence("drift_alone", 0, scale=c)[0])["asm_over_nssa"] for c in (0.0, 0.05, 1.0)]
+    assert ratios[0] > ratios[1] > ratios[2] and ratios[2] < 1.2, ratios
+
+
+def test_the_sweep_scales_the_fluctuation_of_one_and_the_same_drift():
+    """Scale 0 is drift_alone; scale 1 differs from it by the stationary kind's fluctuation only."""
+    alone, params = make_sequence("drift_alone", 7)
+    np.testing.assert_array_equal(make_sequence("drift_alone", 7, scale=0.0)[0], alone)
+    noisy, noisy_params = make_sequence("drifting_noisy", 7)
+    np.testing.assert_array_equal(make_sequence("drift_alone", 7, scale=1.0)[0], noisy)
+    assert params["fluctuation_over_innovation"] == 0 < noisy_params["fluctuation_over_innovation"]
+    assert params["drift_persistence"] == noisy_params["drift_persistence"]
+
+
 def test_errors_do_not_depend_on_pose_or_size():
     points, _ = make_sequence("stationary", 4)
     r = shape_models(points)
