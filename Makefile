@@ -66,7 +66,7 @@ bench-css-tracking: $(VENV)/.installed-test
 # the smoother with and without its moves, held-out seeds: 20 of the outlier kind, 5 of every other, real anatomy
 bench-pfmt: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.sensor_field --split heldout --runs 100 --markdown benchmarks/sensor_field.md \
-		--plot docs/images/sensor_field_rmse.png
+		--plot docs/images/sensor_field_rmse.png --sweep 25,50,100,200,400 --sweep-plot docs/images/sensor_field_particles.png
 
 bench-shapes: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.shape_activity --split heldout --seeds 20 --markdown benchmarks/shape_activity.md \

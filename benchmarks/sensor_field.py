@@ -2,6 +2,7 @@
 
     python -m benchmarks.sensor_field [--split dev|heldout] [--runs 100] [--particles 50]
                                       [--markdown FILE] [--json FILE] [--plot FILE]
+                                      [--sweep 25,50,100,200,400 --sweep-plot FILE]
 
 The field: temperatures at ``NODES`` = 10 sensor nodes on a line, written
 on an orthonormal cosine basis (coefficient 0 the common mode, the others
@@ -38,6 +39,11 @@ the simulation's, the same for every filter (the same initial particles).  Filte
 Reported: per filter, the RMSE of the weighted mean against the true field
 (over nodes and steps, one value per run), its mean over runs with the
 standard error, the worst run, and seconds per run as a ratio of PF-MT's.
+
+``--sweep`` runs every filter again at each of several particle counts on
+the same sequences and tabulates mean RMSE against N and against seconds
+per run as a ratio of PF-MT's at ``--particles``: whether PF-MT's lead
+holds as N grows, and what a full-dimension PF must spend to match it.
 """
 
 from __future__ import annotations
@@ -288,6 +294,76 @@ def plot(results, path):
     plt.close(fig)
 
 
+def sweep(split, runs, sizes):
+    """{N: summary rows (mean RMSE, se, worst, seconds per run)} of every filter at each particle count."""
+    out = {}
+    for n in sizes:
+        results = run(split, runs, n)
+        rows = summary(results)
+        for f, v in results.items():
+            rows[f]["seconds"] = float(np.mean(v["seconds"]))
+        out[n] = rows
+    return out
+
+
+def sweep_markdown(table, reference):
+    """Mean RMSE (se) per filter and N, and seconds per run over PF-MT's at N = ``reference``."""
+    sizes = sorted(table)
+    base = table[reference]["pfmt"]["seconds"] if reference in table else table[sizes[0]]["pfmt"]["seconds"]
+    head = " | ".join(f"N = {n}" for n in sizes)
+    lines = [
+        f"particle counts: mean RMSE (se) over the runs; in brackets seconds per run over PF-MT's at N = {reference}",
+        "",
+        f"| filter | {head} |",
+        "|---|" + "---|" * len(sizes),
+    ]
+    for f in FILTERS:
+        if f == "oracle":
+            continue
+        cells = [
+            f"{table[n][f]['mean']:.3f} ({table[n][f]['se']:.3f}) [{table[n][f]['seconds'] / base:.2f}x]" for n in sizes
+        ]
+        lines.append(f"| {f} | " + " | ".join(cells) + " |")
+    lines.append(
+        f"| oracle | {table[sizes[0]]['oracle']['mean']:.3f} (exact given the failures) |" + " |" * (len(sizes) - 1)
+    )
+    return "\n".join(lines) + "\n"
+
+
+def plot_sweep(table, reference, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    sizes = sorted(table)
+    base = table[reference]["pfmt"]["seconds"] if reference in table else table[sizes[0]]["pfmt"]["seconds"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for f in FILTERS:
+        if f == "oracle":
+            continue
+        style = {"lw": 2.5} if f == "pfmt" else {"lw": 1}
+        rmse = [table[n][f]["mean"] for n in sizes]
+        axes[0].plot(sizes, rmse, marker="o", label=f, **style)
+        axes[1].plot([table[n][f]["seconds"] / base for n in sizes], rmse, marker="o", label=f, **style)
+    for ax in axes:
+        ax.axhline(table[sizes[0]]["oracle"]["mean"], color="k", ls=":", lw=1, label="oracle")
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+    axes[0].set_xticks(sizes)
+    axes[1].set_xticks([0.25, 0.5, 1, 2, 4, 8])
+    axes[0].set_xlabel("particles N (bootstrap_5n: 5 N)")
+    axes[1].set_xlabel(f"seconds per run / PF-MT's at N = {reference}")
+    axes[0].set_ylabel("mean RMSE over the runs")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"temperature field, {NODES} nodes, K = 1: accuracy against particles and time")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--split", choices=list(SPLITS), default="heldout")
@@ -296,6 +372,8 @@ def main(argv=None):
     p.add_argument("--markdown")
     p.add_argument("--json")
     p.add_argument("--plot")
+    p.add_argument("--sweep", help="comma-separated particle counts to run every filter at, e.g. 25,50,100,200,400")
+    p.add_argument("--sweep-plot", help="with --sweep: the plot of RMSE against N and against time")
     args = p.parse_args(argv)
     results = run(args.split, args.runs, args.particles)
     emit(markdown(results, args.split, args.runs, args.particles), args.markdown)
@@ -304,6 +382,15 @@ def main(argv=None):
             json.dump(results, f)
     if args.plot:
         plot(results, args.plot)
+    if args.sweep:
+        table = sweep(args.split, args.runs, [int(n) for n in args.sweep.split(",")])
+        text = sweep_markdown(table, args.particles)
+        print(text)
+        if args.markdown:
+            with open(args.markdown, "a", encoding="utf-8") as f:
+                f.write("\n" + text)
+        if args.sweep_plot:
+            plot_sweep(table, args.particles, args.sweep_plot)
 
 
 if __name__ == "__main__":

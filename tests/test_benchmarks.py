@@ -162,3 +162,16 @@ def test_sensor_field_simulates_the_stated_model_and_every_filter_runs():
     # the floor is a floor: told which sensors failed, the Kalman filter beats a PF on the same data
     assert rows["oracle"]["mean"] < rows["bootstrap"]["mean"]
     assert "| pfmt |" in sf.markdown(results, "dev", 2, 20)
+
+
+def test_sensor_field_particle_sweep_tabulates_and_plots_every_count(tmp_path):
+    from benchmarks import sensor_field as sf
+
+    table = sf.sweep("dev", 2, [10, 20])
+    assert sorted(table) == [10, 20] and set(table[10]) == set(sf.FILTERS)
+    # the same draws at N = 20 as the main run at N = 20: the sweep reruns, it does not resample differently
+    assert table[20]["pfmt"]["mean"] == sf.summary(sf.run("dev", 2, 20))["pfmt"]["mean"]
+    text = sf.sweep_markdown(table, 20)
+    assert "| N = 10 | N = 20 |" in text and "[1.00x]" in text.splitlines()[4]
+    sf.plot_sweep(table, 20, tmp_path / "sweep.png")
+    assert (tmp_path / "sweep.png").stat().st_size > 0
