@@ -76,7 +76,8 @@ def identified(result: dict, out, quiet: bool) -> None:
     shapes = result.get("shape_models") or {}
     errors = [f"{name.upper()} {shapes[name]['error']:.2e}" for name in ("nssa", "asm") if name in shapes]
     if errors:
-        click.echo(f"one-step shape modelling error: {', '.join(errors)}")
+        ratio = f" (ASM / NSSA {shapes['asm_over_nssa']:.2f})" if "asm_over_nssa" in shapes else ""
+        click.echo(f"one-step shape modelling error: {', '.join(errors)}{ratio}")
     if shapes.get("nssa", {}).get("jumps"):
         click.echo(f"note: the shape's motion changes at frame(s) {shapes['nssa']['jumps']} (NSSA)", err=True)
     if result["changes"]:

@@ -593,6 +593,7 @@ def test_sysid_on_a_mask_folder_and_on_a_track_output(tmp_path, capsys, disk_seq
     shapes = doc["shape_models"]
     assert shapes["asm"]["error"] > 0 and shapes["nssa"]["error"] > 0 and "jumps" in shapes["nssa"]
     assert len(shapes["nssa"]["per_frame"]) == 29 and (tmp_path / "s" / "shape_models.png").stat().st_size > 1000
+    assert f"(ASM / NSSA {shapes['asm_over_nssa']:.2f})" in out.splitlines()[1]
     # a track output: its masks/
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
