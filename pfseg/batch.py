@@ -32,6 +32,7 @@ from .config import load_config
 from .errors import PfsegError
 from .init import several_objects
 from .io.html_report import batch_page
+from .io.writers import umasked
 from .reports import config_hash, hashed_init
 
 SUMMARY_FIELDS = (
@@ -83,7 +84,7 @@ def read_manifest(path) -> list:
         if not isinstance(rows, list):
             raise PfsegError(f"manifest {str(path)!r}: expected a list of cases, got {type(rows).__name__}")
     elif path.suffix.lower() == ".csv":
-        rows = list(csv.DictReader(text.splitlines()))
+        rows = _csv_rows(path, text)
     else:
         raise PfsegError(f"manifest {str(path)!r}: expected a .csv or .yaml file")
     if not rows:
@@ -118,6 +119,25 @@ def read_manifest(path) -> list:
             )
         )
     return cases
+
+
+def _csv_rows(path: Path, text: str) -> list:
+    """The rows of a CSV manifest, whose first line must name its columns; a row longer than it is refused."""
+    reader = csv.DictReader(text.splitlines())
+    header = reader.fieldnames or []
+    if header and not {"input", "init"} <= set(header):
+        raise PfsegError(
+            f"manifest {str(path)!r}: the first line must name the columns (input,init and optionally id,set,labels), "
+            f"got {header}"
+        )
+    rows = list(reader)
+    for k, row in enumerate(rows):
+        if None in row:
+            raise PfsegError(
+                f"manifest {path.name}, case {k}: more values than the {len(header)} columns of the first line; "
+                'quote a value that holds commas, e.g. "circle:120,96,15"'
+            )
+    return rows
 
 
 def _complete(out: Path, digest: str) -> bool:
@@ -194,6 +214,7 @@ def _summary(report: dict) -> dict:
 
 def _write_atomic(path: Path, text: str):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.chmod(tmp, umasked(0o666))  # readable as a plain open() would make it, not mkstemp's 0600
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
     os.replace(tmp, path)
@@ -220,6 +241,24 @@ def _write_summary(out: Path, cases: list) -> list:
     return rows
 
 
+def _check_batch_output(out: Path) -> None:
+    """Refuse an output that is a file or holds something other than an earlier batch.
+
+    A batch resumes into its own folder, so an existing one is fine when it
+    is empty or has a batch's ``.status/``; anything else (a track output, a
+    data folder) would get the cases' folders mixed into it. A case whose
+    own folder ``OUT/<id>`` holds its input fails alone (:func:`pfseg.pipeline.track`
+    refuses to replace it).
+    """
+    if out.exists() and not out.is_dir():
+        raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
+    if out.is_dir() and any(out.iterdir()) and not (out / ".status").is_dir():
+        raise PfsegError(
+            f"output folder {str(out)!r} is not empty and holds no earlier batch; choose another -o "
+            "(a batch resumes only into its own folder)"
+        )
+
+
 def run_batch(
     manifest, out, jobs=1, config_path=None, overrides=(), seed=0, force=False, only=None, progress=None,
     executor="local", scheduler=None, case_timeout=None,
@@ -230,10 +269,12 @@ def run_batch(
     this machine's processes, ``dask`` runs them as tasks on the Dask cluster at ``scheduler`` (or a
     LocalCluster of ``jobs`` workers); ``case_timeout`` stops a case after that many seconds.
     """
-    from .executors import EXECUTORS, MAX_CASE_TIMEOUT, run_dask, run_local
+    from .executors import EXECUTORS, MAX_CASE_TIMEOUT, require_dask, run_dask, run_local
 
     if executor not in EXECUTORS:
         raise PfsegError(f"--executor {executor!r}: expected one of {', '.join(EXECUTORS)}")
+    if executor == "dask":
+        require_dask()
     if case_timeout is not None and not 0 < case_timeout <= MAX_CASE_TIMEOUT:
         raise PfsegError(f"--case-timeout {case_timeout}: expected seconds above 0, at most {MAX_CASE_TIMEOUT:g}")
     if scheduler and executor != "dask":
@@ -247,8 +288,7 @@ def run_batch(
     else:
         todo = cases
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
+    _check_batch_output(out)
     (out / ".status").mkdir(parents=True, exist_ok=True)
     args = (str(out), config_path, tuple(overrides), seed, force)
 

@@ -189,12 +189,19 @@ def _dask_case(case, args, timeout, threads):
     return run_limited(case, args, timeout, threads)
 
 
-def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, scheduler: str | None) -> None:
-    """The cases as tasks on the Dask cluster at ``scheduler``, or on a LocalCluster of ``jobs`` workers."""
+def require_dask() -> None:
+    """A PfsegError when dask.distributed is not installed: checked before a batch writes anything."""
     try:
-        from distributed import Client, LocalCluster, as_completed
+        import distributed  # noqa: F401
     except ImportError as exc:
         raise PfsegError("--executor dask needs dask.distributed: pip install 'pfseg[dask]'") from exc
+
+
+def run_dask(todo: list, args: tuple, jobs: int, timeout: float | None, on_row, scheduler: str | None) -> None:
+    """The cases as tasks on the Dask cluster at ``scheduler``, or on a LocalCluster of ``jobs`` workers."""
+    require_dask()
+    from distributed import Client, LocalCluster, as_completed
+
     cluster = client = None
     try:
         if scheduler:

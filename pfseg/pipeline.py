@@ -168,7 +168,7 @@ def track(
         The report also written to ``out/report.json``.
     """
     out = Path(out)
-    check_output_dir(out, overwrite)  # fail before the slow part
+    check_output_dir(out, overwrite, (input_path, init, labels))  # fail before the slow part
     names = None if labels is None else read_label_names(labels)
     if config.tracker.K == "auto":
         raise PfsegError(
@@ -233,7 +233,7 @@ def smooth(
         Dice between the tracked and the smoothed mask.
     """
     track_out, out = Path(track_out), Path(out)
-    check_output_dir(out, overwrite)
+    check_output_dir(out, overwrite, (track_out,))
     from .objects_io import is_labelled, smooth_labelled
 
     if is_labelled(track_out):  # several objects: each smoothed, kept disjoint
@@ -256,7 +256,7 @@ def smooth(
         smoothed, config, loaded.sequence, loaded.report.get("init"), loaded.report["method"],
         str(track_out.resolve()), command,
     )  # fmt: skip
-    with atomic_output_dir(out, overwrite) as tmp:
+    with atomic_output_dir(out, overwrite, (track_out, loaded.sequence.path)) as tmp:
         title = f"pfseg smooth ({config.smoother.method}): {source}"
         return write_smooth(
             tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0,
@@ -312,7 +312,7 @@ def sysid(
     from .io.outputs import read_mask_folder
 
     source, out = Path(source), Path(out)
-    check_output_dir(out, overwrite)
+    check_output_dir(out, overwrite, (source,))
     t0 = time.perf_counter()
     options = {
         "residual": residual, "M": points, "signal": signal, "max_order": max_order, "window": window, "model": model,
@@ -375,9 +375,9 @@ def run(
     with that K.  The whole of ``out`` is written atomically.
     """
     out = Path(out)
-    check_output_dir(out, overwrite)
     pc = config.pipeline
     spec = init or pc.init
+    check_output_dir(out, overwrite, (input_path, spec, labels))
     _check_run(config, spec)
     t0 = time.perf_counter()
     stages, timings = {}, {}

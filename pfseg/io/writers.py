@@ -20,15 +20,38 @@ REPORT_SCHEMA_VERSION = 1
 CONTOURS_SCHEMA_VERSION = 1
 
 
-def check_output_dir(out: Path, overwrite: bool):
-    """Refuse a non-empty existing output unless ``overwrite``; refuse files and unwritable parents."""
+def check_output_dir(out: Path, overwrite: bool, keep=()):
+    """Refuse a non-empty existing output unless ``overwrite``; refuse files and unwritable parents.
+
+    ``keep``: the paths the run reads (its input, init mask, labels file,
+    the track it smooths); an output that is one of them or holds one is
+    refused, because replacing the output would delete it.
+    """
+    out = Path(out)
     if out.exists() and not out.is_dir():
         raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
+    target = out.resolve()
+    for path in keep:
+        if path is None or not Path(path).exists():
+            continue
+        kept = Path(path).resolve()
+        if kept == target or target in kept.parents:
+            raise PfsegError(
+                f"output folder {str(out)!r} holds the input {str(path)!r}: writing there would delete it; "
+                "choose another -o"
+            )
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise PfsegError(f"output folder {str(out)!r} is not empty; choose another -o or pass --overwrite")
     parent = out.resolve().parent
     if parent.exists() and not os.access(parent, os.W_OK):
         raise PfsegError(f"cannot write into {str(parent)!r}; choose another -o")
+
+
+def umasked(mode: int) -> int:
+    """``mode`` less the process's umask: what ``mkdir``/``open`` would give, where ``tempfile`` gives 0700/0600."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mode & ~mask
 
 
 def _alive(pid: int) -> bool:
@@ -57,17 +80,19 @@ def remove_stale_partials(out: Path):
 
 
 @contextlib.contextmanager
-def atomic_output_dir(out: Path, overwrite: bool):
+def atomic_output_dir(out: Path, overwrite: bool, keep=()):
     """Yield a temporary folder beside ``out``; on success it replaces ``out``, on any failure it is removed.
 
     Only the final rename makes the output visible, so an interrupted run
-    never leaves a folder that looks complete.
+    never leaves a folder that looks complete. ``keep`` as for
+    :func:`check_output_dir`.
     """
     out = Path(out)
-    check_output_dir(out, overwrite)
+    check_output_dir(out, overwrite, keep)
     out.resolve().parent.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.resolve().parent))
+    tmp.chmod(umasked(0o777))  # the output is for collaborators too, as a plain mkdir would make it
     try:
         yield tmp
         if out.exists():

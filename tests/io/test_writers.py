@@ -52,3 +52,36 @@ def test_overview_titles_stay_clear_of_the_pictures(shape):
         for other in pictures:
             assert not title.overlaps(other.get_window_extent(renderer)), ax.get_title()
     plt.close(fig)
+
+
+def test_an_output_that_holds_an_input_is_refused(tmp_path):
+    """Replacing such an output would delete the input: the input itself, its folder, or a folder above it."""
+    from pfseg.errors import PfsegError
+    from pfseg.io.writers import atomic_output_dir, check_output_dir
+
+    (tmp_path / "data" / "frames").mkdir(parents=True)
+    (tmp_path / "data" / "frames" / "0.png").write_bytes(b"")
+    frames = tmp_path / "data" / "frames"
+    for out in (frames, tmp_path / "data", tmp_path):
+        with pytest.raises(PfsegError, match="holds the input"):
+            check_output_dir(out, True, (frames, "circle:1,2,3", None))
+    check_output_dir(tmp_path / "data" / "out", True, (frames,))  # beside the input: fine
+    check_output_dir(frames / "out", True, (frames,))  # inside it: nothing of it is replaced
+    with pytest.raises(PfsegError, match="holds the input"), atomic_output_dir(tmp_path / "data", True, (frames,)):
+        pass
+    assert (frames / "0.png").exists()
+
+
+def test_the_output_folder_is_made_as_mkdir_would_make_it(tmp_path):
+    """Not tempfile's 0700: collaborators on a shared disk read the outputs as the umask allows."""
+    import os
+
+    from pfseg.io.writers import atomic_output_dir, umasked
+
+    old = os.umask(0o022)
+    try:
+        with atomic_output_dir(tmp_path / "out", False) as tmp:
+            (tmp / "a.txt").write_text("x", encoding="utf-8")
+        assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755 == umasked(0o777)
+    finally:
+        os.umask(old)

@@ -1,0 +1,67 @@
+"""Through the command line: no command deletes what it reads, and a batch writes only into its own folder."""
+
+import pytest
+
+from .helpers import moving_disk_sequence, write_png_folder
+from .test_cli import run
+
+TRACK = ["--init", "circle:16,15,7", "--method", "single", "-q"]
+
+
+@pytest.fixture
+def tracked(tmp_path, capsys):
+    frames, _ = moving_disk_sequence(n_frames=5, shape=(40, 48), noise=0.05)
+    write_png_folder(tmp_path / "data" / "in", frames)
+    code, _, err = run(["track", tmp_path / "data" / "in", "-o", tmp_path / "t", "-q", "--init", "circle:16,15,7"],
+                       capsys)  # fmt: skip
+    assert code == 0, err
+    return tmp_path
+
+
+@pytest.mark.parametrize("where", ["in", "data"])
+def test_track_refuses_to_overwrite_its_own_input(tracked, capsys, where):
+    before = sorted((tracked / "data" / "in").iterdir())
+    out = tracked / "data" / "in" if where == "in" else tracked / "data"
+    code, _, err = run(["track", tracked / "data" / "in", "-o", out, "--overwrite", *TRACK], capsys)
+    assert code == 2 and err.startswith("error: output folder") and "holds the input" in err
+    assert len(err.strip().splitlines()) == 1 and sorted((tracked / "data" / "in").iterdir()) == before
+
+
+def test_track_refuses_to_overwrite_its_init_mask(tracked, capsys):
+    (tracked / "m").mkdir()
+    (tracked / "m" / "init.png").write_bytes((tracked / "t" / "masks" / "0000.png").read_bytes())
+    code, _, err = run(["track", tracked / "data" / "in", "--init", tracked / "m" / "init.png", "-o", tracked / "m",
+                        "--overwrite", "-q"], capsys)  # fmt: skip
+    assert code == 2 and "holds the input" in err and (tracked / "m" / "init.png").exists()
+
+
+@pytest.mark.parametrize("command", ["smooth", "sysid"])
+def test_smooth_and_sysid_refuse_to_replace_the_track_they_read(tracked, capsys, command):
+    code, _, err = run([command, tracked / "t", "-o", tracked / "t", "--overwrite", "-q"], capsys)
+    assert code == 2 and "holds the input" in err and (tracked / "t" / "particles.npz").exists()
+
+
+def test_run_refuses_to_overwrite_its_input(tracked, capsys):
+    code, _, err = run(["run", tracked / "data" / "in", "--init", "circle:16,15,7", "-o", tracked / "data",
+                        "--overwrite", "-q"], capsys)  # fmt: skip
+    assert code == 2 and "holds the input" in err and (tracked / "data" / "in").is_dir()
+
+
+def test_batch_writes_only_into_an_empty_folder_or_its_own(tracked, capsys):
+    manifest = tracked / "m.csv"
+    manifest.write_text(f'input,init\n{tracked / "data" / "in"},"circle:16,15,7"\n', encoding="utf-8")
+    code, _, err = run(["batch", manifest, "-o", tracked / "t", "-q"], capsys)  # a track output
+    assert code == 2 and "holds no earlier batch" in err and not (tracked / "t" / ".status").exists()
+    code, _, err = run(["batch", manifest, "-o", tracked / "b", "-q", "--set", "tracker.method=single"], capsys)
+    assert code == 0, err
+    code, _, err = run(["batch", manifest, "-o", tracked / "b", "-q", "--set", "tracker.method=single"], capsys)
+    assert code == 0, err  # resumed into its own folder
+
+
+def test_batch_csv_manifest_errors_say_what_to_change(tmp_path, capsys):
+    (tmp_path / "a.csv").write_text("in,circle:16,15,7\n", encoding="utf-8")
+    code, _, err = run(["batch", tmp_path / "a.csv", "-o", tmp_path / "b"], capsys)
+    assert code == 2 and "the first line must name the columns" in err and not (tmp_path / "b").exists()
+    (tmp_path / "c.csv").write_text("input,init\nin,circle:16,15,7\n", encoding="utf-8")
+    code, _, err = run(["batch", tmp_path / "c.csv", "-o", tmp_path / "b"], capsys)
+    assert code == 2 and 'quote a value that holds commas, e.g. "circle:120,96,15"' in err
