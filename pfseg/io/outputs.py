@@ -63,6 +63,10 @@ def tracked_masks(track_out: Path, n_frames: int, shape) -> np.ndarray:
     return masks
 
 
+# a mask image holds 0 and one value, a label image a few; more values than this are a grey-level image
+MAX_MASK_VALUES = 16
+
+
 def read_mask_folder(source: Path):
     """Masks of a track/smooth output (its masks/) or of a folder of mask images, and what was read.
 
@@ -71,10 +75,32 @@ def read_mask_folder(source: Path):
     """
     if not source.is_dir():
         raise PfsegError(f"{str(source)!r} is not a folder: give a track or smooth output, or a folder of masks")
-    folder = source / "masks" if (source / "report.json").is_file() and (source / "masks").is_dir() else source
+    if (source / "report.json").is_file():
+        if not (source / "masks").is_dir():
+            raise PfsegError(f"{str(source)!r} has a report.json but no masks/ folder; give the whole track output")
+        folder = source / "masks"
+    else:
+        folder = source
     n = sum(1 for f in folder.iterdir() if f.is_file() and file_ext(f) in IMAGE_EXTS)
     if n < MIN_SYSID_FRAMES:
         raise PfsegError(f"{str(folder)!r} holds {n} mask image(s); sysid needs at least {MIN_SYSID_FRAMES} frames")
     frames, _ = read_image_folder(folder)
+    _check_masks(folder, frames)
     kind = "track output" if folder != source else "mask folder"
     return frames > 0, {"path": str(source), "kind": kind, "frames": n}
+
+
+def _check_masks(folder: Path, frames: np.ndarray) -> None:
+    """Refuse grey-level images (more values than a label image has) and frames whose mask fills the image."""
+    for t, frame in enumerate(frames):
+        values = np.unique(frame)
+        if len(values) > MAX_MASK_VALUES:
+            raise PfsegError(
+                f"{str(folder)!r}: frame {t} holds {len(values)} grey levels: an image, not a mask (0 outside, "
+                "non-zero inside); give a track output or a folder of mask images"
+            )
+        if values[0] > 0:
+            raise PfsegError(
+                f"{str(folder)!r}: frame {t}'s mask fills the whole image (no pixel is 0); a mask marks the "
+                "region with non-zero pixels on a 0 background"
+            )

@@ -212,10 +212,18 @@ def _held(arr: np.ndarray) -> np.ndarray:
 
 
 def _check_shape(arr, first, name, first_name, what):
-    if arr.shape != first:
+    if arr.shape != first.shape:
         raise PfsegError(
-            f"{what}: frames differ in size ({first_name} is {first[0]}x{first[1]}, "
+            f"{what}: frames differ in size ({first_name} is {first.shape[0]}x{first.shape[1]}, "
             f"{name} is {arr.shape[0]}x{arr.shape[1]}); all frames must have the same rows x columns"
+        )
+    # 8- and 16-bit frames would share one intensity scale, the 8-bit ones flat in it (a colour frame, made
+    # float in its own 0-255 units, may sit among 8-bit grey ones)
+    integers = np.issubdtype(arr.dtype, np.integer) and np.issubdtype(first.dtype, np.integer)
+    if integers and arr.dtype != first.dtype:
+        raise PfsegError(
+            f"{what}: frames differ in type ({first_name} is {first.dtype}, {name} is {arr.dtype}); "
+            "save every frame with the same bit depth"
         )
 
 
@@ -245,12 +253,12 @@ def _folder_source(folder: Path, files: list, stream: bool, first=None):
     def read(start, stop):
         arrays = [first if k == 0 else read_image_2d(files[k]) for k in range(start, stop)]
         for arr, path in zip(arrays, files[start:stop]):
-            _check_shape(arr, first.shape, path.name, files[0].name, what)
+            _check_shape(arr, first, path.name, files[0].name, what)
         return _held(np.stack(arrays))
 
     if not stream:
         return InMemory(read(0, len(files)))
-    # files may decode to different types (8- and 16-bit): streamed slabs are float32, the frames' own type
+    # streamed slabs are float32 whatever the files' type
     return Streamed(len(files), first.shape, np.float32, lambda a, b: read(a, b).astype(np.float32, copy=False))
 
 
@@ -285,6 +293,9 @@ def read_video(path: Path):
     if not arrays:
         raise PfsegError(f"video {str(path)!r} has no frames")
     return np.stack(arrays).astype(np.float64), [f"frame {i}" for i in range(len(arrays))]
+
+
+SLICED_KINDS = ("volume", "dicom")  # the inputs --axis slices; the others are 2-D frames already
 
 
 def _source_of(path: Path, axis, series, stream_above_mb):
@@ -359,6 +370,10 @@ def read_sequence(
     if not path.exists():
         raise PfsegError(f"input {str(path)!r} does not exist")
     source, kind, names, geometry_kw, mask_ext = _source_of(path, axis, series, stream_above_mb)
+    if axis != "z" and kind not in SLICED_KINDS:
+        raise PfsegError(
+            f"--axis {axis} slices a volume, and {str(path)!r} ({kind}) holds 2-D frames; leave input.axis at z"
+        )
     if source.shape[1] < 4 or source.shape[2] < 4:
         raise PfsegError(
             f"input {str(path)!r}: frames of {source.shape[1]}x{source.shape[2]} pixels are too small "

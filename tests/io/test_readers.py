@@ -218,3 +218,22 @@ def test_video_frames(tmp_path):
     )
     seq = read_sequence(tmp_path / "clip.mp4")
     assert seq.kind == "video" and seq.frames.shape == (6, 48, 64)
+
+
+def test_a_folder_mixing_bit_depths_is_refused_and_colour_among_grey_is_read(tmp_path):
+    """8- and 16-bit frames would share one intensity scale; a colour frame among 8-bit grey ones is fine."""
+    frames = to_uint8(moving_disk_sequence(n_frames=3)[0])
+    (tmp_path / "mix").mkdir()
+    skio.imsave(tmp_path / "mix" / "0.png", frames[0], check_contrast=False)
+    skio.imsave(tmp_path / "mix" / "1.png", np.stack([frames[1]] * 3, axis=-1), check_contrast=False)
+    assert len(read_sequence(tmp_path / "mix")) == 2
+    skio.imsave(tmp_path / "mix" / "2.png", frames[2].astype(np.uint16) * 250, check_contrast=False)
+    with pytest.raises(PfsegError, match=r"frames differ in type \(0.png is uint8, 2.png is uint16\)"):
+        read_sequence(tmp_path / "mix")
+
+
+def test_axis_is_refused_for_inputs_of_2d_frames(tmp_path):
+    write_png_folder(tmp_path / "f", moving_disk_sequence(n_frames=3)[0])
+    with pytest.raises(PfsegError, match=r"--axis x slices a volume, and .* \(folder\) holds 2-D frames"):
+        read_sequence(tmp_path / "f", axis="x")
+    assert read_sequence(tmp_path / "f", axis="z").geometry.axis == "z"
