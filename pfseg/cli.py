@@ -396,10 +396,11 @@ def config_show(config_path, overrides, schema, markdown):
     """
     if markdown and not schema:
         raise click.UsageError("--markdown needs --schema")
+    config = load_config(config_path, overrides)  # checked with --schema too: a bad -c or --set is not ignored
     if schema:
         click.echo(schema_markdown() if markdown else describe_schema())
         return
-    click.echo(yaml.safe_dump(config_to_dict(load_config(config_path, overrides)), sort_keys=False).rstrip())
+    click.echo(yaml.safe_dump(config_to_dict(config), sort_keys=False).rstrip())
 
 
 def one_line(exc) -> str:

@@ -325,6 +325,8 @@ def coerce_field(section_cls, fld, value, path: str):
             return value
         base = int
     if base is tuple or getattr(base, "__origin__", None) is tuple:
+        if isinstance(value, str) and "," in value:  # --set key=1,99, as --window 5,5 is written
+            value = [_yaml_scalar(v) for v in value.split(",")]
         if (
             not isinstance(value, (list, tuple))
             or len(value) != 2
@@ -422,6 +424,14 @@ def config_to_dict(config: Config) -> dict:
         f.name: {k: plain(v) for k, v in dataclasses.asdict(getattr(config, f.name)).items()}
         for f in dataclasses.fields(config)
     }
+
+
+def _yaml_scalar(text: str):
+    """One comma-separated item read as YAML reads a scalar (``5`` an int, ``0.5`` a float), or the text."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:

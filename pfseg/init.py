@@ -15,7 +15,7 @@ from scipy import ndimage
 from skimage.filters import threshold_isodata
 
 from .errors import PfsegError
-from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_image_2d
+from .io.readers import AXES, IMAGE_EXTS, VOLUME_EXTS, Sequence, file_ext, read_mask_2d
 from .io.volumes import read_sitk_image
 from .labels import label_values
 from .levelset import Flow, evolve, sdf_from_mask
@@ -88,7 +88,7 @@ def _shape_spec(spec, shape, min_area):
 
 def _mask_image(path: Path, shape, min_area, labels="each"):
     """``{value: {0: mask}}``: one object per non-zero value (``labels: each``) or every non-zero pixel (union)."""
-    arr = np.nan_to_num(read_image_2d(path))
+    arr = np.nan_to_num(read_mask_2d(path))
     if arr.shape != tuple(shape):
         raise PfsegError(
             f"--init {str(path)!r}: mask is {arr.shape[1]}x{arr.shape[0]} (columns x rows) but frames are "
@@ -248,7 +248,7 @@ def several_objects(spec: str | None, labels: str = "each") -> bool:
         if file_ext(path) in VOLUME_EXTS:
             arr = sitk.GetArrayFromImage(read_sitk_image(path))  # a copy: a view would outlive its image
         elif file_ext(path) in IMAGE_EXTS:
-            arr = read_image_2d(path)
+            arr = read_mask_2d(path)
         else:
             return False
     except PfsegError:

@@ -135,3 +135,13 @@ def test_smoother_choices_are_the_backward_registry_and_k_takes_auto():
     ):
         with pytest.raises(PfsegError, match=message):
             load_config(overrides=[bad])
+
+
+def test_a_pair_is_given_to_set_as_window_is_given_to_the_cli():
+    """``--set input.percentiles=2,98`` reads as ``=[2,98]`` (as ``--window 5,5`` is written); one bad item is named."""
+    from pfseg.config import load_config
+
+    assert list(load_config(None, ["input.percentiles=2,98"]).input.percentiles) == [2, 98]
+    assert list(load_config(None, ["input.percentiles=[2, 98]"]).input.percentiles) == [2, 98]
+    with pytest.raises(PfsegError, match=r"expected a pair of numbers \[lo, hi\], got \[2, 'x'\]"):
+        load_config(None, ["input.percentiles=2,x"])

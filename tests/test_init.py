@@ -115,3 +115,14 @@ def test_point_needs_auto(seq):
         initial_masks("circle:10,10,3", seq, point="3,3")
     with pytest.raises(PfsegError, match="--point 100,3: outside"):
         initial_masks("auto", seq, point="100,3")
+
+
+def test_a_white_mask_saved_as_rgb_is_one_object_and_a_coloured_one_is_refused(tmp_path, seq):
+    """A colour mask's channels are not mixed into grey (255 would become 254.99..., no label value)."""
+    m = (seq.truth[0] * 255).astype(np.uint8)
+    skio.imsave(tmp_path / "rgb.png", np.stack([m] * 3, axis=-1), check_contrast=False)
+    masks = initial_masks(str(tmp_path / "rgb.png"), seq)
+    assert list(masks) == [0] and dice(masks[0], seq.truth[0]) == 1.0
+    skio.imsave(tmp_path / "colour.png", np.stack([m, m // 2, m], axis=-1), check_contrast=False)
+    with pytest.raises(PfsegError, match=r"a colour mask whose channels differ \(3 channels\)"):
+        initial_masks(str(tmp_path / "colour.png"), seq)

@@ -160,8 +160,8 @@ def to_grey(arr: np.ndarray, name: str) -> np.ndarray:
     return arr if np.issubdtype(arr.dtype, np.integer) else arr.astype(np.float64)
 
 
-def read_image_2d(path: Path) -> np.ndarray:
-    """One 2-D image file as a grey array in its own intensity units (:func:`to_grey`)."""
+def _decode_2d(path: Path) -> np.ndarray:
+    """One image file's array as decoded: (rows, columns) or (rows, columns, channels)."""
     import imageio.v3 as iio
     import tifffile
 
@@ -173,8 +173,29 @@ def read_image_2d(path: Path) -> np.ndarray:
     except Exception as exc:  # any decoder failure means the file is unreadable
         raise PfsegError(f"cannot read image {str(path)!r} ({short_reason(exc)}); replace or remove the file") from None
     arr = np.asarray(arr)
-    if arr.ndim == 3 and arr.shape[0] == 1:
-        arr = arr[0]
+    return arr[0] if arr.ndim == 3 and arr.shape[0] == 1 else arr
+
+
+def read_image_2d(path: Path) -> np.ndarray:
+    """One 2-D image file as a grey array in its own intensity units (:func:`to_grey`)."""
+    return to_grey(_decode_2d(path), str(path))
+
+
+def read_mask_2d(path: Path) -> np.ndarray:
+    """One mask or label image file: a colour one whose colour channels are equal is read as one of them.
+
+    Not through :func:`to_grey`: its weighted sum turns a white 255 into
+    254.99..., which is no label value.
+    """
+    arr = _decode_2d(path)
+    if arr.ndim == 3 and arr.shape[-1] in (2, 3, 4):
+        colour = arr[..., : 1 if arr.shape[-1] == 2 else 3]  # alpha left out
+        if not (colour == colour[..., :1]).all():
+            raise PfsegError(
+                f"{str(path)!r}: a colour mask whose channels differ ({arr.shape[-1]} channels); save it as a "
+                "grey or label image (one channel)"
+            )
+        arr = colour[..., 0]
     return to_grey(arr, str(path))
 
 
