@@ -337,9 +337,10 @@ def batch(manifest, out, jobs, only, force, executor, scheduler, case_timeout, s
     from .batch import run_batch
 
     def report_case(row):
-        if not quiet:
+        failed = row["status"] == "failed"
+        if failed or not quiet:  # a failed case is named even with --quiet
             reason = f" ({row['reason']})" if row["reason"] else ""
-            click.echo(f"[{row['index']}] {row['id']}: {row['status']}{reason}", err=row["status"] == "failed")
+            click.echo(f"[{row['index']}] {row['id']}: {row['status']}{reason}", err=failed)
 
     result = run_batch(
         manifest,
@@ -435,6 +436,9 @@ def main(argv=None):
     except click.Abort:
         click.echo("error: interrupted; no output was written", err=True)
         sys.exit(130)
+    except click.exceptions.NoArgsIsHelpError as exc:  # `pfseg` or `pfseg config` alone: the help, not one line
+        click.echo(exc.ctx.get_help() if exc.ctx else exc.format_message(), err=True)
+        sys.exit(2)
     except click.UsageError as exc:
         hint = (
             f" (see pfseg {exc.ctx.command_path.split(' ', 1)[1]} --help)"

@@ -22,14 +22,13 @@ def _objects(report) -> str:
 
 
 def tracked(report: dict, out, quiet: bool) -> None:
-    for w in report["warnings"]:  # even with --quiet: a batch log must show them
+    for w in report["warnings"]:  # even with --quiet: a batch log must show them, and the suspect frames
         click.echo(f"warning: {w}", err=True)
-    if quiet:
-        return
-    click.echo(
-        f"tracked {len(report['frames'])} frames{_objects(report)} with {report['method']} in "
-        f"{report['timings']['total']:.1f} s; outputs in {out}/ (report.html, overview.png, masks/, report.json)"
-    )
+    if not quiet:
+        click.echo(
+            f"tracked {len(report['frames'])} frames{_objects(report)} with {report['method']} in "
+            f"{report['timings']['total']:.1f} s; outputs in {out}/ (report.html, overview.png, masks/, report.json)"
+        )
     suspect = report["suspect_frames"]
     if suspect:
         click.echo(

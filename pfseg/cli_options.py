@@ -60,7 +60,10 @@ def run_options(fn):
     fn = click.option(
         "--debug", is_flag=True, expose_value=False, callback=_remember_debug, help="Show a traceback on errors."
     )(fn)
-    fn = click.option("--quiet", "-q", is_flag=True, help="No progress bar.")(fn)
+    fn = click.option(
+        "--quiet", "-q", is_flag=True,
+        help="No progress bar and no summary line; warnings, suspect frames and failed cases still go to stderr.",
+    )(fn)  # fmt: skip
     return fn
 
 

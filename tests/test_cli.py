@@ -1183,3 +1183,10 @@ def test_a_broken_file_in_a_streamed_folder_is_a_clean_error(tmp_path, capsys, d
     )
     assert code == 2 and err.startswith("error: ") and "4.png" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_command_group_alone_prints_its_help(capsys):
+    """`pfseg` and `pfseg config` with no command: the help, whole, on stderr (exit 2), not squeezed on one line."""
+    for argv in ([], ["config"]):
+        code, out, err = run(argv, capsys)
+        assert code == 2 and out == "" and err.startswith("Usage: pfseg") and "\nCommands:\n" in err

@@ -65,3 +65,22 @@ def test_batch_csv_manifest_errors_say_what_to_change(tmp_path, capsys):
     (tmp_path / "c.csv").write_text("input,init\nin,circle:16,15,7\n", encoding="utf-8")
     code, _, err = run(["batch", tmp_path / "c.csv", "-o", tmp_path / "b"], capsys)
     assert code == 2 and 'quote a value that holds commas, e.g. "circle:120,96,15"' in err
+
+
+def test_smooth_says_what_is_wrong_with_a_damaged_track_output(tracked, capsys):
+    import json
+    import shutil
+
+    cases = {
+        "gone": (lambda t: (t / "particles.npz").unlink(), "particles.npz' is missing"),
+        "garbage": (lambda t: (t / "particles.npz").write_bytes(b"garbage"), "not a pfseg particle file"),
+        "cut": (lambda t: (t / "particles.npz").write_bytes((t / "particles.npz").read_bytes()[:3000]),
+                "not a pfseg particle file"),
+        "foreign": (lambda t: (t / "report.json").write_text(json.dumps({"a": 1}), encoding="utf-8"),
+                    "is not a pfseg track report (it names no tracking method)"),
+    }  # fmt: skip
+    for name, (damage, message) in cases.items():
+        shutil.copytree(tracked / "t", tracked / name)
+        damage(tracked / name)
+        code, _, err = run(["smooth", tracked / name, "-o", tracked / f"s_{name}", "-q"], capsys)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, (name, err)

@@ -7,6 +7,7 @@ run on its own rebuilds them from the files another one wrote.
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -30,19 +31,33 @@ def read_track_report(track_out: Path):
         report = json.loads(report_path.read_text(encoding="utf-8"))
         particles = (report.get("outputs") or {}).get("particles")
         method = report["method"]
-    except (ValueError, KeyError, AttributeError) as exc:
-        raise PfsegError(f"{str(report_path)!r} is not a pfseg track report ({exc})") from None
+    except ValueError as exc:
+        raise PfsegError(
+            f"{str(report_path)!r} is not valid JSON ({exc}); give the folder `pfseg track -o` wrote"
+        ) from None
+    except (KeyError, AttributeError):
+        raise PfsegError(
+            f"{str(report_path)!r} is not a pfseg track report (it names no tracking method); "
+            "give the folder `pfseg track -o` wrote"
+        ) from None
     if report.get("stage", "track") != "track":
         raise PfsegError(f"{str(track_out)!r} is a {report['stage']} output; smooth the track output it came from")
-    if not particles or not (track_out / particles).is_file():
+    if not particles:
         raise PfsegError(
             f"{str(track_out)!r} holds no particle history: it was tracked with {method!r}; "
             "track with a particle method (deform_pfmt, affine_pfmt, condensation) to smooth"
         )
+    if not (track_out / particles).is_file():
+        raise PfsegError(
+            f"{str(track_out / particles)!r} is missing (the track's particles, which smoothing reads); "
+            "put it back or track again"
+        )
     try:
         history = ParticleHistory.load(track_out / particles)
-    except (OSError, ValueError, KeyError) as exc:
-        raise PfsegError(f"cannot read {str(track_out / particles)!r}: {exc}") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise PfsegError(
+            f"cannot read {str(track_out / particles)!r}: not a pfseg particle file ({type(exc).__name__}); track again"
+        ) from None
     if not history.model.get("keys"):
         raise PfsegError(
             f"{str(track_out / particles)!r} holds no transition model (written by an older pfseg); track again to smooth"
