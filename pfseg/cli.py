@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+from pathlib import Path
 
 import click
 import yaml
@@ -28,6 +29,7 @@ from .cli_options import (
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
 from .errors import PfsegError
+from .io.writers import check_output_dir
 from .smc import BACKWARD
 from .sysid.shapes import MODELS as SHAPE_MODELS
 from .tracking import TRACKERS
@@ -101,6 +103,7 @@ def track(
     from .pipeline import track as run_track
 
     config = load_config(config_path, overrides)
+    check_output_dir(Path(out), overwrite, (config_path,))  # the library is not told of the config file
     # the options win over -c and --set, and are checked as config values are
     config = updated(config, "tracker", method=method)
     config = updated(config, "input", axis=axis, series=series, window=None if window is None else pair(window))
@@ -297,6 +300,7 @@ def run_pipeline(input_path, out, init, seed, overwrite, labels, config_path, ov
     from .pipeline import run as run_all
 
     config = load_config(config_path, list(overrides))
+    check_output_dir(Path(out), overwrite, (config_path,))  # the library is not told of the config file
     report = run_all(
         input_path,
         out,

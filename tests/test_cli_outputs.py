@@ -84,3 +84,12 @@ def test_smooth_says_what_is_wrong_with_a_damaged_track_output(tracked, capsys):
         damage(tracked / name)
         code, _, err = run(["smooth", tracked / name, "-o", tracked / f"s_{name}", "-q"], capsys)
         assert code == 2 and message in err and len(err.strip().splitlines()) == 1, (name, err)
+
+
+@pytest.mark.parametrize("command", ["track", "run"])
+def test_track_and_run_refuse_to_overwrite_their_config_file(tracked, capsys, command):
+    (tracked / "c").mkdir()
+    (tracked / "c" / "my.yaml").write_text("levelset: {iterations: 5}\n", encoding="utf-8")
+    code, _, err = run([command, tracked / "data" / "in", "--init", "circle:16,15,7", "-c", tracked / "c" / "my.yaml",
+                        "-o", tracked / "c", "--overwrite", "-q"], capsys)  # fmt: skip
+    assert code == 2 and "holds the input" in err and (tracked / "c" / "my.yaml").is_file()
