@@ -16,6 +16,7 @@ output is complete for the same resolved config, input, init and seed
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -30,7 +31,7 @@ import yaml
 
 from .config import load_config
 from .errors import PfsegError
-from .init import several_objects
+from .init import several_objects, spec_path
 from .io.html_report import batch_page
 from .io.writers import umasked
 from .reports import config_hash, hashed_init
@@ -61,7 +62,7 @@ class Case:
 
 def _resolve(base: Path, value: str) -> str:
     """A manifest path relative to the manifest's folder; init specs that are not paths stay as they are."""
-    if value == "auto" or value.split(":", 1)[0] in ("circle", "box"):
+    if spec_path(value) is None:
         return value
     p = Path(value)
     return str(p if p.is_absolute() else base / p)
@@ -73,7 +74,7 @@ def read_manifest(path) -> list:
     if not path.is_file():
         raise PfsegError(f"manifest {str(path)!r} does not exist")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a spreadsheet's "CSV UTF-8" starts with a BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise PfsegError(f"cannot read manifest {str(path)!r}: {exc}") from None
     if path.suffix.lower() in (".yaml", ".yml"):
@@ -123,7 +124,7 @@ def read_manifest(path) -> list:
 
 def _csv_rows(path: Path, text: str) -> list:
     """The rows of a CSV manifest, whose first line must name its columns; a row longer than it is refused."""
-    reader = csv.DictReader(text.splitlines())
+    reader = csv.DictReader(text.splitlines(), skipinitialspace=True)  # "input, init" too
     header = reader.fieldnames or []
     if header and not {"input", "init"} <= set(header):
         raise PfsegError(
@@ -214,9 +215,10 @@ def _summary(report: dict) -> dict:
 
 def _write_atomic(path: Path, text: str):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.chmod(tmp, umasked(0o666))  # readable as a plain open() would make it, not mkstemp's 0600
     with os.fdopen(fd, "w", encoding="utf-8") as f:
         f.write(text)
+    with contextlib.suppress(OSError):  # readable as a plain open() makes it, not 0600; best effort (CIFS)
+        os.chmod(tmp, umasked(0o666))
     os.replace(tmp, path)
 
 
@@ -252,7 +254,9 @@ def _check_batch_output(out: Path) -> None:
     """
     if out.exists() and not out.is_dir():
         raise PfsegError(f"output {str(out)!r} exists and is not a folder; choose another -o")
-    if out.is_dir() and any(out.iterdir()) and not (out / ".status").is_dir():
+    # hidden entries are left out: a batch killed in its first case leaves only a case's .partial folder
+    shown = out.is_dir() and any(not entry.name.startswith(".") for entry in out.iterdir())
+    if shown and not (out / ".status").is_dir():
         raise PfsegError(
             f"output folder {str(out)!r} is not empty and holds no earlier batch; choose another -o "
             "(a batch resumes only into its own folder)"
@@ -289,10 +293,10 @@ def run_batch(
         todo = cases
     out = Path(out)
     _check_batch_output(out)
-    (out / ".status").mkdir(parents=True, exist_ok=True)
     args = (str(out), config_path, tuple(overrides), seed, force)
 
-    def on_row(row):
+    def on_row(row):  # .status/ is made with the first case's row: a batch refused before any leaves nothing
+        (out / ".status").mkdir(parents=True, exist_ok=True)
         _write_atomic(out / ".status" / f"{row['index']}.json", json.dumps(row) + "\n")
         if progress:
             progress(row)
@@ -301,6 +305,7 @@ def run_batch(
         run_dask(todo, args, jobs, case_timeout, on_row, scheduler)
     else:
         run_local(todo, args, jobs, case_timeout, on_row)
+    out.mkdir(parents=True, exist_ok=True)
     rows = _write_summary(out, cases)
     ran = {c.index for c in todo}
     return {

@@ -408,6 +408,10 @@ def config_show(config_path, overrides, schema, markdown):
     click.echo(yaml.safe_dump(config_to_dict(config), sort_keys=False).rstrip())
 
 
+# click >= 8.2 raises this for a group called without a command (8.1 prints the help and exits 0); () matches nothing
+NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 def one_line(exc) -> str:
     return " ".join(str(exc).split())
 
@@ -440,7 +444,7 @@ def main(argv=None):
     except click.Abort:
         click.echo("error: interrupted; no output was written", err=True)
         sys.exit(130)
-    except click.exceptions.NoArgsIsHelpError as exc:  # `pfseg` or `pfseg config` alone: the help, not one line
+    except NO_ARGS_IS_HELP as exc:  # `pfseg` or `pfseg config` alone: the help, not one line
         click.echo(exc.ctx.get_help() if exc.ctx else exc.format_message(), err=True)
         sys.exit(2)
     except click.UsageError as exc:

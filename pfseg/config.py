@@ -427,11 +427,14 @@ def config_to_dict(config: Config) -> dict:
 
 
 def _yaml_scalar(text: str):
-    """One comma-separated item read as YAML reads a scalar (``5`` an int, ``0.5`` a float), or the text."""
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+    """One comma-separated item as a number where it is one (``5``, ``0.5``, ``1e3``: YAML 1.1 reads ``1e3`` as
+    text), else as the text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text.strip()
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:

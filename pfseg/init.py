@@ -88,7 +88,7 @@ def _shape_spec(spec, shape, min_area):
 
 def _mask_image(path: Path, shape, min_area, labels="each"):
     """``{value: {0: mask}}``: one object per non-zero value (``labels: each``) or every non-zero pixel (union)."""
-    arr = np.nan_to_num(read_mask_2d(path))
+    arr = np.nan_to_num(read_mask_2d(path, union=labels == "union"))
     if arr.shape != tuple(shape):
         raise PfsegError(
             f"--init {str(path)!r}: mask is {arr.shape[1]}x{arr.shape[0]} (columns x rows) but frames are "
@@ -195,6 +195,16 @@ def auto_mask(frame, point=None, iterations=200, min_area=4):
     return _check_region(mask, "auto", frame.shape, min_area)
 
 
+SHAPE_SPECS = ("circle:", "box:")
+
+
+def spec_path(spec) -> Path | None:
+    """The file an ``--init`` spec names; None for ``auto``, ``circle:``, ``box:`` and no spec."""
+    if not spec or str(spec) == "auto" or str(spec).startswith(SHAPE_SPECS):
+        return None
+    return Path(spec)
+
+
 def initial_masks(spec: str, sequence: Sequence, point: str | None = None, auto_iterations=200, min_area=4) -> dict:
     """Key-frame masks ``{frame index: (M, N) bool}`` of one object: every non-zero pixel of the spec."""
     (keys,) = initial_objects(spec, sequence, point, auto_iterations, min_area, labels="union").values()
@@ -215,7 +225,7 @@ def initial_objects(
         raise PfsegError("--point only applies to --init auto")
     if spec == "auto":
         return {0: {0: auto_mask(sequence.frames[0], parse_point(point, shape), auto_iterations, min_area)}}
-    if spec.startswith(("circle:", "box:")):
+    if spec.startswith(SHAPE_SPECS):
         return {0: {0: _shape_spec(spec, shape, min_area)}}
     path = Path(spec)
     if path.exists():
@@ -248,7 +258,7 @@ def several_objects(spec: str | None, labels: str = "each") -> bool:
         if file_ext(path) in VOLUME_EXTS:
             arr = sitk.GetArrayFromImage(read_sitk_image(path))  # a copy: a view would outlive its image
         elif file_ext(path) in IMAGE_EXTS:
-            arr = read_mask_2d(path)
+            arr = read_mask_2d(path, union=False)
         else:
             return False
     except PfsegError:

@@ -140,17 +140,19 @@ def write_labelled_track(folder: Path, lt: LabelledTrack, input_path, command: s
 
 def smooth_labelled(track_out: Path, out: Path, overrides: dict, overwrite: bool, command: str) -> dict:
     """``pfseg smooth`` of a labelled track: each object smoothed, the smoothed masks kept disjoint."""
-    from .io.writers import atomic_output_dir
+    from .io.writers import atomic_output_dir, check_output_dir
     from .stages import load_track_output
 
     t0 = time.perf_counter()
     report, labels = read_labels(track_out)
     loaded = [load_track_output(track_out / lab.folder) for lab in labels]
+    keep = (track_out, loaded[0].sequence.path)
+    check_output_dir(out, overwrite, keep)  # the input the track read too, before the slow part
     config = updated(loaded[0].config, "smoother", **overrides)
     timings = {"read": time.perf_counter() - t0}
     smoothed = smooth_objects([x.history for x in loaded], [x.masks for x in loaded],
                               [x.key_frames for x in loaded], config.smoother)  # fmt: skip
-    with atomic_output_dir(out, overwrite) as tmp:
+    with atomic_output_dir(out, overwrite, keep) as tmp:
         return write_labelled_smooth(tmp, labels, loaded, smoothed, config, report, str(track_out.resolve()),
                                      command, timings, t0)  # fmt: skip
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .config import Config, config_to_dict, updated
 from .errors import PfsegError
-from .init import several_objects
+from .init import several_objects, spec_path
 from .io.html_report import PageInputs, write_html_report
 from .io.overview import write_overview
 from .io.readers import Sequence, read_sequence
@@ -168,7 +168,7 @@ def track(
         The report also written to ``out/report.json``.
     """
     out = Path(out)
-    check_output_dir(out, overwrite, (input_path, init, labels))  # fail before the slow part
+    check_output_dir(out, overwrite, (input_path, spec_path(init), labels))  # fail before the slow part
     names = None if labels is None else read_label_names(labels)
     if config.tracker.K == "auto":
         raise PfsegError(
@@ -243,6 +243,8 @@ def smooth(
         return smooth_labelled(track_out, out, overrides, overwrite, command)
     t0 = time.perf_counter()
     loaded = load_track_output(track_out)
+    keep = (track_out, loaded.sequence.path)
+    check_output_dir(out, overwrite, keep)  # the input the track read too, before the slow part
     config = updated(
         loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method, moves=moves,
         halfway_pull=halfway_pull,
@@ -256,7 +258,7 @@ def smooth(
         smoothed, config, loaded.sequence, loaded.report.get("init"), loaded.report["method"],
         str(track_out.resolve()), command,
     )  # fmt: skip
-    with atomic_output_dir(out, overwrite, (track_out, loaded.sequence.path)) as tmp:
+    with atomic_output_dir(out, overwrite, keep) as tmp:
         title = f"pfseg smooth ({config.smoother.method}): {source}"
         return write_smooth(
             tmp, smoothed, config, loaded.sequence, loaded.key_frames, report, title, timings, t0,
@@ -377,7 +379,7 @@ def run(
     out = Path(out)
     pc = config.pipeline
     spec = init or pc.init
-    check_output_dir(out, overwrite, (input_path, spec, labels))
+    check_output_dir(out, overwrite, (input_path, spec_path(spec), labels))
     _check_run(config, spec)
     t0 = time.perf_counter()
     stages, timings = {}, {}

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, SmootherConfig, config_from_dict
+from .config import Config, SmootherConfig, config_from_dict, updated
 from .errors import PfsegError
 from .init import initial_objects
-from .io.readers import Sequence
+from .io.readers import SLICED_KINDS, Sequence
 from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice
@@ -318,6 +318,8 @@ def load_track_output(track_out: Path) -> TrackOutput:
             f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
             "put them back where they were tracked from"
         )
+    if recorded.get("kind") not in SLICED_KINDS:  # a track of 2-D frames from before --axis was refused for them
+        config = updated(config, "input", axis="z")
     sequence = read_input(source, config)
     shape = list(sequence.frames.shape[1:])
     if shape != list(recorded.get("frame_shape", shape)) or len(sequence) != recorded.get("n_frames", len(sequence)):

@@ -2,6 +2,8 @@
 
 import pytest
 
+from pfseg.io.writers import umasked
+
 from .helpers import moving_disk_sequence, write_png_folder
 from .test_cli import run
 
@@ -56,6 +58,8 @@ def test_batch_writes_only_into_an_empty_folder_or_its_own(tracked, capsys):
     assert code == 0, err
     code, _, err = run(["batch", manifest, "-o", tracked / "b", "-q", "--set", "tracker.method=single"], capsys)
     assert code == 0, err  # resumed into its own folder
+    for name in ("batch.csv", "batch.json", "index.html", ".status/0.json"):  # as open() makes them, not 0600
+        assert (tracked / "b" / name).stat().st_mode & 0o777 == umasked(0o666), name
 
 
 def test_batch_csv_manifest_errors_say_what_to_change(tmp_path, capsys):
@@ -93,3 +97,24 @@ def test_track_and_run_refuse_to_overwrite_their_config_file(tracked, capsys, co
     code, _, err = run([command, tracked / "data" / "in", "--init", "circle:16,15,7", "-c", tracked / "c" / "my.yaml",
                         "-o", tracked / "c", "--overwrite", "-q"], capsys)  # fmt: skip
     assert code == 2 and "holds the input" in err and (tracked / "c" / "my.yaml").is_file()
+
+
+def test_a_spreadsheet_csv_with_a_bom_and_spaced_header_is_read(tracked, capsys):
+    manifest = tracked / "excel.csv"
+    text = f'input, init\r\n{tracked / "data" / "in"}, "circle:16,15,7"\r\n'
+    manifest.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    code, _, err = run(["batch", manifest, "-o", tracked / "b", "-q", "--set", "tracker.method=single"], capsys)
+    assert code == 0, err
+
+
+def test_smooth_of_a_labelled_track_refuses_to_overwrite_the_input(tracked, capsys):
+    from skimage import io as skio
+
+    label = (skio.imread(tracked / "t" / "masks" / "0000.png") > 0).astype("uint8")
+    label[:, 16:] *= 2  # two objects: the disk's left and right halves
+    skio.imsave(tracked / "labels.png", label, check_contrast=False)
+    code, _, err = run(["track", tracked / "data" / "in", "--init", tracked / "labels.png", "-o", tracked / "lt",
+                        "-q", "--set", "tracker.n_particles=8"], capsys)  # fmt: skip
+    assert code == 0, err
+    code, _, err = run(["smooth", tracked / "lt", "-o", tracked / "data", "--overwrite", "-q"], capsys)
+    assert code == 2 and "holds the input" in err and (tracked / "data" / "in").is_dir()

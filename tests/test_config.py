@@ -143,5 +143,6 @@ def test_a_pair_is_given_to_set_as_window_is_given_to_the_cli():
 
     assert list(load_config(None, ["input.percentiles=2,98"]).input.percentiles) == [2, 98]
     assert list(load_config(None, ["input.percentiles=[2, 98]"]).input.percentiles) == [2, 98]
+    assert list(load_config(None, ["input.window=1e3,5e3"]).input.window) == [1000.0, 5000.0]
     with pytest.raises(PfsegError, match=r"expected a pair of numbers \[lo, hi\], got \[2, 'x'\]"):
         load_config(None, ["input.percentiles=2,x"])

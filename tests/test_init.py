@@ -117,12 +117,21 @@ def test_point_needs_auto(seq):
         initial_masks("auto", seq, point="100,3")
 
 
-def test_a_white_mask_saved_as_rgb_is_one_object_and_a_coloured_one_is_refused(tmp_path, seq):
+def test_colour_masks_are_read_as_masks_not_mixed_to_grey(tmp_path, seq):
     """A colour mask's channels are not mixed into grey (255 would become 254.99..., no label value)."""
+    from pfseg.init import initial_objects
+
     m = (seq.truth[0] * 255).astype(np.uint8)
-    skio.imsave(tmp_path / "rgb.png", np.stack([m] * 3, axis=-1), check_contrast=False)
-    masks = initial_masks(str(tmp_path / "rgb.png"), seq)
-    assert list(masks) == [0] and dice(masks[0], seq.truth[0]) == 1.0
-    skio.imsave(tmp_path / "colour.png", np.stack([m, m // 2, m], axis=-1), check_contrast=False)
-    with pytest.raises(PfsegError, match=r"a colour mask whose channels differ \(3 channels\)"):
-        initial_masks(str(tmp_path / "colour.png"), seq)
+    zero = np.zeros_like(m)
+    half = m.shape[0] // 2
+    two = np.stack([m, zero, zero], axis=-1)  # red below the middle row, green above it
+    two[:half] = np.stack([zero[:half], m[:half], zero[:half]], axis=-1)
+    for name, image in (("white", np.stack([m] * 3, axis=-1)), ("red", np.stack([m, zero, zero], axis=-1))):
+        skio.imsave(tmp_path / f"{name}.png", image, check_contrast=False)
+        for labels in ("each", "union"):  # one colour: one object either way
+            objects = initial_objects(str(tmp_path / f"{name}.png"), seq, labels=labels)
+            assert list(objects) == [0] and dice(objects[0][0], seq.truth[0]) == 1.0, (name, labels)
+    skio.imsave(tmp_path / "two.png", two, check_contrast=False)
+    with pytest.raises(PfsegError, match=r"colours are no label values; .* or set init.labels: union"):
+        initial_objects(str(tmp_path / "two.png"), seq, labels="each")
+    assert dice(initial_objects(str(tmp_path / "two.png"), seq, labels="union")[0][0], seq.truth[0]) == 1.0

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PfsegError
+from ..labels import MAX_LABELS
 from ..smc import ParticleHistory
 from .readers import IMAGE_EXTS, file_ext, read_image_folder
 
@@ -54,6 +55,8 @@ def read_track_report(track_out: Path):
         )
     try:
         history = ParticleHistory.load(track_out / particles)
+    except (PermissionError, IsADirectoryError) as exc:
+        raise PfsegError(f"cannot read {str(track_out / particles)!r}: {exc.strerror}") from None
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise PfsegError(
             f"cannot read {str(track_out / particles)!r}: not a pfseg particle file ({type(exc).__name__}); track again"
@@ -78,8 +81,8 @@ def tracked_masks(track_out: Path, n_frames: int, shape) -> np.ndarray:
     return masks
 
 
-# a mask image holds 0 and one value, a label image a few; more values than this are a grey-level image
-MAX_MASK_VALUES = 16
+# a mask image holds 0 and one value, a label image up to MAX_LABELS more; beyond that it is a grey-level image
+MAX_MASK_VALUES = MAX_LABELS + 1
 
 
 def read_mask_folder(source: Path):

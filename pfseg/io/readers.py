@@ -181,19 +181,27 @@ def read_image_2d(path: Path) -> np.ndarray:
     return to_grey(_decode_2d(path), str(path))
 
 
-def read_mask_2d(path: Path) -> np.ndarray:
+def read_mask_2d(path: Path, union: bool = False) -> np.ndarray:
     """One mask or label image file: a colour one whose colour channels are equal is read as one of them.
 
     Not through :func:`to_grey`: its weighted sum turns a white 255 into
-    254.99..., which is no label value.
+    254.99..., which is no label value. With ``union`` (every non-zero
+    pixel one object) a colour mask is inside wherever any colour channel
+    is non-zero, and so is one drawn in a single colour (a red outline on
+    black); one of several colours whose channels differ is refused, as
+    its colours are no label values.
     """
     arr = _decode_2d(path)
     if arr.ndim == 3 and arr.shape[-1] in (2, 3, 4):
         colour = arr[..., : 1 if arr.shape[-1] == 2 else 3]  # alpha left out
+        inside = (colour != 0).any(axis=-1)
+        if union or len(np.unique(colour[inside], axis=0)) <= 1:
+            return inside.astype(np.uint8)
         if not (colour == colour[..., :1]).all():
             raise PfsegError(
-                f"{str(path)!r}: a colour mask whose channels differ ({arr.shape[-1]} channels); save it as a "
-                "grey or label image (one channel)"
+                f"{str(path)!r}: a colour mask whose channels differ ({arr.shape[-1]} channels), so its colours "
+                "are no label values; save it as a grey or label image, or set init.labels: union to take "
+                "every non-black pixel as one object"
             )
         arr = colour[..., 0]
     return to_grey(arr, str(path))
@@ -232,18 +240,24 @@ def _held(arr: np.ndarray) -> np.ndarray:
         return arr.astype(np.float32)
 
 
-def _check_shape(arr, first, name, first_name, what):
-    if arr.shape != first.shape:
+def _folder_frame(path: Path):
+    """(grey frame, the file's decoded type) of one image of a folder: the type before colour is made grey."""
+    raw = _decode_2d(path)
+    return to_grey(raw, str(path)), raw.dtype
+
+
+def _check_frame(frame, first, name, first_name, what):
+    """Every frame of a folder as the first: the same rows x columns and, for integer files, the same type."""
+    (arr, dtype), (ref, ref_dtype) = frame, first
+    if arr.shape != ref.shape:
         raise PfsegError(
-            f"{what}: frames differ in size ({first_name} is {first.shape[0]}x{first.shape[1]}, "
+            f"{what}: frames differ in size ({first_name} is {ref.shape[0]}x{ref.shape[1]}, "
             f"{name} is {arr.shape[0]}x{arr.shape[1]}); all frames must have the same rows x columns"
         )
-    # 8- and 16-bit frames would share one intensity scale, the 8-bit ones flat in it (a colour frame, made
-    # float in its own 0-255 units, may sit among 8-bit grey ones)
-    integers = np.issubdtype(arr.dtype, np.integer) and np.issubdtype(first.dtype, np.integer)
-    if integers and arr.dtype != first.dtype:
+    # 8- and 16-bit files would share one intensity scale, the 8-bit ones flat in it (colour or grey alike)
+    if np.issubdtype(dtype, np.integer) and np.issubdtype(ref_dtype, np.integer) and dtype != ref_dtype:
         raise PfsegError(
-            f"{what}: frames differ in type ({first_name} is {first.dtype}, {name} is {arr.dtype}); "
+            f"{what}: frames differ in type ({first_name} is {ref_dtype}, {name} is {dtype}); "
             "save every frame with the same bit depth"
         )
 
@@ -266,21 +280,21 @@ def read_image_folder(folder: Path):
 def _folder_source(folder: Path, files: list, stream: bool, first=None):
     """The frames of ``files`` held in memory, or (``stream``) read from them a slab at a time.
 
-    ``first`` is the first file already decoded, if it is.
+    ``first`` is the first file already read (:func:`_folder_frame`), if it is.
     """
     what = f"folder {str(folder)!r}"
-    first = read_image_2d(files[0]) if first is None else first
+    first = _folder_frame(files[0]) if first is None else first
 
     def read(start, stop):
-        arrays = [first if k == 0 else read_image_2d(files[k]) for k in range(start, stop)]
-        for arr, path in zip(arrays, files[start:stop]):
-            _check_shape(arr, first, path.name, files[0].name, what)
-        return _held(np.stack(arrays))
+        frames = [first if k == 0 else _folder_frame(files[k]) for k in range(start, stop)]
+        for frame, path in zip(frames, files[start:stop]):
+            _check_frame(frame, first, path.name, files[0].name, what)
+        return _held(np.stack([grey for grey, _ in frames]))
 
     if not stream:
         return InMemory(read(0, len(files)))
     # streamed slabs are float32 whatever the files' type
-    return Streamed(len(files), first.shape, np.float32, lambda a, b: read(a, b).astype(np.float32, copy=False))
+    return Streamed(len(files), first[0].shape, np.float32, lambda a, b: read(a, b).astype(np.float32, copy=False))
 
 
 def read_multipage_tiff(path: Path):
@@ -332,8 +346,8 @@ def _source_of(path: Path, axis, series, stream_above_mb):
         if series is not None:
             raise PfsegError(f"--series given but {str(path)!r} holds no DICOM series")
         files = _image_files(path)
-        first = read_image_2d(files[0])
-        stream = 4.0 * len(files) * first.size / 2**20 > stream_above_mb
+        first = _folder_frame(files[0])
+        stream = 4.0 * len(files) * first[0].size / 2**20 > stream_above_mb
         return _folder_source(path, files, stream, first), "folder", [p.name for p in files], {}, None
     ext = file_ext(path)
     if ext in (".tif", ".tiff"):

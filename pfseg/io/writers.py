@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shutil
@@ -47,11 +48,18 @@ def check_output_dir(out: Path, overwrite: bool, keep=()):
         raise PfsegError(f"cannot write into {str(parent)!r}; choose another -o")
 
 
+@functools.cache
+def _umask() -> int:
+    # reading the umask means setting it: done once, not at every output (another thread could create a file
+    # in between)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def umasked(mode: int) -> int:
     """``mode`` less the process's umask: what ``mkdir``/``open`` would give, where ``tempfile`` gives 0700/0600."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mode & ~mask
+    return mode & ~_umask()
 
 
 def _alive(pid: int) -> bool:

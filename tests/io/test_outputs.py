@@ -22,8 +22,10 @@ def test_grey_images_and_full_masks_are_refused_and_labels_are_read(tmp_path):
     disks[:, 5:12, 6:14] = 255
     masks, described = read_mask_folder(_write(tmp_path / "m", disks))
     assert masks.dtype == bool and masks.sum() == disks.astype(bool).sum() and described["kind"] == "mask folder"
-    labels = disks // 255 * np.arange(1, 5, dtype=np.uint8)[:, None, None]  # a few values: label images
-    assert read_mask_folder(_write(tmp_path / "l", labels))[0].sum() == masks.sum()
+    labels = disks // 255
+    labels[:, 0, :20] = np.arange(1, 21)  # 20 objects a frame, as pfseg's own labelled masks/ can hold
+    read = read_mask_folder(_write(tmp_path / "l", labels))[0]
+    assert len(np.unique(labels[0])) == 21 and np.array_equal(read, labels > 0)
     grey = np.random.default_rng(0).integers(0, 256, (4, 20, 20))
     assert len(np.unique(grey[0])) > MAX_MASK_VALUES
     with pytest.raises(PfsegError, match=r"frame 0 holds \d+ grey levels: an image, not a mask"):

@@ -230,6 +230,9 @@ def test_a_folder_mixing_bit_depths_is_refused_and_colour_among_grey_is_read(tmp
     skio.imsave(tmp_path / "mix" / "2.png", frames[2].astype(np.uint16) * 250, check_contrast=False)
     with pytest.raises(PfsegError, match=r"frames differ in type \(0.png is uint8, 2.png is uint16\)"):
         read_sequence(tmp_path / "mix")
+    (tmp_path / "mix" / "0.png").unlink()  # a colour 8-bit frame first: its file's type counts, not its grey's
+    with pytest.raises(PfsegError, match=r"frames differ in type \(1.png is uint8, 2.png is uint16\)"):
+        read_sequence(tmp_path / "mix")
 
 
 def test_axis_is_refused_for_inputs_of_2d_frames(tmp_path):

@@ -67,6 +67,11 @@ def test_an_output_that_holds_an_input_is_refused(tmp_path):
             check_output_dir(out, True, (frames, "circle:1,2,3", None))
     check_output_dir(tmp_path / "data" / "out", True, (frames,))  # beside the input: fine
     check_output_dir(frames / "out", True, (frames,))  # inside it: nothing of it is replaced
+    (tmp_path / "auto").mkdir()  # a folder named as a spec that is not a path: the caller leaves such specs out
+    from pfseg.init import spec_path
+
+    assert [spec_path(s) for s in ("auto", "circle:1,2,3", "box:1,2,3,4", None)] == [None] * 4
+    check_output_dir(tmp_path / "auto", True, (frames, spec_path("auto")))
     with pytest.raises(PfsegError, match="holds the input"), atomic_output_dir(tmp_path / "data", True, (frames,)):
         pass
     assert (frames / "0.png").exists()
@@ -74,14 +79,9 @@ def test_an_output_that_holds_an_input_is_refused(tmp_path):
 
 def test_the_output_folder_is_made_as_mkdir_would_make_it(tmp_path):
     """Not tempfile's 0700: collaborators on a shared disk read the outputs as the umask allows."""
-    import os
-
     from pfseg.io.writers import atomic_output_dir, umasked
 
-    old = os.umask(0o022)
-    try:
-        with atomic_output_dir(tmp_path / "out", False) as tmp:
-            (tmp / "a.txt").write_text("x", encoding="utf-8")
-        assert (tmp_path / "out").stat().st_mode & 0o777 == 0o755 == umasked(0o777)
-    finally:
-        os.umask(old)
+    with atomic_output_dir(tmp_path / "out", False) as tmp:
+        (tmp / "a.txt").write_text("x", encoding="utf-8")
+    (tmp_path / "plain").mkdir()
+    assert (tmp_path / "out").stat().st_mode & 0o777 == umasked(0o777) == (tmp_path / "plain").stat().st_mode & 0o777
