@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes bench-evidence docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -67,6 +67,9 @@ bench-css-tracking: $(VENV)/.installed-test
 bench-pfmt: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.sensor_field --split heldout --runs 100 --markdown benchmarks/sensor_field.md \
 		--plot docs/images/sensor_field_rmse.png --sweep 25,50,100,200,400 --sweep-plot docs/images/sensor_field_particles.png
+
+bench-evidence: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.evidence --split heldout --seeds 20 --markdown benchmarks/evidence.md
 
 bench-shapes: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.shape_activity --split heldout --seeds 20 --markdown benchmarks/shape_activity.md \

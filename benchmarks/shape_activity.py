@@ -203,6 +203,11 @@ def plot_sweep(rows, path):
     plt.close(fig)
 
 
+def _named(row) -> str:
+    """`` (case)`` for a real structure's row, nothing for a synthetic sequence's."""
+    return f" ({row['case']})" if "case" in row else ""
+
+
 def _pure_drift_ratio(rows):
     """The ratio ASM / NSSA a drift without fluctuation would give (1 / (1 - rho^2)), mean over ``rows``."""
     rho = [r["drift_persistence"] for r in rows if "drift_persistence" in r]
@@ -214,8 +219,9 @@ def markdown(rows, split):
         f"split {split}; one-step modelling error (squared full Procrustes distance, mean over frames); "
         "ratio = ASM / NSSA per sequence",
         "",
-        "| sequences | n | ASM | NSSA | ratio, mean | ratio, least favourable to NSSA | 1 / (1 - rho^2), mean |",
-        "|---|---|---|---|---|---|---|",
+        "| sequences | n | ASM | NSSA | ratio, mean | ratio, least favourable to NSSA | ratio, largest "
+        "| NSSA lower on | 1 / (1 - rho^2), mean |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for kind in (*KINDS, "real"):
         g = [r for r in rows if r["kind"] == kind]
@@ -225,7 +231,8 @@ def markdown(rows, split):
         worst = ratio.min() if kind != "stationary" else ratio[np.argmax(np.abs(np.log(ratio)))]
         lines.append(
             f"| {kind} | {len(g)} | {np.mean([r['asm'] for r in g]):.2e} | {np.mean([r['nssa'] for r in g]):.2e} "
-            f"| {ratio.mean():.2f} | {worst:.2f} | {_pure_drift_ratio(g)} |"
+            f"| {ratio.mean():.2f} | {worst:.2f} | {ratio.max():.2f}{_named(g[int(np.argmax(ratio))])} "
+            f"| {int((ratio > 1).sum())} of {len(g)} | {_pure_drift_ratio(g)} |"
         )
     return "\n".join(lines) + "\n"
 

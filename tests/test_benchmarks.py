@@ -175,3 +175,16 @@ def test_sensor_field_particle_sweep_tabulates_and_plots_every_count(tmp_path):
     assert "| N = 10 | N = 20 |" in text and "[1.00x]" in text.splitlines()[4]
     sf.plot_sweep(table, 20, tmp_path / "sweep.png")
     assert (tmp_path / "sweep.png").stat().st_size > 0
+
+
+def test_evidence_benchmark_measures_the_key_frame_as_the_tracker_does():
+    from benchmarks import evidence as ev
+    from benchmarks.cases import load_case
+    from pfseg.config import load_config
+    from pfseg.levelset.energy import evidence
+
+    band = load_config().energy.stats_band
+    frames, truth, _ = load_case("a0")
+    assert ev.key_cnrs("a0", band) == [evidence(np.asarray(frames[0], np.float64), truth[0], band)]
+    text = ev.markdown({"a": [5.0, 7.0], "real": [0.3, 1.5]}, "dev")
+    assert "| a | 2 | 5.00 | 6.00 | 7.00 | 1.000 | 0 |" in text and "| real | 2 | 0.30 | 0.90 | 1.50 |" in text
