@@ -28,6 +28,7 @@ from .cli_options import (
 )
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
+from .entry import caused_by
 from .errors import PfsegError
 from .io.writers import check_output_dir
 from .smc import BACKWARD
@@ -467,6 +468,10 @@ def main(argv=None):
         click.echo("error: terminated; no output was written", err=True)
         sys.exit(143)
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
+        if caused_by(exc, (KeyboardInterrupt, Terminated)):  # a signal during a lazy import, wrapped
+            stopped = caused_by(exc, KeyboardInterrupt)
+            click.echo(f"error: {'interrupted' if stopped else 'terminated'}; no output was written", err=True)
+            sys.exit(130 if stopped else 143)
         if invocation.debug:
             traceback.print_exc()
         click.echo(

@@ -22,6 +22,18 @@ def _raise_terminated(signum, frame):
     raise _StartupTerminated()
 
 
+def caused_by(exc: BaseException, kind) -> bool:
+    """Whether ``exc`` is, or was raised from, a ``kind``: a signal's exception raised while a class body's
+    ``__set_name__`` runs (dataclass fields) comes wrapped in a RuntimeError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv=None):
     try:
         # kept until cli.main installs its own: restoring the default in between would reopen the gap
@@ -39,3 +51,11 @@ def main(argv=None):
     except _StartupTerminated:
         sys.stderr.write("error: terminated; no output was written\n")
         sys.exit(TERMINATED)
+    except Exception as exc:  # a signal during an import, wrapped on the way out
+        if caused_by(exc, _StartupTerminated):
+            sys.stderr.write("error: terminated; no output was written\n")
+            sys.exit(TERMINATED)
+        if caused_by(exc, KeyboardInterrupt):
+            sys.stderr.write("error: interrupted; no output was written\n")
+            sys.exit(INTERRUPTED)
+        raise

@@ -1190,3 +1190,28 @@ def test_a_command_group_alone_prints_its_help(capsys):
     for argv in ([], ["config"]):
         code, out, err = run(argv, capsys)
         assert code == 2 and out == "" and err.startswith("Usage: pfseg") and "\nCommands:\n" in err
+
+
+@pytest.mark.parametrize("kind, status", [("terminated", 143), ("interrupted", 130)])
+def test_a_signal_wrapped_by_an_import_still_ends_in_one_line(monkeypatch, capsys, kind, status):
+    """A signal raised inside a dataclass's ``__set_name__`` during import reaches us as a RuntimeError."""
+    import signal
+
+    import pfseg.cli
+    from pfseg import entry
+
+    def wrapped(argv):
+        try:
+            raise entry._StartupTerminated() if kind == "terminated" else KeyboardInterrupt()
+        except BaseException as exc:
+            raise RuntimeError("Error calling __set_name__ on 'Field' instance") from exc
+
+    previous = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(pfseg.cli, "main", wrapped)
+    try:
+        with pytest.raises(SystemExit) as exc:
+            entry.main([])
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert exc.value.code == status and capsys.readouterr().err == f"error: {kind}; no output was written\n"
+    assert not entry.caused_by(RuntimeError("other"), KeyboardInterrupt)
