@@ -13,8 +13,6 @@ and the evidence weight it gives. No tracking: the key frames alone.
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 from pfseg.config import load_config
@@ -22,7 +20,7 @@ from pfseg.levelset.energy import evidence, evidence_weight
 
 from .anatomy import real_case_names
 from .cases import load_case
-from .markdown import emit
+from .markdown import emit, split_parser
 
 SPLITS = {"dev": 0, "heldout": 1000}
 KINDS = "abcdefghi"
@@ -60,10 +58,7 @@ def markdown(groups: dict, split: str) -> str:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--split", choices=list(SPLITS), default="heldout")
-    p.add_argument("--seeds", type=int, default=20)
-    p.add_argument("--markdown")
+    p = split_parser(__doc__, SPLITS)
     args = p.parse_args(argv)
     emit(markdown(run(args.split, args.seeds), args.split), args.markdown)
 

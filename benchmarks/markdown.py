@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 
@@ -10,3 +11,12 @@ def emit(text: str, markdown: Path | None) -> None:
     print(text)
     if markdown:
         Path(markdown).write_text(text.rstrip("\n") + "\n", encoding="utf-8")
+
+
+def split_parser(doc: str, splits, seeds: int = 20) -> argparse.ArgumentParser:
+    """The options a benchmark over seeded splits shares: ``--split`` (held-out by default), ``--seeds``, ``--markdown``."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--split", choices=list(splits), default="heldout")
+    p.add_argument("--seeds", type=int, default=seeds)
+    p.add_argument("--markdown")
+    return p

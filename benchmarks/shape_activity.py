@@ -45,13 +45,11 @@ NSSA cannot foresee of the drift): where NSSA's advantage ends.
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 from pfseg.sysid.shapes import shape_models
 
-from .markdown import emit
+from .markdown import emit, split_parser
 
 LANDMARKS, FRAMES = 64, 150
 FLUCTUATING = (-3, -2, 2, 3, 4)
@@ -238,11 +236,8 @@ def markdown(rows, split):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--split", choices=list(SPLITS), default="heldout")
-    p.add_argument("--seeds", type=int, default=20)
+    p = split_parser(__doc__, SPLITS)
     p.add_argument("--no-real", action="store_true", help="leave out the real structures' truth outlines")
-    p.add_argument("--markdown")
     p.add_argument("--plot", help="also run the fluctuation sweep, its table added, its plot written here")
     args = p.parse_args(argv)
     text = markdown(run(args.split, args.seeds, real=not args.no_real), args.split)
