@@ -34,7 +34,7 @@ from .errors import PfsegError
 from .init import several_objects, spec_path
 from .io.html_report import batch_page
 from .io.writers import umasked
-from .reports import config_hash, hashed_init
+from .reports import config_hash, hashed_init, inputs_fingerprint
 
 SUMMARY_FIELDS = (
     "index",
@@ -65,7 +65,8 @@ def _resolve(base: Path, value: str) -> str:
     if spec_path(value) is None:
         return value
     p = Path(value)
-    return str(p if p.is_absolute() else base / p)
+    # absolute, so that a case hashes the same whichever folder the batch is started from
+    return str(p if p.is_absolute() else base.resolve() / p)
 
 
 def read_manifest(path) -> list:
@@ -141,7 +142,8 @@ def _csv_rows(path: Path, text: str) -> list:
     return rows
 
 
-def _complete(out: Path, digest: str) -> bool:
+def _complete(out: Path, digest: str, fingerprint: str) -> bool:
+    """Whether ``out`` holds this case's track: the same config hash and, where recorded, the same input files."""
     report = out / "report.json"
     if not report.is_file():
         return False
@@ -149,7 +151,9 @@ def _complete(out: Path, digest: str) -> bool:
         doc = json.loads(report.read_text(encoding="utf-8"))
     except ValueError:
         return False
-    return doc.get("config_hash") == digest and (out / "masks").is_dir()
+    # a report from before inputs_fingerprint was recorded is judged by its config hash alone
+    same_files = doc.get("inputs_fingerprint", fingerprint) == fingerprint
+    return doc.get("config_hash") == digest and same_files and (out / "masks").is_dir()
 
 
 def case_row(case: Case, status: str, reason: str = "", seconds: float | None = None) -> dict:
@@ -180,9 +184,9 @@ def run_case(case: Case, out_root: str, config_path, overrides, seed, force, thr
         # the names file makes a labelled case what it is; a case of one object ignores it (pipeline.track)
         labels = case.labels if several_objects(case.init, config.init.labels) else None
         digest = config_hash(config, case.input, hashed_init(case.init, labels), seed)
-        if not force and _complete(out, digest):
+        if not force and _complete(out, digest, inputs_fingerprint(case.input, case.init, labels)):
             doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
-            row.update(_summary(doc), status="skipped", reason="complete for this config")
+            row.update(_summary(doc), status="skipped", reason="complete for this config and these files")
             return row
         report = track(
             case.input,

@@ -26,7 +26,7 @@ from .io.overview import write_overview
 from .io.writers import write_json, write_mask_volume
 from .labels import Label, write_itksnap_labels, write_slicer_colours
 from .objects import LabelledTrack, label_masks, smooth_objects, union_keys
-from .reports import config_hash, hashed_init, report_header, shape_models_summary
+from .reports import config_hash, hashed_init, inputs_fingerprint, report_header, shape_models_summary
 
 LABEL_FILES = {"itksnap": "labels.txt", "slicer": "labels.ctbl"}
 
@@ -122,6 +122,7 @@ def write_labelled_track(folder: Path, lt: LabelledTrack, input_path, command: s
         "init": lt.init,
         "config": config_to_dict(lt.config),
         "config_hash": config_hash(lt.config, input_path, hashed_init(lt.init["spec"], lt.labels_file), lt.seed),
+        "inputs_fingerprint": inputs_fingerprint(input_path, lt.init["spec"], lt.labels_file),
         "seed": lt.seed,
         "method": lt.method,
     }

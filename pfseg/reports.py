@@ -88,6 +88,34 @@ def config_hash(config: Config, input_path, init, seed) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def _stat_print(path: Path) -> list:
+    """Size and modification time of a file, or of every file of a folder (not its sub-folders)."""
+    files = sorted(f for f in path.iterdir() if f.is_file()) if path.is_dir() else [path]
+    return [[f.name, f.stat().st_size, f.stat().st_mtime_ns] for f in files]
+
+
+def inputs_fingerprint(input_path, init, labels=None) -> str:
+    """What the files a track read looked like (16 hex digits), beside :func:`config_hash`, which names them.
+
+    The init mask or label volume and the names file by their content (an
+    outline redrawn in place changes it), the input by its files' sizes and
+    modification times (a volume is too large to read twice). A batch takes
+    a case as complete only when this matches too.
+    """
+    from .init import spec_path
+
+    doc = {}
+    for name, path in (("input", Path(str(input_path))), ("init", spec_path(init)), ("labels", labels)):
+        path = None if path is None else Path(path)
+        if path is not None and path.exists():
+            doc[name] = _stat_print(path) if name == "input" else _file_digest(path)
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def lost_frames(masks) -> list:
     """Frames whose mask is empty."""
     return [int(t) for t in np.flatnonzero(~np.asarray(masks).any(axis=(1, 2)))]
@@ -112,6 +140,7 @@ def track_report(tracked: Tracked, input_path, command: str) -> dict:
         "init": tracked.init,
         "config": config_to_dict(tracked.config),
         "config_hash": config_hash(tracked.config, input_path, tracked.init["spec"], tracked.seed),
+        "inputs_fingerprint": inputs_fingerprint(input_path, tracked.init["spec"]),
         "seed": tracked.seed,
         "method": tracked.method,
         "status": "lost" if note else "complete",

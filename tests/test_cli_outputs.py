@@ -118,3 +118,22 @@ def test_smooth_of_a_labelled_track_refuses_to_overwrite_the_input(tracked, caps
     assert code == 0, err
     code, _, err = run(["smooth", tracked / "lt", "-o", tracked / "data", "--overwrite", "-q"], capsys)
     assert code == 2 and "holds the input" in err and (tracked / "data" / "in").is_dir()
+
+
+def test_batch_resume_sees_a_redrawn_init_and_is_the_same_from_any_folder(tracked, capsys, monkeypatch):
+    """The init mask is part of what makes a case: redrawn in place, the case is tracked again."""
+    from skimage import io as skio
+
+    mask = skio.imread(tracked / "t" / "masks" / "0000.png")
+    skio.imsave(tracked / "init.png", mask, check_contrast=False)
+    manifest = tracked / "m.yaml"
+    manifest.write_text("- {input: data/in, init: init.png}\n", encoding="utf-8")
+    argv = ["batch", "m.yaml", "-o", tracked / "b", "--set", "tracker.method=single"]
+    monkeypatch.chdir(tracked)
+    assert run(argv, capsys)[0] == 0
+    monkeypatch.chdir(tracked / "data")  # another folder, the manifest by an absolute path: still complete
+    code, out, err = run(["batch", manifest, *argv[2:]], capsys)
+    assert code == 0 and "skipped" in out, out + err
+    skio.imsave(tracked / "init.png", mask[:, ::-1].copy(), check_contrast=False)  # redrawn in place
+    code, out, err = run(["batch", manifest, *argv[2:]], capsys)
+    assert code == 0 and ": ok" in out and "0 already complete" in out, out + err
