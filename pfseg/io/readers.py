@@ -404,6 +404,8 @@ def read_sequence(
     path = Path(path)
     if not path.exists():
         raise PfsegError(f"input {str(path)!r} does not exist")
+    if series is not None and not path.is_dir():
+        raise PfsegError(f"--series picks a DICOM series in a folder, and {str(path)!r} is a file; leave it out")
     source, kind, names, geometry_kw, mask_ext = _source_of(path, axis, series, stream_above_mb)
     if axis != "z" and kind not in SLICED_KINDS:
         raise PfsegError(

@@ -240,3 +240,9 @@ def test_axis_is_refused_for_inputs_of_2d_frames(tmp_path):
     with pytest.raises(PfsegError, match=r"--axis x slices a volume, and .* \(folder\) holds 2-D frames"):
         read_sequence(tmp_path / "f", axis="x")
     assert read_sequence(tmp_path / "f", axis="z").geometry.axis == "z"
+
+
+def test_series_is_refused_for_a_file_input(tmp_path):
+    write_volume(tmp_path / "v.nii.gz", moving_disk_sequence(n_frames=3)[0])
+    with pytest.raises(PfsegError, match=r"--series picks a DICOM series in a folder, and .* is a file"):
+        read_sequence(tmp_path / "v.nii.gz", series="1.2.3")
