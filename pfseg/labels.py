@@ -99,12 +99,18 @@ def read_label_names(path) -> dict:
         text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (Windows editors) is not part of line 1
     except (OSError, UnicodeDecodeError) as exc:
         raise PfsegError(f"--labels {str(path)!r}: cannot read it ({exc})") from None
-    out = {}
+    out, lines = {}, {}
     for number, line in enumerate(text.splitlines(), 1):
         line = "" if line.lstrip().startswith("#") else line.strip()  # a name may hold '#'
         if not line:
             continue
         value, name, colour = _label_line(line, f"--labels {str(path)!r}, line {number}")
+        if value in lines:  # the later name would silently win
+            raise PfsegError(
+                f"--labels {str(path)!r}: value {value} is named on lines {lines[value]} and {number}; "
+                "give each label value one line"
+            )
+        lines[value] = number
         if value:
             out[value] = (name, colour)
     return out

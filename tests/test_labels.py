@@ -83,3 +83,10 @@ def test_names_with_apostrophes_hashes_and_a_byte_order_mark(tmp_path):
     assert read_label_names(tmp_path / "l.txt") == {1: ("Ammon's horn", (1, 2, 3)), 2: ("area #4 'x'", (4, 5, 6))}
     write_slicer_colours(tmp_path / "l.ctbl", labels)
     assert read_label_names(tmp_path / "l.ctbl") == {1: ("Ammon_s_horn", (1, 2, 3)), 2: ("area_#4_x_", (4, 5, 6))}
+
+
+def test_a_value_named_twice_is_refused(tmp_path):
+    """The later line would silently win; which name a structure gets is not left to the order of lines."""
+    (tmp_path / "names.txt").write_text("1 left\n# a comment\n1 right\n", encoding="utf-8")
+    with pytest.raises(PfsegError, match=r"value 1 is named on lines 1 and 3; give each label value one line"):
+        read_label_names(tmp_path / "names.txt")
