@@ -99,7 +99,8 @@ def read_label_names(path) -> dict:
         text = path.read_text(encoding="utf-8-sig")  # a byte-order mark (Windows editors) is not part of line 1
     except (OSError, UnicodeDecodeError) as exc:
         raise PfsegError(f"--labels {str(path)!r}: cannot read it ({exc})") from None
-    out, lines = {}, {}
+    out: dict = {}
+    lines: dict[int, int] = {}  # value -> the line that named it
     for number, line in enumerate(text.splitlines(), 1):
         line = "" if line.lstrip().startswith("#") else line.strip()  # a name may hold '#'
         if not line:
