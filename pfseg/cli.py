@@ -28,7 +28,7 @@ from .cli_options import (
 )
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
-from .entry import caused_by
+from .entry import caused_by, stopped
 from .errors import PfsegError
 from .io.writers import check_output_dir
 from .smc import BACKWARD
@@ -443,8 +443,7 @@ def main(argv=None):
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.Abort:
-        click.echo("error: interrupted; no output was written", err=True)
-        sys.exit(130)
+        stopped(interrupted=True)
     except NO_ARGS_IS_HELP as exc:  # `pfseg` or `pfseg config` alone: the help, not one line
         click.echo(exc.ctx.get_help() if exc.ctx else exc.format_message(), err=True)
         sys.exit(2)
@@ -462,16 +461,12 @@ def main(argv=None):
         click.echo(f"error: {one_line(exc)}", err=True)
         sys.exit(2)
     except KeyboardInterrupt:
-        click.echo("error: interrupted; no output was written", err=True)
-        sys.exit(130)
+        stopped(interrupted=True)
     except Terminated:
-        click.echo("error: terminated; no output was written", err=True)
-        sys.exit(143)
+        stopped(interrupted=False)
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
         if caused_by(exc, (KeyboardInterrupt, Terminated)):  # a signal during a lazy import, wrapped
-            stopped = caused_by(exc, KeyboardInterrupt)
-            click.echo(f"error: {'interrupted' if stopped else 'terminated'}; no output was written", err=True)
-            sys.exit(130 if stopped else 143)
+            stopped(interrupted=caused_by(exc, KeyboardInterrupt))
         if invocation.debug:
             traceback.print_exc()
         click.echo(

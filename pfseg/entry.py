@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import signal
 import sys
+from typing import NoReturn
 
 INTERRUPTED, TERMINATED = 130, 143
 
@@ -20,6 +21,12 @@ class _StartupTerminated(BaseException):
 
 def _raise_terminated(signum, frame):
     raise _StartupTerminated()
+
+
+def stopped(interrupted: bool) -> NoReturn:
+    """End as a signal ends a run: one line on stderr, exit 130 (SIGINT, Ctrl-C) or 143 (SIGTERM)."""
+    sys.stderr.write(f"error: {'interrupted' if interrupted else 'terminated'}; no output was written\n")
+    sys.exit(INTERRUPTED if interrupted else TERMINATED)
 
 
 def caused_by(exc: BaseException, kind) -> bool:
@@ -46,16 +53,10 @@ def main(argv=None):
         # cli.main answers signals itself; this also covers the moment before it installs its handler
         cli_main(argv)
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted; no output was written\n")
-        sys.exit(INTERRUPTED)
+        stopped(interrupted=True)
     except _StartupTerminated:
-        sys.stderr.write("error: terminated; no output was written\n")
-        sys.exit(TERMINATED)
+        stopped(interrupted=False)
     except Exception as exc:  # a signal during an import, wrapped on the way out
-        if caused_by(exc, _StartupTerminated):
-            sys.stderr.write("error: terminated; no output was written\n")
-            sys.exit(TERMINATED)
-        if caused_by(exc, KeyboardInterrupt):
-            sys.stderr.write("error: interrupted; no output was written\n")
-            sys.exit(INTERRUPTED)
+        if caused_by(exc, (KeyboardInterrupt, _StartupTerminated)):
+            stopped(interrupted=caused_by(exc, KeyboardInterrupt))
         raise
