@@ -195,6 +195,12 @@ class TrackerConfig:
     estimate: str = _choice(
         "mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle"
     )
+    bridging: str = _choice(
+        "both_ends",
+        ("both_ends", "forward"),
+        "frames between two key frames: tracked from both keys and held to the shape the keys imply, as far as "
+        "the keys show the image can be trusted (both_ends), or tracked forwards from the lower key only (forward)",
+    )
     workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
     proposal: str = _choice(
         "stp",

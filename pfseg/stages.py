@@ -24,7 +24,7 @@ from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice
 from .smc import ParticleHistory
-from .tracking import TRACKERS, FrameResult, assess, run_schedule, warm_up
+from .tracking import TRACKERS, FrameResult, assess, planned_steps, track_frames, warm_up
 from .tracking.base import warm_frames, warm_run
 
 # a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
@@ -145,8 +145,9 @@ def track_sequence(
     tracker = tracker_cls(config, np.random.default_rng(seed))
     t1 = time.perf_counter()
     try:
-        with (progress_factory or _no_progress)(len(sequence)) as bar:
-            result = run_schedule(tracker, sequence.frames, keys, progress=frame_progress(bar))
+        bridged = config.tracker.bridging == "both_ends"
+        with (progress_factory or _no_progress)(planned_steps(len(sequence), keys, bridged)) as bar:
+            result = track_frames(tracker, sequence.frames, keys, frame_progress(bar), bridged)
     finally:
         tracker.close()
     timings["track"] = time.perf_counter() - t1

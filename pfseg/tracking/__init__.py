@@ -1,6 +1,7 @@
 """Trackers behind one interface: ``start(index, image, mask)`` and ``step(index, image, state)``."""
 
 from .base import FrameResult, Tracker, TrackResult, flow_from_config, run_schedule, schedule, warm_up
+from .bridge import planned_steps, track_frames
 from .particle import AffinePFMT, Condensation, DeformPFMT
 from .quality import assess
 from .single import SingleTracker
@@ -15,6 +16,8 @@ __all__ = [
     "assess",
     "flow_from_config",
     "run_schedule",
+    "planned_steps",
     "schedule",
+    "track_frames",
     "warm_up",
 ]

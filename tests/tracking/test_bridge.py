@@ -1,0 +1,91 @@
+"""Frames between two key frames: tracked from both ends, held to the implied shape as far as the image earns."""
+
+import numpy as np
+import pytest
+
+from pfseg.config import load_config
+from pfseg.levelset.interpolation import interpolated_sdfs
+from pfseg.smoothing.smoother import chains
+from pfseg.tracking import TRACKERS, planned_steps, track_frames
+from pfseg.tracking.bridge import Landing, bridges, calibrate
+
+from ..helpers import dice, disk, moving_disk_sequence
+
+
+def tracked(frames, keys, seed=0, bridged=True):
+    config = load_config(overrides=["tracker.n_particles=8"])
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(seed))
+    calls = []
+    try:
+        result = track_frames(tracker, frames, keys, progress=calls.append, bridged=bridged)
+    finally:
+        tracker.close()
+    return result, tracker.history, len(calls)
+
+
+@pytest.fixture(scope="module")
+def clear():
+    """A disk drifting over a clear background, outlined on frames 2 and 8 of 11."""
+    frames, truth = moving_disk_sequence(n_frames=11, shape=(44, 60), noise=0.05, dc=2.0)
+    keys = {2: truth[2], 8: truth[8]}
+    return frames, truth, keys, tracked(frames, keys)
+
+
+def test_bridges_are_the_gaps_between_neighbouring_keys():
+    assert bridges({0: None, 1: None, 5: None, 9: None}) == [(1, 5), (5, 9)]
+    assert bridges({3: None}) == []
+
+
+def test_every_frame_is_tracked_and_the_keys_are_kept(clear):
+    frames, truth, keys, (result, _, calls) = clear
+    assert calls == planned_steps(len(frames), keys)
+    for k, m in keys.items():
+        assert np.array_equal(result.frames[k].mask, m) and result.frames[k].is_key
+    scores = [dice(r.mask, t) for r, t in zip(result.frames, truth)]
+    assert min(scores) > 0.85, scores
+    for t in range(3, 8):
+        assert result.frames[t].extra["bridge"] == [2, 8]
+    assert "bridge" not in result.frames[0].extra and "bridge" not in result.frames[10].extra
+
+
+def test_a_clear_image_is_trusted(clear):
+    _, _, keys, (result, _, _) = clear
+    calibration = result.frames[2].extra["calibration"]
+    assert calibration["landings"] == 2 and calibration["image_trust"] >= 0.5, calibration
+    assert calibration["landing_dice"] > calibration["start_outline_dice"]
+
+
+def test_the_history_keeps_its_key_frames_as_the_starts_of_runs(clear):
+    _, _, keys, (_, history, _) = clear
+    assert all(history.frames[k].source is None for k in keys)
+    runs = chains(history)
+    inner = sorted(t for run in runs for t in run if t not in keys)
+    assert inner == [t for t in range(11) if t not in keys]  # every other frame on one run
+
+
+def test_an_image_that_shows_nothing_leaves_the_interpolated_shape():
+    shape, rng = (44, 60), np.random.default_rng(1)
+    truth = np.stack([disk(shape, 22, 14 + 3 * t, 7) for t in range(9)])
+    frames = np.clip(0.5 + rng.normal(0, 0.1, truth.shape), 0, 1)  # the disk is invisible
+    keys = {0: truth[0], 8: truth[8]}
+    result, _, _ = tracked(frames, keys)
+    assert result.frames[0].extra["calibration"]["image_trust"] == 0.0
+    shapes = interpolated_sdfs(keys, range(1, 8))
+    for t in range(1, 8):
+        assert np.array_equal(result.frames[t].mask, shapes[t] < 0)
+        assert dice(result.frames[t].mask, truth[t]) > 0.9
+
+
+def test_forward_only_tracks_each_gap_from_its_lower_key(clear):
+    frames, _, keys, _ = clear
+    result, _, calls = tracked(frames, keys, bridged=False)
+    assert calls == len(frames) and all("bridge" not in r.extra for r in result.frames)
+    assert result.frames[5].source == 4 and result.frames[1].source == 2
+
+
+def test_calibration_trusts_a_track_that_lands_and_not_one_that_strays():
+    shape = (30, 30)
+    start, truth, elsewhere = disk(shape, 12, 12, 5), disk(shape, 16, 16, 6), disk(shape, 8, 22, 3)
+    assert calibrate([Landing(start, truth, truth)] * 2).trust == 1.0
+    assert calibrate([Landing(start, elsewhere, truth)] * 2).trust == 0.0
+    assert calibrate([]).trust == 0.0
