@@ -8,6 +8,14 @@ two axes; a case holds the slices where the structure covers at least
 the slice where it is largest, tracked both ways.  The Colin27 lateral
 ventricles (semi-automatic reference masks, tracked from their first slice as
 in ``make bench``) are kept as their own case.
+
+A second brain, the MNI ICBM152 2009a template (``sample_data/mni152/``: 152
+other subjects averaged, other scanners), gives the cases of
+:func:`other_brain_case_names`: its lateral ventricles axially and coronally
+and the whole brain on axial slices to the top of the head, their truth
+from the template's tissue maps.  They are kept apart from
+:func:`real_case_names` so that the robust benchmark's real rows (and its
+cache of baselines) stay as they were measured.
 """
 
 from __future__ import annotations
@@ -74,11 +82,34 @@ def real_case_names() -> list:
     return ["ventricles_axial"] + [f"{s}_{AXES[a]}" for s in STRUCTURES for a in AXES]
 
 
+OTHER_BRAIN = {"mni_ventricles_axial": ("ventricles", "z"), "mni_ventricles_coronal": ("ventricles", "y")}
+OTHER_BRAIN["mni_brain_axial"] = ("brain", "z")
+
+
+def other_brain_case_names() -> list:
+    return list(OTHER_BRAIN)
+
+
+def other_brain_case(name: str) -> RealCase:
+    from pfseg.io.readers import read_sequence
+
+    stem, axis = OTHER_BRAIN[name]
+    frames = np.asarray(read_sequence(SAMPLE / "mni152" / f"{stem}.nii.gz", axis=axis).frames)
+    truth = _truth_frames(SAMPLE / "mni152" / f"{stem}_truth.nii.gz", axis)
+    keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
+    frames, truth = frames[keep.min() : keep.max() + 1], truth[keep.min() : keep.max() + 1]
+    key = int(np.argmax(truth.sum(axis=(1, 2))))
+    return RealCase(name, frames, truth, {key: truth[key]})
+
+
 def real_case(name: str) -> RealCase:
     if name == "ventricles_axial":
         return ventricles_case()
+    if name in OTHER_BRAIN:
+        return other_brain_case(name)
     for s in STRUCTURES:
         for a, label in AXES.items():
             if name == f"{s}_{label}":
                 return atlas_case(s, a)
-    raise ValueError(f"unknown real case {name!r}; expected one of {', '.join(real_case_names())}")
+    names = real_case_names() + other_brain_case_names()
+    raise ValueError(f"unknown real case {name!r}; expected one of {', '.join(names)}")

@@ -31,7 +31,7 @@ import numpy as np
 
 from pfseg.metrics import dice
 
-from .anatomy import real_case, real_case_names
+from .anatomy import other_brain_case_names, real_case, real_case_names
 from .anchors import ANCHORS, available_anchors, keys_every
 from .markdown import emit
 
@@ -144,7 +144,7 @@ def main(argv=None):
     p.add_argument("--markdown", type=Path)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
-    cases = args.real.split(",") if args.real else real_case_names()
+    cases = args.real.split(",") if args.real else real_case_names() + other_brain_case_names()
     methods = args.methods.split(",") if args.methods else ["pfseg", *available_anchors()]
     unknown = [m for m in methods if m != "pfseg" and m not in ANCHORS]
     if unknown:

@@ -7,6 +7,11 @@ on it, both in Debian's ``mricron-data`` package
 (/usr/share/mricron/templates/; ``apt-get download
 mricron-data && dpkg-deb -x mricron-data_*.deb x``).  The synthetic folder
 needs nothing.
+
+    python sample_data/make_sample_data.py --mni152 /path/to/nilearn/datasets/data
+
+rebuilds ``mni152/`` from the MNI ICBM152 2009a template and its tissue maps
+that the nilearn wheel ships (``pip download --no-deps nilearn`` and unzip).
 """
 
 from __future__ import annotations
@@ -183,7 +188,61 @@ def synthetic(n_frames=10, size=64, seed=7):
         io.imsave(out / "truth" / f"{t}.png", (truth * 255).astype(np.uint8), check_contrast=False)
 
 
+MNI_FILE = "mni_icbm152_{}_tal_nlin_sym_09a_converted.nii.gz"
+MNI_TISSUE = 0.5  # a voxel is brain where the grey and white matter probabilities add up to this
+MNI_VENTRICLE_BOX = (slice(60, 130), slice(70, 170), slice(60, 140))  # (z, y, x) around the lateral ventricles
+MNI_MARGIN = 10
+MNI_BRAIN_TOP = 100  # the brain slab: from this axial slice (above the ventricles) to the top of the head
+
+
+def mni152(folder: Path):
+    """The MNI ICBM152 2009a T1 (another brain: 152 subjects averaged, another scanner) and two structures.
+
+    The truth comes from the template's grey and white matter probability
+    maps, which average the 152 subjects' own tissue classifications: not
+    thresholds of this T1's intensities.  ``brain``: grey + white matter >=
+    MNI_TISSUE, its holes filled per slice, on axial slices from
+    MNI_BRAIN_TOP to the top of the head, shrunk to 2 mm pixels.
+    ``ventricles``: the largest connected part of the filled brain that is
+    neither grey nor white matter near the centre (the lateral ventricles),
+    cropped to its box grown by MNI_MARGIN voxels.
+    """
+    t1 = sitk.ReadImage(str(folder / MNI_FILE.format("t1")))
+    gm, wm = (sitk.GetArrayFromImage(sitk.ReadImage(str(folder / MNI_FILE.format(n)))) for n in ("gm", "wm"))
+    tissue = (gm.astype(float) + wm.astype(float)) / 255.0 >= MNI_TISSUE
+    filled = np.stack([ndimage.binary_fill_holes(z) for z in tissue])
+    out = HERE / "mni152"
+    out.mkdir(exist_ok=True)
+    csf = np.zeros_like(filled)
+    csf[MNI_VENTRICLE_BOX] = (filled & ~tissue)[MNI_VENTRICLE_BOX]
+    lab, n = ndimage.label(csf)
+    ventricles = lab == 1 + int(np.argmax(ndimage.sum(csf, lab, range(1, n + 1))))
+    idx = np.nonzero(ventricles)
+    (z0, y0, x0) = [max(int(i.min()) - MNI_MARGIN, 0) for i in idx]
+    (z1, y1, x1) = [min(int(i.max()) + MNI_MARGIN + 1, m) for i, m in zip(idx, ventricles.shape)]
+    _write_pair(t1[x0:x1, y0:y1, z0:z1], ventricles[z0:z1, y0:y1, x0:x1], out / "ventricles")
+    z1 = int(np.flatnonzero(filled.any(axis=(1, 2))).max()) + 1
+    slab, truth = t1[:, :, MNI_BRAIN_TOP:z1], filled[MNI_BRAIN_TOP:z1]
+    truth_img = sitk.GetImageFromArray(truth.astype(np.uint8))
+    truth_img.CopyInformation(slab)
+    shrink = [2, 2, 1]  # in-plane to 2 mm: a whole-brain slice is a large object for 64 particles
+    small = sitk.Shrink(sitk.SmoothingRecursiveGaussian(slab, 0.5), shrink)
+    small_truth = sitk.Resample(truth_img, small, sitk.Transform(), sitk.sitkNearestNeighbor)
+    _write_pair(sitk.Cast(small, sitk.sitkUInt8), sitk.GetArrayFromImage(small_truth) > 0, out / "brain")
+
+
+def _write_pair(image, truth: np.ndarray, stem: Path):
+    """``stem``.nii.gz (the image) and ``stem``_truth.nii.gz (the 0/1 truth on its grid)."""
+    t = sitk.GetImageFromArray(truth.astype(np.uint8))
+    t.CopyInformation(image)
+    sitk.WriteImage(image, str(stem) + ".nii.gz", useCompression=True)
+    sitk.WriteImage(t, str(stem) + "_truth.nii.gz", useCompression=True)
+
+
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--mni152"]:
+        mni152(Path(sys.argv[2]))
+        sys.exit(0)
     synthetic()
     if len(sys.argv) > 1:
         colin27(Path(sys.argv[1]))

@@ -1,16 +1,26 @@
-"""The shape key outlines imply between them: signed distances blended along a centroid path.
+"""The shape key outlines imply between them: the keys morphed into each other along a centroid path.
 
 A user who outlines every k-th slice expects the slices between to look like
-the outlines on either side, moved to where the structure is.  Each slice
-between two keys gets the two keys' signed distances, each shifted so its
-centroid lies on the structure's centroid path, blended linearly by the
-slice's position (shape-based interpolation with the keys aligned first).
-The path is a cubic Hermite curve through every key's centroid with
-Catmull-Rom tangents: measured on the 17 real structures of
-``benchmarks/interp.py``, a straight path between the two bracketing keys
-gives 0.817 / 0.651 at every 10th / 20th slice and the cubic one 0.821 /
-0.665 (a structure such as the hippocampus curves through the slices), and
-aligning centroids at all gives 0.788 / 0.534 without it.
+the outlines on either side, moved to where the structure is.  For each pair
+of neighbouring keys:
+
+1. both keys' signed distances are moved so their centroids meet halfway;
+2. a smooth displacement field takes the lower one onto the upper one
+   (SimpleITK's diffeomorphic demons on the distances clamped to
+   ``MORPH_CLAMP`` pixels, ``MORPH_ITERATIONS`` iterations, a Gaussian of
+   ``MORPH_SIGMA`` pixels on the field);
+3. a slice at ``w`` of the way gets the lower key moved ``w`` of the field
+   and the upper key moved back ``1 - w`` of it, blended ``(1 - w, w)``,
+   then moved to the structure's centroid path at that slice: a cubic Hermite
+   curve through every key's centroid with Catmull-Rom tangents.
+
+Measured on the 17 real structures of ``benchmarks/interp.py`` (mean Dice on
+the slices between keys at every 5th / 10th / 20th slice; these cases have no
+held-out split): blending the distances as they are gives 0.906 / 0.788 /
+0.534, moving them to a straight centroid path 0.903 / 0.817 / 0.651, to the
+cubic path 0.902 / 0.820 / 0.667, and morphing as above 0.907 / 0.840 / 0.686
+(four settings of the demons tried, clamp 5-12 px, 50-200 iterations, sigma
+1-2 px: all within 0.007 of each other at every spacing).
 """
 
 from __future__ import annotations
@@ -19,6 +29,10 @@ import numpy as np
 from scipy import ndimage
 
 from .sdf import sdf_from_mask
+
+MORPH_CLAMP = 10.0  # pixels: the distances beyond are flat, so the field follows the outline, not far-off values
+MORPH_ITERATIONS = 100
+MORPH_SIGMA = 1.5  # pixels: the Gaussian regularising the demons' displacement field
 
 
 def bracket(t: int, keys) -> tuple:
@@ -50,6 +64,24 @@ def centroid_path(times, points, t: float) -> np.ndarray:
     return h00 * ps[i] + h10 * h * tangent(i) + h01 * ps[i + 1] + h11 * h * tangent(i + 1)
 
 
+def morph_field(fixed: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """The displacement (M, N, 2), rows then columns, with ``moving(x + d(x)) ~ fixed(x)`` for two signed distances."""
+    import SimpleITK as sitk
+
+    f, m = (sitk.GetImageFromArray(np.clip(a, -MORPH_CLAMP, MORPH_CLAMP).astype(np.float32)) for a in (fixed, moving))
+    demons = sitk.DiffeomorphicDemonsRegistrationFilter()
+    demons.SetNumberOfIterations(MORPH_ITERATIONS)
+    demons.SetStandardDeviations(MORPH_SIGMA)
+    return sitk.GetArrayFromImage(demons.Execute(f, m))[..., ::-1].astype(float)  # SimpleITK's (x, y) -> (row, col)
+
+
+def displaced(image: np.ndarray, field: np.ndarray, scale: float, shift=(0.0, 0.0)) -> np.ndarray:
+    """``image`` sampled at ``x + scale * field(x) - shift`` (bilinear, edges extended): moved by ``shift``."""
+    rows, cols = np.mgrid[: image.shape[0], : image.shape[1]].astype(float)
+    coords = [rows + scale * field[..., 0] - shift[0], cols + scale * field[..., 1] - shift[1]]
+    return ndimage.map_coordinates(image, coords, order=1, mode="nearest")
+
+
 def interpolated_sdfs(keys: dict, targets) -> dict:
     """The signed distance (M, N) of the shape implied at each of ``targets`` by the key outlines ``keys``.
 
@@ -73,13 +105,19 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
     sdf = {k: sdf_from_mask(keys[k]) for k in order}
     centre = {k: np.array(ndimage.center_of_mass(keys[k])) for k in order}
     points = np.stack([centre[k] for k in order])
+    zero = np.zeros((*keys[order[0]].shape, 2))
+    pairs: dict = {}  # per bridge: both keys moved to their halfway centroid, and the field between them
     out = {}
     for t in targets:
         if not order[0] < t < order[-1] or t in keys:
             raise ValueError(f"target {t} must lie strictly between keys {order[0]} and {order[-1]}, not on one")
         lo, hi, w = bracket(t, order)
-        c = centroid_path(order, points, t)
-        a = ndimage.shift(sdf[lo], c - centre[lo], order=1, mode="nearest")
-        b = ndimage.shift(sdf[hi], c - centre[hi], order=1, mode="nearest")
-        out[t] = (1 - w) * a + w * b
+        half = (centre[lo] + centre[hi]) / 2
+        if (lo, hi) not in pairs:
+            a = displaced(sdf[lo], zero, 0.0, half - centre[lo])
+            b = displaced(sdf[hi], zero, 0.0, half - centre[hi])
+            pairs[lo, hi] = (a, b, morph_field(b, a))
+        a, b, field = pairs[lo, hi]
+        blend = (1 - w) * displaced(a, field, w) + w * displaced(b, field, -(1 - w))
+        out[t] = displaced(blend, zero, 0.0, centroid_path(order, points, t) - half)
     return out

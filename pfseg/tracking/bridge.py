@@ -7,20 +7,25 @@ between two neighbouring keys) is
 1. tracked forwards from its lower key and backwards from its upper key,
    each run going one step further, onto the other key (its *landing*);
 2. given the shape the two keys imply (:func:`pfseg.levelset.interpolation.interpolated_sdfs`:
-   the keys' signed distances blended along the centroid path);
+   the keys morphed into each other along the structure's centroid path);
 3. filled with ``phi = (1 - a) phi_shape + a ((1 - w) phi_forward + w phi_backward)``,
    ``w`` the frame's position between the keys (the nearer key's track counts more) and
-   ``a`` the *image trust* in [0, 1], measured per run from the landings.
+   ``a`` the *image trust* in [0, 1], measured per run on the keys.
 
 The keys are the user's truth in the user's own scan, so they say how far the
-image can be trusted there: each landing is a prediction of a key outline
-from ``k`` frames away, and the trust is the blend weight that predicts the
-landed-on keys best when the track is blended with the outline it started
-from (the only shape a one-sided prediction has).  Where the track lands no
-better than copying its start, the trust is 0 and the bridge is the
-interpolated shape: never worse than interpolating.  The key outlines are
-never moved.  Frames before the first and after the last key are tracked
-outwards as without bridges.
+image can be trusted there.  Each inner key is predicted without itself, both
+ways at once: the shape the keys on either side of it imply, and the tracks
+from those keys that landed on it, blended as in 3.  The trust is the blend
+weight that predicts the inner keys best (the lowest within ``TRUST_GAIN``
+of the best), so where the tracks land no better than the shape alone, the
+trust is 0 and the bridges are the interpolated shape: never worse than
+interpolating, as far as the keys can tell.  These predictions span two
+gaps, so they are a harder test than the bridges themselves meet.  With only
+two keys there is no inner key; the landings are then scored against the
+start outline moved to the landed-on key's centroid (what the shape alone
+predicts when it knows where the structure is).  The key outlines are never
+moved.  Frames before the first and after the last key are tracked outwards
+as without bridges.
 """
 
 from __future__ import annotations
@@ -29,41 +34,44 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from ..levelset import sdf_from_mask
 from ..levelset.interpolation import interpolated_sdfs
 from ..metrics import dice
 from .base import FrameResult, TrackResult, run_schedule
 
-# the image trusts tried, and how much better a trust must predict the landings than the next lower one
+# the image trusts tried, and how much better a trust must predict the keys than the lowest one near it
 TRUST_GRID = np.linspace(0.0, 1.0, 11)
 TRUST_GAIN = 0.005
 
 
 @dataclass(frozen=True)
-class Landing:
-    """One run's arrival on the key it ran towards: the outline it started from, where it landed, the key's."""
+class Prediction:
+    """A key outline predicted without itself: by the shape alone, and by the tracks that landed on it."""
 
-    start: np.ndarray  # (M, N) bool
-    landed: np.ndarray  # (M, N) bool
-    truth: np.ndarray  # (M, N) bool
+    shape: np.ndarray  # (M, N) signed distance
+    track: np.ndarray  # (M, N) signed distance
+    truth: np.ndarray  # (M, N) bool: the key's outline
 
 
 @dataclass
 class Calibration:
-    """The image trust a run measured from its landings, and the landings' Dice with and without the image."""
+    """The image trust a run measured on its keys, and how well each extreme predicted them."""
 
     trust: float
-    landings: int
-    landing_dice: float  # the tracks' own landings against the keys
-    copy_dice: float  # the start outlines against the keys: what the shape alone predicts from one side
+    predictions: int
+    by: str  # "inner keys" or "landings"
+    shape_dice: float  # the mean Dice of the shape alone (trust 0)
+    track_dice: float  # and of the tracks alone (trust 1)
 
     def to_dict(self) -> dict:
         return {
             "image_trust": round(self.trust, 3),
-            "landings": self.landings,
-            "landing_dice": round(self.landing_dice, 4),
-            "start_outline_dice": round(self.copy_dice, 4),
+            "predictions": self.predictions,
+            "measured_on": self.by,
+            "shape_dice": round(self.shape_dice, 4),
+            "track_dice": round(self.track_dice, 4),
         }
 
 
@@ -75,12 +83,11 @@ def bridges(keys) -> list:
 
 def planned_steps(n_frames: int, keys, bridged: bool = True) -> int:
     """How many times :func:`track_frames` calls ``progress``: a progress bar's total."""
-    spans = bridges(keys) if bridged else []
-    if not spans:
+    if not bridged or not bridges(keys):
         return n_frames
     order = sorted(keys)
     outward = order[0] + (n_frames - 1 - order[-1])
-    return outward + 2 * sum(hi - lo for lo, hi in spans) + len(keys)
+    return outward + 2 * (order[-1] - order[0]) + len(keys)
 
 
 def _run(tracker, frames, keys, origin: int, stop: int, progress) -> dict:
@@ -98,14 +105,38 @@ def _run(tracker, frames, keys, origin: int, stop: int, progress) -> dict:
     return out
 
 
-def calibrate(landings: list) -> Calibration:
-    """The image trust that best predicts the landed-on keys (the lowest within ``TRUST_GAIN`` of the best)."""
-    if not landings:
-        return Calibration(0.0, 0, float("nan"), float("nan"))
-    pairs = [(sdf_from_mask(x.start), sdf_from_mask(x.landed), x.truth) for x in landings]
-    scores = np.array([np.mean([dice(((1 - a) * s + a * f) < 0, t) for s, f, t in pairs]) for a in TRUST_GRID])
+def calibrate(predictions: list, by: str = "inner keys") -> Calibration:
+    """The image trust that best predicts the keys (the lowest within ``TRUST_GAIN`` of the best); 0 with none."""
+    if not predictions:
+        return Calibration(0.0, 0, by, float("nan"), float("nan"))
+    scores = np.array(
+        [np.mean([dice(((1 - a) * p.shape + a * p.track) < 0, p.truth) for p in predictions]) for a in TRUST_GRID]
+    )
     trust = float(TRUST_GRID[np.flatnonzero(scores >= scores.max() - TRUST_GAIN)[0]])
-    return Calibration(trust, len(landings), float(scores[-1]), float(scores[0]))
+    return Calibration(trust, len(predictions), by, float(scores[0]), float(scores[-1]))
+
+
+def inner_predictions(keys: dict, ahead: dict, behind: dict) -> list:
+    """Each inner key predicted from its two neighbours: their implied shape and their tracks' landings."""
+    order = sorted(keys)
+    out = []
+    for p, j, q in zip(order, order[1:], order[2:]):
+        shape = interpolated_sdfs({k: m for k, m in keys.items() if k != j}, [j])[j]
+        w = (j - p) / (q - p)
+        track = (1 - w) * sdf_from_mask(ahead[p, j][j].mask) + w * sdf_from_mask(behind[j, q][j].mask)
+        out.append(Prediction(shape, track, keys[j]))
+    return out
+
+
+def landing_predictions(keys: dict, ahead: dict, behind: dict) -> list:
+    """Each landing against its start outline moved to the landed-on key's centroid."""
+    out = []
+    for (lo, hi), run in ahead.items():
+        for start, end, landed in ((lo, hi, run[hi]), (hi, lo, behind[lo, hi][lo])):
+            move = np.array(ndimage.center_of_mass(keys[end])) - np.array(ndimage.center_of_mass(keys[start]))
+            shape = ndimage.shift(sdf_from_mask(keys[start]), move, order=1, mode="nearest")
+            out.append(Prediction(shape, sdf_from_mask(landed.mask), keys[end]))
+    return out
 
 
 def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = True) -> TrackResult:
@@ -129,29 +160,31 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         key frame's holds the run's ``calibration``.
     """
     spans = bridges(keys) if bridged else []
-    if not spans:
+    if not spans or any(not np.any(m) for m in keys.values()):
         return run_schedule(tracker, frames, keys, progress)
     order, last = sorted(keys), len(frames) - 1
-    by_index, backward, landings = {}, {}, []
+    by_index: dict = {}
     if order[0] > 0:  # before the first key and after the last: tracked outwards, as without bridges
         by_index.update(_run(tracker, frames, keys, order[0], 0, progress))
     if order[-1] < last:
         by_index.update(_run(tracker, frames, keys, order[-1], last, progress))
-    for lo, hi in spans:
-        ahead = _run(tracker, frames, keys, lo, hi, progress)
-        behind = _run(tracker, frames, keys, hi, lo, progress)
-        landings += [Landing(keys[lo], ahead[hi].mask, keys[hi]), Landing(keys[hi], behind[lo].mask, keys[lo])]
-        by_index.update({t: r for t, r in ahead.items() if lo < t < hi})
-        backward.update({t: r for t, r in behind.items() if lo < t < hi})
+    ahead, behind = {}, {}
+    for lo, hi in zip(order, order[1:]):  # neighbours with no frame between too: every key gets both landings
+        ahead[lo, hi] = _run(tracker, frames, keys, lo, hi, progress)
+        behind[lo, hi] = _run(tracker, frames, keys, hi, lo, progress)
     for k in order:  # last, so the history's key frames are starts again (a landing stepped onto each)
         _, by_index[k] = tracker.start(k, frames[k], keys[k])
         if progress is not None:
             progress(1)
-    calibration = calibrate(landings)
+    if len(order) > 2:
+        calibration = calibrate(inner_predictions(keys, ahead, behind))
+    else:
+        calibration = calibrate(landing_predictions(keys, ahead, behind), "landings")
     shapes = interpolated_sdfs(keys, [t for lo, hi in spans for t in range(lo + 1, hi)])
     for lo, hi in spans:
         for t in range(lo + 1, hi):
-            _fill(by_index[t], backward[t], shapes[t], (t - lo) / (hi - lo), calibration.trust, (lo, hi))
+            by_index[t] = ahead[lo, hi][t]
+            _fill(by_index[t], behind[lo, hi][t], shapes[t], (t - lo) / (hi - lo), calibration.trust, (lo, hi))
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()
     return TrackResult(frames=[by_index[t] for t in range(len(frames))])

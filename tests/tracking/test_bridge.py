@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 
 from pfseg.config import load_config
+from pfseg.levelset import sdf_from_mask
 from pfseg.levelset.interpolation import interpolated_sdfs
 from pfseg.smoothing.smoother import chains
 from pfseg.tracking import TRACKERS, planned_steps, track_frames
-from pfseg.tracking.bridge import Landing, bridges, calibrate
+from pfseg.tracking.bridge import Prediction, bridges, calibrate
 
 from ..helpers import dice, disk, moving_disk_sequence
 
@@ -51,8 +52,8 @@ def test_every_frame_is_tracked_and_the_keys_are_kept(clear):
 def test_a_clear_image_is_trusted(clear):
     _, _, keys, (result, _, _) = clear
     calibration = result.frames[2].extra["calibration"]
-    assert calibration["landings"] == 2 and calibration["image_trust"] >= 0.5, calibration
-    assert calibration["landing_dice"] > calibration["start_outline_dice"]
+    assert calibration["measured_on"] == "landings" and calibration["predictions"] == 2
+    assert calibration["image_trust"] >= 0.5 and calibration["track_dice"] > 0.9, calibration
 
 
 def test_the_history_keeps_its_key_frames_as_the_starts_of_runs(clear):
@@ -67,11 +68,11 @@ def test_an_image_that_shows_nothing_leaves_the_interpolated_shape():
     shape, rng = (44, 60), np.random.default_rng(1)
     truth = np.stack([disk(shape, 22, 14 + 3 * t, 7) for t in range(9)])
     frames = np.clip(0.5 + rng.normal(0, 0.1, truth.shape), 0, 1)  # the disk is invisible
-    keys = {0: truth[0], 8: truth[8]}
+    keys = {0: truth[0], 4: truth[4], 8: truth[8]}
     result, _, _ = tracked(frames, keys)
     assert result.frames[0].extra["calibration"]["image_trust"] == 0.0
-    shapes = interpolated_sdfs(keys, range(1, 8))
-    for t in range(1, 8):
+    shapes = interpolated_sdfs(keys, [1, 2, 3, 5, 6, 7])
+    for t in shapes:
         assert np.array_equal(result.frames[t].mask, shapes[t] < 0)
         assert dice(result.frames[t].mask, truth[t]) > 0.9
 
@@ -85,7 +86,19 @@ def test_forward_only_tracks_each_gap_from_its_lower_key(clear):
 
 def test_calibration_trusts_a_track_that_lands_and_not_one_that_strays():
     shape = (30, 30)
-    start, truth, elsewhere = disk(shape, 12, 12, 5), disk(shape, 16, 16, 6), disk(shape, 8, 22, 3)
-    assert calibrate([Landing(start, truth, truth)] * 2).trust == 1.0
-    assert calibrate([Landing(start, elsewhere, truth)] * 2).trust == 0.0
+    guess, truth, elsewhere = (sdf_from_mask(disk(shape, *d)) for d in ((12, 12, 5), (16, 16, 6), (8, 22, 3)))
+    assert calibrate([Prediction(guess, truth, truth < 0)] * 2).trust == 1.0
+    assert calibrate([Prediction(guess, elsewhere, truth < 0)] * 2).trust == 0.0
+    assert calibrate([Prediction(truth, guess, truth < 0)]).trust == 0.0  # the shape alone is right
     assert calibrate([]).trust == 0.0
+
+
+def test_with_three_keys_the_inner_one_is_predicted_without_itself(clear):
+    frames, truth, _, _ = clear
+    keys = {1: truth[1], 5: truth[5], 9: truth[9]}
+    result, _, calls = tracked(frames, keys)
+    assert calls == planned_steps(len(frames), keys)
+    calibration = result.frames[5].extra["calibration"]
+    assert calibration["measured_on"] == "inner keys" and calibration["predictions"] == 1
+    assert calibration["track_dice"] > 0.9 and calibration["image_trust"] > 0, calibration
+    assert min(dice(r.mask, t) for r, t in zip(result.frames, truth)) > 0.85
