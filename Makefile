@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes bench-evidence docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes bench-evidence bench-interp docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -83,6 +83,15 @@ bench-smooth: $(VENV)/.installed-test
 # several objects in one run against each tracked alone, real anatomy (docs/benchmarks.md)
 bench-objects: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.objects --seeds 0-9 --cli --markdown benchmarks/objects.md
+
+# outlines on every k-th slice: pfseg against copying the nearest key, signed-distance interpolation and ITK's
+# morphological contour interpolation (the optional bench extra), on every real structure (docs/benchmarks.md)
+bench-interp: $(VENV)/.installed-bench
+	$(BIN)/python -m benchmarks.interp --k 3,5,10,20 --markdown benchmarks/interp.md --json benchmarks/interp.json
+
+$(VENV)/.installed-bench: pyproject.toml $(VENV)/.installed-test
+	$(PIP) -e '.[test,video,dask,bench]'
+	touch $@
 
 bench-speed: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.speed --memory --markdown benchmarks/speed.md

@@ -36,20 +36,24 @@ from .anchors import ANCHORS, available_anchors, keys_every
 from .markdown import emit
 
 DEFAULT_K = (3, 5, 10, 20)
+POOR_DICE = 0.8  # the suspect flags are scored against the slices below this, as in the robust benchmark
 MARGIN = 0.02  # the issue's bar: pfseg's mean at least the best anchor's + this, no structure below its best - this
 
 
-def fill_pfseg(frames, keys: dict, seed: int = 0, overrides=()) -> np.ndarray:
-    """Every slice's mask (T, M, N) from pfseg's defaults given the key slices, as ``pfseg track`` makes them."""
+def fill_pfseg(frames, keys: dict, seed: int = 0, overrides=()):
+    """pfseg's defaults given the key slices, as ``pfseg track`` makes them: (masks (T, M, N), suspect (T,), calibration)."""
     from pfseg.config import load_config
-    from pfseg.tracking import TRACKERS, track_frames
+    from pfseg.tracking import TRACKERS, assess, track_frames
 
     config = load_config(overrides=list(overrides))
     tracker = TRACKERS[config.tracker.method](config, np.random.default_rng(seed))
     try:
-        return track_frames(tracker, frames, keys, bridged=config.tracker.bridging == "both_ends").masks
+        result = track_frames(tracker, frames, keys, bridged=config.tracker.bridging == "both_ends")
     finally:
         tracker.close()
+    assess(result.frames, tracker.n)
+    suspect = np.array([bool(r.extra.get("suspect")) for r in result.frames])
+    return result.masks, suspect, result.frames[min(keys)].extra.get("calibration")
 
 
 def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
@@ -65,8 +69,10 @@ def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
                 continue
             for method in methods:
                 t0 = time.perf_counter()
+                extra = {}
                 if method == "pfseg":
-                    masks = fill_pfseg(c.frames, keys, seed, overrides)
+                    masks, suspect, calibration = fill_pfseg(c.frames, keys, seed, overrides)
+                    extra = {"suspect": [bool(suspect[t]) for t in between], "calibration": calibration}
                 else:
                     masks = ANCHORS[method](keys, n)
                 seconds = (time.perf_counter() - t0) / len(between)
@@ -82,6 +88,7 @@ def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
                         "keys": order,
                         "s_per_slice": seconds,
                         "dice": [round(float(x), 4) for x in d],
+                        **extra,
                     }
                 )
                 print(f"{case:28s} k={k:<3d} {method:14s} mean {d.mean():.3f}  min {d.min():.3f}", flush=True)
@@ -129,9 +136,32 @@ def markdown(rows, methods) -> str:
                 best = max(vals.values())
                 cells = [f"**{vals[m]:.3f}**" if vals[m] == best else f"{vals[m]:.3f}" for m in methods]
                 lines.append(f"| {case} | {k} | " + " | ".join(cells) + " |")
+    if "pfseg" in methods:
+        lines += ["", *_trust_and_flags([r for r in rows if r["method"] == "pfseg"], ks)]
     times = [f"{1000 * np.mean([r['s_per_slice'] for r in rows if r['method'] == m]):.1f}" for m in methods]
     lines += ["", "| ms per filled slice | " + " | ".join(times) + " |", "|---|" + "---|" * len(methods)]
     return "\n".join(lines)
+
+
+def _trust_and_flags(rows, ks) -> list:
+    """Per k: the image trust pfseg measured (mean, and on how many structures above 0) and its suspect flags."""
+    lines = [
+        f"| k | image trust: mean | above 0 | slices below Dice {POOR_DICE} | flagged | recall | precision |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k in ks:
+        rs = [r for r in rows if r["k"] == k]
+        trust = [r["calibration"]["image_trust"] if r.get("calibration") else 0.0 for r in rs]
+        d = np.concatenate([r["dice"] for r in rs])
+        f = np.concatenate([r["suspect"] for r in rs]).astype(bool)
+        poor, both = d < POOR_DICE, (d < POOR_DICE) & f
+        recall = both.sum() / poor.sum() if poor.any() else float("nan")
+        precision = both.sum() / f.sum() if f.any() else float("nan")
+        lines.append(
+            f"| {k} | {np.mean(trust):.2f} | {sum(t > 0 for t in trust)} of {len(rs)} | {int(poor.sum())} | "
+            f"{int(f.sum())} | {recall:.2f} | {precision:.2f} |"
+        )
+    return lines
 
 
 def main(argv=None):

@@ -22,7 +22,8 @@ from .config import Config
 from .labels import Label, label_dtype, label_set
 from .metrics import dice
 from .stages import Smoothed, Tracked, frame_progress, smooth_tracked
-from .tracking import TRACKERS, assess
+from .tracking import TRACKERS, assess, planned_steps, track_frames
+from .tracking.bridge import bridges
 from .tracking.joint import run_joint
 
 
@@ -94,11 +95,15 @@ def track_objects(sequence, objects: dict, config: Config, seed: int, described:
     trackers = [tracker_cls(config, np.random.default_rng(seed)) for _ in labels]
     factory = progress_factory or (lambda total: contextlib.nullcontext(None))
     t1 = time.perf_counter()
+    bridged = config.tracker.bridging == "both_ends" and any(bridges(k) for k in keys)
     try:
-        with factory(len(sequence) * len(labels)) as bar:
-            results = run_joint(
-                trackers, sequence.frames, keys, config.init.coupling, config.energy.stats_band, frame_progress(bar)
-            )
+        if bridged:
+            results = _bridged(trackers, sequence.frames, keys, factory)
+        else:
+            with factory(len(sequence) * len(labels)) as bar:
+                results = run_joint(
+                    trackers, sequence.frames, keys, config.init.coupling, config.energy.stats_band, frame_progress(bar)
+                )
     finally:
         for tr in trackers:
             tr.close()
@@ -110,6 +115,30 @@ def track_objects(sequence, objects: dict, config: Config, seed: int, described:
         init = {**described, "label": lab.value, "key_frames": sorted(int(t) for t in k)}
         tracks.append(Tracked(sequence, config, seed, init, k, res.frames, tr.history, tr.name, phases))
     return LabelledTrack(labels, tracks, timings)
+
+
+def _bridged(trackers, frames, keys, factory) -> list:
+    """Each object tracked on its own with its bridges (:func:`~pfseg.tracking.track_frames`), then kept disjoint.
+
+    A bridge is held to the shape its object's keys imply, so the objects are
+    not stepped side by side here: a pixel two of them claim goes to the more
+    probable (:func:`disjoint`), a key frame's outline first.
+    """
+    total = sum(planned_steps(len(frames), k) for k in keys)
+    with factory(total) as bar:
+        results = [track_frames(tr, frames, k, frame_progress(bar)) for tr, k in zip(trackers, keys)]
+    probabilities = [np.stack([_probability(f) for f in r.frames]) for r in results]
+    masks = disjoint([r.masks for r in results], probabilities, keys)
+    for r, m in zip(results, masks):
+        for f in r.frames:
+            f.mask = m[f.index]
+    return results
+
+
+def _probability(frame) -> np.ndarray:
+    """A frame's probability map (0-255), or its mask as one where the tracker keeps none."""
+    p = frame.probability
+    return (frame.mask * 255).astype(np.uint8) if p is None else p
 
 
 def smooth_objects(histories, tracked_masks, key_frames, smoother) -> list[Smoothed]:

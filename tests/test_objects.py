@@ -170,3 +170,19 @@ def test_several_objects_reads_a_large_label_volume(tmp_path):
     vol[3, 10:20, 10:20], vol[5, 40:50, 40:50] = 1, 2
     write_volume(tmp_path / "l.nii.gz", vol)
     assert several_objects(str(tmp_path / "l.nii.gz")) and not several_objects(str(tmp_path / "l.nii.gz"), "union")
+
+
+def test_objects_outlined_on_two_slices_each_are_bridged_and_kept_disjoint(tmp_path, capsys):
+    frames, truth = two_objects(n_frames=7)
+    write_volume(tmp_path / "v.nii.gz", (frames * 1000).astype(np.int16), **GEOMETRY)
+    init = np.zeros_like(truth)
+    init[[0, 6]] = truth[[0, 6]]  # both objects drawn on the first and the last slice
+    write_volume(tmp_path / "init.nii.gz", init, **GEOMETRY)
+    out = tmp_path / "o"
+    code, _, err = run(["track", tmp_path / "v.nii.gz", "--init", tmp_path / "init.nii.gz", "-o", out, *FAST], capsys)
+    assert code == 0, err
+    arr = sitk.GetArrayFromImage(sitk.ReadImage(str(out / "mask.nii.gz")))
+    for v in (3, 7):
+        assert min(dice(arr[t] == v, truth[t] == v) for t in range(len(truth))) > 0.85
+    report = json.loads((out / "labels" / "3_label_3" / "report.json").read_text(encoding="utf-8"))
+    assert [f.get("bridge") for f in report["frames"]][1:6] == [[0, 6]] * 5
