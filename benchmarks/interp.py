@@ -36,6 +36,8 @@ from .anchors import ANCHORS, available_anchors, keys_every
 from .markdown import emit
 
 DEFAULT_K = (3, 5, 10, 20)
+# per-frame numbers of pfseg's report kept in the JSON rows, to study the suspect flags against truth
+FEATURES = ("suspect_reasons", "confidence", "tracks_agree", "shape_vs_tracks", "keys_agree", "image_trust", "bridge")
 POOR_DICE = 0.8  # the suspect flags are scored against the slices below this, as in the robust benchmark
 MARGIN = 0.02  # the issue's bar: pfseg's mean at least the best anchor's + this, no structure below its best - this
 
@@ -53,7 +55,20 @@ def fill_pfseg(frames, keys: dict, seed: int = 0, overrides=()):
         tracker.close()
     assess(result.frames, tracker.n)
     suspect = np.array([bool(r.extra.get("suspect")) for r in result.frames])
-    return result.masks, suspect, result.frames[min(keys)].extra.get("calibration")
+    features = [{k: r.extra.get(k) for k in FEATURES} | {"area": r.area} for r in result.frames]
+    return result.masks, suspect, result.frames[min(keys)].extra.get("calibration"), features
+
+
+def shape_alone(keys: dict, n: int) -> np.ndarray:
+    """The shape the keys imply on every slice between them (:mod:`pfseg.levelset.interpolation`), keys as drawn."""
+    from pfseg.levelset.interpolation import interpolated_sdfs
+
+    order = sorted(keys)
+    shapes = interpolated_sdfs(keys, [t for t in range(order[0] + 1, order[-1]) if t not in keys])
+    return np.stack([keys[t] if t in keys else shapes[t] < 0 for t in range(n)])
+
+
+PFSEG_METHODS = ("pfseg", "pfseg_shape", "pfseg_forward")
 
 
 def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
@@ -70,9 +85,14 @@ def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
             for method in methods:
                 t0 = time.perf_counter()
                 extra = {}
-                if method == "pfseg":
-                    masks, suspect, calibration = fill_pfseg(c.frames, keys, seed, overrides)
+                if method == "pfseg_forward":  # pfseg before bridges: each gap tracked from its lower key
+                    masks = fill_pfseg(c.frames, keys, seed, [*overrides, "tracker.bridging=forward"])[0]
+                elif method == "pfseg_shape":  # the shape pfseg's bridges are held to, without the image
+                    masks = shape_alone(keys, n)
+                elif method == "pfseg":
+                    masks, suspect, calibration, features = fill_pfseg(c.frames, keys, seed, overrides)
                     extra = {"suspect": [bool(suspect[t]) for t in between], "calibration": calibration}
+                    extra["features"] = [features[t] for t in between]
                 else:
                     masks = ANCHORS[method](keys, n)
                 seconds = (time.perf_counter() - t0) / len(between)
@@ -102,7 +122,7 @@ def _mean(rows, k, method, field="mean"):
 def markdown(rows, methods) -> str:
     ks = sorted({r["k"] for r in rows})
     cases = list(dict.fromkeys(r["case"] for r in rows))
-    anchors = [m for m in methods if m != "pfseg"]
+    anchors = [m for m in methods if m not in PFSEG_METHODS]
     lines = [
         "Mean over structures of the mean Dice on the non-key slices (worst structure in brackets); the last columns: "
         "the best anchor's mean, pfseg's margin over it and the structures where pfseg is more than "
@@ -168,17 +188,21 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--k", default=",".join(map(str, DEFAULT_K)))
     p.add_argument("--real", default=None, help="cases instead of all, comma-separated")
-    p.add_argument("--methods", default=None, help="default: pfseg and every anchor installed")
+    p.add_argument(
+        "--methods",
+        default=None,
+        help="default: pfseg, its shape alone, its forward-only track, every anchor installed",
+    )
     p.add_argument("--seed", type=int, default=0, help="pfseg's --seed")
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--markdown", type=Path)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
     cases = args.real.split(",") if args.real else real_case_names() + other_brain_case_names()
-    methods = args.methods.split(",") if args.methods else ["pfseg", *available_anchors()]
-    unknown = [m for m in methods if m != "pfseg" and m not in ANCHORS]
+    methods = args.methods.split(",") if args.methods else [*PFSEG_METHODS, *available_anchors()]
+    unknown = [m for m in methods if m not in PFSEG_METHODS and m not in ANCHORS]
     if unknown:
-        p.error(f"unknown method {unknown[0]!r}; expected pfseg or one of {', '.join(ANCHORS)}")
+        p.error(f"unknown method {unknown[0]!r}; expected one of {', '.join([*PFSEG_METHODS, *ANCHORS])}")
     ks = [int(x) for x in args.k.split(",")]
     rows = evaluate(cases, ks, methods, args.seed, args.overrides)
     header = f"`python -m benchmarks.interp --k {args.k}`, pfseg's defaults, seed {args.seed}" + (

@@ -29,6 +29,14 @@ def tracked(report: dict, out, quiet: bool) -> None:
             f"tracked {len(report['frames'])} frames{_objects(report)} with {report['method']} in "
             f"{report['timings']['total']:.1f} s; outputs in {out}/ (report.html, overview.png, masks/, report.json)"
         )
+    bridged = [f for f in report["frames"] if f.get("bridge")]
+    if bridged and not quiet:
+        trust = bridged[0].get("image_trust", 0.0)
+        how = "the shape the outlines imply" if trust == 0 else "the tracks from both outlines and the shape between"
+        click.echo(
+            f"filled {len(bridged)} frame(s) between {len(report.get('init', {}).get('key_frames', []))} outlined ones from both "
+            f"sides: image trust {trust:.1f} measured on the outlines ({how}; report.json: calibration)"
+        )
     suspect = report["suspect_frames"]
     if suspect:
         click.echo(

@@ -141,14 +141,19 @@ def _probability(frame) -> np.ndarray:
     return (frame.mask * 255).astype(np.uint8) if p is None else p
 
 
-def smooth_objects(histories, tracked_masks, key_frames, smoother) -> list[Smoothed]:
+def smooth_objects(histories, tracked_masks, key_frames, smoother, kept=None) -> list[Smoothed]:
     """Smooth each object's track (:func:`~pfseg.stages.smooth_tracked`), then keep the smoothed masks disjoint.
+
+    ``kept`` (one iterable per object, optional): frames whose tracked masks stay (the bridges).
 
     A pixel two smoothed objects claim goes to the one whose smoothed
     probability is higher (a tie to the object listed first); each object's
     per-frame numbers are then measured again.
     """
-    smoothed = [smooth_tracked(h, m, k, smoother) for h, m, k in zip(histories, tracked_masks, key_frames)]
+    kept = kept or [()] * len(histories)
+    smoothed = [
+        smooth_tracked(h, m, k, smoother, kept=b) for h, m, k, b in zip(histories, tracked_masks, key_frames, kept)
+    ]
     masks = disjoint([s.masks for s in smoothed], [s.probability for s in smoothed], key_frames)
     for s, m, tracked in zip(smoothed, masks, tracked_masks):
         s.masks = m

@@ -152,7 +152,7 @@ def smooth_labelled(track_out: Path, out: Path, overrides: dict, overwrite: bool
     config = updated(loaded[0].config, "smoother", **overrides)
     timings = {"read": time.perf_counter() - t0}
     smoothed = smooth_objects([x.history for x in loaded], [x.masks for x in loaded],
-                              [x.key_frames for x in loaded], config.smoother)  # fmt: skip
+                              [x.key_frames for x in loaded], config.smoother, [x.bridged for x in loaded])  # fmt: skip
     with atomic_output_dir(out, overwrite, keep) as tmp:
         return write_labelled_smooth(tmp, labels, loaded, smoothed, config, report, str(track_out.resolve()),
                                      command, timings, t0)  # fmt: skip
@@ -256,7 +256,9 @@ def run_labelled(sequence, input_path, out: Path, config, spec, seed, overwrite,
         if pc.smooth:
             t = time.perf_counter()
             keys = [tr.init["key_frames"] for tr in lt.tracks]
-            smoothed = smooth_objects([tr.history for tr in lt.tracks], masks, keys, config.smoother)
+            smoothed = smooth_objects(
+                [tr.history for tr in lt.tracks], masks, keys, config.smoother, [tr.bridged for tr in lt.tracks]
+            )
             loaded = [SimpleNamespace(report=json.loads((tmp / "track" / lab.folder / "report.json").read_text(
                 encoding="utf-8")), sequence=sequence, masks=m, key_frames=k)
                 for lab, m, k in zip(lt.labels, masks, keys)]  # fmt: skip

@@ -251,7 +251,7 @@ def smooth(
     )  # fmt: skip
     timings = {"read": time.perf_counter() - t0}
     smoothed = smooth_tracked(
-        loaded.history, loaded.masks, loaded.key_frames, config.smoother, loaded.sequence.frames, config
+        loaded.history, loaded.masks, loaded.key_frames, config.smoother, loaded.sequence.frames, config, loaded.bridged
     )
     source = Path(str(loaded.sequence.path)).name
     report = smooth_report(
@@ -468,7 +468,9 @@ def _smooth_stage(tmp: Path, out: Path, tracked: Tracked, config: Config, comman
     """pfseg run's smooth stage from the track in memory (``rt`` its report); (Smoothed, the smooth's report)."""
     t0 = time.perf_counter()
     keys = tracked.init["key_frames"]
-    smoothed = smooth_tracked(tracked.history, tracked.masks, keys, config.smoother, tracked.sequence.frames, config)
+    smoothed = smooth_tracked(
+        tracked.history, tracked.masks, keys, config.smoother, tracked.sequence.frames, config, tracked.bridged
+    )
     smoothed_from = str((out / "track").resolve())
     report = smooth_report(smoothed, config, tracked.sequence, tracked.init, tracked.method, smoothed_from, command)
     title = f"pfseg smooth ({config.smoother.method}): {Path(str(tracked.sequence.path)).name}"

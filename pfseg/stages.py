@@ -56,6 +56,11 @@ class Tracked:
         return np.stack([f.mask for f in self.frames])
 
     @property
+    def bridged(self) -> list[int]:
+        """The frames filled between two key frames (their masks are kept by the smoother)."""
+        return [f.index for f in self.frames if "bridge" in f.extra]
+
+    @property
     def probability(self):
         """Each frame's probability map, made when read (a list of them all would be a frame-sized array each)."""
         return (f.probability for f in self.frames) if self.config.output.probability else None
@@ -179,7 +184,7 @@ def frame_progress(bar):
 
 
 def smooth_tracked(
-    history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig, frames=None, config=None
+    history: ParticleHistory, tracked_masks, key_frames, smoother: SmootherConfig, frames=None, config=None, kept=()
 ) -> Smoothed:
     """Smooth a track: ``smoother.trajectories`` backward trajectories per run, drawn with ``smoother.method``.
 
@@ -197,6 +202,9 @@ def smooth_tracked(
         needed for ``smoother.moves`` > 0, which re-evaluate the image.
         Without them the trajectories are not moved.
     config : Config, optional
+    kept : iterable of int
+        Frames whose tracked masks stay as they are: the bridges between key
+        frames, which the smoother's one-way runs would undo.
 
     Returns
     -------
@@ -224,6 +232,9 @@ def smooth_tracked(
         )
     except ValueError as exc:  # a history without a transition model, or one this pfseg cannot read
         raise PfsegError(f"cannot smooth this track: {exc}") from None
+    for t in kept:
+        result.masks[t] = tracked_masks[t]
+        result.probability[t] = (tracked_masks[t] * 255).astype(result.probability.dtype)
     frames = []
     for t, info in enumerate(result.frames):
         a, b = tracked_masks[t], result.masks[t]
@@ -303,6 +314,11 @@ class TrackOutput:
     sequence: Sequence
     masks: np.ndarray
     key_frames: list
+
+    @property
+    def bridged(self) -> list[int]:
+        """The frames the track filled between two key frames."""
+        return [int(f["index"]) for f in self.report.get("frames", []) if f.get("bridge")]
 
 
 def load_track_output(track_out: Path) -> TrackOutput:

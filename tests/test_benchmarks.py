@@ -188,3 +188,30 @@ def test_evidence_benchmark_measures_the_key_frame_as_the_tracker_does():
     assert ev.key_cnrs("a0", band) == [evidence(np.asarray(frames[0], np.float64), truth[0], band)]
     text = ev.markdown({"a": [5.0, 7.0], "real": [0.3, 1.5]}, "dev")
     assert "| a | 2 | 5.00 | 6.00 | 7.00 | 1.000 | 0 |" in text and "| real | 2 | 0.30 | 0.90 | 1.50 |" in text
+
+
+def test_interpolation_anchors_keep_the_keys_and_fill_between():
+    from benchmarks.anchors import ANCHORS, available_anchors, bracket, keys_every
+    from benchmarks.interp import markdown, shape_alone
+
+    from .helpers import dice, disk
+
+    assert keys_every(12, 5) == [0, 5, 10, 11] and bracket(7, [0, 5, 10]) == (5, 10, 0.4)
+    shape = (30, 50)
+    keys = {0: disk(shape, 15, 10, 6), 6: disk(shape, 15, 40, 6)}
+    truth = {t: disk(shape, 15, 10 + 5 * t, 6) for t in range(7)}
+    filled = {name: ANCHORS[name](keys, 7) for name in available_anchors()}
+    filled["pfseg_shape"] = shape_alone(keys, 7)
+    for name, masks in filled.items():
+        assert np.array_equal(masks[0], keys[0]) and np.array_equal(masks[6], keys[6]), name
+    assert np.array_equal(filled["copy_nearest"][2], keys[0]) and np.array_equal(filled["copy_nearest"][4], keys[6])
+    assert filled["sdf_linear"][3].sum() < 0.5 * truth[3].sum()  # the two disks do not overlap: a blend thins out
+    for name in ("sdf_centroid", "pfseg_shape"):  # aligned first, the disk keeps its size on its way
+        assert min(dice(filled[name][t], truth[t]) for t in range(7)) > 0.9, name
+    rows = [
+        {"case": "c", "k": 6, "method": m, "mean": float(np.mean([dice(f[t], truth[t]) for t in range(1, 6)])),
+         "s_per_slice": 0.0}
+        for m, f in filled.items()
+    ]  # fmt: skip
+    table = markdown(rows, list(filled))
+    assert "| 6 | 1 |" in table and "pfseg_shape" in table

@@ -139,6 +139,13 @@ def landing_predictions(keys: dict, ahead: dict, behind: dict) -> list:
     return out
 
 
+def keys_agree(a: np.ndarray, b: np.ndarray) -> float:
+    """The Dice of two key outlines with their centroids aligned: how much the shape changes across a bridge."""
+    move = np.array(ndimage.center_of_mass(b)) - np.array(ndimage.center_of_mass(a))
+    moved = ndimage.shift(a.astype(float), move, order=1, mode="constant") >= 0.5
+    return round(dice(moved, b), 4)
+
+
 def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = True) -> TrackResult:
     """Track every frame from the key outlines, each bridge between two keys from both its ends.
 
@@ -182,17 +189,26 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         calibration = calibrate(landing_predictions(keys, ahead, behind), "landings")
     shapes = interpolated_sdfs(keys, [t for lo, hi in spans for t in range(lo + 1, hi)])
     for lo, hi in spans:
+        agree = keys_agree(keys[lo], keys[hi])
         for t in range(lo + 1, hi):
             by_index[t] = ahead[lo, hi][t]
             _fill(by_index[t], behind[lo, hi][t], shapes[t], (t - lo) / (hi - lo), calibration.trust, (lo, hi))
+            by_index[t].extra["keys_agree"] = agree
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()
     return TrackResult(frames=[by_index[t] for t in range(len(frames))])
 
 
 def _fill(forward: FrameResult, backward: FrameResult, shape: np.ndarray, w: float, trust: float, ends) -> None:
-    """Make ``forward`` the bridged frame: its mask and probability blended as the module says."""
+    """Make ``forward`` the bridged frame: its mask and probability blended as the module says.
+
+    Its ``extra`` also gets ``tracks_agree`` (the Dice of the two tracks) and ``shape_vs_tracks`` (of the
+    implied shape and the tracks' blend): how far the image and the keys' shape disagree there.
+    """
     track = (1 - w) * sdf_from_mask(forward.mask) + w * sdf_from_mask(backward.mask)
+    forward.extra.update(
+        tracks_agree=round(dice(forward.mask, backward.mask), 4), shape_vs_tracks=round(dice(shape < 0, track < 0), 4)
+    )
     forward.mask = ((1 - trust) * shape + trust * track) < 0
     if forward.probability is not None and backward.probability is not None:
         p = (1 - w) * forward.probability.astype(float) + w * backward.probability.astype(float)

@@ -28,6 +28,21 @@ Five signs, each scored in [0, 1]; the confidence is the smallest:
   (``energy.evidence``); suspect below 0.5 ("weak evidence: the contour
   follows the prior").
 
+A frame filled between two key frames (a bridge, :mod:`pfseg.tracking.bridge`) is
+judged by what bridges go wrong on instead: its confidence is the geometric
+mean of ``keys_agree`` (the Dice of the two keys with their centroids
+aligned: how much the shape changes across the bridge) and
+``shape_vs_tracks`` (the Dice of the shape the keys imply and of the tracks'
+blend: whether the image agrees with it), and it is suspect when the keys
+differ (``keys_agree`` < 0.7) and the image disagrees (``shape_vs_tracks`` <
+0.85): "the keys on either side differ and the image disagrees with the
+shape between them".  Measured on the filled slices of
+``benchmarks/interp.py`` (every real structure, outlines every 3rd to 20th
+slice; those cases have no held-out split and these two thresholds were
+chosen on them): recall 0.84 and precision 0.58 for slices below Dice 0.8,
+where the tracker's signs flagged almost every slice (recall 0.97, precision
+0.05-0.65 by spacing).
+
 An empty mask has confidence 0 ("region lost").  The thresholds were chosen
 on the development seeds of ``benchmarks/robust.py`` and its real structures
 (recall and precision of the flag for frames with Dice < 0.8, synthetic
@@ -59,6 +74,8 @@ STEP_FULL, STEP_SUSPECT, STEP_ZERO = 0.2, 0.4, 0.6
 KEY_FULL, KEY_SUSPECT, KEY_ZERO = 0.3, 0.5, 0.7
 SHAPE_SUSPECT = 0.2
 WEAK_EVIDENCE = 0.5
+BRIDGE_KEYS_DIFFER, BRIDGE_DISAGREE = 0.7, 0.85
+BRIDGE_REASON = "the keys on either side differ and the image disagrees with the shape between them"
 
 
 def _falling(x, full, zero):
@@ -73,6 +90,9 @@ def assess(results, n_particles: int):
     for r in results:
         if r.is_key:
             r.extra.update(confidence=1.0, suspect=False, suspect_reasons=[])
+            continue
+        if "bridge" in r.extra:
+            _assess_bridged(r)
             continue
         key = by_index[keys[r.index]]
         reasons, scores = [], []
@@ -111,3 +131,14 @@ def assess(results, n_particles: int):
             suspect=bool(reasons),
             suspect_reasons=reasons,
         )
+
+
+def _assess_bridged(r) -> None:
+    """Confidence and suspect flag of a frame filled between two keys (the module's docstring says why)."""
+    keys, image = r.extra.get("keys_agree", 1.0), r.extra.get("shape_vs_tracks", 1.0)
+    reasons = [BRIDGE_REASON] if keys < BRIDGE_KEYS_DIFFER and image < BRIDGE_DISAGREE else []
+    confidence = float(np.sqrt(max(keys, 0.0) * max(image, 0.0)))
+    if r.area == 0:
+        confidence = 0.0
+        reasons.append("region lost")
+    r.extra.update(confidence=round(confidence, 3), suspect=bool(reasons), suspect_reasons=reasons)

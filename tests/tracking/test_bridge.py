@@ -102,3 +102,31 @@ def test_with_three_keys_the_inner_one_is_predicted_without_itself(clear):
     assert calibration["measured_on"] == "inner keys" and calibration["predictions"] == 1
     assert calibration["track_dice"] > 0.9 and calibration["image_trust"] > 0, calibration
     assert min(dice(r.mask, t) for r, t in zip(result.frames, truth)) > 0.85
+
+
+def test_smoothing_keeps_the_bridges(clear):
+    from pfseg.config import SmootherConfig
+    from pfseg.stages import smooth_tracked
+
+    _, _, keys, (result, history, _) = clear
+    bridged = [r.index for r in result.frames if "bridge" in r.extra]
+    smoothed = smooth_tracked(history, result.masks, keys, SmootherConfig(trajectories=8), kept=bridged)
+    for t in bridged:
+        assert np.array_equal(smoothed.masks[t], result.frames[t].mask)
+    assert smoothed.masks.shape == result.masks.shape
+
+
+def test_a_bridged_frame_is_suspect_where_the_keys_differ_and_the_image_disagrees():
+    from pfseg.tracking import FrameResult, assess
+    from pfseg.tracking.quality import BRIDGE_REASON
+
+    mask = disk((20, 20), 10, 10, 4)
+    key = FrameResult(0, mask, 0.0, True)
+    frames = [key]
+    for t, (keys_agree, image) in enumerate([(0.9, 0.5), (0.5, 0.95), (0.5, 0.6)], start=1):
+        extra = {"bridge": [0, 4], "keys_agree": keys_agree, "shape_vs_tracks": image}
+        frames.append(FrameResult(t, mask, 0.0, False, source=t - 1, extra=extra))
+    assess(frames, 8)
+    assert [f.extra["suspect"] for f in frames] == [False, False, False, True]
+    assert frames[3].extra["suspect_reasons"] == [BRIDGE_REASON]
+    assert frames[1].extra["confidence"] == round(np.sqrt(0.9 * 0.5), 3)
