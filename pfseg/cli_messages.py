@@ -36,6 +36,7 @@ def tracked(report: dict, out, quiet: bool) -> None:
         click.echo(
             f"filled {len(bridged)} frame(s) between {len(report.get('init', {}).get('key_frames', []))} outlined ones from both "
             f"sides: image trust {trust:.1f} measured on the outlines ({how}; report.json: calibration)"
+            + (f"; {len(report['ended_frames'])} frame(s) beyond them left empty" if report.get("ended_frames") else "")
         )
     suspect = report["suspect_frames"]
     if suspect:

@@ -116,14 +116,21 @@ def inputs_fingerprint(input_path, init, labels=None) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def lost_frames(masks) -> list:
-    """Frames whose mask is empty."""
-    return [int(t) for t in np.flatnonzero(~np.asarray(masks).any(axis=(1, 2)))]
+def lost_frames(masks, ended=()) -> list:
+    """Frames whose mask is empty, but for ``ended`` (beyond the outlines, where the object has ended)."""
+    gone = set(int(t) for t in ended)
+    return [int(t) for t in np.flatnonzero(~np.asarray(masks).any(axis=(1, 2))) if int(t) not in gone]
 
 
-def lost_frames_note(masks):
+def extent(masks) -> list | None:
+    """[first, last] frame whose mask is not empty, or None when every mask is."""
+    seen = np.flatnonzero(np.asarray(masks).any(axis=(1, 2)))
+    return [int(seen[0]), int(seen[-1])] if len(seen) else None
+
+
+def lost_frames_note(masks, ended=()):
     """A warning naming the frames whose mask is empty (the object left the image or shrank away), or None."""
-    lost = lost_frames(masks)
+    lost = lost_frames(masks, ended)
     if not lost:
         return None
     shown = ", ".join(str(t) for t in lost[:LOST_SHOWN]) + (", ..." if len(lost) > LOST_SHOWN else "")
@@ -133,7 +140,7 @@ def lost_frames_note(masks):
 def track_report(tracked: Tracked, input_path, command: str) -> dict:
     """The track stage's report (its outputs, suspect frames and timings are added as they are written)."""
     masks = tracked.masks
-    note = lost_frames_note(masks)
+    note = lost_frames_note(masks, tracked.ended)
     return {
         **report_header("track", command),
         "input": tracked.sequence.describe(),
@@ -144,7 +151,9 @@ def track_report(tracked: Tracked, input_path, command: str) -> dict:
         "seed": tracked.seed,
         "method": tracked.method,
         "status": "lost" if note else "complete",
-        "lost_frames": lost_frames(masks),
+        "lost_frames": lost_frames(masks, tracked.ended),
+        "extent": extent(masks),
+        "ended_frames": tracked.ended,
         "warnings": [note] if note else [],
         "frames": [frame_report(r, tracked.sequence.geometry) for r in tracked.frames],
     }
@@ -167,10 +176,15 @@ def smooth_report(
             "trajectories": smoothed.smoother.trajectories,
             "moves": smoothed.moves,
         },
-        "warnings": [w for w in [lost_frames_note(smoothed.masks), _unmoved_note(smoothed)] if w],
+        "warnings": [w for w in [lost_frames_note(smoothed.masks, _ended(smoothed)), _unmoved_note(smoothed)] if w],
         "frames": smoothed.frames,
         "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
     }
+
+
+def _ended(smoothed: Smoothed) -> list:
+    """The kept frames whose mask is empty: beyond the outlines, where the object ended."""
+    return [t for t in smoothed.kept if not smoothed.masks[t].any()]
 
 
 def _unmoved_note(smoothed: Smoothed) -> str | None:

@@ -57,8 +57,16 @@ class Tracked:
 
     @property
     def bridged(self) -> list[int]:
-        """The frames filled between two key frames (their masks are kept by the smoother)."""
-        return [f.index for f in self.frames if "bridge" in f.extra]
+        """The frames filled between two key frames, and those beyond the outlines where the object ended.
+
+        The smoother keeps their masks (its one-way runs would undo a bridge, and have no particles beyond).
+        """
+        return [f.index for f in self.frames if "bridge" in f.extra or "ended" in f.extra]
+
+    @property
+    def ended(self) -> list[int]:
+        """The frames beyond the outlines where the object has ended (empty on purpose, not lost)."""
+        return [f.index for f in self.frames if "ended" in f.extra]
 
     @property
     def probability(self):
@@ -76,6 +84,7 @@ class Smoothed:
     smoother: SmootherConfig
     timings: dict = field(default_factory=dict)
     moves: dict | None = None  # sweeps, proposals and acceptance of the moves; None when there were none
+    kept: list = field(default_factory=list)  # frames whose tracked masks were kept (bridges, ended frames)
 
     @property
     def mean_dice(self) -> float:
@@ -254,7 +263,7 @@ def smooth_tracked(
         m = result.moves
         summary = {"sweeps": moves.sweeps, "proposals": m.proposals, "acceptance": round(m.acceptance, 4)}
     timings = {"smooth": time.perf_counter() - t0}
-    return Smoothed(result.masks, result.probability, frames, smoother, timings, summary)
+    return Smoothed(result.masks, result.probability, frames, smoother, timings, summary, sorted(int(t) for t in kept))
 
 
 def smoothing_moves(
@@ -317,8 +326,8 @@ class TrackOutput:
 
     @property
     def bridged(self) -> list[int]:
-        """The frames the track filled between two key frames."""
-        return [int(f["index"]) for f in self.report.get("frames", []) if f.get("bridge")]
+        """The frames the track filled between two key frames or ended beyond them (:attr:`Tracked.bridged`)."""
+        return [int(f["index"]) for f in self.report.get("frames", []) if f.get("bridge") or f.get("ended")]
 
 
 def load_track_output(track_out: Path) -> TrackOutput:

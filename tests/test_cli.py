@@ -412,7 +412,7 @@ def test_internal_error_exit_1(tmp_path, capsys, monkeypatch, disk_seq):
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(pfseg.stages, "run_schedule", broken)
+    monkeypatch.setattr(pfseg.stages, "track_frames", broken)
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
     assert code == 1 and "internal error: RuntimeError: boom" in err and "Traceback" not in err
     code, _, err = run(

@@ -171,6 +171,8 @@ def _status(report: dict, track: dict | None) -> str:
     pairs = [
         ("status", f'<span class="status-{html.escape(status)}">{html.escape(status)}</span>'),
         ("lost frames (empty mask)", _frame_list(source.get("lost_frames", []))),
+        ("object seen in frames", "-".join(str(t) for t in source["extent"]) if source.get("extent") else "none"),
+        ("ended (empty beyond the outlined frames)", _frame_list(source.get("ended_frames", []))),
         ("suspect frames", _frame_list(source.get("suspect_frames", []))),
     ]
     warnings = [*(source.get("warnings") or []), *((report.get("warnings") or []) if report is not source else [])]

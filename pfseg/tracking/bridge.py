@@ -24,8 +24,18 @@ gaps, so they are a harder test than the bridges themselves meet.  With only
 two keys there is no inner key; the landings are then scored against the
 start outline moved to the landed-on key's centroid (what the shape alone
 predicts when it knows where the structure is).  The key outlines are never
-moved.  Frames before the first and after the last key are tracked outwards
-as without bridges.
+moved.
+
+Frames before the first and after the last key are tracked outwards as
+without bridges where the image trust is above 0.  Where it is 0 they are
+empty, with ``ended`` in their ``extra``: the outlines bound the structure
+(a user who outlines every few slices outlines its first and last), and the
+image, which could not be trusted between them, cannot say where it goes on
+beyond them.  On the real structures of ``benchmarks/interp.py`` the truth
+is empty on 1360 of the 1424 frames beyond the outermost of keys every 5th or
+10th slice (the first and last slice of at least 20 pixels are keys), and
+tracked outwards the masks were not empty on 468 of 680 such frames
+(keys every 10th slice).
 """
 
 from __future__ import annotations
@@ -139,6 +149,22 @@ def landing_predictions(keys: dict, ahead: dict, behind: dict) -> list:
     return out
 
 
+ENDED = "beyond the outlined slices, where the image is not trusted to show the structure (image trust 0)"
+
+
+def _ended(frames, order, progress) -> dict:
+    """Empty results for the frames outside the outlined ones: there the structure has ended."""
+    shape = np.shape(frames[order[0]])
+    out = {}
+    for t in [*range(order[0]), *range(order[-1] + 1, len(frames))]:
+        source = t + 1 if t < order[0] else t - 1
+        empty = np.zeros(shape, bool)
+        out[t] = FrameResult(t, empty, 0.0, False, source, extra={"ended": ENDED}, probability=empty.astype(np.uint8))
+        if progress is not None:
+            progress(1)
+    return out
+
+
 def keys_agree(a: np.ndarray, b: np.ndarray) -> float:
     """The Dice of two key outlines with their centroids aligned: how much the shape changes across a bridge."""
     move = np.array(ndimage.center_of_mass(b)) - np.array(ndimage.center_of_mass(a))
@@ -171,10 +197,6 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         return run_schedule(tracker, frames, keys, progress)
     order, last = sorted(keys), len(frames) - 1
     by_index: dict = {}
-    if order[0] > 0:  # before the first key and after the last: tracked outwards, as without bridges
-        by_index.update(_run(tracker, frames, keys, order[0], 0, progress))
-    if order[-1] < last:
-        by_index.update(_run(tracker, frames, keys, order[-1], last, progress))
     ahead, behind = {}, {}
     for lo, hi in zip(order, order[1:]):  # neighbours with no frame between too: every key gets both landings
         ahead[lo, hi] = _run(tracker, frames, keys, lo, hi, progress)
@@ -187,6 +209,13 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         calibration = calibrate(inner_predictions(keys, ahead, behind))
     else:
         calibration = calibrate(landing_predictions(keys, ahead, behind), "landings")
+    if calibration.trust > 0:  # before the first key and after the last: tracked outwards, as without bridges
+        if order[0] > 0:
+            by_index.update(_run(tracker, frames, keys, order[0], 0, progress))
+        if order[-1] < last:
+            by_index.update(_run(tracker, frames, keys, order[-1], last, progress))
+    else:
+        by_index.update(_ended(frames, order, progress))
     shapes = interpolated_sdfs(keys, [t for lo, hi in spans for t in range(lo + 1, hi)])
     for lo, hi in spans:
         agree = keys_agree(keys[lo], keys[hi])

@@ -94,6 +94,9 @@ def assess(results, n_particles: int):
         if "bridge" in r.extra:
             _assess_bridged(r)
             continue
+        if "ended" in r.extra:  # beyond the outlines, where the structure has ended: empty, as meant
+            r.extra.update(confidence=1.0, suspect=False, suspect_reasons=[])
+            continue
         key = by_index[keys[r.index]]
         reasons, scores = [], []
         # a fit or a size unlike the key frame's counts where the shape is unlike the key's too

@@ -7,7 +7,7 @@ from pfseg.config import load_config
 from pfseg.levelset import sdf_from_mask
 from pfseg.levelset.interpolation import interpolated_sdfs
 from pfseg.smoothing.smoother import chains
-from pfseg.tracking import TRACKERS, planned_steps, track_frames
+from pfseg.tracking import TRACKERS, assess, planned_steps, track_frames
 from pfseg.tracking.bridge import Prediction, bridges, calibrate
 
 from ..helpers import dice, disk, moving_disk_sequence
@@ -64,17 +64,22 @@ def test_the_history_keeps_its_key_frames_as_the_starts_of_runs(clear):
     assert inner == [t for t in range(11) if t not in keys]  # every other frame on one run
 
 
-def test_an_image_that_shows_nothing_leaves_the_interpolated_shape():
+def test_an_image_that_shows_nothing_leaves_the_interpolated_shape_and_nothing_beyond():
     shape, rng = (44, 60), np.random.default_rng(1)
-    truth = np.stack([disk(shape, 22, 14 + 3 * t, 7) for t in range(9)])
+    truth = np.stack([disk(shape, 22, 11 + 3 * t, 7) for t in range(11)])
     frames = np.clip(0.5 + rng.normal(0, 0.1, truth.shape), 0, 1)  # the disk is invisible
-    keys = {0: truth[0], 4: truth[4], 8: truth[8]}
-    result, _, _ = tracked(frames, keys)
-    assert result.frames[0].extra["calibration"]["image_trust"] == 0.0
-    shapes = interpolated_sdfs(keys, [1, 2, 3, 5, 6, 7])
+    keys = {1: truth[1], 5: truth[5], 9: truth[9]}
+    result, _, calls = tracked(frames, keys)
+    assert calls == planned_steps(len(frames), keys)
+    assert result.frames[1].extra["calibration"]["image_trust"] == 0.0
+    shapes = interpolated_sdfs(keys, [2, 3, 4, 6, 7, 8])
     for t in shapes:
         assert np.array_equal(result.frames[t].mask, shapes[t] < 0)
         assert dice(result.frames[t].mask, truth[t]) > 0.9
+    for t in (0, 10):  # beyond the outlines, where nothing can say the disk goes on
+        assert not result.frames[t].mask.any() and "ended" in result.frames[t].extra
+    assess(result.frames, 8)
+    assert not result.frames[0].extra["suspect"]
 
 
 def test_forward_only_tracks_each_gap_from_its_lower_key(clear):
