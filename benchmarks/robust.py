@@ -63,14 +63,14 @@ FEATURES = (
 def run_pfseg(method, frames, keys, seed, overrides=()):
     """Per-frame masks, suspect flags and seconds per tracked frame of pfseg with its defaults."""
     from pfseg.config import load_config
-    from pfseg.tracking import TRACKERS, run_schedule
+    from pfseg.tracking import TRACKERS, track_frames
     from pfseg.tracking.quality import assess
 
     config = load_config(overrides=[f"tracker.method={method}", *overrides])
     tracker = TRACKERS[method](config, np.random.default_rng(seed))
     t0 = time.perf_counter()
     try:
-        result = run_schedule(tracker, frames, keys)
+        result = track_frames(tracker, frames, keys, bridged=config.tracker.bridging == "both_ends")
     finally:
         tracker.close()
     seconds = (time.perf_counter() - t0) / max(len(frames) - len(keys), 1)

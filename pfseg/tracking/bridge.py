@@ -8,9 +8,11 @@ between two neighbouring keys) is
    each run going one step further, onto the other key (its *landing*);
 2. given the shape the two keys imply (:func:`pfseg.levelset.interpolation.interpolated_sdfs`:
    the keys morphed into each other along the structure's centroid path);
-3. filled with ``phi = (1 - a) phi_shape + a ((1 - w) phi_forward + w phi_backward)``,
-   ``w`` the frame's position between the keys (the nearer key's track counts more) and
-   ``a`` the *image trust* in [0, 1], measured per run on the keys.
+3. filled with ``phi = (1 - a) phi_shape + a phi_tracks``, ``phi_tracks`` the two tracks
+   blended by ``(1 - w) q_forward`` and ``w q_backward``: ``w`` the frame's position between the
+   keys (the nearer key's track counts more), ``q`` each run's landing Dice on the other key (a
+   run that lost the structure on its way counts little), and ``a`` the *image trust* in
+   [0, 1], measured per run on the keys.
 
 The keys are the user's truth in the user's own scan, so they say how far the
 image can be trusted there.  Each inner key is predicted without itself, both
@@ -54,6 +56,9 @@ from .base import FrameResult, TrackResult, run_schedule
 # the image trusts tried, and how much better a trust must predict the keys than the lowest one near it
 TRUST_GRID = np.linspace(0.0, 1.0, 11)
 TRUST_GAIN = 0.005
+# a run that landed with this Dice or less still counts a little: two runs that both failed are then blended by
+# position alone, and the trust (measured on the same blend) says how much that is worth
+LANDING_FLOOR = 0.05
 
 
 @dataclass(frozen=True)
@@ -126,14 +131,37 @@ def calibrate(predictions: list, by: str = "inner keys") -> Calibration:
     return Calibration(trust, len(predictions), by, float(scores[0]), float(scores[-1]))
 
 
+def landings(keys: dict, ahead: dict, behind: dict) -> tuple:
+    """Per pair of neighbouring keys, the Dice of its forward run's landing and of its backward run's: two dicts."""
+    forward = {(lo, hi): dice(run[hi].mask, keys[hi]) for (lo, hi), run in ahead.items()}
+    backward = {(lo, hi): dice(run[lo].mask, keys[lo]) for (lo, hi), run in behind.items()}
+    return forward, backward
+
+
+def blended_tracks(forward: FrameResult, backward: FrameResult, w: float, q_forward: float, q_backward: float):
+    """The two tracks' signed distances blended by position (``w`` towards the backward one) and landing quality.
+
+    Each run counts in proportion to how near its key is and how well it landed on the other key: a run
+    that loses the structure on its way lands badly and counts little.
+    """
+    a, b = (1 - w) * max(q_forward, LANDING_FLOOR), w * max(q_backward, LANDING_FLOOR)
+    return (a * sdf_from_mask(forward.mask) + b * sdf_from_mask(backward.mask)) / (a + b)
+
+
 def inner_predictions(keys: dict, ahead: dict, behind: dict) -> list:
-    """Each inner key predicted from its two neighbours: their implied shape and their tracks' landings."""
+    """Each inner key predicted from its two neighbours: their implied shape and their tracks' landings.
+
+    The two landings are weighed as in the bridges, by each direction's mean landing Dice on the other keys
+    (the landings on this key are what is predicted).
+    """
     order = sorted(keys)
+    forward, backward = landings(keys, ahead, behind)
     out = []
     for p, j, q in zip(order, order[1:], order[2:]):
         shape = interpolated_sdfs({k: m for k, m in keys.items() if k != j}, [j])[j]
-        w = (j - p) / (q - p)
-        track = (1 - w) * sdf_from_mask(ahead[p, j][j].mask) + w * sdf_from_mask(behind[j, q][j].mask)
+        q_f = float(np.mean([d for (lo, hi), d in forward.items() if hi != j] or [1.0]))
+        q_b = float(np.mean([d for (lo, hi), d in backward.items() if lo != j] or [1.0]))
+        track = blended_tracks(ahead[p, j][j], behind[j, q][j], (j - p) / (q - p), q_f, q_b)
         out.append(Prediction(shape, track, keys[j]))
     return out
 
@@ -217,29 +245,32 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
     else:
         by_index.update(_ended(frames, order, progress))
     shapes = interpolated_sdfs(keys, [t for lo, hi in spans for t in range(lo + 1, hi)])
+    forward, backward = landings(keys, ahead, behind)
     for lo, hi in spans:
-        agree = keys_agree(keys[lo], keys[hi])
+        agree, quality = keys_agree(keys[lo], keys[hi]), (forward[lo, hi], backward[lo, hi])
         for t in range(lo + 1, hi):
             by_index[t] = ahead[lo, hi][t]
-            _fill(by_index[t], behind[lo, hi][t], shapes[t], (t - lo) / (hi - lo), calibration.trust, (lo, hi))
-            by_index[t].extra["keys_agree"] = agree
+            _fill(by_index[t], behind[lo, hi][t], shapes[t], (t - lo) / (hi - lo), calibration.trust, quality)
+            by_index[t].extra.update(bridge=[int(lo), int(hi)], keys_agree=agree)
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()
     return TrackResult(frames=[by_index[t] for t in range(len(frames))])
 
 
-def _fill(forward: FrameResult, backward: FrameResult, shape: np.ndarray, w: float, trust: float, ends) -> None:
+def _fill(forward: FrameResult, backward: FrameResult, shape: np.ndarray, w: float, trust: float, quality) -> None:
     """Make ``forward`` the bridged frame: its mask and probability blended as the module says.
 
-    Its ``extra`` also gets ``tracks_agree`` (the Dice of the two tracks) and ``shape_vs_tracks`` (of the
-    implied shape and the tracks' blend): how far the image and the keys' shape disagree there.
+    ``quality`` is the bridge's (forward, backward) landing Dice.  Its ``extra`` also gets
+    ``tracks_agree`` (the Dice of the two tracks) and ``shape_vs_tracks`` (of the implied shape and the
+    tracks' blend): how far the image and the keys' shape disagree there.
     """
-    track = (1 - w) * sdf_from_mask(forward.mask) + w * sdf_from_mask(backward.mask)
+    track = blended_tracks(forward, backward, w, *quality)
     forward.extra.update(
         tracks_agree=round(dice(forward.mask, backward.mask), 4), shape_vs_tracks=round(dice(shape < 0, track < 0), 4)
     )
     forward.mask = ((1 - trust) * shape + trust * track) < 0
     if forward.probability is not None and backward.probability is not None:
-        p = (1 - w) * forward.probability.astype(float) + w * backward.probability.astype(float)
+        a, b = (1 - w) * max(quality[0], LANDING_FLOOR), w * max(quality[1], LANDING_FLOOR)
+        p = (a * forward.probability.astype(float) + b * backward.probability.astype(float)) / (a + b)
         forward.probability = np.round((1 - trust) * 255.0 * (shape < 0) + trust * p).astype(np.uint8)
-    forward.extra.update(bridge=[int(ends[0]), int(ends[1])], image_trust=round(trust, 3))
+    forward.extra.update(image_trust=round(trust, 3), landings=[round(quality[0], 4), round(quality[1], 4)])

@@ -135,3 +135,18 @@ def test_a_bridged_frame_is_suspect_where_the_keys_differ_and_the_image_disagree
     assert [f.extra["suspect"] for f in frames] == [False, False, False, True]
     assert frames[3].extra["suspect_reasons"] == [BRIDGE_REASON]
     assert frames[1].extra["confidence"] == round(np.sqrt(0.9 * 0.5), 3)
+
+
+def test_one_key_is_tracked_as_without_bridges(clear):
+    from pfseg.tracking import run_schedule
+
+    frames, truth, _, _ = clear
+    config = load_config(overrides=["tracker.n_particles=8"])
+    masks = []
+    for drive in (track_frames, run_schedule):
+        tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(3))
+        try:
+            masks.append(drive(tracker, frames, {4: truth[4]}).masks)
+        finally:
+            tracker.close()
+    assert np.array_equal(*masks)
