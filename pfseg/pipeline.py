@@ -14,6 +14,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from .config import Config, config_to_dict, updated
 from .errors import PfsegError
 from .init import several_objects, spec_path
@@ -271,10 +273,19 @@ def identify_masks(masks, described: dict, command: str = "", **options) -> dict
     from .sysid import identify
 
     t0 = time.perf_counter()
+    masks = np.asarray(masks, bool)
+    seen = np.flatnonzero(masks.any(axis=(1, 2)))
+    # the empty frames before and after the object (beyond the outlines where it ended) are not measured
+    first, last = (int(seen[0]), int(seen[-1])) if len(seen) else (0, len(masks) - 1)
     try:
-        result = identify(masks, **options)
+        result = identify(masks[first : last + 1], **options)
     except ValueError as exc:
         raise PfsegError(f"{described.get('path')!r}: {exc}") from None
+    if (first, last) != (0, len(masks) - 1):
+        result["measured_frames"] = [first, last]
+        result["frame_note"] = (
+            f"frames {first}-{last} measured (the others are empty); frame numbers here count from {first}"
+        )
     report = sysid_report(result, described, command)
     report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
     return report

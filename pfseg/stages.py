@@ -238,6 +238,7 @@ def smooth_tracked(
             method=smoother.method,
             rng=np.random.default_rng(smoother.seed),
             moves=moves,
+            n_frames=len(tracked_masks),
         )
     except ValueError as exc:  # a history without a transition model, or one this pfseg cannot read
         raise PfsegError(f"cannot smooth this track: {exc}") from None

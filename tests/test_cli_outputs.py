@@ -1,10 +1,13 @@
 """Through the command line: no command deletes what it reads, and a batch writes only into its own folder."""
 
+import json
+
+import numpy as np
 import pytest
 
 from pfseg.io.writers import umasked
 
-from .helpers import moving_disk_sequence, write_png_folder
+from .helpers import dice, disk, moving_disk_sequence, write_png_folder, write_volume
 from .test_cli import run
 
 TRACK = ["--init", "circle:16,15,7", "--method", "single", "-q"]
@@ -137,3 +140,31 @@ def test_batch_resume_sees_a_redrawn_init_and_is_the_same_from_any_folder(tracke
     skio.imsave(tracked / "init.png", mask[:, ::-1].copy(), check_contrast=False)  # redrawn in place
     code, out, err = run(["batch", manifest, *argv[2:]], capsys)
     assert code == 0 and ": ok" in out and "0 already complete" in out, out + err
+
+
+def test_outlines_on_several_slices_track_smooth_and_sysid_where_the_object_ends(tmp_path, capsys):
+    """Outlines every 4th slice of a disk the image does not show: bridged, empty beyond, smooth and sysid read it."""
+    import SimpleITK as sitk
+
+    shape, rng = (40, 48), np.random.default_rng(2)
+    truth = np.stack([disk(shape, 20, 12 + 2 * t, 6 + 0.2 * t) for t in range(13)])
+    write_volume(tmp_path / "v.nii.gz", (1000 * (0.5 + rng.normal(0, 0.1, truth.shape))).astype(np.int16))
+    init = np.zeros(truth.shape, np.uint8)
+    init[[2, 6, 10]] = truth[[2, 6, 10]]
+    write_volume(tmp_path / "init.nii.gz", init)
+    fast = ["--set", "tracker.n_particles=8"]
+    code, out, err = run(["track", tmp_path / "v.nii.gz", "--init", tmp_path / "init.nii.gz", "-o", tmp_path / "t",
+                          *fast], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "image trust 0.0" in out and "4 frame(s) beyond them left empty" in out
+    report = json.loads((tmp_path / "t" / "report.json").read_text(encoding="utf-8"))
+    assert report["status"] == "complete" and report["lost_frames"] == [] and report["warnings"] == []
+    assert report["ended_frames"] == [0, 1, 11, 12] and report["extent"] == [2, 10]
+    masks = sitk.GetArrayFromImage(sitk.ReadImage(str(tmp_path / "t" / "mask.nii.gz"))) > 0
+    assert min(dice(masks[t], truth[t]) for t in range(2, 11)) > 0.9
+    code, _, err = run(["smooth", tmp_path / "t", "-o", tmp_path / "s", "-R", "8"], capsys)
+    assert code == 0 and "warning" not in err, err
+    code, _, err = run(["sysid", tmp_path / "t", "-o", tmp_path / "y"], capsys)
+    assert code == 0, err
+    sysid = json.loads((tmp_path / "y" / "sysid.json").read_text(encoding="utf-8"))
+    assert sysid["measured_frames"] == [2, 10] and sysid["frames"] == 9

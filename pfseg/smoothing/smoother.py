@@ -119,8 +119,9 @@ def smoothed_estimate(polygons_of, draws, shape, reach):
 
 
 def smooth_history(
-    history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi", rng=None, moves=None
-) -> SmoothResult:
+    history: ParticleHistory, shape, key_masks: dict, trajectories=100, method="ffbsi", rng=None, moves=None,
+    n_frames=None,
+) -> SmoothResult:  # fmt: skip
     """R smoothed trajectories along every run of a track, and the smoothed masks they give.
 
     Parameters
@@ -139,6 +140,8 @@ def smooth_history(
     moves : Moves, optional
         Metropolis-Hastings moves of the drawn trajectories after backward
         simulation (:mod:`.moves`); None or 0 sweeps: none.
+    n_frames : int, optional
+        The track's frames (default: up to the history's last): frames with no particles stay empty.
 
     Returns
     -------
@@ -150,7 +153,7 @@ def smooth_history(
         raise ValueError(f"trajectories must be >= 1, got {trajectories}")
     model = GaussMarkovModel.from_dict(history.model)
     rng = np.random.default_rng() if rng is None else rng
-    T = max(history.frames) + 1
+    T = max(history.frames) + 1 if n_frames is None else int(n_frames)
     masks = np.zeros((T, *shape), dtype=bool)
     probability = np.zeros((T, *shape), dtype=np.uint8)
     report = [None] * T
