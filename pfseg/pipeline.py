@@ -282,13 +282,24 @@ def identify_masks(masks, described: dict, command: str = "", **options) -> dict
     except ValueError as exc:
         raise PfsegError(f"{described.get('path')!r}: {exc}") from None
     if (first, last) != (0, len(masks) - 1):
+        result = in_input_frames(result, first, len(masks))
         result["measured_frames"] = [first, last]
-        result["frame_note"] = (
-            f"frames {first}-{last} measured (the others are empty); frame numbers here count from {first}"
-        )
     report = sysid_report(result, described, command)
     report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
     return report
+
+
+def in_input_frames(result: dict, first: int, n_frames: int) -> dict:
+    """sysid's ``result`` of the frames from ``first`` on, its frame numbers made the input's (of ``n_frames``)."""
+    for w in result["windows"]:
+        w["start"], w["end"] = w["start"] + first, w["end"] + first
+    result["changes"] = [t + first for t in result["changes"]]
+    tail = n_frames - first - len(result["k_over_time"])
+    result["k_over_time"] = [None] * first + result["k_over_time"] + [None] * tail
+    result["components"]["frames_with_several"] = [t + first for t in result["components"]["frames_with_several"]]
+    if result.get("shape_models") and "jumps" in result["shape_models"].get("nssa", {}):
+        result["shape_models"]["nssa"]["jumps"] = [t + first for t in result["shape_models"]["nssa"]["jumps"]]
+    return result
 
 
 def write_sysid(folder: Path, report: dict) -> dict:

@@ -168,3 +168,4 @@ def test_outlines_on_several_slices_track_smooth_and_sysid_where_the_object_ends
     assert code == 0, err
     sysid = json.loads((tmp_path / "y" / "sysid.json").read_text(encoding="utf-8"))
     assert sysid["measured_frames"] == [2, 10] and sysid["frames"] == 9
+    assert len(sysid["k_over_time"]) == 13 and all(w["start"] >= 2 for w in sysid["windows"])

@@ -14,7 +14,7 @@ of neighbouring keys:
    then moved to the structure's centroid path at that slice: a cubic Hermite
    curve through every key's centroid with Catmull-Rom tangents.
 
-Measured on the 17 real structures of ``benchmarks/interp.py`` (mean Dice on
+Measured on the 17 Colin27 structures of ``benchmarks/interp.py`` (mean Dice on
 the slices between keys at every 5th / 10th / 20th slice; these cases have no
 held-out split): blending the distances as they are gives 0.906 / 0.788 /
 0.534, moving them to a straight centroid path 0.903 / 0.817 / 0.651, to the

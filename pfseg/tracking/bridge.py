@@ -33,11 +33,13 @@ without bridges where the image trust is above 0.  Where it is 0 they are
 empty, with ``ended`` in their ``extra``: the outlines bound the structure
 (a user who outlines every few slices outlines its first and last), and the
 image, which could not be trusted between them, cannot say where it goes on
-beyond them.  On the real structures of ``benchmarks/interp.py`` the truth
-is empty on 1360 of the 1424 frames beyond the outermost of keys every 5th or
-10th slice (the first and last slice of at least 20 pixels are keys), and
-tracked outwards the masks were not empty on 468 of 680 such frames
-(keys every 10th slice).
+beyond them.  On the whole crops of the real structures of
+``benchmarks/anatomy.py`` (not cut to the structure's slices as the
+benchmarks cut them), with the first and last slice of at least 20 pixels
+and every 5th or 10th between as keys, the truth is empty on 1360 of the
+1424 frames beyond the outermost keys, and tracked outwards the masks were
+not empty on 468 of 680 such frames (keys every 10th slice; measured once
+with a script, not by a benchmark of the repository).
 """
 
 from __future__ import annotations
@@ -145,7 +147,10 @@ def blended_tracks(forward: FrameResult, backward: FrameResult, w: float, q_forw
     that loses the structure on its way lands badly and counts little.
     """
     a, b = (1 - w) * max(q_forward, LANDING_FLOOR), w * max(q_backward, LANDING_FLOOR)
-    return (a * sdf_from_mask(forward.mask) + b * sdf_from_mask(backward.mask)) / (a + b)
+    f, g = forward.mask, backward.mask
+    if not f.any() or not g.any():  # a run that lost the object has no outline to blend: the other decides
+        return sdf_from_mask(f if f.any() else g)
+    return (a * sdf_from_mask(f) + b * sdf_from_mask(g)) / (a + b)
 
 
 def inner_predictions(keys: dict, ahead: dict, behind: dict) -> list:
@@ -268,7 +273,8 @@ def _fill(forward: FrameResult, backward: FrameResult, shape: np.ndarray, w: flo
     forward.extra.update(
         tracks_agree=round(dice(forward.mask, backward.mask), 4), shape_vs_tracks=round(dice(shape < 0, track < 0), 4)
     )
-    forward.mask = ((1 - trust) * shape + trust * track) < 0
+    lost = not (track < 0).any()  # both runs lost the object: the shape alone, rather than nothing
+    forward.mask = shape < 0 if lost else ((1 - trust) * shape + trust * track) < 0
     if forward.probability is not None and backward.probability is not None:
         a, b = (1 - w) * max(quality[0], LANDING_FLOOR), w * max(quality[1], LANDING_FLOOR)
         p = (a * forward.probability.astype(float) + b * backward.probability.astype(float)) / (a + b)

@@ -150,3 +150,15 @@ def test_one_key_is_tracked_as_without_bridges(clear):
         finally:
             tracker.close()
     assert np.array_equal(*masks)
+
+
+def test_a_run_that_lost_the_object_has_no_say_in_the_blend():
+    from pfseg.tracking import FrameResult
+    from pfseg.tracking.bridge import blended_tracks
+
+    mask, empty = disk((40, 40), 20, 20, 8), np.zeros((40, 40), bool)
+    found, lost = FrameResult(1, mask, 0.0, False), FrameResult(1, empty, 0.0, False)
+    for w in (0.2, 0.5, 0.8):
+        assert np.array_equal(blended_tracks(found, lost, w, 0.9, 0.9) < 0, mask)
+        assert np.array_equal(blended_tracks(lost, found, w, 0.9, 0.9) < 0, mask)
+    assert not (blended_tracks(lost, lost, 0.5, 0.9, 0.9) < 0).any()
