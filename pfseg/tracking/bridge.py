@@ -100,7 +100,7 @@ def bridges(keys) -> list:
 
 def planned_steps(n_frames: int, keys, bridged: bool = True) -> int:
     """How many times :func:`track_frames` calls ``progress``: a progress bar's total."""
-    if not bridged or not bridges(keys):
+    if not bridged or not bridges(keys) or any(not np.any(m) for m in keys.values()):
         return n_frames
     order = sorted(keys)
     outward = order[0] + (n_frames - 1 - order[-1])

@@ -34,6 +34,8 @@ def clear():
 
 def test_bridges_are_the_gaps_between_neighbouring_keys():
     assert bridges({0: None, 1: None, 5: None, 9: None}) == [(1, 5), (5, 9)]
+    mask = disk((10, 10), 5, 5, 2)
+    assert planned_steps(12, {0: mask, 5: np.zeros_like(mask)}) == 12  # an empty key: tracked as without bridges
     assert bridges({3: None}) == []
 
 
