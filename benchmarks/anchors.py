@@ -90,26 +90,43 @@ def sdf_centroid(keys: dict, n_slices: int) -> np.ndarray:
 
 
 def itk_available() -> bool:
-    try:
-        import itk
+    """Whether ``itk`` is installed (found, not imported: it is only ever loaded in :func:`itk_mci`'s worker)."""
+    import importlib.util
 
-        return hasattr(itk, "MorphologicalContourInterpolator")
-    except ImportError:
-        return False
+    return importlib.util.find_spec("itk") is not None
+
+
+_ITK_WORKER = None
+
+
+def _itk_fill(volume: np.ndarray) -> np.ndarray:
+    import itk
+
+    f = itk.MorphologicalContourInterpolator.New(itk.image_from_array(volume))
+    f.SetAxis(2)  # ITK's index order is (x, y, z): the slices are numpy's first axis
+    f.Update()
+    return itk.array_from_image(f.GetOutput()) > 0
 
 
 def itk_mci(keys: dict, n_slices: int) -> np.ndarray:
-    import itk
+    """ITK's interpolation, run in a worker process of its own.
 
+    With ``itk`` and SimpleITK (which pfseg uses) loaded in one process, two
+    of six full benchmark runs ended in a heap-corruption abort at exit
+    (``malloc_consolidate(): unaligned fastbin chunk``) after writing their
+    tables; kept in its own process, ``itk`` never meets the other.
+    """
+    global _ITK_WORKER
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    if _ITK_WORKER is None:
+        _ITK_WORKER = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
     first = next(iter(keys.values()))
     volume = np.zeros((n_slices, *first.shape), np.uint8)
     for k, m in keys.items():
         volume[k] = m
-    image = itk.image_from_array(volume)
-    f = itk.MorphologicalContourInterpolator.New(image)
-    f.SetAxis(2)  # ITK's index order is (x, y, z): the slices are numpy's first axis
-    f.Update()
-    out = itk.array_from_image(f.GetOutput()) > 0
+    out = _ITK_WORKER.submit(_itk_fill, volume).result()
     for k, m in keys.items():
         out[k] = m
     return out

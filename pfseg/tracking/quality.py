@@ -39,9 +39,10 @@ differ (``keys_agree`` < 0.7) and the image disagrees (``shape_vs_tracks`` <
 shape between them".  Measured on the filled slices of
 ``benchmarks/interp.py`` (every real structure, outlines every 3rd to 20th
 slice; those cases have no held-out split and these two thresholds were
-chosen on them): recall 0.84 and precision 0.58 for slices below Dice 0.8,
-where the tracker's signs flagged almost every slice (recall 0.97, precision
-0.05-0.65 by spacing).
+chosen on them): recall 0.81 and precision 0.56 for slices below Dice 0.8
+over every spacing (0.63-0.85 and 0.43-0.64 by spacing, ``make
+bench-interp``), where the tracker's signs flagged almost every slice
+(recall 0.97, precision 0.05-0.65 by spacing).
 
 An empty mask has confidence 0 ("region lost").  The thresholds were chosen
 on the development seeds of ``benchmarks/robust.py`` and its real structures
