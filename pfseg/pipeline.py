@@ -271,6 +271,7 @@ def smooth(
 def identify_masks(masks, described: dict, command: str = "", **options) -> dict:
     """:func:`pfseg.sysid.identify` on ``masks`` (T, M, N) and its report; PfsegError on what it cannot use."""
     from .sysid import identify
+    from .sysid.analysis import in_input_frames
 
     t0 = time.perf_counter()
     masks = np.asarray(masks, bool)
@@ -287,19 +288,6 @@ def identify_masks(masks, described: dict, command: str = "", **options) -> dict
     report = sysid_report(result, described, command)
     report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
     return report
-
-
-def in_input_frames(result: dict, first: int, n_frames: int) -> dict:
-    """sysid's ``result`` of the frames from ``first`` on, its frame numbers made the input's (of ``n_frames``)."""
-    for w in result["windows"]:
-        w["start"], w["end"] = w["start"] + first, w["end"] + first
-    result["changes"] = [t + first for t in result["changes"]]
-    tail = n_frames - first - len(result["k_over_time"])
-    result["k_over_time"] = [None] * first + result["k_over_time"] + [None] * tail
-    result["components"]["frames_with_several"] = [t + first for t in result["components"]["frames_with_several"]]
-    if result.get("shape_models") and "jumps" in result["shape_models"].get("nssa", {}):
-        result["shape_models"]["nssa"]["jumps"] = [t + first for t in result["shape_models"]["nssa"]["jumps"]]
-    return result
 
 
 def write_sysid(folder: Path, report: dict) -> dict:

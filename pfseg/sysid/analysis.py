@@ -85,3 +85,16 @@ def identify(masks, residual=0.05, M=None, signal="normal", max_order=3, window=
             "note": "the largest component of each frame was used" if several else None,
         },
     }
+
+
+def in_input_frames(result: dict, first: int, n_frames: int) -> dict:
+    """sysid's ``result`` of the frames from ``first`` on, its frame numbers made the input's (of ``n_frames``)."""
+    for w in result["windows"]:
+        w["start"], w["end"] = w["start"] + first, w["end"] + first
+    result["changes"] = [t + first for t in result["changes"]]
+    tail = n_frames - first - len(result["k_over_time"])
+    result["k_over_time"] = [None] * first + result["k_over_time"] + [None] * tail
+    result["components"]["frames_with_several"] = [t + first for t in result["components"]["frames_with_several"]]
+    if result.get("shape_models") and "jumps" in result["shape_models"].get("nssa", {}):
+        result["shape_models"]["nssa"]["jumps"] = [t + first for t in result["shape_models"]["nssa"]["jumps"]]
+    return result
