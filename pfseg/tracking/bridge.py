@@ -140,13 +140,23 @@ def landings(keys: dict, ahead: dict, behind: dict) -> tuple:
     return forward, backward
 
 
+def run_weights(w: float, q_forward: float, q_backward: float) -> tuple:
+    """The forward and backward runs' weights at position ``w``: nearness times landing Dice (at least the floor)."""
+    return (1 - w) * max(q_forward, LANDING_FLOOR), w * max(q_backward, LANDING_FLOOR)
+
+
+def centroid_move(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The (row, column) shift that takes mask ``a``'s centroid to mask ``b``'s."""
+    return np.array(ndimage.center_of_mass(b)) - np.array(ndimage.center_of_mass(a))
+
+
 def blended_tracks(forward: FrameResult, backward: FrameResult, w: float, q_forward: float, q_backward: float):
     """The two tracks' signed distances blended by position (``w`` towards the backward one) and landing quality.
 
     Each run counts in proportion to how near its key is and how well it landed on the other key: a run
     that loses the structure on its way lands badly and counts little.
     """
-    a, b = (1 - w) * max(q_forward, LANDING_FLOOR), w * max(q_backward, LANDING_FLOOR)
+    a, b = run_weights(w, q_forward, q_backward)
     f, g = forward.mask, backward.mask
     if not f.any() or not g.any():  # a run that lost the object has no outline to blend: the other decides
         return sdf_from_mask(f if f.any() else g)
@@ -176,7 +186,7 @@ def landing_predictions(keys: dict, ahead: dict, behind: dict) -> list:
     out = []
     for (lo, hi), run in ahead.items():
         for start, end, landed in ((lo, hi, run[hi]), (hi, lo, behind[lo, hi][lo])):
-            move = np.array(ndimage.center_of_mass(keys[end])) - np.array(ndimage.center_of_mass(keys[start]))
+            move = centroid_move(keys[start], keys[end])
             shape = ndimage.shift(sdf_from_mask(keys[start]), move, order=1, mode="nearest")
             out.append(Prediction(shape, sdf_from_mask(landed.mask), keys[end]))
     return out
@@ -200,8 +210,7 @@ def _ended(frames, order, progress) -> dict:
 
 def keys_agree(a: np.ndarray, b: np.ndarray) -> float:
     """The Dice of two key outlines with their centroids aligned: how much the shape changes across a bridge."""
-    move = np.array(ndimage.center_of_mass(b)) - np.array(ndimage.center_of_mass(a))
-    moved = ndimage.shift(a.astype(float), move, order=1, mode="constant") >= 0.5
+    moved = ndimage.shift(a.astype(float), centroid_move(a, b), order=1, mode="constant") >= 0.5
     return round(dice(moved, b), 4)
 
 
@@ -276,7 +285,7 @@ def _fill(forward: FrameResult, backward: FrameResult, shape: np.ndarray, w: flo
     lost = not (track < 0).any()  # both runs lost the object: the shape alone, rather than nothing
     forward.mask = shape < 0 if lost else ((1 - trust) * shape + trust * track) < 0
     if forward.probability is not None and backward.probability is not None:
-        a, b = (1 - w) * max(quality[0], LANDING_FLOOR), w * max(quality[1], LANDING_FLOOR)
+        a, b = run_weights(w, *quality)
         p = (a * forward.probability.astype(float) + b * backward.probability.astype(float)) / (a + b)
         forward.probability = np.round((1 - trust) * 255.0 * (shape < 0) + trust * p).astype(np.uint8)
     forward.extra.update(image_trust=round(trust, 3), landings=[round(quality[0], 4), round(quality[1], 4)])
