@@ -37,6 +37,8 @@ STRUCTURES = (
     "hippocampus_r",
 )
 AXES = {"z": "axial", "y": "coronal"}  # pfseg's --axis: z = the first axis of SimpleITK's (z, y, x) array
+# sliced along the third axis, the same structures are sequences no benchmark was developed on: held out
+HELD_OUT_AXES = {"x": "sagittal"}
 MIN_TRUTH_PX = 20
 
 
@@ -67,7 +69,7 @@ def atlas_case(structure: str, axis: str) -> RealCase:
     lo, hi = int(keep.min()), int(keep.max()) + 1
     frames, truth = frames[lo:hi], truth[lo:hi]
     key = int(np.argmax(truth.sum(axis=(1, 2))))
-    return RealCase(f"{structure}_{AXES[axis]}", frames, truth, {key: truth[key]})
+    return RealCase(f"{structure}_{(AXES | HELD_OUT_AXES)[axis]}", frames, truth, {key: truth[key]})
 
 
 def ventricles_case() -> RealCase:
@@ -84,16 +86,22 @@ def real_case_names() -> list:
 
 OTHER_BRAIN = {"mni_ventricles_axial": ("ventricles", "z"), "mni_ventricles_coronal": ("ventricles", "y")}
 OTHER_BRAIN["mni_brain_axial"] = ("brain", "z")
+HELD_OUT_OTHER = {"mni_ventricles_sagittal": ("ventricles", "x")}
 
 
 def other_brain_case_names() -> list:
     return list(OTHER_BRAIN)
 
 
+def held_out_case_names() -> list:
+    """The real cases sliced along an axis no benchmark was developed on: only reported, never tuned on."""
+    return [f"{s}_{label}" for s in STRUCTURES for label in HELD_OUT_AXES.values()] + list(HELD_OUT_OTHER)
+
+
 def other_brain_case(name: str) -> RealCase:
     from pfseg.io.readers import read_sequence
 
-    stem, axis = OTHER_BRAIN[name]
+    stem, axis = (OTHER_BRAIN | HELD_OUT_OTHER)[name]
     frames = np.asarray(read_sequence(SAMPLE / "mni152" / f"{stem}.nii.gz", axis=axis).frames)
     truth = _truth_frames(SAMPLE / "mni152" / f"{stem}_truth.nii.gz", axis)
     keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
@@ -105,11 +113,11 @@ def other_brain_case(name: str) -> RealCase:
 def real_case(name: str) -> RealCase:
     if name == "ventricles_axial":
         return ventricles_case()
-    if name in OTHER_BRAIN:
+    if name in OTHER_BRAIN or name in HELD_OUT_OTHER:
         return other_brain_case(name)
     for s in STRUCTURES:
-        for a, label in AXES.items():
+        for a, label in (AXES | HELD_OUT_AXES).items():
             if name == f"{s}_{label}":
                 return atlas_case(s, a)
-    names = real_case_names() + other_brain_case_names()
+    names = real_case_names() + other_brain_case_names() + held_out_case_names()
     raise ValueError(f"unknown real case {name!r}; expected one of {', '.join(names)}")

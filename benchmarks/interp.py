@@ -31,7 +31,7 @@ import numpy as np
 
 from pfseg.metrics import dice
 
-from .anatomy import other_brain_case_names, real_case, real_case_names
+from .anatomy import held_out_case_names, other_brain_case_names, real_case, real_case_names
 from .anchors import ANCHORS, available_anchors, keys_every
 from .markdown import emit
 
@@ -119,9 +119,41 @@ def _mean(rows, k, method, field="mean"):
     return float(np.mean([r[field] for r in rows if r["k"] == k and r["method"] == method]))
 
 
+def case_set(case: str) -> str:
+    """"held-out" for the cases no benchmark was developed on (:func:`held_out_case_names`), else "development"."""
+    return "held-out" if case in held_out_case_names() else "development"
+
+
 def markdown(rows, methods) -> str:
     ks = sorted({r["k"] for r in rows})
     cases = list(dict.fromkeys(r["case"] for r in rows))
+    lines = []
+    for name in ("development", "held-out"):
+        chosen = [r for r in rows if case_set(r["case"]) == name]
+        if chosen:
+            lines += [f"**{name.capitalize()} cases** ({len({r['case'] for r in chosen})}):", ""]
+            lines += [*_summary(chosen, methods, ks), ""]
+    lines += ["Per structure, mean Dice on the non-key slices at each k:", ""]
+    lines += ["| structure | k | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
+    for case in cases:
+        for k in ks:
+            vals = {r["method"]: r["mean"] for r in rows if r["case"] == case and r["k"] == k}
+            if vals:
+                best = max(vals.values())
+                cells = [f"**{vals[m]:.3f}**" if vals[m] == best else f"{vals[m]:.3f}" for m in methods]
+                lines.append(f"| {case} | {k} | " + " | ".join(cells) + " |")
+    if "pfseg" in methods:
+        for name in ("development", "held-out"):
+            chosen = [r for r in rows if r["method"] == "pfseg" and case_set(r["case"]) == name]
+            if chosen:
+                lines += ["", f"{name.capitalize()} cases:", "", *_trust_and_flags(chosen, ks)]
+    times = [f"{1000 * np.mean([r['s_per_slice'] for r in rows if r['method'] == m]):.1f}" for m in methods]
+    lines += ["", "| ms per filled slice | " + " | ".join(times) + " |", "|---|" + "---|" * len(methods)]
+    return "\n".join(lines)
+
+
+def _summary(rows, methods, ks) -> list:
+    """Per k: every method's mean over structures (worst in brackets), the best anchor, pfseg's margin over it."""
     anchors = [m for m in methods if m not in PFSEG_METHODS]
     lines = [
         "Mean over structures of the mean Dice on the non-key slices (worst structure in brackets); the last columns: "
@@ -145,40 +177,30 @@ def markdown(rows, methods) -> str:
             if "pfseg" in per:
                 margin = np.mean(list(per["pfseg"].values())) - np.mean(list(per[best].values()))
                 below = [c for c in per["pfseg"] if per["pfseg"][c] < max(per[a][c] for a in anchors) - MARGIN]
-                extra[1:] = [f"{margin:+.3f}", f"{len(below)} of {n}"]
+                extra[1:] = [f"{margin:+.3f}", f"{len(below)} of {n}: {', '.join(below)}" if below else f"0 of {n}"]
         lines.append(f"| {k} | {n} | " + " | ".join(cells) + " | " + " | ".join(extra) + " |")
-    lines += ["", "Per structure, mean Dice on the non-key slices at each k:", ""]
-    lines += ["| structure | k | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
-    for case in cases:
-        for k in ks:
-            vals = {r["method"]: r["mean"] for r in rows if r["case"] == case and r["k"] == k}
-            if vals:
-                best = max(vals.values())
-                cells = [f"**{vals[m]:.3f}**" if vals[m] == best else f"{vals[m]:.3f}" for m in methods]
-                lines.append(f"| {case} | {k} | " + " | ".join(cells) + " |")
-    if "pfseg" in methods:
-        lines += ["", *_trust_and_flags([r for r in rows if r["method"] == "pfseg"], ks)]
-    times = [f"{1000 * np.mean([r['s_per_slice'] for r in rows if r['method'] == m]):.1f}" for m in methods]
-    lines += ["", "| ms per filled slice | " + " | ".join(times) + " |", "|---|" + "---|" * len(methods)]
-    return "\n".join(lines)
+    return lines
 
 
 def _trust_and_flags(rows, ks) -> list:
     """Per k: the image trust pfseg measured (mean, and on how many structures above 0) and its suspect flags."""
     lines = [
-        f"| k | image trust: mean | above 0 | slices below Dice {POOR_DICE} | flagged | recall | precision |",
-        "|---|---|---|---|---|---|---|",
+        f"| k | evidence gain: median | above 0 | image trust: mean | above 0 | slices below Dice {POOR_DICE} | "
+        "flagged | recall | precision |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for k in ks:
         rs = [r for r in rows if r["k"] == k]
         trust = [r["calibration"]["image_trust"] if r.get("calibration") else 0.0 for r in rs]
+        gain = [r["calibration"].get("intensity_gain", 0.0) if r.get("calibration") else 0.0 for r in rs]
         d = np.concatenate([r["dice"] for r in rs])
         f = np.concatenate([r["suspect"] for r in rs]).astype(bool)
         poor, both = d < POOR_DICE, (d < POOR_DICE) & f
         recall = both.sum() / poor.sum() if poor.any() else float("nan")
         precision = both.sum() / f.sum() if f.any() else float("nan")
         lines.append(
-            f"| {k} | {np.mean(trust):.2f} | {sum(t > 0 for t in trust)} of {len(rs)} | {int(poor.sum())} | "
+            f"| {k} | {np.median(gain):.2f} | {sum(g > 0 for g in gain)} of {len(rs)} | "
+            f"{np.mean(trust):.2f} | {sum(t > 0 for t in trust)} of {len(rs)} | {int(poor.sum())} | "
             f"{int(f.sum())} | {recall:.2f} | {precision:.2f} |"
         )
     return lines
@@ -198,7 +220,7 @@ def main(argv=None):
     p.add_argument("--markdown", type=Path)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
-    cases = args.real.split(",") if args.real else real_case_names() + other_brain_case_names()
+    cases = args.real.split(",") if args.real else real_case_names() + other_brain_case_names() + held_out_case_names()
     methods = args.methods.split(",") if args.methods else [*PFSEG_METHODS, *available_anchors()]
     unknown = [m for m in methods if m not in PFSEG_METHODS and m not in ANCHORS]
     if unknown:

@@ -12,7 +12,12 @@ of neighbouring keys:
 3. a slice at ``w`` of the way gets the lower key moved ``w`` of the field
    and the upper key moved back ``1 - w`` of it, blended ``(1 - w, w)``,
    then moved to the structure's centroid path at that slice: a cubic Hermite
-   curve through every key's centroid with Catmull-Rom tangents.
+   curve through every key's centroid with Catmull-Rom tangents;
+4. the blend's level shifted so that its inside has the area the keys imply
+   there (:func:`implied_area`: the same cubic curve through the keys' areas).
+   Blending two distances shrinks what lies inside one key and not the other,
+   so a blend alone comes out smaller than both keys where their shapes
+   differ, and a structure that swells between two keys is missed.
 
 Measured on the 17 Colin27 structures of ``benchmarks/interp.py`` (mean Dice on
 the slices between keys at every 5th / 10th / 20th slice; these cases have no
@@ -20,7 +25,11 @@ held-out split): blending the distances as they are gives 0.906 / 0.788 /
 0.534, moving them to a straight centroid path 0.903 / 0.817 / 0.651, to the
 cubic path 0.902 / 0.820 / 0.667, and morphing as above 0.907 / 0.840 / 0.686
 (four settings of the demons tried, clamp 5-12 px, 50-200 iterations, sigma
-1-2 px: all within 0.007 of each other at every spacing).
+1-2 px: all within 0.007 of each other at every spacing).  On all 20 cases
+(the 17 and the three of the MNI template), the level shifted to the areas'
+straight line gives 0.913 / 0.863 / 0.735 against 0.909 / 0.836 / 0.685
+unshifted, and to their cubic curve 0.914 / 0.867 / 0.751; adding the
+distances' own cubic Hermite term on top gave nothing (within 0.001).
 """
 
 from __future__ import annotations
@@ -33,6 +42,9 @@ from .sdf import sdf_from_mask
 MORPH_CLAMP = 10.0  # pixels: the distances beyond are flat, so the field follows the outline, not far-off values
 MORPH_ITERATIONS = 100
 MORPH_SIGMA = 1.5  # pixels: the Gaussian regularising the demons' displacement field
+# the implied area kept within these multiples of the smaller and the larger of the two keys' areas: a cubic
+# through areas that change steeply can overshoot, below zero or far above both keys
+AREA_BOUNDS = (0.5, 2.0)
 
 
 def bracket(t: int, keys) -> tuple:
@@ -62,6 +74,21 @@ def centroid_path(times, points, t: float) -> np.ndarray:
     s = (t - ts[i]) / h
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     return h00 * ps[i] + h10 * h * tangent(i) + h01 * ps[i + 1] + h11 * h * tangent(i + 1)
+
+
+def implied_area(order, areas, t: float) -> float:
+    """The area at slice ``t`` on the cubic curve through the keys' ``areas`` at slices ``order``, kept in bounds."""
+    lo, hi, _ = bracket(t, order)
+    a_lo, a_hi = areas[order.index(lo)], areas[order.index(hi)]
+    cubic = float(centroid_path(order, np.asarray(areas, float)[:, None], t)[0])
+    return float(np.clip(cubic, AREA_BOUNDS[0] * min(a_lo, a_hi), AREA_BOUNDS[1] * max(a_lo, a_hi)))
+
+
+def with_area(sdf: np.ndarray, area: float) -> np.ndarray:
+    """``sdf`` minus the level whose inside (``< 0``) holds ``area`` pixels: halfway between two sorted values."""
+    n = int(round(min(max(area, 1.0), sdf.size - 1)))
+    values = np.partition(sdf.ravel(), (n - 1, n))
+    return sdf - 0.5 * (values[n - 1] + values[n])
 
 
 def morph_field(fixed: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -94,7 +121,8 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
 
     Returns
     -------
-    dict of int -> (M, N) float64 ndarray, negative inside.
+    dict of int -> (M, N) float64 ndarray, negative inside: not a true distance, its inside the
+    implied area.
     """
     order = sorted(keys)
     if len(order) < 2:
@@ -105,6 +133,7 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
     sdf = {k: sdf_from_mask(keys[k]) for k in order}
     centre = {k: np.array(ndimage.center_of_mass(keys[k])) for k in order}
     points = np.stack([centre[k] for k in order])
+    areas = [float(keys[k].sum()) for k in order]
     zero = np.zeros((*keys[order[0]].shape, 2))
     pairs: dict = {}  # per bridge: both keys moved to their halfway centroid, and the field between them
     out = {}
@@ -119,5 +148,6 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
             pairs[lo, hi] = (a, b, morph_field(b, a))
         a, b, field = pairs[lo, hi]
         blend = (1 - w) * displaced(a, field, w) + w * displaced(b, field, -(1 - w))
-        out[t] = displaced(blend, zero, 0.0, centroid_path(order, points, t) - half)
+        moved = displaced(blend, zero, 0.0, centroid_path(order, points, t) - half)
+        out[t] = with_area(moved, implied_area(order, areas, t))
     return out

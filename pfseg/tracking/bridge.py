@@ -7,7 +7,9 @@ between two neighbouring keys) is
 1. tracked forwards from its lower key and backwards from its upper key,
    each run going one step further, onto the other key (its *landing*);
 2. given the shape the two keys imply (:func:`pfseg.levelset.interpolation.interpolated_sdfs`:
-   the keys morphed into each other along the structure's centroid path);
+   the keys morphed into each other along the structure's centroid path, with the area the keys'
+   areas imply), its boundary moved by the frame's intensities as far as they earn
+   (:mod:`pfseg.levelset.intensity_band`, gain measured on the keys as below);
 3. filled with ``phi = (1 - a) phi_shape + a phi_tracks``, ``phi_tracks`` the two tracks
    blended by ``(1 - w) q_forward`` and ``w q_backward``: ``w`` the frame's position between the
    keys (the nearer key's track counts more), ``q`` each run's landing Dice on the other key (a
@@ -17,11 +19,15 @@ between two neighbouring keys) is
 The keys are the user's truth in the user's own scan, so they say how far the
 image can be trusted there.  Each inner key is predicted without itself, both
 ways at once: the shape the keys on either side of it imply, and the tracks
-from those keys that landed on it, blended as in 3.  The trust is the blend
-weight that predicts the inner keys best (the lowest within ``TRUST_GAIN``
-of the best), so where the tracks land no better than the shape alone, the
-trust is 0 and the bridges are the interpolated shape: never worse than
-interpolating, as far as the keys can tell.  These predictions span two
+from those keys that landed on it, blended as in 3.  The evidence gain is
+the one that moves the predicted shapes' boundaries best onto the keys
+(:func:`measure_evidence`, each key's intensities from the other keys); the
+trust is then the blend weight that predicts the inner keys best (the lowest
+within ``TRUST_GAIN`` of the best), so where the tracks land no better than
+the shape alone, the trust is 0 and the bridges are the interpolated shape,
+moved by the evidence only as far as that predicted the keys better: never
+worse than interpolating, as far as the keys can tell.  A gain of 0 leaves
+the shape as interpolated.  These predictions span two
 gaps, so they are a harder test than the bridges themselves meet.  With only
 two keys there is no inner key; the landings are then scored against the
 start outline moved to the landed-on key's centroid (what the shape alone
@@ -29,8 +35,9 @@ predicts when it knows where the structure is).  The key outlines are never
 moved.
 
 Frames before the first and after the last key are tracked outwards as
-without bridges where the image trust is above 0.  Where it is 0 they are
-empty, with ``ended`` in their ``extra``: the outlines bound the structure
+without bridges where the tracks predict the keys better than the implied
+shape without the evidence (the trust measured on those shapes is above 0:
+``tracked_beyond`` in the calibration).  Elsewhere they are empty, with ``ended`` in their ``extra``: the outlines bound the structure
 (a user who outlines every few slices outlines its first and last), and the
 image, which could not be trusted between them, cannot say where it goes on
 beyond them.  On the whole crops of the real structures of
@@ -45,12 +52,13 @@ with a script, not by a benchmark of the repository).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
 
 from ..levelset import sdf_from_mask
+from ..levelset.intensity_band import GainTrial, IntensityRatio, best_gain, intensity_ratio, refined
 from ..levelset.interpolation import interpolated_sdfs
 from ..metrics import dice
 from .base import FrameResult, TrackResult, run_schedule
@@ -61,6 +69,12 @@ TRUST_GAIN = 0.005
 # a run that landed with this Dice or less still counts a little: two runs that both failed are then blended by
 # position alone, and the trust (measured on the same blend) says how much that is worth
 LANDING_FLOOR = 0.05
+# the implied shape's error grows with the square of the distance to the nearest key (a smooth structure's slices
+# leave the chord between two keys quadratically), and the image's pull on its boundary with it.  On the 20 real
+# cases of benchmarks/interp.py (keys every 5th / 10th / 20th slice), power 0 gave 0.920 / 0.876 / 0.778 with one
+# case 0.07 below the shape alone, power 1 0.927 / 0.884 / 0.779 with two cases at 10 and 20 more than 0.02 below
+# the best other interpolation, power 2 0.924 / 0.887 / 0.769 and none
+GAIN_DISTANCE_POWER = 2.0
 
 
 @dataclass(frozen=True)
@@ -70,6 +84,30 @@ class Prediction:
     shape: np.ndarray  # (M, N) signed distance
     track: np.ndarray  # (M, N) signed distance
     truth: np.ndarray  # (M, N) bool: the key's outline
+    frame: int  # the key predicted
+    distance: float  # slices from it to the nearest key the prediction used
+    sources: tuple  # the keys whose intensities may be used to predict it
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """How far the image moves the implied shape's boundary (:mod:`pfseg.levelset.intensity_band`).
+
+    The gain was measured on predictions ``distance`` slices from their nearest key; a frame ``d``
+    slices from its nearest key gets the gain times ``(d / distance) ** GAIN_DISTANCE_POWER``.
+    """
+
+    gain: float
+    distance: float
+    ratio: IntensityRatio | None  # from every key; None when the gain is 0
+    scores: dict  # {gain: the predictions' mean Dice}
+
+    def shape(self, sdf: np.ndarray, frame: np.ndarray, d: float) -> np.ndarray:
+        """The signed distance (M, N) of ``sdf``'s outline moved by the evidence of ``frame``, ``d`` slices from a key."""
+        if self.gain <= 0:
+            return sdf
+        scale = (d / self.distance) ** GAIN_DISTANCE_POWER
+        return sdf_from_mask(refined(sdf, self.ratio(frame), self.gain * scale))
 
 
 @dataclass
@@ -79,17 +117,27 @@ class Calibration:
     trust: float
     predictions: int
     by: str  # "inner keys" or "landings"
-    shape_dice: float  # the mean Dice of the shape alone (trust 0)
+    shape_dice: float  # the mean Dice of the shape alone (trust 0), its boundary moved by the evidence
     track_dice: float  # and of the tracks alone (trust 1)
+    evidence: Evidence | None = None
+    # the tracks predict the keys better than the implied shape without the image's evidence: the frames beyond
+    # the outermost keys are tracked; otherwise the structure ends at them
+    beyond: bool = False
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "image_trust": round(self.trust, 3),
             "predictions": self.predictions,
             "measured_on": self.by,
             "shape_dice": round(self.shape_dice, 4),
             "track_dice": round(self.track_dice, 4),
+            "tracked_beyond": self.beyond,
         }
+        if self.evidence is not None:
+            out["intensity_gain"] = self.evidence.gain
+            out["gain_distance"] = round(self.evidence.distance, 2)
+            out["implied_shape_dice"] = round(self.evidence.scores.get(0.0, float("nan")), 4)
+        return out
 
 
 def bridges(keys) -> list:
@@ -177,7 +225,8 @@ def inner_predictions(keys: dict, ahead: dict, behind: dict) -> list:
         q_f = float(np.mean([d for (lo, hi), d in forward.items() if hi != j] or [1.0]))
         q_b = float(np.mean([d for (lo, hi), d in backward.items() if lo != j] or [1.0]))
         track = blended_tracks(ahead[p, j][j], behind[j, q][j], (j - p) / (q - p), q_f, q_b)
-        out.append(Prediction(shape, track, keys[j]))
+        others = tuple(k for k in order if k != j)
+        out.append(Prediction(shape, track, keys[j], j, float(min(j - p, q - j)), others))
     return out
 
 
@@ -188,11 +237,46 @@ def landing_predictions(keys: dict, ahead: dict, behind: dict) -> list:
         for start, end, landed in ((lo, hi, run[hi]), (hi, lo, behind[lo, hi][lo])):
             move = centroid_move(keys[start], keys[end])
             shape = ndimage.shift(sdf_from_mask(keys[start]), move, order=1, mode="nearest")
-            out.append(Prediction(shape, sdf_from_mask(landed.mask), keys[end]))
+            out.append(Prediction(shape, sdf_from_mask(landed.mask), keys[end], end, float(abs(end - start)), (start,)))
     return out
 
 
-ENDED = "beyond the outlined slices, where the image is not trusted to show the structure (image trust 0)"
+def measure_evidence(frames, keys: dict, predictions: list) -> Evidence:
+    """The gain (:func:`pfseg.levelset.intensity_band.best_gain`) that best moves the predictions' shapes onto their keys.
+
+    Each prediction's intensities come from its ``sources`` only, never from the key it predicts.
+    """
+    if not predictions:
+        return Evidence(0.0, 1.0, None, {})
+    distance = float(np.median([p.distance for p in predictions]))
+    ratios: dict = {}
+    trials = []
+    for p in predictions:
+        if p.sources not in ratios:
+            ratios[p.sources] = intensity_ratio(frames, {k: keys[k] for k in p.sources})
+        scale = (p.distance / distance) ** GAIN_DISTANCE_POWER
+        trials.append(GainTrial(p.shape, ratios[p.sources](frames[p.frame]), p.truth, scale))
+    gain, scores = best_gain(trials)
+    return Evidence(gain, distance, intensity_ratio(frames, keys) if gain > 0 else None, scores)
+
+
+def moved_by(evidence: Evidence, frames, predictions: list) -> list:
+    """The predictions with their shapes moved by ``evidence`` as a bridged frame's would be."""
+    return [replace(p, shape=evidence.shape(p.shape, frames[p.frame], p.distance)) for p in predictions]
+
+
+def calibrated(frames, keys: dict, ahead: dict, behind: dict) -> Calibration:
+    """The run's evidence gain, then its image trust, both measured on its keys predicted without themselves."""
+    if len(keys) > 2:
+        predictions, by = inner_predictions(keys, ahead, behind), "inner keys"
+    else:
+        predictions, by = landing_predictions(keys, ahead, behind), "landings"
+    evidence = measure_evidence(frames, keys, predictions)
+    beyond = calibrate(predictions, by).trust > 0
+    return replace(calibrate(moved_by(evidence, frames, predictions), by), evidence=evidence, beyond=beyond)
+
+
+ENDED = "beyond the outlined slices, where tracking did not predict the outlines better than their shape did"
 
 
 def _ended(frames, order, progress) -> dict:
@@ -247,11 +331,8 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         _, by_index[k] = tracker.start(k, frames[k], keys[k])
         if progress is not None:
             progress(1)
-    if len(order) > 2:
-        calibration = calibrate(inner_predictions(keys, ahead, behind))
-    else:
-        calibration = calibrate(landing_predictions(keys, ahead, behind), "landings")
-    if calibration.trust > 0:  # before the first key and after the last: tracked outwards, as without bridges
+    calibration = calibrated(frames, keys, ahead, behind)
+    if calibration.beyond:  # before the first key and after the last: tracked outwards, as without bridges
         if order[0] > 0:
             by_index.update(_run(tracker, frames, keys, order[0], 0, progress))
         if order[-1] < last:
@@ -264,7 +345,8 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         agree, quality = keys_agree(keys[lo], keys[hi]), (forward[lo, hi], backward[lo, hi])
         for t in range(lo + 1, hi):
             by_index[t] = ahead[lo, hi][t]
-            _fill(by_index[t], behind[lo, hi][t], shapes[t], (t - lo) / (hi - lo), calibration.trust, quality)
+            shape = calibration.evidence.shape(shapes[t], frames[t], min(t - lo, hi - t))
+            _fill(by_index[t], behind[lo, hi][t], shape, (t - lo) / (hi - lo), calibration.trust, quality)
             by_index[t].extra.update(bridge=[int(lo), int(hi)], keys_agree=agree)
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()

@@ -5,7 +5,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pfseg.levelset.interpolation import bracket, centroid_path, interpolated_sdfs
+from pfseg.levelset.interpolation import (
+    AREA_BOUNDS,
+    bracket,
+    centroid_path,
+    implied_area,
+    interpolated_sdfs,
+    with_area,
+)
 from tests.helpers import dice, disk
 
 
@@ -50,7 +57,31 @@ def test_between_a_small_and_a_large_key_the_size_is_between():
     keys = {0: disk(shape, 25, 25, 5), 4: disk(shape, 25, 25, 15)}
     areas = [int((s < 0).sum()) for s in interpolated_sdfs(keys, [1, 2, 3]).values()]
     assert keys[0].sum() < areas[0] < areas[1] < areas[2] < keys[4].sum()
-    assert dice(interpolated_sdfs(keys, [2])[2] < 0, disk(shape, 25, 25, 10)) > 0.95
+    # two keys imply the area halfway between theirs (a straight line through two areas), the same centre
+    assert dice(interpolated_sdfs(keys, [2])[2] < 0, disk(shape, 25, 25, np.sqrt((5**2 + 15**2) / 2))) > 0.95
+
+
+def test_the_implied_area_follows_a_cone_through_several_keys():
+    """A cone's slices (radius linear in the slice) have areas on a parabola, which the cubic through four
+    keys follows where the straight line between two of them would not."""
+    radius = {t: 4 + 2 * t for t in (0, 3, 6, 9)}
+    order, areas = sorted(radius), [np.pi * radius[t] ** 2 for t in sorted(radius)]
+    for t in (4, 5):
+        assert abs(implied_area(order, areas, t) - np.pi * (4 + 2 * t) ** 2) < 0.03 * np.pi * (4 + 2 * t) ** 2
+    straight = (areas[1] + areas[2]) / 2
+    assert abs(implied_area(order, areas, 4.5) - np.pi * 13**2) < abs(straight - np.pi * 13**2)
+
+
+def test_an_implied_area_is_kept_near_the_two_keys():
+    order, areas = [0, 1, 2, 3], [1000.0, 10.0, 10.0, 1000.0]  # the cubic dips below zero between 1 and 2
+    assert AREA_BOUNDS[0] * 10 <= implied_area(order, areas, 1.5) <= AREA_BOUNDS[1] * 10
+
+
+def test_with_area_shifts_the_level_to_the_asked_area():
+    rng = np.random.default_rng(0)
+    sdf = rng.normal(size=(30, 40))
+    for area in (1, 57, 600):
+        assert int((with_area(sdf, area) < 0).sum()) == area
 
 
 def test_interpolation_refuses_what_it_cannot_do():

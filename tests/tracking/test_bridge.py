@@ -55,7 +55,9 @@ def test_a_clear_image_is_trusted(clear):
     _, _, keys, (result, _, _) = clear
     calibration = result.frames[2].extra["calibration"]
     assert calibration["measured_on"] == "landings" and calibration["predictions"] == 2
-    assert calibration["image_trust"] >= 0.5 and calibration["track_dice"] > 0.9, calibration
+    assert calibration["track_dice"] > 0.9 and calibration["tracked_beyond"], calibration
+    # the disk's edge is plain, so the image moves the implied shape onto the keys
+    assert calibration["intensity_gain"] > 0 and calibration["shape_dice"] > 0.95, calibration
 
 
 def test_the_history_keeps_its_key_frames_as_the_starts_of_runs(clear):
@@ -94,9 +96,12 @@ def test_forward_only_tracks_each_gap_from_its_lower_key(clear):
 def test_calibration_trusts_a_track_that_lands_and_not_one_that_strays():
     shape = (30, 30)
     guess, truth, elsewhere = (sdf_from_mask(disk(shape, *d)) for d in ((12, 12, 5), (16, 16, 6), (8, 22, 3)))
-    assert calibrate([Prediction(guess, truth, truth < 0)] * 2).trust == 1.0
-    assert calibrate([Prediction(guess, elsewhere, truth < 0)] * 2).trust == 0.0
-    assert calibrate([Prediction(truth, guess, truth < 0)]).trust == 0.0  # the shape alone is right
+    def predicted(shape_, track):
+        return Prediction(shape_, track, truth < 0, frame=4, distance=4.0, sources=(0, 8))
+
+    assert calibrate([predicted(guess, truth)] * 2).trust == 1.0
+    assert calibrate([predicted(guess, elsewhere)] * 2).trust == 0.0
+    assert calibrate([predicted(truth, guess)]).trust == 0.0  # the shape alone is right
     assert calibrate([]).trust == 0.0
 
 
@@ -107,7 +112,7 @@ def test_with_three_keys_the_inner_one_is_predicted_without_itself(clear):
     assert calls == planned_steps(len(frames), keys)
     calibration = result.frames[5].extra["calibration"]
     assert calibration["measured_on"] == "inner keys" and calibration["predictions"] == 1
-    assert calibration["track_dice"] > 0.9 and calibration["image_trust"] > 0, calibration
+    assert calibration["track_dice"] > 0.9 and calibration["tracked_beyond"], calibration
     assert min(dice(r.mask, t) for r, t in zip(result.frames, truth)) > 0.85
 
 
