@@ -31,11 +31,13 @@ def tracked(report: dict, out, quiet: bool) -> None:
         )
     bridged = [f for f in report["frames"] if f.get("bridge")]
     if bridged and not quiet:
-        trust = bridged[0].get("image_trust", 0.0)
-        how = "the shape the outlines imply" if trust == 0 else "the tracks from both outlines and the shape between"
+        trust, gain = bridged[0].get("image_trust", 0.0), bridged[0].get("intensity_gain", 0.0)
+        how = "the tracks from both outlines and the shape between" if trust > 0 else "the shape the outlines imply"
+        how += ", its edge moved by the image" if gain > 0 else ""
         click.echo(
             f"filled {len(bridged)} frame(s) between {len(report.get('init', {}).get('key_frames', []))} outlined ones from both "
-            f"sides: image trust {trust:.1f} measured on the outlines ({how}; report.json: calibration)"
+            f"sides: image trust {trust:.1f}, edge gain {gain:g} px measured on the outlines ({how}; "
+            "report.json: calibration)"
             + (f"; {len(report['ended_frames'])} frame(s) beyond them left empty" if report.get("ended_frames") else "")
         )
     suspect = report["suspect_frames"]

@@ -169,3 +169,17 @@ def test_a_run_that_lost_the_object_has_no_say_in_the_blend():
         assert np.array_equal(blended_tracks(found, lost, w, 0.9, 0.9) < 0, mask)
         assert np.array_equal(blended_tracks(lost, found, w, 0.9, 0.9) < 0, mask)
     assert not (blended_tracks(lost, lost, 0.5, 0.9, 0.9) < 0).any()
+
+
+def test_the_evidence_pulls_less_on_a_frame_nearer_its_key():
+    from pfseg.levelset.intensity_band import intensity_ratio, refined
+    from pfseg.tracking.bridge import GAIN_DISTANCE_POWER, Evidence
+
+    frames, truth = moving_disk_sequence(n_frames=1, shape=(40, 40), noise=0.05)
+    ratio = intensity_ratio(frames, {0: truth[0]})
+    guess = sdf_from_mask(disk((40, 40), 16, 17, 6))
+    evidence = Evidence(gain=2.0, distance=4.0, ratio=ratio, scores={})
+    near = evidence.shape(guess, frames[0], 2.0)
+    expected = refined(guess, ratio(frames[0]), 2.0 * (2.0 / 4.0) ** GAIN_DISTANCE_POWER)
+    assert np.array_equal(near < 0, expected)
+    assert np.array_equal(Evidence(0.0, 4.0, None, {}).shape(guess, frames[0], 2.0), guess)
