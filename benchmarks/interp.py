@@ -120,7 +120,7 @@ def _mean(rows, k, method, field="mean"):
 
 
 def case_set(case: str) -> str:
-    """"held-out" for the cases no benchmark was developed on (:func:`held_out_case_names`), else "development"."""
+    """ "held-out" for the cases no benchmark was developed on (:func:`held_out_case_names`), else "development"."""
     return "held-out" if case in held_out_case_names() else "development"
 
 

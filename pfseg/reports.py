@@ -17,7 +17,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, config_to_dict
-from .io.readers import AXES
+from .io.common import AXES
 from .io.writers import REPORT_SCHEMA_VERSION
 from .stages import Smoothed, Tracked
 

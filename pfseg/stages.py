@@ -19,7 +19,8 @@ import numpy as np
 from .config import Config, SmootherConfig, config_from_dict, updated
 from .errors import PfsegError
 from .init import initial_objects
-from .io.readers import SLICED_KINDS, Sequence
+from .io.common import Sequence
+from .io.readers import SLICED_KINDS
 from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice

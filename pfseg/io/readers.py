@@ -7,136 +7,28 @@ TIFF, a 3-D volume SimpleITK reads, a DICOM series folder, a video file.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import SimpleITK as sitk
 
 from ..errors import PfsegError
+from .common import (  # noqa: F401  (re-exported: the readers' names since the first release)
+    AXES,
+    IMAGE_EXTS,
+    VIDEO_EXTS,
+    VOLUME_EXTS,
+    Geometry,
+    Sequence,
+    file_ext,
+    held,
+    short_reason,
+)
 from .frames import Frames, InMemory, Streamed, intensity_of
-
-IMAGE_EXTS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
-VOLUME_EXTS = (".nii.gz", ".nii", ".mha", ".mhd", ".nrrd", ".nhdr")
-VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv")
-AXES = {"z": 0, "y": 1, "x": 2}
-
-# ITK prints warnings straight to stderr (e.g. "No Series were found" for every non-DICOM folder);
-# pfseg reports problems itself, as one error line.
-sitk.ProcessObject.SetGlobalWarningDisplay(False)
-
-
-def short_reason(exc: Exception) -> str:
-    """The informative part of a library's exception, on one line."""
-    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-    useful = [line for line in lines if "ERROR" in line or "rror:" in line] or lines or [type(exc).__name__]
-    text = useful[-1].replace("sitk::ERROR:", "").strip()
-    return text[:200]
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """Where the frames sit in the world.
-
-    For volumes and DICOM series: the 3-D grid (ITK order ``size``,
-    ``spacing``, ``origin``, ``direction``), the slicing ``axis`` and the
-    extension to write the mask volume with.  For frame inputs only the
-    frame shape is known and ``size`` is None.
-    """
-
-    frame_shape: tuple
-    axis: str = "z"
-    size: tuple | None = None
-    spacing: tuple | None = None
-    origin: tuple | None = None
-    direction: tuple | None = None
-    mask_ext: str | None = None
-
-    @property
-    def is_volume(self) -> bool:
-        return self.size is not None
-
-    def to_dict(self) -> dict:
-        return {
-            "frame_shape": list(self.frame_shape),
-            "axis": self.axis,
-            "size": list(self.size) if self.size else None,
-            "spacing": list(self.spacing) if self.spacing else None,
-            "origin": list(self.origin) if self.origin else None,
-            "direction": list(self.direction) if self.direction else None,
-        }
-
-    def physical_points(self, frame_index, points_rc):
-        """World coordinates (x, y, z) of row/column points of one frame; None for frame inputs."""
-        if not self.is_volume:
-            return None
-        pts = np.asarray(points_rc, dtype=float)
-        zyx = np.empty((len(pts), 3))
-        other = [a for a in range(3) if a != AXES[self.axis]]
-        zyx[:, AXES[self.axis]] = frame_index
-        zyx[:, other[0]] = pts[:, 0]
-        zyx[:, other[1]] = pts[:, 1]
-        ijk = zyx[:, ::-1]  # ITK index order (x, y, z)
-        d = np.asarray(self.direction).reshape(3, 3)
-        return np.asarray(self.origin) + (ijk * np.asarray(self.spacing)) @ d.T
-
-    def mask_image(self, masks):
-        """Stack per-frame masks (T, M, N) back into a SimpleITK image on the input grid: uint8, or uint16
-        for labels above 255."""
-        masks = np.asarray(masks)
-        # a bool stack is its own 0/1 uint8 volume: viewed, not copied (a long volume's masks are 100s of MB)
-        if masks.dtype == np.bool_:
-            vol = masks.view(np.uint8)
-        else:
-            vol = masks.astype(np.uint16 if masks.size and masks.max() > 255 else np.uint8, copy=False)
-        vol = np.moveaxis(vol, 0, AXES[self.axis])
-        img = sitk.GetImageFromArray(np.ascontiguousarray(vol))
-        img.SetSpacing(self.spacing)
-        img.SetOrigin(self.origin)
-        img.SetDirection(self.direction)
-        return img
-
-
-@dataclass
-class Sequence:
-    """Frames (T, M, N) float32 in [0, 1] (:class:`~pfseg.io.frames.Frames`, made one at a time), their
-    geometry and where they came from."""
-
-    frames: Frames
-    geometry: Geometry
-    kind: str
-    path: str
-    names: list = field(default_factory=list)
-    intensity_range: tuple = (0.0, 1.0)
-
-    def __len__(self):
-        return self.frames.shape[0]
-
-    def describe(self) -> dict:
-        return {
-            "path": self.path,
-            "absolute_path": str(Path(self.path).resolve()),
-            "kind": self.kind,
-            "n_frames": len(self),
-            "frame_shape": list(self.frames.shape[1:]),
-            "geometry": self.geometry.to_dict(),
-            "intensity_range": [float(v) for v in self.intensity_range],
-            "names": self.names,
-        }
 
 
 def natural_key(name: str):
     """Sort key that orders ``2.png`` before ``10.png``."""
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
-
-
-def file_ext(path: Path) -> str:
-    """Lower-case extension, compound ones (``.nii.gz``) included."""
-    name = path.name.lower()
-    for ext in VOLUME_EXTS + IMAGE_EXTS + VIDEO_EXTS:
-        if name.endswith(ext):
-            return ext
-    return path.suffix.lower()
 
 
 def to_grey(arr: np.ndarray, name: str) -> np.ndarray:
@@ -230,16 +122,6 @@ def normalise(frames: np.ndarray, window=None, percentiles=(1.0, 99.0)):
     return np.asarray(Frames(source, intensity)), (intensity.lo, intensity.hi)
 
 
-def _held(arr: np.ndarray) -> np.ndarray:
-    """Raw frames as they are held: integers in their own type, floating point as float32 (what tracking reads)."""
-    if np.issubdtype(arr.dtype, np.integer) and arr.dtype.itemsize < 8 or arr.dtype == np.float32:
-        return arr
-    if np.issubdtype(arr.dtype, np.integer):  # 64-bit: through float64 to float32, as every frame once was
-        arr = arr.astype(np.float64)
-    with np.errstate(over="ignore"):  # beyond float32 (a damaged file) becomes inf, refused as such
-        return arr.astype(np.float32)
-
-
 def _folder_frame(path: Path):
     """(grey frame, the file's decoded type) of one image of a folder: the type before colour is made grey."""
     raw = _decode_2d(path)
@@ -289,7 +171,7 @@ def _folder_source(folder: Path, files: list, stream: bool, first=None):
         frames = [first if k == 0 else _folder_frame(files[k]) for k in range(start, stop)]
         for frame, path in zip(frames, files[start:stop]):
             _check_frame(frame, first, path.name, files[0].name, what)
-        return _held(np.stack([grey for grey, _ in frames]))
+        return held(np.stack([grey for grey, _ in frames]))
 
     if not stream:
         return InMemory(read(0, len(files)))
@@ -312,7 +194,7 @@ def read_multipage_tiff(path: Path):
         arr = np.stack([to_grey(a, str(path)) for a in arr])
     if arr.ndim != 3:
         raise PfsegError(f"TIFF {str(path)!r}: expected pages of 2-D images, got an array of shape {arr.shape}")
-    return _held(arr.astype(np.uint8) if arr.dtype == np.bool_ else arr), [f"page {i}" for i in range(arr.shape[0])]
+    return held(arr.astype(np.uint8) if arr.dtype == np.bool_ else arr), [f"page {i}" for i in range(arr.shape[0])]
 
 
 def read_video(path: Path):
@@ -342,7 +224,7 @@ def _source_of(path: Path, axis, series, stream_above_mb):
         if found is not None:
             files, uid = found
             raw, geometry_kw = read_dicom(path, files, uid, axis)
-            return InMemory(_held(raw)), "dicom", [Path(f).name for f in files], geometry_kw, ".mha"
+            return InMemory(held(raw)), "dicom", [Path(f).name for f in files], geometry_kw, ".mha"
         if series is not None:
             raise PfsegError(f"--series given but {str(path)!r} holds no DICOM series")
         files = _image_files(path)
@@ -421,7 +303,7 @@ def read_sequence(
     stats = np.float64 if decoded else np.float32
     intensity = intensity_of(source, f"input {str(path)!r}", window, percentiles, nan, stats_dtype=stats)
     if decoded:
-        source = InMemory(_held(source.raw))
+        source = InMemory(held(source.raw))
     geometry = Geometry(frame_shape=tuple(source.shape[1:]), axis=axis, mask_ext=mask_ext, **geometry_kw)
     frames = Frames(source, intensity)
     return Sequence(frames, geometry, kind, str(path), names, (intensity.lo, intensity.hi))

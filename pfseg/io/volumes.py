@@ -23,8 +23,8 @@ import numpy as np
 import SimpleITK as sitk
 
 from ..errors import PfsegError
+from .common import AXES, held, short_reason
 from .frames import InMemory, Streamed
-from .readers import AXES, _held, short_reason
 
 
 def read_sitk_image(path: Path) -> sitk.Image:
@@ -54,7 +54,7 @@ def volume_frames(img: sitk.Image, axis: str, what: str):
     """Raw frames (T, M, N) of a 3-D SimpleITK image sliced along ``axis``, in the image's own type, and its geometry."""
     _check_volume(img.GetDimension(), img.GetNumberOfComponentsPerPixel(), what)
     frames = np.moveaxis(sitk.GetArrayViewFromImage(img), AXES[axis], 0)
-    return _held(np.array(frames, order="C")), _geometry(img)
+    return held(np.array(frames, order="C")), _geometry(img)
 
 
 # the MetaImage header keys that end the header, and the one that says the data is compressed
@@ -103,7 +103,7 @@ def volume_source(path: Path, axis: str, stream_above_mb: float):
         reader.SetExtractIndex([0, 0, int(start)])
         reader.SetExtractSize([size[0], size[1], int(stop - start)])
         try:
-            return _held(sitk.GetArrayFromImage(reader.Execute()))
+            return held(sitk.GetArrayFromImage(reader.Execute()))
         except RuntimeError as exc:
             raise PfsegError(f"cannot read slices {start}-{stop - 1} of {what} ({short_reason(exc)})") from None
 

@@ -15,7 +15,7 @@ import SimpleITK as sitk
 
 from ..errors import PfsegError
 from ..levelset import closed_length, mask_polygons, resample_closed
-from .readers import Geometry
+from .common import Geometry
 
 REPORT_SCHEMA_VERSION = 1
 CONTOURS_SCHEMA_VERSION = 1

@@ -347,7 +347,9 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
             by_index[t] = ahead[lo, hi][t]
             shape = calibration.evidence.shape(shapes[t], frames[t], min(t - lo, hi - t))
             _fill(by_index[t], behind[lo, hi][t], shape, (t - lo) / (hi - lo), calibration.trust, quality)
-            by_index[t].extra.update(bridge=[int(lo), int(hi)], keys_agree=agree, intensity_gain=calibration.evidence.gain)
+            by_index[t].extra.update(
+                bridge=[int(lo), int(hi)], keys_agree=agree, intensity_gain=calibration.evidence.gain
+            )
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()
     return TrackResult(frames=[by_index[t] for t in range(len(frames))])

@@ -96,6 +96,7 @@ def test_forward_only_tracks_each_gap_from_its_lower_key(clear):
 def test_calibration_trusts_a_track_that_lands_and_not_one_that_strays():
     shape = (30, 30)
     guess, truth, elsewhere = (sdf_from_mask(disk(shape, *d)) for d in ((12, 12, 5), (16, 16, 6), (8, 22, 3)))
+
     def predicted(shape_, track):
         return Prediction(shape_, track, truth < 0, frame=4, distance=4.0, sources=(0, 8))
 
