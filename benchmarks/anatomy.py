@@ -37,8 +37,11 @@ STRUCTURES = (
     "hippocampus_r",
 )
 AXES = {"z": "axial", "y": "coronal"}  # pfseg's --axis: z = the first axis of SimpleITK's (z, y, x) array
-# sliced along the third axis, the same structures are sequences no benchmark was developed on: held out
-HELD_OUT_AXES = {"x": "sagittal"}
+# the third axis: the same structures as other sequences (bench-interp's development cases, not bench-robust's)
+SAGITTAL = {"x": "sagittal"}
+ALL_AXES = AXES | SAGITTAL
+# AAL structures no benchmark was developed on (sample_data/atlas_held_out/), each sliced along all three axes
+HELD_OUT_STRUCTURES = ("amygdala_l", "amygdala_r", "pallidum_l", "pallidum_r", "parahippocampal_l", "parahippocampal_r")
 MIN_TRUTH_PX = 20
 
 
@@ -63,13 +66,14 @@ def _truth_frames(path: Path, axis: str) -> np.ndarray:
 def atlas_case(structure: str, axis: str) -> RealCase:
     from pfseg.io.readers import read_sequence
 
-    frames = np.asarray(read_sequence(SAMPLE / "atlas" / f"{structure}.nii.gz", axis=axis).frames)
-    truth = _truth_frames(SAMPLE / "atlas" / f"{structure}_truth.nii.gz", axis)
+    folder = SAMPLE / ("atlas_held_out" if structure in HELD_OUT_STRUCTURES else "atlas")
+    frames = np.asarray(read_sequence(folder / f"{structure}.nii.gz", axis=axis).frames)
+    truth = _truth_frames(folder / f"{structure}_truth.nii.gz", axis)
     keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
     lo, hi = int(keep.min()), int(keep.max()) + 1
     frames, truth = frames[lo:hi], truth[lo:hi]
     key = int(np.argmax(truth.sum(axis=(1, 2))))
-    return RealCase(f"{structure}_{(AXES | HELD_OUT_AXES)[axis]}", frames, truth, {key: truth[key]})
+    return RealCase(f"{structure}_{ALL_AXES[axis]}", frames, truth, {key: truth[key]})
 
 
 def ventricles_case() -> RealCase:
@@ -86,22 +90,27 @@ def real_case_names() -> list:
 
 OTHER_BRAIN = {"mni_ventricles_axial": ("ventricles", "z"), "mni_ventricles_coronal": ("ventricles", "y")}
 OTHER_BRAIN["mni_brain_axial"] = ("brain", "z")
-HELD_OUT_OTHER = {"mni_ventricles_sagittal": ("ventricles", "x")}
+OTHER_BRAIN_SAGITTAL = {"mni_ventricles_sagittal": ("ventricles", "x")}
 
 
 def other_brain_case_names() -> list:
     return list(OTHER_BRAIN)
 
 
+def sagittal_case_names() -> list:
+    """The structures of :func:`real_case_names` and the MNI ventricles sliced sagittally."""
+    return [f"{s}_{label}" for s in STRUCTURES for label in SAGITTAL.values()] + list(OTHER_BRAIN_SAGITTAL)
+
+
 def held_out_case_names() -> list:
-    """The real cases sliced along an axis no benchmark was developed on: only reported, never tuned on."""
-    return [f"{s}_{label}" for s in STRUCTURES for label in HELD_OUT_AXES.values()] + list(HELD_OUT_OTHER)
+    """AAL structures no benchmark was developed on, along every axis: only reported, never tuned on."""
+    return [f"{s}_{label}" for s in HELD_OUT_STRUCTURES for label in ALL_AXES.values()]
 
 
 def other_brain_case(name: str) -> RealCase:
     from pfseg.io.readers import read_sequence
 
-    stem, axis = (OTHER_BRAIN | HELD_OUT_OTHER)[name]
+    stem, axis = (OTHER_BRAIN | OTHER_BRAIN_SAGITTAL)[name]
     frames = np.asarray(read_sequence(SAMPLE / "mni152" / f"{stem}.nii.gz", axis=axis).frames)
     truth = _truth_frames(SAMPLE / "mni152" / f"{stem}_truth.nii.gz", axis)
     keep = np.flatnonzero(truth.sum(axis=(1, 2)) >= MIN_TRUTH_PX)
@@ -113,11 +122,11 @@ def other_brain_case(name: str) -> RealCase:
 def real_case(name: str) -> RealCase:
     if name == "ventricles_axial":
         return ventricles_case()
-    if name in OTHER_BRAIN or name in HELD_OUT_OTHER:
+    if name in OTHER_BRAIN or name in OTHER_BRAIN_SAGITTAL:
         return other_brain_case(name)
-    for s in STRUCTURES:
-        for a, label in (AXES | HELD_OUT_AXES).items():
+    for s in (*STRUCTURES, *HELD_OUT_STRUCTURES):
+        for a, label in ALL_AXES.items():
             if name == f"{s}_{label}":
                 return atlas_case(s, a)
-    names = real_case_names() + other_brain_case_names() + held_out_case_names()
+    names = real_case_names() + other_brain_case_names() + sagittal_case_names() + held_out_case_names()
     raise ValueError(f"unknown real case {name!r}; expected one of {', '.join(names)}")

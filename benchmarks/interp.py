@@ -31,7 +31,7 @@ import numpy as np
 
 from pfseg.metrics import dice
 
-from .anatomy import held_out_case_names, other_brain_case_names, real_case, real_case_names
+from .anatomy import held_out_case_names, other_brain_case_names, real_case, real_case_names, sagittal_case_names
 from .anchors import ANCHORS, available_anchors, keys_every
 from .markdown import emit
 
@@ -220,7 +220,11 @@ def main(argv=None):
     p.add_argument("--markdown", type=Path)
     p.add_argument("--json", type=Path)
     args = p.parse_args(argv)
-    cases = args.real.split(",") if args.real else real_case_names() + other_brain_case_names() + held_out_case_names()
+    cases = (
+        args.real.split(",")
+        if args.real
+        else real_case_names() + other_brain_case_names() + sagittal_case_names() + held_out_case_names()
+    )
     methods = args.methods.split(",") if args.methods else [*PFSEG_METHODS, *available_anchors()]
     unknown = [m for m in methods if m not in PFSEG_METHODS and m not in ANCHORS]
     if unknown:

@@ -91,9 +91,14 @@ ATLAS_STRUCTURES = {  # AAL label: file name
     73: "putamen_l", 74: "putamen_r", 77: "thalamus_l", 78: "thalamus_r",
 }
 ATLAS_MARGIN = 20  # voxels of the T1 kept around each structure's bounding box
+# structures no benchmark was developed on, in a folder of their own: benchmarks/interp.py only reports them
+HELD_OUT_STRUCTURES = {
+    41: "amygdala_l", 42: "amygdala_r", 75: "pallidum_l", 76: "pallidum_r",
+    39: "parahippocampal_l", 40: "parahippocampal_r",
+}
 
 
-def atlas_structures(ch2: Path, aal: Path):
+def atlas_structures(ch2: Path, aal: Path, structures=None, folder="atlas"):
     """Crops of the Colin27 T1 around each AAL structure, with the structure's label as truth.
 
     One crop per structure (its 3-D bounding box grown by ATLAS_MARGIN), so the
@@ -102,9 +107,9 @@ def atlas_structures(ch2: Path, aal: Path):
     img = sitk.ReadImage(str(ch2))
     labels = sitk.ReadImage(str(aal))
     arr = sitk.GetArrayFromImage(labels)  # (z, y, x)
-    out = HERE / "atlas"
+    out = HERE / folder
     out.mkdir(exist_ok=True)
-    for label, name in ATLAS_STRUCTURES.items():
+    for label, name in (structures or ATLAS_STRUCTURES).items():
         idx = np.nonzero(arr == label)
         lo = [max(int(i.min()) - ATLAS_MARGIN, 0) for i in idx]
         hi = [min(int(i.max()) + ATLAS_MARGIN + 1, n) for i, n in zip(idx, arr.shape)]
@@ -242,6 +247,9 @@ def _write_pair(image, truth: np.ndarray, stem: Path):
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--mni152"]:
         mni152(Path(sys.argv[2]))
+        sys.exit(0)
+    if sys.argv[1:2] == ["--held-out"]:  # --held-out ch2.nii.gz aal.nii.gz: only the held-out structures
+        atlas_structures(Path(sys.argv[2]), Path(sys.argv[3]), HELD_OUT_STRUCTURES, "atlas_held_out")
         sys.exit(0)
     synthetic()
     if len(sys.argv) > 1:

@@ -19,6 +19,12 @@ of neighbouring keys:
    so a blend alone comes out smaller than both keys where their shapes
    differ, and a structure that swells between two keys is missed.
 
+Steps 1-3 are for keys that are each one piece.  Where either key has
+several (a sagittal slice through a caudate or a hippocampus cuts it in two,
+and a part appears or ends between keys), the centroid is between the parts
+and says where none of them is: the two distances are blended where they
+are (``(1 - w, w)``), then step 4.
+
 Measured on the 17 Colin27 structures of ``benchmarks/interp.py`` (mean Dice on
 the slices between keys at every 5th / 10th / 20th slice; these cases have no
 held-out split): blending the distances as they are gives 0.906 / 0.788 /
@@ -29,7 +35,14 @@ cubic path 0.902 / 0.820 / 0.667, and morphing as above 0.907 / 0.840 / 0.686
 (the 17 and the three of the MNI template), the level shifted to the areas'
 straight line gives 0.913 / 0.863 / 0.735 against 0.909 / 0.836 / 0.685
 unshifted, and to their cubic curve 0.914 / 0.867 / 0.751; adding the
-distances' own cubic Hermite term on top gave nothing (within 0.001).
+distances' own cubic Hermite term on top gave nothing (within 0.001).  With
+the sagittal slicings added (29 development cases, keys every 3rd / 5th /
+10th / 20th slice, the shape alone): steps 1-4 for every pair 0.924 / 0.897 /
+0.839 / 0.659, the plain blend with the implied area for every pair 0.929 /
+0.903 / 0.839 / 0.662, and steps 1-3 only for pairs of one-piece keys as
+here 0.928 / 0.903 / 0.846 / 0.668 (chosen on these; the same run printed
+the held-out cases' 0.906 / 0.875 / 0.813 / 0.607, 0.914 / 0.882 / 0.809 /
+0.599 and 0.911 / 0.881 / 0.812 / 0.608).
 """
 
 from __future__ import annotations
@@ -109,6 +122,11 @@ def displaced(image: np.ndarray, field: np.ndarray, scale: float, shift=(0.0, 0.
     return ndimage.map_coordinates(image, coords, order=1, mode="nearest")
 
 
+def one_piece(mask: np.ndarray) -> bool:
+    """Whether ``mask`` is one connected component (4-connected): a centroid that says where all of it is."""
+    return ndimage.label(mask)[1] == 1
+
+
 def interpolated_sdfs(keys: dict, targets) -> dict:
     """The signed distance (M, N) of the shape implied at each of ``targets`` by the key outlines ``keys``.
 
@@ -134,6 +152,7 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
     centre = {k: np.array(ndimage.center_of_mass(keys[k])) for k in order}
     points = np.stack([centre[k] for k in order])
     areas = [float(keys[k].sum()) for k in order]
+    whole = {k: one_piece(keys[k]) for k in order}
     zero = np.zeros((*keys[order[0]].shape, 2))
     pairs: dict = {}  # per bridge: both keys moved to their halfway centroid, and the field between them
     out = {}
@@ -141,6 +160,9 @@ def interpolated_sdfs(keys: dict, targets) -> dict:
         if not order[0] < t < order[-1] or t in keys:
             raise ValueError(f"target {t} must lie strictly between keys {order[0]} and {order[-1]}, not on one")
         lo, hi, w = bracket(t, order)
+        if not (whole[lo] and whole[hi]):  # a part appears or ends between them: blended where they are
+            out[t] = with_area((1 - w) * sdf[lo] + w * sdf[hi], implied_area(order, areas, t))
+            continue
         half = (centre[lo] + centre[hi]) / 2
         if (lo, hi) not in pairs:
             a = displaced(sdf[lo], zero, 0.0, half - centre[lo])

@@ -92,3 +92,19 @@ def test_interpolation_refuses_what_it_cannot_do():
         interpolated_sdfs({0: disk(shape, 10, 10, 4), 4: np.zeros(shape, bool)}, [1])
     with pytest.raises(ValueError, match="strictly between"):
         interpolated_sdfs({0: disk(shape, 10, 10, 4), 4: disk(shape, 10, 10, 4)}, [4])
+
+
+def test_keys_in_two_pieces_are_blended_where_they_are():
+    """A part that ends between two keys: its centroid says where neither part is, so nothing is moved."""
+    from pfseg.levelset import sdf_from_mask
+
+    shape = (40, 60)
+    both = disk(shape, 20, 12, 6) | disk(shape, 20, 48, 6)
+    keys = {0: both, 4: disk(shape, 20, 12, 6)}
+    out = interpolated_sdfs(keys, [2])[2]
+    plain = with_area(
+        0.5 * sdf_from_mask(keys[0]) + 0.5 * sdf_from_mask(keys[4]),
+        implied_area([0, 4], [both.sum(), keys[4].sum()], 2),
+    )
+    assert np.array_equal(out < 0, plain < 0)
+    assert (out[:, :30] < 0).sum() > 0.8 * keys[4].sum()  # the part that goes on stays where it is
