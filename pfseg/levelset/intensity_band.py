@@ -20,7 +20,7 @@ Measured on the 20 real cases of ``benchmarks/interp.py`` (keys every 5th /
 for all cases gives 0.924 / 0.887 / 0.788 against 0.914 / 0.867 / 0.751 for
 the shape alone, the best gain per case 0.928 / 0.894 / 0.800.  It is 0 for
 most grey nuclei (their boundary in a T1 is too faint) and 2-8 for the
-ventricles and the whole brain.
+ventricles and the whole brain; the grid ends at 4 (see ``GAIN_GRID``).
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ from .sdf import sdf_from_mask
 BAND = 3.0  # pixels each side of an outline: where the intensities are sampled and the boundary may move
 BINS = 24
 RANGE_PERCENTILES = (1.0, 99.0)  # the histograms' range: the band's intensities without their extreme 1 %
-GAIN_GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)  # pixels per unit of log ratio; below 0.25 nothing moves
+# pixels per unit of log ratio; below 0.25 nothing moves, and 8 (tried) won on one or two keys' noise
+GAIN_GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0)
 GAIN_TOLERANCE = 0.005  # the lowest gain within this Dice of the best is taken: no image unless it earns it
 
 

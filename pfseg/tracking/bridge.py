@@ -77,6 +77,16 @@ LANDING_FLOOR = 0.05
 GAIN_DISTANCE_POWER = 2.0
 
 
+def gain_scale(d: float, measured_at: float) -> float:
+    """The evidence gain's factor ``d`` slices from the nearest key, for a gain measured ``measured_at`` from it.
+
+    At most 1: beyond the distance it was measured at, the gain is not extrapolated (on the 29 development
+    cases of benchmarks/interp.py the worst case's loss against the shape alone at every 20th slice went from
+    0.18 to 0.09 with this cap and the gain grid ending at 4, the means within 0.006).
+    """
+    return min(1.0, (d / measured_at) ** GAIN_DISTANCE_POWER)
+
+
 @dataclass(frozen=True)
 class Prediction:
     """A key outline predicted without itself: by the shape alone, and by the tracks that landed on it."""
@@ -94,7 +104,7 @@ class Evidence:
     """How far the image moves the implied shape's boundary (:mod:`pfseg.levelset.intensity_band`).
 
     The gain was measured on predictions ``distance`` slices from their nearest key; a frame ``d``
-    slices from its nearest key gets the gain times ``(d / distance) ** GAIN_DISTANCE_POWER``.
+    slices from its nearest key gets the gain times :func:`gain_scale`.
     """
 
     gain: float
@@ -106,8 +116,7 @@ class Evidence:
         """The signed distance (M, N) of ``sdf``'s outline moved by the evidence of ``frame``, ``d`` slices from a key."""
         if self.gain <= 0:
             return sdf
-        scale = (d / self.distance) ** GAIN_DISTANCE_POWER
-        return sdf_from_mask(refined(sdf, self.ratio(frame), self.gain * scale))
+        return sdf_from_mask(refined(sdf, self.ratio(frame), self.gain * gain_scale(d, self.distance)))
 
 
 @dataclass
@@ -254,8 +263,7 @@ def measure_evidence(frames, keys: dict, predictions: list) -> Evidence:
     for p in predictions:
         if p.sources not in ratios:
             ratios[p.sources] = intensity_ratio(frames, {k: keys[k] for k in p.sources})
-        scale = (p.distance / distance) ** GAIN_DISTANCE_POWER
-        trials.append(GainTrial(p.shape, ratios[p.sources](frames[p.frame]), p.truth, scale))
+        trials.append(GainTrial(p.shape, ratios[p.sources](frames[p.frame]), p.truth, gain_scale(p.distance, distance)))
     gain, scores = best_gain(trials)
     return Evidence(gain, distance, intensity_ratio(frames, keys) if gain > 0 else None, scores)
 

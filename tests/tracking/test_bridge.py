@@ -174,7 +174,7 @@ def test_a_run_that_lost_the_object_has_no_say_in_the_blend():
 
 def test_the_evidence_pulls_less_on_a_frame_nearer_its_key():
     from pfseg.levelset.intensity_band import intensity_ratio, refined
-    from pfseg.tracking.bridge import GAIN_DISTANCE_POWER, Evidence
+    from pfseg.tracking.bridge import GAIN_DISTANCE_POWER, Evidence, gain_scale
 
     frames, truth = moving_disk_sequence(n_frames=1, shape=(40, 40), noise=0.05)
     ratio = intensity_ratio(frames, {0: truth[0]})
@@ -184,3 +184,4 @@ def test_the_evidence_pulls_less_on_a_frame_nearer_its_key():
     expected = refined(guess, ratio(frames[0]), 2.0 * (2.0 / 4.0) ** GAIN_DISTANCE_POWER)
     assert np.array_equal(near < 0, expected)
     assert np.array_equal(Evidence(0.0, 4.0, None, {}).shape(guess, frames[0], 2.0), guess)
+    assert gain_scale(8.0, 4.0) == 1.0 and gain_scale(2.0, 4.0) == 0.25  # never beyond what was measured
