@@ -28,9 +28,9 @@ from .cli_options import (
 )
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
-from .entry import caused_by, stopped
 from .errors import PfsegError
 from .io.writers import check_output_dir
+from .signals import Terminated, caused_by, on_sigterm_raise, restore, signalled, stopped
 from .smc import BACKWARD
 from .sysid.shapes import MODELS as SHAPE_MODELS
 from .tracking import TRACKERS
@@ -417,24 +417,11 @@ def one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
-class Terminated(BaseException):
-    """SIGTERM arrived: unwind like Ctrl-C (temporary outputs are removed on the way out)."""
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
-
-
 def main(argv=None):
     """Console entry point: map every failure to an exit status and one line on stderr."""
     argv = sys.argv[1:] if argv is None else list(argv)
     invocation = Invocation(argv)
-    import signal
-
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:  # not the main thread (an embedding program): leave its signals alone
-        previous = None
+    previous = on_sigterm_raise()
     try:
         # without standalone mode click returns a command's exit status (batch: 1 when a case failed)
         status = cli.main(args=argv, prog_name="pfseg", standalone_mode=False, obj=invocation)
@@ -465,7 +452,7 @@ def main(argv=None):
     except Terminated:
         stopped(interrupted=False)
     except Exception as exc:  # an internal failure: say so, keep the traceback for --debug
-        if caused_by(exc, (KeyboardInterrupt, Terminated)):  # a signal during a lazy import, wrapped
+        if signalled(exc):  # a signal during a lazy import, wrapped
             stopped(interrupted=caused_by(exc, KeyboardInterrupt))
         if invocation.debug:
             traceback.print_exc()
@@ -474,8 +461,7 @@ def main(argv=None):
         )
         sys.exit(1)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        restore(previous)
     sys.exit(0)
 
 

@@ -1199,10 +1199,11 @@ def test_a_signal_wrapped_by_an_import_still_ends_in_one_line(monkeypatch, capsy
 
     import pfseg.cli
     from pfseg import entry
+    from pfseg.signals import Terminated, caused_by
 
     def wrapped(argv):
         try:
-            raise entry._StartupTerminated() if kind == "terminated" else KeyboardInterrupt()
+            raise Terminated() if kind == "terminated" else KeyboardInterrupt()
         except BaseException as exc:
             raise RuntimeError("Error calling __set_name__ on 'Field' instance") from exc
 
@@ -1214,4 +1215,4 @@ def test_a_signal_wrapped_by_an_import_still_ends_in_one_line(monkeypatch, capsy
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert exc.value.code == status and capsys.readouterr().err == f"error: {kind}; no output was written\n"
-    assert not entry.caused_by(RuntimeError("other"), KeyboardInterrupt)
+    assert not caused_by(RuntimeError("other"), KeyboardInterrupt)
