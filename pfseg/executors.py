@@ -63,20 +63,20 @@ def core_share(jobs: int) -> int:
 
 def failed_row(case, reason: str, seconds: float) -> dict:
     """The summary row of a case that ended without a result of its own."""
-    from .batch import case_row
+    from .case import case_row
 
     return case_row(case, "failed", reason, round(seconds, 3))
 
 
 def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -> dict:
-    """:func:`pfseg.batch.run_case` of ``case``, stopped after ``timeout`` seconds (None: no limit).
+    """:func:`pfseg.case.run_case` of ``case``, stopped after ``timeout`` seconds (None: no limit).
 
     With a limit the case runs in a child process (a plain subprocess, so a
     daemonic Dask worker may start it too) that prints its row; at the limit,
     or when this process is interrupted, it is killed and its temporary
     output and its own TMPDIR (where a ``.nii.gz`` is unpacked) are removed.
     """
-    from .batch import run_case
+    from .case import run_case
 
     if timeout is None:
         return run_case(case, *args, threads=threads)
@@ -118,7 +118,7 @@ def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -
 
 def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row) -> None:
     """The cases in this machine's processes, ``jobs`` at once."""
-    from .batch import run_case
+    from .case import run_case
 
     threads = core_share(min(jobs, len(todo)))
     if jobs <= 1 or len(todo) <= 1:
@@ -281,7 +281,7 @@ def _exit_with_parent(parent: int) -> None:
 def _child_main() -> None:
     """``python -m pfseg.executors``: one case from the JSON on stdin; its row printed after a marker."""
     _exit_with_parent(int(os.environ.get(_PARENT_ENV, os.getppid())))
-    from .batch import Case, run_case
+    from .case import Case, run_case
 
     doc = json.loads(sys.stdin.read())
     case = Case(**{**doc["case"], "overrides": tuple(doc["case"]["overrides"])})
