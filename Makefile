@@ -29,7 +29,7 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check pfseg tests benchmarks
 	$(BIN)/ruff format --check pfseg tests benchmarks
 	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist worksteal --durations=10
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.accuracy --markdown benchmarks/accuracy.md

@@ -949,7 +949,8 @@ def test_killed_run_then_rerun_with_overwrite_is_complete(tmp_path, capsys):
     (stale / "masks").mkdir(parents=True)
     (stale / "report.json").write_text("{}")
     assert not (tmp_path / "out" / "report.json").exists()  # nothing that looks complete
-    code, _, err = run(["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"], capsys)
+    rerun = ["track", vol, "--init", "circle:16,15,10", "-o", tmp_path / "out", "--overwrite", "-q"]
+    code, _, err = run([*rerun, "--set", "tracker.n_particles=8"], capsys)  # what is checked is the folder
     assert code == 0, err
     check_outputs(tmp_path / "out", 120)
     assert not stale.exists() and not list(tmp_path.glob(".out.partial-*"))
