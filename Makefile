@@ -24,11 +24,13 @@ demo: $(VENV)/.installed
 	    --init sample_data/colin27_ventricles_init.png -c configs/mri.yaml -o out/demo --overwrite --quiet
 	@echo "demo outputs in out/demo/: report.html (open it first), overview.png, masks/, mask.nii.gz, contours.json, report.json"
 
-# lint, format and types first (seconds), then the suite
+# lint, format and types first (seconds), the numba kernels compiled once (not once per pytest worker),
+# then the suite on both cores
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check pfseg tests benchmarks
 	$(BIN)/ruff format --check pfseg tests benchmarks
 	$(BIN)/mypy
+	$(BIN)/pfseg compile
 	$(BIN)/python -m pytest -n 2 --dist worksteal --durations=10
 
 bench: $(VENV)/.installed-test
