@@ -143,6 +143,11 @@ def markdown(rows, methods) -> str:
                 cells = [f"**{vals[m]:.3f}**" if vals[m] == best else f"{vals[m]:.3f}" for m in methods]
                 lines.append(f"| {case} | {k} | " + " | ".join(cells) + " |")
     if "pfseg" in methods:
+        lines += [
+            "",
+            "The evidence gain and the image trust each run measured on its own outlines, and the suspect flags "
+            f"on the filled slices (a slice counts as poor below Dice {POOR_DICE}):",
+        ]
         for name in ("development", "held-out"):
             chosen = [r for r in rows if r["method"] == "pfseg" and case_set(r["case"]) == name]
             if chosen:
@@ -219,6 +224,7 @@ def main(argv=None):
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--markdown", type=Path)
     p.add_argument("--json", type=Path)
+    p.add_argument("--from-json", type=Path, help="write the tables of an earlier run's --json instead of running")
     args = p.parse_args(argv)
     cases = (
         args.real.split(",")
@@ -230,7 +236,12 @@ def main(argv=None):
     if unknown:
         p.error(f"unknown method {unknown[0]!r}; expected one of {', '.join([*PFSEG_METHODS, *ANCHORS])}")
     ks = [int(x) for x in args.k.split(",")]
-    rows = evaluate(cases, ks, methods, args.seed, args.overrides)
+    if args.from_json:
+        doc = json.loads(args.from_json.read_text(encoding="utf-8"))
+        rows, args.overrides = doc["rows"], doc["overrides"]
+        methods = list(dict.fromkeys(r["method"] for r in rows))
+    else:
+        rows = evaluate(cases, ks, methods, args.seed, args.overrides)
     header = f"`python -m benchmarks.interp --k {args.k}`, pfseg's defaults, seed {args.seed}" + (
         f", {' '.join('--set ' + o for o in args.overrides)}" if args.overrides else ""
     )

@@ -43,3 +43,27 @@ def test_the_pfmt_guide_example_runs_as_written(capsys):
     namespace: dict = {}
     exec(compile(blocks[0], "docs/pfmt.md", "exec"), namespace)
     assert namespace["paths"].shape == (20, 50, 3) and len(capsys.readouterr().out.split()) >= 3
+
+
+def test_the_generated_tables_of_the_benchmark_docs_are_their_commands_output():
+    """A block of docs/benchmarks.md that a benchmark writes holds that benchmark's file exactly: not edited by hand."""
+    from benchmarks.markdown import blocks
+
+    found = blocks((ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8"))
+    assert found, "docs/benchmarks.md has no generated block"
+    for name, text in found.items():
+        assert text == (ROOT / name).read_text(encoding="utf-8"), f"{name} and its block in docs/benchmarks.md differ"
+
+
+def test_a_benchmark_writes_its_block_of_the_docs(tmp_path, monkeypatch):
+    from benchmarks import markdown
+
+    monkeypatch.setattr(markdown, "ROOT", tmp_path)
+    start, end = markdown.markers("benchmarks/x.md")
+    docs = tmp_path / "benchmarks.md"
+    docs.write_text(f"# intro\n{start}\nold table\n{end}\nafter\n", encoding="utf-8")
+    (tmp_path / "benchmarks").mkdir()
+    monkeypatch.setattr(markdown, "DOCS", docs)
+    markdown.emit("| new | table |", tmp_path / "benchmarks" / "x.md")
+    assert docs.read_text(encoding="utf-8") == f"# intro\n{start}\n| new | table |\n{end}\nafter\n"
+    assert not markdown.include(tmp_path / "elsewhere.md", docs)  # no block of its own: the docs are left alone
