@@ -53,24 +53,31 @@ class IntensityRatio:
         return self.log_ratio[bins]
 
 
-def intensity_ratio(frames, keys: dict) -> IntensityRatio:
-    """The :class:`IntensityRatio` of the pixels within ``BAND`` of the outlines ``keys`` {frame: (M, N) bool}.
+def band_samples(frame: np.ndarray, mask: np.ndarray) -> tuple:
+    """(inside, outside): the intensities of ``frame`` (M, N) within ``BAND`` of the outline ``mask`` (M, N)."""
+    s = sdf_from_mask(mask)
+    near, image = np.abs(s) <= BAND, np.asarray(frame, float)
+    return image[near & (s < 0)], image[near & (s >= 0)]
+
+
+def ratio_of(samples: list) -> IntensityRatio:
+    """The :class:`IntensityRatio` of a list of :func:`band_samples`.
 
     Each histogram gets one count per bin added (a Laplace prior), so an intensity seen on one side only
     has a large but finite ratio.
     """
-    inside, outside = [], []
-    for t, mask in keys.items():
-        s = sdf_from_mask(mask)
-        near, image = np.abs(s) <= BAND, np.asarray(frames[t], float)
-        inside.append(image[near & (s < 0)])
-        outside.append(image[near & (s >= 0)])
-    a, b = np.concatenate(inside), np.concatenate(outside)
+    a = np.concatenate([inside for inside, _ in samples])
+    b = np.concatenate([outside for _, outside in samples])
     lo, hi = np.percentile(np.concatenate([a, b]), RANGE_PERCENTILES)
     edges = np.linspace(lo, hi if hi > lo else lo + 1.0, BINS + 1)
     h_in = np.histogram(np.clip(a, edges[0], edges[-1]), edges)[0] + 1.0
     h_out = np.histogram(np.clip(b, edges[0], edges[-1]), edges)[0] + 1.0
     return IntensityRatio(edges, np.log(h_in / h_in.sum()) - np.log(h_out / h_out.sum()))
+
+
+def intensity_ratio(frames, keys: dict) -> IntensityRatio:
+    """The :class:`IntensityRatio` of the pixels within ``BAND`` of the outlines ``keys`` {frame: (M, N) bool}."""
+    return ratio_of([band_samples(frames[t], mask) for t, mask in keys.items()])
 
 
 def refined(sdf: np.ndarray, log_ratio: np.ndarray, gain: float) -> np.ndarray:

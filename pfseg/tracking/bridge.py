@@ -58,7 +58,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..levelset import sdf_from_mask
-from ..levelset.intensity_band import GainTrial, IntensityRatio, best_gain, intensity_ratio, refined
+from ..levelset.intensity_band import GainTrial, IntensityRatio, band_samples, best_gain, ratio_of, refined
 from ..levelset.interpolation import interpolated_sdfs
 from ..metrics import dice
 from .base import FrameResult, TrackResult, run_schedule
@@ -258,14 +258,13 @@ def measure_evidence(frames, keys: dict, predictions: list) -> Evidence:
     if not predictions:
         return Evidence(0.0, 1.0, None, {})
     distance = float(np.median([p.distance for p in predictions]))
-    ratios: dict = {}
+    samples = {k: band_samples(frames[k], m) for k, m in keys.items()}  # once per key: n keys, not n^2 distances
     trials = []
     for p in predictions:
-        if p.sources not in ratios:
-            ratios[p.sources] = intensity_ratio(frames, {k: keys[k] for k in p.sources})
-        trials.append(GainTrial(p.shape, ratios[p.sources](frames[p.frame]), p.truth, gain_scale(p.distance, distance)))
+        ratio = ratio_of([samples[k] for k in p.sources])
+        trials.append(GainTrial(p.shape, ratio(frames[p.frame]), p.truth, gain_scale(p.distance, distance)))
     gain, scores = best_gain(trials)
-    return Evidence(gain, distance, intensity_ratio(frames, keys) if gain > 0 else None, scores)
+    return Evidence(gain, distance, ratio_of(list(samples.values())) if gain > 0 else None, scores)
 
 
 def moved_by(evidence: Evidence, frames, predictions: list) -> list:
