@@ -14,9 +14,10 @@ import click
 import yaml
 
 from . import __version__
-from . import cli_messages as messages
 from .cli_options import (
     Invocation,
+    RegistryChoice,
+    backward_names,
     batch_options,
     command_line,
     config_options,
@@ -25,15 +26,13 @@ from .cli_options import (
     pair,
     progress,
     run_options,
+    shape_model_names,
+    tracker_names,
 )
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
 from .errors import PfsegError
-from .io.writers import check_output_dir
 from .signals import Terminated, caused_by, on_sigterm_raise, restore, signalled, stopped
-from .smc import BACKWARD
-from .sysid.shapes import MODELS as SHAPE_MODELS
-from .tracking import TRACKERS
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -65,7 +64,7 @@ def cli():
 )
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
 @click.option(
-    "--method", type=click.Choice(list(TRACKERS)), default=None, help="Tracking method (overrides tracker.method)."
+    "--method", type=RegistryChoice(tracker_names), default=None, help="Tracking method (overrides tracker.method)."
 )
 @click.option(
     "--axis",
@@ -104,6 +103,8 @@ def track(
     from .pipeline import track as run_track
 
     config = load_config(config_path, overrides)
+    from .io.writers import check_output_dir
+
     check_output_dir(Path(out), overwrite, (config_path,))  # the library is not told of the config file
     # the options win over -c and --set, and are checked as config values are
     config = updated(config, "tracker", method=method)
@@ -121,6 +122,8 @@ def track(
         notice=None if quiet else notice,
         labels=labels,
     )
+    from . import cli_messages as messages
+
     messages.tracked(report, out, quiet)
 
 
@@ -136,7 +139,7 @@ def track(
 )
 @click.option(
     "--method",
-    type=click.Choice(list(BACKWARD)),
+    type=RegistryChoice(backward_names),
     default=None,
     help="Backward sampler (overrides smoother.method, default ffbsi).",
 )
@@ -185,6 +188,8 @@ def smooth(track_out, out, trajectories, method, moves, halfway_pull, seed, over
         overwrite=overwrite,
         command=command_line(),
     )
+    from . import cli_messages as messages
+
     messages.smoothed(report, out, quiet)
 
 
@@ -234,7 +239,7 @@ def smooth(track_out, out, trajectories, method, moves, halfway_pull, seed, over
 )
 @click.option(
     "--model",
-    type=click.Choice(SHAPE_MODELS),
+    type=RegistryChoice(shape_model_names),
     default="both",
     show_default=True,
     help="Landmark shape models of the contours: nonstationary shape activity (nssa), Active Shape Model (asm).",
@@ -271,6 +276,8 @@ def sysid(source, out, residual, points, signal, max_order, window, welch, model
         command=command_line(),
         model=model,
     )
+    from . import cli_messages as messages
+
     messages.identified(result, out, quiet)
 
 
@@ -301,6 +308,8 @@ def run_pipeline(input_path, out, init, seed, overwrite, labels, config_path, ov
     from .pipeline import run as run_all
 
     config = load_config(config_path, list(overrides))
+    from .io.writers import check_output_dir
+
     check_output_dir(Path(out), overwrite, (config_path,))  # the library is not told of the config file
     report = run_all(
         input_path,
@@ -314,6 +323,8 @@ def run_pipeline(input_path, out, init, seed, overwrite, labels, config_path, ov
         notice=None if quiet else notice,
         labels=labels,
     )
+    from . import cli_messages as messages
+
     messages.ran(report, out, quiet)
 
 

@@ -67,6 +67,46 @@ def run_options(fn):
     return fn
 
 
+class RegistryChoice(click.Choice):
+    """A choice among a registry's names, imported when a command first needs them, not when the CLI loads.
+
+    The registries live beside numba kernels; ``pfseg --help`` and a usage error should not wait for those
+    to import. ``names`` returns the names.
+    """
+
+    def __init__(self, names):
+        self._load, self._names = names, None
+        super().__init__([])
+
+    @property  # type: ignore[override]
+    def choices(self):
+        if self._names is None:
+            self._names = tuple(self._load())
+        return self._names
+
+    @choices.setter
+    def choices(self, value):  # click.Choice.__init__ assigns it: the names come from the registry instead
+        pass
+
+
+def tracker_names():
+    from .tracking import TRACKERS
+
+    return list(TRACKERS)
+
+
+def backward_names():
+    from .smc import BACKWARD
+
+    return list(BACKWARD)
+
+
+def shape_model_names():
+    from .sysid.shapes import MODELS
+
+    return list(MODELS)
+
+
 def labels_option(fn):
     """``--labels FILE``: names and colours of the objects of a labelled --init."""
     return click.option(

@@ -1217,3 +1217,15 @@ def test_a_signal_wrapped_by_an_import_still_ends_in_one_line(monkeypatch, capsy
         signal.signal(signal.SIGTERM, previous)
     assert exc.value.code == status and capsys.readouterr().err == f"error: {kind}; no output was written\n"
     assert not caused_by(RuntimeError("other"), KeyboardInterrupt)
+
+
+def test_the_command_line_loads_without_numba():
+    """`pfseg --help` and a usage error do not wait for the kernels: the registries load when a command runs."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import pfseg.cli; print(sorted(m for m in ('numba', 'SimpleITK', 'skimage') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
