@@ -1,8 +1,9 @@
 """The ``pfseg`` console script: signals are answered from the first instruction on.
 
-Importing the command line loads numba, SimpleITK and scikit-image, which
-takes a second or two; a Ctrl-C or SIGTERM in that time used to print a
-Python traceback (SIGINT) or kill the process with no message (SIGTERM).
+A command loads numba, SimpleITK and scikit-image when it starts (the
+command line itself imports none of them), which takes a second or two; a
+Ctrl-C or SIGTERM in that time used to print a Python traceback (SIGINT) or
+kill the process with no message (SIGTERM).
 Here both end start-up as they end a run (:mod:`pfseg.signals`): one
 ``error:`` line, exit 130 / 143.
 """

@@ -1,9 +1,8 @@
 """Ctrl-C and SIGTERM: one exception, one handler, one way to end (one ``error:`` line, exit 130 / 143).
 
 The console script (:mod:`pfseg.entry`) installs the handler before it
-imports the command line, which loads numba, SimpleITK and scikit-image for a
-second or two; the command line (:func:`pfseg.cli.main`) keeps it for the
-run. A SIGTERM then unwinds like Ctrl-C, so temporary outputs are removed on
+imports the command line; the command line (:func:`pfseg.cli.main`) keeps it
+while a command loads numba, SimpleITK and scikit-image and runs. A SIGTERM then unwinds like Ctrl-C, so temporary outputs are removed on
 the way out.
 """
 
