@@ -115,10 +115,6 @@ def evaluate(cases, ks, methods, seed=0, overrides=()) -> list:
     return rows
 
 
-def _mean(rows, k, method, field="mean"):
-    return float(np.mean([r[field] for r in rows if r["k"] == k and r["method"] == method]))
-
-
 def case_set(case: str) -> str:
     """ "held-out" for the cases no benchmark was developed on (:func:`held_out_case_names`), else "development"."""
     return "held-out" if case in held_out_case_names() else "development"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,13 +17,9 @@ def markers(name: str) -> tuple:
 
 def blocks(docs: str) -> dict:
     """{file name: the text between its markers} of every generated block in ``docs``."""
-    out = {}
-    for line in docs.splitlines():
-        if line.startswith("<!-- ") and line.endswith(": written by its benchmark command, not by hand -->"):
-            name = line[len("<!-- ") : -len(": written by its benchmark command, not by hand -->")]
-            start, end = markers(name)
-            out[name] = docs[docs.index(start) + len(start) + 1 : docs.index(end)]
-    return out
+    start, end = (re.escape(m).replace("NAME", "(?P<name>[^:]+)") for m in markers("NAME"))
+    found = re.finditer(f"^{start}\n(?P<text>.*?)^{end.replace('(?P<name>[^:]+)', '(?P=name)')}$", docs, re.M | re.S)
+    return {m["name"]: m["text"] for m in found}
 
 
 def include(markdown: Path, docs: Path | None = None) -> bool:

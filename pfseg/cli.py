@@ -17,7 +17,6 @@ from . import __version__
 from .cli_options import (
     Invocation,
     RegistryChoice,
-    backward_names,
     batch_options,
     command_line,
     config_options,
@@ -26,8 +25,6 @@ from .cli_options import (
     pair,
     progress,
     run_options,
-    shape_model_names,
-    tracker_names,
 )
 from .config import SECTIONS, config_to_dict, load_config, updated
 from .config_schema import describe_schema, schema_markdown
@@ -64,7 +61,10 @@ def cli():
 )
 @click.option("-o", "--out", "out", required=True, type=click.Path(), help="Output folder (must be new or empty).")
 @click.option(
-    "--method", type=RegistryChoice(tracker_names), default=None, help="Tracking method (overrides tracker.method)."
+    "--method",
+    type=RegistryChoice(".tracking", "TRACKERS"),
+    default=None,
+    help="Tracking method (overrides tracker.method).",
 )
 @click.option(
     "--axis",
@@ -139,7 +139,7 @@ def track(
 )
 @click.option(
     "--method",
-    type=RegistryChoice(backward_names),
+    type=RegistryChoice(".smc", "BACKWARD"),
     default=None,
     help="Backward sampler (overrides smoother.method, default ffbsi).",
 )
@@ -239,7 +239,7 @@ def smooth(track_out, out, trajectories, method, moves, halfway_pull, seed, over
 )
 @click.option(
     "--model",
-    type=RegistryChoice(shape_model_names),
+    type=RegistryChoice(".sysid.shapes", "MODELS"),
     default="both",
     show_default=True,
     help="Landmark shape models of the contours: nonstationary shape activity (nssa), Active Shape Model (asm).",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import importlib
 import shlex
 import sys
 
@@ -71,40 +72,23 @@ class RegistryChoice(click.Choice):
     """A choice among a registry's names, imported when a command first needs them, not when the CLI loads.
 
     The registries live beside numba kernels; ``pfseg --help`` and a usage error should not wait for those
-    to import. ``names`` returns the names.
+    to import. ``module`` (relative to pfseg) holds the registry ``name``: a mapping or a tuple of names.
     """
 
-    def __init__(self, names):
-        self._load, self._names = names, None
+    def __init__(self, module: str, name: str):
+        self._where, self._names = (module, name), None
         super().__init__([])
 
     @property  # type: ignore[override]
     def choices(self):
         if self._names is None:
-            self._names = tuple(self._load())
+            module, name = self._where
+            self._names = tuple(getattr(importlib.import_module(module, __package__), name))
         return self._names
 
     @choices.setter
     def choices(self, value):  # click.Choice.__init__ assigns it: the names come from the registry instead
         pass
-
-
-def tracker_names():
-    from .tracking import TRACKERS
-
-    return list(TRACKERS)
-
-
-def backward_names():
-    from .smc import BACKWARD
-
-    return list(BACKWARD)
-
-
-def shape_model_names():
-    from .sysid.shapes import MODELS
-
-    return list(MODELS)
 
 
 def labels_option(fn):
