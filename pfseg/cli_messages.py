@@ -1,7 +1,7 @@
 """What the commands print when they finish: a line of what was done, notes and warnings on stderr.
 
 One function per command, each reading the report the library returned
-(one object's or a labelled one's, :mod:`pfseg.objects_io`).
+(one shape for one object or several: :mod:`pfseg.reports`).
 """
 
 from __future__ import annotations
@@ -9,16 +9,21 @@ from __future__ import annotations
 import click
 
 from .reports import LOST_SHOWN
-from .stages import CHANGED_DICE
+from .results import CHANGED_DICE
 
 
 def _shown(frames) -> str:
     return ", ".join(str(t) for t in frames[:LOST_SHOWN]) + (", ..." if len(frames) > LOST_SHOWN else "")
 
 
+def _several(report) -> bool:
+    """Whether the report is of several objects (each in its own folder); a version-1 one-object report has none."""
+    return len(report.get("labels") or ()) > 1
+
+
 def _objects(report) -> str:
     labels = report.get("labels")
-    return f" of {len(labels)} objects ({', '.join(lab['name'] for lab in labels)})" if labels else ""
+    return f" of {len(labels)} objects ({', '.join(lab['name'] for lab in labels)})" if _several(report) else ""
 
 
 def tracked(report: dict, out, quiet: bool) -> None:
@@ -51,7 +56,7 @@ def tracked(report: dict, out, quiet: bool) -> None:
 
 def smoothed(report: dict, out, quiet: bool) -> None:
     if not quiet:
-        if report.get("labels"):
+        if _several(report):
             dice = ", ".join(f"{e['name']} {e['mean_dice_tracked_vs_smoothed']:.3f}" for e in report["labels"])
             changed = []
         else:
@@ -75,7 +80,7 @@ def smoothed(report: dict, out, quiet: bool) -> None:
 def identified(result: dict, out, quiet: bool) -> None:
     if quiet:
         return
-    if result.get("labels"):
+    if _several(result):
         found = ", ".join(f"{e['name']} K = {e['K']} (f_min = {e['f_min']:.4f})" for e in result["labels"])
         click.echo(f"{found}; outputs in {out}/ (sysid.json, labels/<object>/)")
         return
@@ -101,7 +106,7 @@ def ran(report: dict, out, quiet: bool) -> None:
     if quiet:
         return
     st = report["stages"]
-    if report.get("labels"):
+    if _several(report):
         parts = [f"tracked {st['track']['frames']} frames{_objects(report)} ({st['track']['method']})"]
         if "smooth" in st:
             parts.append("smoothed")

@@ -67,6 +67,10 @@ class Label:
         return {"value": self.value, "name": self.name, "colour": list(self.colour), "folder": self.folder}
 
 
+# a track output holds one object at its root ("."), several each in its Label.folder
+ROOT_FOLDER = "."
+
+
 def default_colour(index: int) -> tuple:
     """The colour of the ``index``-th object (0-based): ITK-SNAP's, then tab20's."""
     if index < len(ITKSNAP_COLOURS):
@@ -75,6 +79,10 @@ def default_colour(index: int) -> tuple:
 
     r, g, b, _ = matplotlib.colormaps["tab20"](index % 20)
     return (int(round(255 * r)), int(round(255 * g)), int(round(255 * b)))
+
+
+# the one object of a run whose --init outlines one region: its masks hold 0 and 255
+ONE_OBJECT = Label(255, "object", ITKSNAP_COLOURS[0])
 
 
 def label_set(values, names: dict | None = None) -> list[Label]:

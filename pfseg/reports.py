@@ -2,7 +2,16 @@
 
 A report is what a script reads after a run (``report.json``, ``sysid.json``);
 every one starts with :func:`report_header`.  They are built from the
-stages' results in memory (:mod:`pfseg.stages`).
+stages' results in memory (:mod:`pfseg.results`).
+
+One shape for one object or several (``schema_version`` 2): every report
+lists its objects in ``labels``, each with its value, name, colour, the
+folder of its own outputs and its summary.  The root of one object's
+output is that object's own report (``folder`` ``"."``); several objects'
+root report combines theirs (:func:`root_report`), each object's own report
+in its folder.  Numbers of one object stand at the top too (``K``,
+``mean_dice_tracked_vs_smoothed``); with several they are null there and
+given per object in ``labels``.
 """
 
 from __future__ import annotations
@@ -19,7 +28,8 @@ from . import __version__
 from .config import Config, config_to_dict
 from .io.common import AXES
 from .io.writers import REPORT_SCHEMA_VERSION
-from .stages import Smoothed, Tracked
+from .labels import ROOT_FOLDER
+from .results import Smoothed, Track, Tracked
 
 # a lost-frames warning lists at most this many frame indices
 LOST_SHOWN = 20
@@ -176,7 +186,7 @@ def smooth_report(
             "trajectories": smoothed.smoother.trajectories,
             "moves": smoothed.moves,
         },
-        "warnings": [w for w in [lost_frames_note(smoothed.masks, _ended(smoothed)), _unmoved_note(smoothed)] if w],
+        "warnings": [w for w in [lost_frames_note(smoothed.masks, _ended(smoothed))] if w],
         "frames": smoothed.frames,
         "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
     }
@@ -187,30 +197,100 @@ def _ended(smoothed: Smoothed) -> list:
     return [t for t in smoothed.kept if not smoothed.masks[t].any()]
 
 
-def _unmoved_note(smoothed: Smoothed) -> str | None:
-    if smoothed.smoother.moves > 0 and smoothed.moves is None:
-        return (
-            f"smoother.moves: {smoothed.smoother.moves} was not applied: several objects in one run are smoothed "
-            "by backward simulation alone (their trackers saw each other's outlines painted into the frames)"
-        )
-    return None
-
-
 def sysid_report(result: dict, described: dict, command: str) -> dict:
     """The sysid stage's report: what was read (``described``) and what :func:`pfseg.sysid.identify` found."""
     return {**report_header("sysid", command), "source": described, **result}
 
 
+def object_entry(label, rep: dict, folder: str) -> dict:
+    """An object's line in a report's ``labels``: its label, the folder of its outputs, its report's summary."""
+    conf = [f["confidence"] for f in rep.get("frames", []) if f.get("confidence") is not None]
+    entry = {
+        **label.as_dict(),
+        "folder": folder,
+        "key_frames": (rep.get("init") or {}).get("key_frames"),
+        "status": rep.get("status", "complete"),
+        "lost_frames": rep.get("lost_frames", []),
+        "suspect_frames": rep.get("suspect_frames", []),
+        "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
+        "warnings": rep.get("warnings", []),
+    }
+    if "mean_dice_tracked_vs_smoothed" in rep:
+        entry["mean_dice_tracked_vs_smoothed"] = rep["mean_dice_tracked_vs_smoothed"]
+    return entry
+
+
+def root_report(stage: str, labels, reports: list, head: dict, command: str) -> dict:
+    """The report at an output's root: one object's own report, or ``head`` and several objects' combined.
+
+    ``reports`` holds each object's own report (written in its folder when
+    there are several); ``head`` the run's input, init, config and seed.
+    """
+    if len(labels) == 1:
+        return {**reports[0], "labels": [object_entry(labels[0], reports[0], ROOT_FOLDER)]}
+    entries = [object_entry(lab, rep, lab.folder) for lab, rep in zip(labels, reports)]
+    report = {
+        **report_header(stage, command),
+        **head,
+        "status": "complete" if all(e["status"] == "complete" for e in entries) else "lost",
+        "labels": entries,
+        "suspect_frames": sorted({t for e in entries for t in e["suspect_frames"]}),
+        "warnings": [f"{e['name']}: {w}" for e in entries for w in e["warnings"]],
+        "frames": combined_frames(labels, reports),
+    }
+    if stage == "smooth":
+        report["mean_dice_tracked_vs_smoothed"] = _mean(entries, "mean_dice_tracked_vs_smoothed")
+    return report
+
+
+def combined_frames(labels, reports: list) -> list:
+    """Several objects' frames as one: the area of all and of each, the lowest confidence, suspect if any is."""
+    frames: dict = {}
+    for lab, rep in zip(labels, reports):
+        for f in rep.get("frames", []):
+            entry = frames.setdefault(f["index"], {"index": f["index"], "area_px": 0, "area_px_by_label": {}})
+            entry["area_px"] += f.get("area_px") or 0
+            entry["area_px_by_label"][lab.name] = f.get("area_px")
+            if f.get("confidence") is not None:
+                entry["confidence"] = min(entry.get("confidence", 1.0), f["confidence"])
+                entry["suspect"] = entry.get("suspect", False) or bool(f.get("suspect"))
+    return [frames[t] for t in sorted(frames)]
+
+
+def _mean(entries: list, key: str):
+    values = [e[key] for e in entries if e.get(key) is not None]
+    return round(float(np.mean(values)), 6) if values else None
+
+
 # pfseg run's report: a summary of each stage
 
 
-def smooth_summary(smoothed: Smoothed) -> dict:
+def track_summary(rt: dict, track: Track) -> dict:
+    """The track stage in a run's report (``rt`` the track's root report); K per object in ``labels``."""
+    ks = [t.config.tracker.K if t.method == "deform_pfmt" else None for t in track.objects]
+    conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
     return {
-        "method": smoothed.smoother.method,
-        "trajectories": smoothed.smoother.trajectories,
-        "moves": smoothed.moves,
-        "mean_dice_tracked_vs_smoothed": round(smoothed.mean_dice, 6),
-        "frames_changed": smoothed.changed,
+        "method": rt["method"],
+        "K": ks[0] if len(set(ks)) == 1 else None,
+        "frames": len(rt["frames"]),
+        "suspect_frames": rt["suspect_frames"],
+        "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
+        "warnings": rt["warnings"],
+        "labels": [{**e, "K": k} for e, k in zip(rt["labels"], ks)],
+        "outputs": "track/",
+    }
+
+
+def smooth_summary(rs: dict, smoothed: list[Smoothed]) -> dict:
+    """The smooth stage in a run's report (``rs`` the smooth's root report, ``smoothed`` each object's)."""
+    one = smoothed[0] if len(smoothed) == 1 else None
+    return {
+        "method": smoothed[0].smoother.method,
+        "trajectories": smoothed[0].smoother.trajectories,
+        "moves": None if one is None else one.moves,
+        "mean_dice_tracked_vs_smoothed": rs["mean_dice_tracked_vs_smoothed"],
+        "frames_changed": sorted({t for s in smoothed for t in s.changed}),
+        "labels": rs["labels"],
         "outputs": "smooth/",
     }
 
@@ -226,27 +306,26 @@ def shape_models_summary(ry: dict) -> dict | None:
     return out
 
 
-def sysid_summary(ry: dict, source: str) -> dict:
+def sysid_entry(label, ry: dict, folder: str) -> dict:
+    """An object's line in a sysid report's ``labels``: its label and folder, K, the spectrum's and AR's numbers."""
     return {
-        "source": source,
+        **label.as_dict(),
+        "folder": folder,
         "K": ry["K"],
         "f_min": ry["f_min"],
         "M": ry["M"],
         "changes": ry["changes"],
         "ar_coef": ry["spatial_model"]["ar_coef"],
         "shape_models": shape_models_summary(ry),
-        "outputs": "sysid/",
     }
 
 
-def track_summary(rt: dict, used: Config) -> dict:
-    conf = [f.get("confidence") for f in rt["frames"] if f.get("confidence") is not None]
+def sysid_summary(ry: dict, source: str) -> dict:
+    """The sysid stage in a run's report (``ry`` the root sysid.json): one object's numbers, and each's in labels."""
+    one = ry["labels"][0] if len(ry["labels"]) == 1 else {}
     return {
-        "method": rt["method"],
-        "K": used.tracker.K if used.tracker.method == "deform_pfmt" else None,
-        "frames": len(rt["frames"]),
-        "suspect_frames": rt["suspect_frames"],
-        "mean_confidence": round(float(np.mean(conf)), 4) if conf else None,
-        "warnings": rt["warnings"],
-        "outputs": "track/",
+        "source": source,
+        **{key: one.get(key) for key in ("K", "f_min", "M", "changes", "ar_coef", "shape_models")},
+        "labels": ry["labels"],
+        "outputs": "sysid/",
     }

@@ -1,101 +1,35 @@
 """pfseg's stages in memory: track -> smooth -> sysid, each a function of the one before's result.
 
-Files are outputs, not the way stages talk: :mod:`pfseg.pipeline` reads the
-input once, calls these and writes what each returns.  ``pfseg smooth`` and
-``pfseg sysid`` on an output folder go through the same functions, with a
-loader in front that rebuilds their inputs from the files.
+A run tracks a list of objects (one for a single region): every stage takes
+and returns all of them, and one object is the case of one label.  Files are
+outputs, not the way stages talk: :mod:`pfseg.pipeline` reads the input once,
+calls these and writes what each returns.  ``pfseg smooth`` and ``pfseg
+sysid`` on an output folder go through the same functions, with a reader in
+front that rebuilds their inputs from the files (:mod:`pfseg.inputs`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, field, replace
-from functools import cached_property
-from pathlib import Path
+from dataclasses import replace
 
 import numpy as np
 
-from .config import Config, SmootherConfig, config_from_dict, updated
+from .config import Config, SmootherConfig
 from .errors import PfsegError
 from .init import initial_objects
 from .io.common import Sequence
-from .io.readers import SLICED_KINDS
+from .labels import ONE_OBJECT, label_set
 from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice
+from .objects import PaintedFrames, disjoint, probability_of, saw_others, stepped_jointly
+from .results import Smoothed, Track, Tracked
 from .smc import ParticleHistory
-from .tracking import TRACKERS, FrameResult, assess, planned_steps, track_frames, warm_up
+from .tracking import TRACKERS, assess, planned_steps, track_frames, warm_up
 from .tracking.base import warm_frames, warm_run
-
-# a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
-CHANGED_DICE = 0.95
-
-
-@dataclass
-class Tracked:
-    """What the track stage made of a sequence.
-
-    ``keys`` maps each key frame to its given outline; ``frames`` holds the
-    per-frame results (masks, probabilities, report numbers); ``history``
-    the particles for the smoother (None for the single tracker).
-    """
-
-    sequence: Sequence
-    config: Config
-    seed: int
-    init: dict  # the --init spec, the point and the key frames, as the report shows them
-    keys: dict
-    frames: list[FrameResult]
-    history: ParticleHistory | None
-    method: str
-    timings: dict = field(default_factory=dict)
-
-    @cached_property
-    def masks(self) -> np.ndarray:
-        """(T, M, N) bool: stacked once (the writers, the report, smooth and sysid all read it)."""
-        return np.stack([f.mask for f in self.frames])
-
-    @property
-    def bridged(self) -> list[int]:
-        """The frames filled between two key frames, and those beyond the outlines where the object ended.
-
-        The smoother keeps their masks (its one-way runs would undo a bridge, and have no particles beyond).
-        """
-        return [f.index for f in self.frames if "bridge" in f.extra or "ended" in f.extra]
-
-    @property
-    def ended(self) -> list[int]:
-        """The frames beyond the outlines where the object has ended (empty on purpose, not lost)."""
-        return [f.index for f in self.frames if "ended" in f.extra]
-
-    @property
-    def probability(self):
-        """Each frame's probability map, made when read (a list of them all would be a frame-sized array each)."""
-        return (f.probability for f in self.frames) if self.config.output.probability else None
-
-
-@dataclass
-class Smoothed:
-    """What the smooth stage made of a track: masks (T, M, N), probabilities and per-frame numbers."""
-
-    masks: np.ndarray
-    probability: np.ndarray
-    frames: list[dict]
-    smoother: SmootherConfig
-    timings: dict = field(default_factory=dict)
-    moves: dict | None = None  # sweeps, proposals and acceptance of the moves; None when there were none
-    kept: list = field(default_factory=list)  # frames whose tracked masks were kept (bridges, ended frames)
-
-    @property
-    def mean_dice(self) -> float:
-        """Mean Dice between the tracked and the smoothed masks."""
-        return float(np.mean([f["dice_tracked_vs_smoothed"] for f in self.frames]))
-
-    @property
-    def changed(self) -> list[int]:
-        """Frames the smoother changed: Dice with the tracked mask below ``CHANGED_DICE``."""
-        return [f["index"] for f in self.frames if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
+from .tracking.joint import run_joint
 
 
 def _no_progress(total):
@@ -111,8 +45,9 @@ def track_sequence(
     progress_factory=None,
     notice=None,
     names: dict | None = None,
-):
-    """Track the region from the outline(s) ``init`` gives through every frame of ``sequence``.
+    k_of: dict | None = None,
+) -> Track:
+    """Track every object the outline(s) ``init`` gives through every frame of ``sequence``.
 
     Parameters
     ----------
@@ -122,7 +57,8 @@ def track_sequence(
     config : Config
         With a number for ``tracker.K`` (``auto`` is resolved by :func:`pfseg.pipeline.run`).
     seed : int
-        Seed of the one ``numpy.random.Generator`` every random draw comes from.
+        Seed of the one ``numpy.random.Generator`` every random draw comes from (one per object,
+        each seeded with it).
     point : str, optional
         ``X,Y`` pixel whose region ``init: auto`` keeps.
     progress_factory : callable(total) -> context manager with ``update(n)``, optional
@@ -130,12 +66,13 @@ def track_sequence(
         Told, once, when the kernels are being compiled (a first run).
     names : dict, optional
         ``{label value: (name, colour or None)}`` of the objects of a labelled ``init`` (``--labels``).
+    k_of : dict, optional
+        ``{label value: K}``: an object's own ``tracker.K`` (``tracker.K: auto`` measures one per object).
 
     Returns
     -------
-    Tracked, or LabelledTrack
-        A :class:`~pfseg.objects.LabelledTrack` when ``init`` holds several
-        objects (label values), a Tracked of each inside it.
+    Track
+        A :class:`~pfseg.results.Tracked` per object (label value), masks disjoint.
     """
     if config.tracker.K == "auto":
         raise PfsegError(
@@ -146,40 +83,59 @@ def track_sequence(
     ic = config.init
     objects = initial_objects(init, sequence, point, ic.auto_iterations, ic.min_area, labels=ic.labels)
     timings["init"] = time.perf_counter() - t0
+    labels = [ONE_OBJECT] if len(objects) == 1 else label_set(objects, names)
+    keys = list(objects.values()) if len(objects) == 1 else [objects[lab.value] for lab in labels]
+    configs = [_own_k(config, (k_of or {}).get(lab.value)) for lab in labels]
 
     use_one_arena()  # before the tracker's worker threads start (pfseg.memory)
     tracker_cls = TRACKERS[config.tracker.method]
     # numba compiles on a first run (later runs load its cache): timed apart from tracking
     timings["compile"] = warm_up(tracker_cls, config, notice)
-    described = {"spec": init, "point": point}
-    if len(objects) > 1:
-        from .objects import track_objects
-
-        return track_objects(sequence, objects, config, seed, described, timings, progress_factory, names)
-    (keys,) = objects.values()
-    tracker = tracker_cls(config, np.random.default_rng(seed))
+    trackers = [tracker_cls(c, np.random.default_rng(seed)) for c in configs]
     t1 = time.perf_counter()
     try:
-        bridged = config.tracker.bridging == "both_ends"
-        with (progress_factory or _no_progress)(planned_steps(len(sequence), keys, bridged)) as bar:
-            result = track_frames(tracker, sequence.frames, keys, frame_progress(bar), bridged)
+        results = _track_objects(trackers, sequence.frames, keys, config, progress_factory or _no_progress)
     finally:
-        tracker.close()
+        for tr in trackers:
+            tr.close()
     timings["track"] = time.perf_counter() - t1
-    if tracker.timer.seconds:
-        timings["track_phases"] = {k: round(v, 4) for k, v in tracker.timer.seconds.items()}
-    assess(result.frames, tracker.n)
-    return Tracked(
-        sequence=sequence,
-        config=config,
-        seed=seed,
-        init={**described, "key_frames": sorted(int(k) for k in keys)},
-        keys=keys,
-        frames=result.frames,
-        history=tracker.history,
-        method=tracker.name,
-        timings=timings,
-    )
+    tracks = []
+    described = {"spec": init, "point": point}
+    for lab, tr, res, k, c in zip(labels, trackers, results, keys, configs):
+        assess(res.frames, tr.n)
+        phases = {"track_phases": {p: round(v, 4) for p, v in tr.timer.seconds.items()}} if tr.timer.seconds else {}
+        value = {"label": lab.value} if len(labels) > 1 else {}  # which object of a labelled --init
+        own: dict = {**described, **value, "key_frames": sorted(int(t) for t in k)}
+        tracks.append(Tracked(sequence, c, seed, own, k, res.frames, tr.history, tr.name, phases, lab))
+    return Track(tracks, timings)
+
+
+def _own_k(config: Config, k) -> Config:
+    return config if k is None else replace(config, tracker=replace(config.tracker, K=int(k)))
+
+
+def _track_objects(trackers, frames, keys: list, config: Config, factory) -> list:
+    """Every object's TrackResult: stepped side by side (:func:`stepped_jointly`), or each alone, then disjoint.
+
+    An object bridged between outlines is held to the shape its keys imply, so
+    objects are then tracked one by one: a pixel two of them claim goes to the
+    more probable (:func:`~pfseg.objects.disjoint`), a key frame's outline first.
+    """
+    if stepped_jointly(config, keys):
+        with factory(len(frames) * len(trackers)) as bar:
+            return run_joint(
+                trackers, frames, keys, config.init.coupling, config.energy.stats_band, frame_progress(bar)
+            )
+    bridged = config.tracker.bridging == "both_ends"
+    with factory(sum(planned_steps(len(frames), k, bridged) for k in keys)) as bar:
+        results = [track_frames(tr, frames, k, frame_progress(bar), bridged) for tr, k in zip(trackers, keys)]
+    if len(results) > 1:
+        probabilities = [np.stack([probability_of(f) for f in r.frames]) for r in results]
+        masks = disjoint([r.masks for r in results], probabilities, keys)
+        for r, m in zip(results, masks):
+            for f in r.frames:
+                f.mask = m[f.index]
+    return results
 
 
 def frame_progress(bar):
@@ -268,6 +224,49 @@ def smooth_tracked(
     return Smoothed(result.masks, result.probability, frames, smoother, timings, summary, sorted(int(t) for t in kept))
 
 
+def smooth_objects(objects, smoother: SmootherConfig, frames=None, config: Config | None = None) -> list[Smoothed]:
+    """Smooth each object's track (:func:`smooth_tracked`), then keep the smoothed masks disjoint.
+
+    Parameters
+    ----------
+    objects : list
+        One per object, each with ``history``, ``masks`` (T, M, N), ``key_frames`` and ``bridged``
+        (the frames whose tracked masks stay): a :class:`~pfseg.results.Tracked` or a
+        :class:`~pfseg.inputs.TrackOutput`.
+    smoother : SmootherConfig
+    frames, config : optional
+        The frames the track was made from and its config: ``smoother.moves`` > 0 re-evaluate the
+        image on them (each object on the frames as its tracker saw them: the others painted in
+        under ``coupling: outside``, :class:`~pfseg.objects.PaintedFrames`).
+
+    A pixel two smoothed objects claim goes to the one whose smoothed probability
+    is higher (a tie to the object listed first); each object's per-frame
+    numbers are then measured again.
+    """
+    masks = [np.asarray(x.masks, bool) for x in objects]
+    keys = [x.key_frames for x in objects]
+    seen = [frames] * len(objects)
+    if frames is not None and config is not None and saw_others(config, keys):
+        union = np.zeros(masks[0].shape, bool)
+        for m in masks:
+            union |= m
+        seen = [PaintedFrames(frames, m, union, config.energy.stats_band) for m in masks]
+    smoothed = [
+        smooth_tracked(x.history, m, k, smoother, f, config, kept=x.bridged)
+        for x, m, k, f in zip(objects, masks, keys, seen)
+    ]
+    if len(smoothed) == 1:
+        return smoothed
+    apart = disjoint([s.masks for s in smoothed], [s.probability for s in smoothed], keys)
+    for s, m, tracked in zip(smoothed, apart, masks):
+        s.masks = m
+        for f in s.frames:
+            t = f["index"]
+            f["area_px"] = int(m[t].sum())
+            f["dice_tracked_vs_smoothed"] = round(float(dice(tracked[t], m[t])), 6)
+    return smoothed
+
+
 def smoothing_moves(
     config: Config, sweeps: int, frames, key_masks: dict, tracked_masks, history: ParticleHistory, halfway_pull=None
 ):
@@ -313,48 +312,3 @@ def compile_kernels(config: Config) -> dict:
     smooth_tracked(history, result.masks, {0}, smoother, warm_frames()[0], config)
     seconds["smoother"] = time.perf_counter() - t0  # with the tiny track it smooths
     return seconds
-
-
-@dataclass
-class TrackOutput:
-    """What ``pfseg smooth`` needs of a track output folder, read back from its files."""
-
-    report: dict
-    history: ParticleHistory
-    config: Config
-    sequence: Sequence
-    masks: np.ndarray
-    key_frames: list
-
-    @property
-    def bridged(self) -> list[int]:
-        """The frames the track filled between two key frames or ended beyond them (:attr:`Tracked.bridged`)."""
-        return [int(f["index"]) for f in self.report.get("frames", []) if f.get("bridge") or f.get("ended")]
-
-
-def load_track_output(track_out: Path) -> TrackOutput:
-    """The report, particles, config, input frames and masks of a ``pfseg track`` output, or a PfsegError."""
-    from .io.outputs import read_track_report, tracked_masks
-    from .pipeline import read_input
-
-    report, history = read_track_report(track_out)
-    config = config_from_dict(report.get("config"))
-    recorded = report.get("input") or {}
-    source = recorded.get("absolute_path") or recorded.get("path")
-    if not source or not Path(source).exists():
-        raise PfsegError(
-            f"the input frames of {str(track_out)!r} are gone: {source!r} does not exist; "
-            "put them back where they were tracked from"
-        )
-    if recorded.get("kind") not in SLICED_KINDS:  # a track of 2-D frames from before --axis was refused for them
-        config = updated(config, "input", axis="z")
-    sequence = read_input(source, config)
-    shape = list(sequence.frames.shape[1:])
-    if shape != list(recorded.get("frame_shape", shape)) or len(sequence) != recorded.get("n_frames", len(sequence)):
-        raise PfsegError(
-            f"the input {source!r} changed since it was tracked ({len(sequence)} frames of {shape}, "
-            f"tracked {recorded.get('n_frames')} of {recorded.get('frame_shape')}); track it again"
-        )
-    masks = tracked_masks(track_out, len(sequence), sequence.frames.shape[1:])
-    keys = [int(k) for k in (report.get("init") or {}).get("key_frames", [])]
-    return TrackOutput(report, history, config, sequence, masks, keys)

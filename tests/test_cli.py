@@ -38,7 +38,8 @@ def check_outputs(out: Path, n_frames):
     assert set(np.unique(skio.imread(out / "masks" / names[0]))) <= {0, 255}
     report = json.loads((out / "report.json").read_text())
     contours = json.loads((out / "contours.json").read_text())
-    assert report["schema_version"] == 1 and len(report["frames"]) == n_frames
+    assert report["schema_version"] == 2 and len(report["frames"]) == n_frames
+    assert [e["folder"] for e in report["labels"]] == ["."]  # one object: its outputs at the root
     assert [f["area_px"] for f in report["frames"]] == [int(m.sum()) for m in masks]
     assert len(contours["frames"]) == n_frames and contours["frames"][0]["polygons"]
     assert (out / "overview.png").stat().st_size > 1000
@@ -392,12 +393,12 @@ def test_bad_input_exits_2_with_one_error_line(tmp_path, capsys, case):
 def test_interrupt_leaves_no_output(tmp_path, capsys, monkeypatch, disk_seq):
     frames, _ = disk_seq
     write_png_folder(tmp_path / "in", frames)
-    import pfseg.pipeline
+    import pfseg.stage_outputs
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pfseg.pipeline, "write_overview", interrupted)
+    monkeypatch.setattr(pfseg.stage_outputs, "write_overview", interrupted)
     code, _, err = run(["track", tmp_path / "in", "--init", "circle:16,15,7", "-o", tmp_path / "out"], capsys)
     assert code == 130 and err.strip() == "error: interrupted; no output was written"
     assert not (tmp_path / "out").exists()

@@ -126,7 +126,7 @@ def test_union_keeps_one_object(labelled, capsys):
                         "--set", "init.labels=union", *FAST], capsys)  # fmt: skip
     assert code == 0, err
     report = json.loads((tmp / "u" / "report.json").read_text(encoding="utf-8"))
-    assert "labels" not in report and report["init"]["key_frames"] == [0, 4]
+    assert len(report["labels"]) == 1 and report["init"]["key_frames"] == [0, 4]
     assert set(np.unique(skio.imread(tmp / "u" / "masks" / "0000.png"))) <= {0, 255}
 
 

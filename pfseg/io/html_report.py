@@ -83,7 +83,7 @@ def write_html_report(path: Path, inputs: PageInputs, title: str) -> str | None:
 def page(inputs: PageInputs, title: str) -> str:
     """The whole page as a string."""
     report = inputs.report
-    labelled = bool(report.get("labels"))
+    labelled = len(report.get("labels") or ()) > 1  # several objects, each with its own page
     own = report if report.get("stage") == "track" and not labelled else None
     track = inputs.tracked if inputs.tracked is not None else own
     sections = [_run_table(report, track), _status(report, track)]

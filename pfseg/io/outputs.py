@@ -13,12 +13,70 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PfsegError
-from ..labels import MAX_LABELS
+from ..labels import MAX_LABELS, ONE_OBJECT, ROOT_FOLDER, Label
 from ..smc import ParticleHistory
 from .readers import IMAGE_EXTS, file_ext, read_image_folder
+from .writers import REPORT_SCHEMA_VERSION
 
 # sysid needs this many frames at least
 MIN_SYSID_FRAMES = 3
+
+
+def read_report(folder: Path, wanted: str = "track") -> dict:
+    """The root ``report.json`` of a track or smooth output, as this pfseg writes it (version 1 upgraded).
+
+    ``wanted`` names what the command takes (``"track"``, or ``"output"`` for a track or a smooth
+    output) for the error that says what to give instead.
+    """
+    path = Path(folder) / "report.json"
+    if not Path(folder).is_dir() or not path.is_file():
+        raise PfsegError(
+            f"{str(folder)!r} is not a pfseg {wanted} output (no report.json); give the folder `pfseg track -o` wrote"
+        )
+    try:
+        report = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise PfsegError(f"{str(path)!r} is not valid JSON ({exc}); give the folder `pfseg track -o` wrote") from None
+    if not isinstance(report, dict):
+        raise PfsegError(f"{str(path)!r} is not a pfseg report; give the folder `pfseg track -o` wrote")
+    version = report.get("schema_version", 1)
+    if not isinstance(version, int) or version > REPORT_SCHEMA_VERSION:
+        raise PfsegError(
+            f"{str(path)!r} has report schema_version {version!r}, newer than this pfseg reads "
+            f"({REPORT_SCHEMA_VERSION}); upgrade pfseg"
+        )
+    return upgraded(report) if version < 2 else report
+
+
+def upgraded(report: dict) -> dict:
+    """A version-1 report in version 2's shape: its objects in ``labels``, a labelled one's frames' areas summed."""
+    report = dict(report)
+    if not report.get("labels"):
+        report["labels"] = [{**ONE_OBJECT.as_dict(), "folder": ROOT_FOLDER}]
+        return report
+    frames = []
+    for f in report.get("frames", []):
+        by_label = f.get("area_px")
+        if isinstance(by_label, dict):
+            f = {**f, "area_px": sum(a or 0 for a in by_label.values()), "area_px_by_label": by_label}
+        frames.append(f)
+    report["frames"] = frames
+    return report
+
+
+def object_folders(folder: Path, report: dict) -> list[tuple[Label, Path]]:
+    """Each object of an output and the folder holding its own outputs: the root for one, ``labels/*`` for several.
+
+    A PfsegError names an object folder that is missing.
+    """
+    out = []
+    for entry in report["labels"]:
+        label = Label(int(entry["value"]), str(entry["name"]), tuple(entry["colour"]))
+        where = Path(folder) / entry.get("folder", label.folder)
+        if not (where / "report.json").is_file():
+            raise PfsegError(f"{str(where)!r} is missing: the output is incomplete; track again")
+        out.append((label, where))
+    return out
 
 
 def read_track_report(track_out: Path):
