@@ -1,5 +1,7 @@
 """The robust benchmark's generators: each seed a different, reproducible sequence within the stated ranges."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -215,3 +217,22 @@ def test_interpolation_anchors_keep_the_keys_and_fill_between():
     ]  # fmt: skip
     table = markdown(rows, list(filled))
     assert "| 6 | 1 |" in table and "pfseg_shape" in table
+
+
+def test_same_outputs_sees_a_changed_number_or_pixel_and_nothing_else(tmp_path):
+    from skimage import io as skio
+
+    from benchmarks.same_outputs import compare
+
+    for name, area, timing in (("a", 10, 1.5), ("b", 10, 2.5)):
+        (tmp_path / name / "masks").mkdir(parents=True)
+        report = {"schema_version": 2, "timings": {"total": timing}, "frames": [{"area_px": area}]}
+        (tmp_path / name / "report.json").write_text(json.dumps(report))
+        skio.imsave(tmp_path / name / "masks" / "0000.png", np.zeros((4, 4), np.uint8), check_contrast=False)
+    assert compare(tmp_path / "a", tmp_path / "b") == []  # timings differ between any two runs
+    (tmp_path / "b" / "report.json").write_text(json.dumps({"frames": [{"area_px": 11}]}))
+    skio.imsave(tmp_path / "b" / "masks" / "0000.png", np.full((4, 4), 255, np.uint8), check_contrast=False)
+    assert compare(tmp_path / "a", tmp_path / "b") == [
+        "masks/0000.png: differs",
+        "report.json.frames[0].area_px: 10 -> 11",
+    ]

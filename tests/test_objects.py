@@ -1,6 +1,7 @@
 """Several objects end to end: labelled --init, the labelled outputs, and smooth, sysid, run and batch on them."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -28,15 +29,40 @@ def two_objects(n_frames=6, shape=(44, 60), seed=0):
     return np.clip(frames, 0, 1), labels
 
 
-@pytest.fixture
-def labelled(tmp_path):
+def write_labelled(folder):
     frames, truth = two_objects()
-    write_volume(tmp_path / "v.nii.gz", (frames * 1000).astype(np.int16), **GEOMETRY)
+    write_volume(folder / "v.nii.gz", (frames * 1000).astype(np.int16), **GEOMETRY)
     init = np.zeros_like(truth)
     init[0][truth[0] == 3] = 3
     init[4][truth[4] == 7] = 7  # each object drawn on its own slice
-    write_volume(tmp_path / "init.nii.gz", init, **GEOMETRY)
-    (tmp_path / "names.txt").write_text("3 liver\n7 spleen\n", encoding="utf-8")
+    write_volume(folder / "init.nii.gz", init, **GEOMETRY)
+    (folder / "names.txt").write_text("3 liver\n7 spleen\n", encoding="utf-8")
+    return folder, truth
+
+
+@pytest.fixture
+def labelled(tmp_path):
+    return write_labelled(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def labelled_tracked(tmp_path_factory):
+    """The two objects tracked once (no names: label_3, label_7) in ``t``; a test copies what it changes."""
+    from pfseg.cli import main
+
+    folder, truth = write_labelled(tmp_path_factory.mktemp("labelled"))
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in ["track", folder / "v.nii.gz", "--init", folder / "init.nii.gz", "-o", folder / "t",
+                               "-q", *FAST]])  # fmt: skip
+    assert exc.value.code == 0
+    return folder, truth
+
+
+@pytest.fixture
+def labelled_track(labelled_tracked, tmp_path):
+    """A copy of the tracked output in this test's own folder: ``tmp_path / "t"``, the input beside it."""
+    folder, truth = labelled_tracked
+    shutil.copytree(folder / "t", tmp_path / "t")
     return tmp_path, truth
 
 
@@ -74,10 +100,8 @@ def test_track_writes_a_label_volume_viewers_open(labelled, capsys):
     assert 'href="./labels/3_liver/report.html"' in html and 'href="./labels/7_spleen/report.html"' in html
 
 
-def test_smooth_and_sysid_take_a_labelled_track(labelled, capsys):
-    tmp, truth = labelled
-    code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", tmp / "t", *FAST], capsys)
-    assert code == 0, err
+def test_smooth_and_sysid_take_a_labelled_track(labelled_track, capsys):
+    tmp, truth = labelled_track
     code, stdout, err = run(["smooth", tmp / "t", "-o", tmp / "s", "--trajectories", "8"], capsys)
     assert code == 0, err
     assert "2 objects (label_3, label_7)" in stdout
@@ -186,3 +210,87 @@ def test_objects_outlined_on_two_slices_each_are_bridged_and_kept_disjoint(tmp_p
         assert min(dice(arr[t] == v, truth[t] == v) for t in range(len(truth))) > 0.85
     report = json.loads((out / "labels" / "3_label_3" / "report.json").read_text(encoding="utf-8"))
     assert [f.get("bridge") for f in report["frames"]][1:6] == [[0, 6]] * 5
+
+
+def test_k_auto_measures_each_objects_own_k(labelled, capsys):
+    tmp, _ = labelled
+    out = tmp / "r"
+    code, _, err = run(["run", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", out, "--set", "tracker.K=auto",
+                        "--set", "pipeline.smooth=false", "--set", "pipeline.sysid_source=track", "--set", "pipeline.first_pass_K=4",
+                        *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    first = json.loads((out / "report.json").read_text(encoding="utf-8"))["stages"]["first_pass"]
+    assert [e["value"] for e in first["labels"]] == [3, 7] and first["K_used"] is None  # several: per object
+    for e in first["labels"]:
+        own = json.loads((out / "track" / e["folder"] / "report.json").read_text(encoding="utf-8"))
+        assert own["config"]["tracker"]["K"] == e["K_used"] >= 3  # each object tracked with its own K
+        assert (out / "first_pass" / "sysid" / e["folder"] / "sysid.json").is_file()
+
+
+def test_smoother_moves_apply_to_each_object(labelled_track, capsys):
+    tmp, _ = labelled_track
+    code, _, err = run(["smooth", tmp / "t", "-o", tmp / "s", "--trajectories", "8", "--moves", "1"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp / "s" / "report.json").read_text(encoding="utf-8"))
+    assert not report["warnings"]
+    for e in report["labels"]:
+        own = json.loads((tmp / "s" / e["folder"] / "report.json").read_text(encoding="utf-8"))
+        assert own["smoother"]["moves"]["sweeps"] == 1 and own["smoother"]["moves"]["proposals"] > 0
+    arr = sitk.GetArrayFromImage(sitk.ReadImage(str(tmp / "s" / "mask.nii.gz")))
+    assert set(np.unique(arr)) == {0, 3, 7}  # still one label per pixel
+
+
+def test_a_version_1_labelled_output_is_still_read(labelled_track, capsys):
+    tmp, _ = labelled_track
+    path = tmp / "t" / "report.json"
+    report = json.loads(path.read_text(encoding="utf-8"))
+    for f in report["frames"]:  # as version 1 wrote it: each object's area by name, no total
+        f["area_px"] = f.pop("area_px_by_label")
+    path.write_text(json.dumps({**report, "schema_version": 1}), encoding="utf-8")
+    code, stdout, err = run(["smooth", tmp / "t", "-o", tmp / "s", "--trajectories", "8"], capsys)
+    assert code == 0, err
+    assert "2 objects" in stdout
+    code, _, err = run(["sysid", tmp / "t", "-o", tmp / "y"], capsys)
+    assert code == 0, err
+    assert len(json.loads((tmp / "y" / "sysid.json").read_text(encoding="utf-8"))["labels"]) == 2
+
+
+def test_a_newer_report_is_refused_with_the_way_out(labelled_track, capsys):
+    tmp, _ = labelled_track
+    path = tmp / "t" / "report.json"
+    path.write_text(json.dumps({**json.loads(path.read_text(encoding="utf-8")), "schema_version": 99}))
+    code, _, err = run(["smooth", tmp / "t", "-o", tmp / "s"], capsys)
+    assert code == 2 and "schema_version 99" in err and "upgrade pfseg" in err
+
+
+def test_painted_frames_are_what_the_outside_coupling_shows():
+    from pfseg.objects import PaintedFrames
+    from pfseg.tracking.joint import outside_painted
+
+    rng = np.random.default_rng(0)
+    frames = rng.random((3, 20, 24))
+    own = np.zeros((3, 20, 24), bool)
+    own[:, 4:10, 4:10] = True
+    other = np.zeros_like(own)
+    other[:2, 4:10, 12:18] = True
+    seen = PaintedFrames(frames, own, own | other, band=3.0)
+    assert len(seen) == 3
+    for t in range(2):  # the other object's pixels filled with this one's outside intensity
+        assert np.array_equal(seen[t], outside_painted(frames[t], other[t], own[t], 3.0))
+        assert not np.array_equal(seen[t], frames[t])
+    assert np.array_equal(seen[2], frames[2])  # no other object there: the frame as read
+
+
+def test_a_version_1_one_object_output_is_still_read(labelled, capsys):
+    tmp, _ = labelled
+    code, _, err = run(["track", tmp / "v.nii.gz", "--init", tmp / "init.nii.gz", "-o", tmp / "t",
+                        "--set", "init.labels=union", *FAST], capsys)  # fmt: skip
+    assert code == 0, err
+    path = tmp / "t" / "report.json"
+    report = json.loads(path.read_text(encoding="utf-8"))
+    del report["labels"]  # version 1 listed no objects for one
+    path.write_text(json.dumps({**report, "schema_version": 1}), encoding="utf-8")
+    code, _, err = run(["smooth", tmp / "t", "-o", tmp / "s", "--trajectories", "8"], capsys)
+    assert code == 0, err
+    smoothed = json.loads((tmp / "s" / "report.json").read_text(encoding="utf-8"))
+    assert smoothed["schema_version"] == 2 and [e["folder"] for e in smoothed["labels"]] == ["."]
