@@ -79,7 +79,7 @@ class RegistryChoice(click.Choice):
         self._where, self._names = (module, name), None
         super().__init__([])
 
-    @property  # type: ignore[override]
+    @property
     def choices(self):
         if self._names is None:
             module, name = self._where

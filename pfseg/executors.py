@@ -27,6 +27,7 @@ import threading
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 from .errors import PfsegError
 
@@ -61,6 +62,11 @@ def core_share(jobs: int) -> int:
     return max(1, usable_cores() // max(1, jobs))
 
 
+# what every case of a batch is run with after the case itself (pfseg.case.run_case): the output root, the
+# config file, the --set overrides, the seed and whether to track a complete case again
+CaseArgs = tuple[str, Any, Any, int, bool]
+
+
 def failed_row(case, reason: str, seconds: float) -> dict:
     """The summary row of a case that ended without a result of its own."""
     from .case import case_row
@@ -68,7 +74,7 @@ def failed_row(case, reason: str, seconds: float) -> dict:
     return case_row(case, "failed", reason, round(seconds, 3))
 
 
-def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -> dict:
+def run_limited(case, args: CaseArgs, timeout: float | None, threads: int | None) -> dict:
     """:func:`pfseg.case.run_case` of ``case``, stopped after ``timeout`` seconds (None: no limit).
 
     With a limit the case runs in a child process (a plain subprocess, so a
@@ -116,7 +122,7 @@ def run_limited(case, args: tuple, timeout: float | None, threads: int | None) -
     return json.loads(rows[-1])
 
 
-def run_local(todo: list, args: tuple, jobs: int, timeout: float | None, on_row) -> None:
+def run_local(todo: list, args: CaseArgs, jobs: int, timeout: float | None, on_row) -> None:
     """The cases in this machine's processes, ``jobs`` at once."""
     from .case import run_case
 

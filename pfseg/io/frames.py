@@ -57,7 +57,7 @@ class Streamed:
         self.dtype = np.dtype(dtype)
         self._read = read
         self._slab = max(1, int(slab))
-        self._cached = (-1, None)
+        self._cached: tuple[int, np.ndarray] = (-1, np.empty((0,)))  # (first frame of the slab held, the slab)
 
     def frame(self, t: int) -> np.ndarray:
         start = (t // self._slab) * self._slab

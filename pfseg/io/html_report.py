@@ -319,7 +319,7 @@ def batch_page(root: Path, rows: list, title: str = "pfseg batch") -> str:
                  html.escape(str(r.get("mean_confidence") if r.get("mean_confidence") is not None else "")),
                  ("" if r.get("suspect_frames") is None else _frame_list(r["suspect_frames"])), html.escape(str(r.get("seconds") or "")), link]  # fmt: skip
         body.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    counts = {}
+    counts: dict = {}
     for r in rows:
         counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
     summary = ", ".join(f"{html.escape(str(k))}: {v}" for k, v in counts.items())

@@ -104,7 +104,7 @@ def region_stats(image, phi, flow: Flow):
     region's mean: the noise level.
     """
     if flow.stats == "fixed":
-        c_in, c_out = (float(v) for v in flow.fixed_means)
+        c_in, c_out = (float(v) for v in flow.fixed_means or ())  # fixed stats always carry their means
         return c_in, c_out, float(flow.fixed_spread)
     inside = phi < 0
     if flow.stats == "global":

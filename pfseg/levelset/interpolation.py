@@ -60,7 +60,7 @@ MORPH_SIGMA = 1.5  # pixels: the Gaussian regularising the demons' displacement 
 AREA_BOUNDS = (0.5, 2.0)
 
 
-def bracket(t: int, keys) -> tuple:
+def bracket(t: float, keys) -> tuple:
     """(lower key, upper key, weight of the upper key) of slice ``t`` with ``keys[0] < t < keys[-1]``, sorted keys."""
     i = int(np.searchsorted(keys, t, side="right")) - 1
     lo, hi = keys[i], keys[i + 1]

@@ -54,7 +54,7 @@ class Moves:
 
 def chains(history: ParticleHistory) -> list:
     """The runs of a track: lists of frame indices, each from a key frame along its source links."""
-    children = {}
+    children: dict[int, list[int]] = {}
     for f in history.frames.values():
         if f.source is not None:
             children.setdefault(f.source, []).append(f.index)
@@ -156,7 +156,7 @@ def smooth_history(
     T = max(history.frames) + 1 if n_frames is None else int(n_frames)
     masks = np.zeros((T, *shape), dtype=bool)
     probability = np.zeros((T, *shape), dtype=np.uint8)
-    report = [None] * T
+    report: list[dict | None] = [None] * T
     stats = MoveStats() if moves is not None and moves.sweeps > 0 else None
     for run in chains(history):
         key = run[0]

@@ -24,6 +24,7 @@ per-frame error.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -220,7 +221,7 @@ def shape_models(points, model="both", dim=PCA_DIM, max_order=1) -> dict:
         fits["asm"] = fit_asm(z, dim, max_order)
     if model in ("nssa", "both"):
         fits["nssa"] = fit_nssa(z, dim, max_order)
-    out = {
+    out: dict[str, Any] = {
         name: {
             "error": f.error,
             "per_frame": [float(e) for e in f.errors],

@@ -64,7 +64,7 @@ class FrameResult:
 
     @property
     def area(self) -> int:
-        return int(self._mask.values.sum())
+        return int(self._mask.values.sum())  # type: ignore[attr-defined]  # the Patch the mask property keeps
 
 
 def _patched(name):
@@ -81,8 +81,8 @@ def _patched(name):
 
 
 # set after the dataclass is made: its __init__ assigns through them, and its defaults are already bound
-FrameResult.mask = _patched("mask")  # type: ignore[assignment]
-FrameResult.probability = _patched("probability")  # type: ignore[assignment]
+FrameResult.mask = _patched("mask")
+FrameResult.probability = _patched("probability")
 
 
 @dataclass
@@ -156,7 +156,7 @@ def schedule(n_frames: int, keys) -> list:
         raise ValueError("need at least one key frame")
     if keys[0] < 0 or keys[-1] >= n_frames:
         raise ValueError(f"key frames must lie in [0, {n_frames}), got {keys}")
-    order = []
+    order: list[tuple[int, int | None]] = []
     bounds = keys[1:] + [n_frames]
     for key, stop in zip(keys, bounds):
         order.append((key, None))

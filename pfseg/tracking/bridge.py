@@ -114,7 +114,7 @@ class Evidence:
 
     def shape(self, sdf: np.ndarray, frame: np.ndarray, d: float) -> np.ndarray:
         """The signed distance (M, N) of ``sdf``'s outline moved by the evidence of ``frame``, ``d`` slices from a key."""
-        if self.gain <= 0:
+        if self.gain <= 0 or self.ratio is None:  # the ratio is measured whenever the gain is above 0
             return sdf
         return sdf_from_mask(refined(sdf, self.ratio(frame), self.gain * gain_scale(d, self.distance)))
 
@@ -339,6 +339,8 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         if progress is not None:
             progress(1)
     calibration = calibrated(frames, keys, ahead, behind)
+    evidence = calibration.evidence
+    assert evidence is not None  # calibrated() measures it for every run it calibrates
     if calibration.beyond:  # before the first key and after the last: tracked outwards, as without bridges
         if order[0] > 0:
             by_index.update(_run(tracker, frames, keys, order[0], 0, progress))
@@ -352,11 +354,9 @@ def track_frames(tracker, frames, keys: dict, progress=None, bridged: bool = Tru
         agree, quality = keys_agree(keys[lo], keys[hi]), (forward[lo, hi], backward[lo, hi])
         for t in range(lo + 1, hi):
             by_index[t] = ahead[lo, hi][t]
-            shape = calibration.evidence.shape(shapes[t], frames[t], min(t - lo, hi - t))
+            shape = evidence.shape(shapes[t], frames[t], min(t - lo, hi - t))
             _fill(by_index[t], behind[lo, hi][t], shape, (t - lo) / (hi - lo), calibration.trust, quality)
-            by_index[t].extra.update(
-                bridge=[int(lo), int(hi)], keys_agree=agree, intensity_gain=calibration.evidence.gain
-            )
+            by_index[t].extra.update(bridge=[int(lo), int(hi)], keys_agree=agree, intensity_gain=evidence.gain)
     for k in order:
         by_index[k].extra["calibration"] = calibration.to_dict()
     return TrackResult(frames=[by_index[t] for t in range(len(frames))])

@@ -12,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..levelset import sdf_from_mask
+from ..levelset import Flow, sdf_from_mask
 from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
 from ..levelset.illumination import Fields
 from ..smc import Weights
@@ -30,7 +30,7 @@ from .window import Window
 class KeyFlow:
     """What a key frame fixes of the image for its run."""
 
-    flow: object  # the level-set flow: region means fixed at the key frame when configured, evidence-weighted
+    flow: Flow  # the level-set flow: region means fixed at the key frame when configured, evidence-weighted
     weight: float  # the evidence weight of the image energy (energy.evidence)
     cnr: float  # the smoothed contrast-to-noise ratio it comes from
     presmooth: float  # Gaussian std (pixels) of the frames the particles see
@@ -68,7 +68,7 @@ class FilterState:
     v: np.ndarray  # (N, d) effective-basis velocities
     weights: Weights
     ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
-    flow: object  # the key frame's flow (fixed means when configured)
+    flow: Flow  # the key frame's flow (fixed means when configured)
     estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
     scale: float  # sigma_obs^2: the energy scale of the likelihood
     shape: ShapeMemory  # the key frame's shape, carried to each particle's pose

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..config import Config
-from ..levelset import edges_for, energy, region_stats, reinitialise, sdf_from_mask
+from ..levelset import Flow, edges_for, energy, region_stats, reinitialise, sdf_from_mask
 from .base import flow_from_config
 from .filter_state import MIN_SPECK_PX, SPECK_SHARE, key_flow
 from .particle_work import ModeTracking
@@ -43,7 +43,7 @@ class FrameTerms:
     """
 
     image: np.ndarray
-    flow: object
+    flow: Flow
     edges: tuple | None
     hold: np.ndarray | None  # (M, N) uint8, non-zero on an occluder's pixels; None where there is none
     shape: ShapeMemory | None = None
@@ -137,8 +137,8 @@ class ImageTerms:
             for k, m in key_masks.items()
             if np.any(m)
         }
-        self.rotations = {}  # (key, frame) -> the track's pose rotation there
-        self._last = None
+        self.rotations: dict[tuple[int, int], float] = {}  # (key, frame) -> the track's pose rotation there
+        self._last: tuple | None = None
 
     def rotations_along(self, run) -> None:
         """The track's pose rotations along a run (its key frame first), each from the one before."""

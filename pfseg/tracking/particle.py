@@ -319,7 +319,7 @@ class ParticleTracker(Tracker):
         # 1-3 as every PF-MT step (pfseg.smc.pfmt); 5, resampling or css's next mixture, after the estimate
         out = propagate(state.weights, propose, mode_track, increment)
         p, (stack, tracked), weights, modes = out.proposal, out.tracked, out.weights, None
-        if p.sources is not None:  # css: the minima found, each weighed by its mass
+        if p.sources is not None and state.mixture is not None:  # css: the minima found, each weighed by its mass
             with self.timer("weight"), self.timer("css"):
                 w, prior, costs = p.work, state.mixture.log_weights[p.sources], np.array([t.cost for t in tracked])
                 on_window = (w.frame, w.flow, w.edges, w.hold)

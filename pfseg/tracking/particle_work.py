@@ -9,12 +9,14 @@ particle's sampled level set to :func:`track_particle` with the frame's
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
-from ..levelset import energy, evolve, kernels, reinitialise
+from ..levelset import Flow, energy, evolve, kernels, reinitialise
 from .particle_fields import ParticleFields
 from .regions import centroid, drop_unsupported, particle_polygons, symmetric_difference
+from .shape import ShapeMemory
 from .window import Window
 
 
@@ -42,6 +44,15 @@ CONVERGED_SHARE = 0.002
 CONVERGED_MIN_PX = 2
 
 
+class MovedFrom(Protocol):
+    """What a particle's work reads of the filter state it is moved from (a FilterState, which imports this)."""
+
+    shape: ShapeMemory
+    rotations: np.ndarray
+    evidence: float
+    size: float
+
+
 @dataclass(frozen=True)
 class FrameWork:
     """What every particle of one step shares: the frame on the step's window and the priors' inputs.
@@ -54,10 +65,10 @@ class FrameWork:
     """
 
     frame: np.ndarray
-    flow: object
+    flow: Flow
     edges: tuple | None
     window: Window
-    state: object  # the FilterState the particles are moved from
+    state: MovedFrom  # the FilterState the particles are moved from
     speck_area: float
     last_estimate: np.ndarray | None = None
     hold: np.ndarray | None = None
