@@ -68,7 +68,7 @@ def cli():
 )
 @click.option(
     "--axis",
-    type=click.Choice(["x", "y", "z"]),
+    type=RegistryChoice(".io.common", "AXES"),
     default=None,
     help="Volume axis to slice along (default z, the first axis of SimpleITK's (z, y, x) array).",
 )
@@ -212,7 +212,7 @@ def smooth(track_out, out, trajectories, method, moves, halfway_pull, seed, over
 )
 @click.option(
     "--signal",
-    type=click.Choice(["normal", "complex"]),
+    type=RegistryChoice(".sysid.contours", "SIGNALS"),
     default="normal",
     show_default=True,
     help="Deformation as its normal component (tangential slippage is not deformation) or as x + iy.",

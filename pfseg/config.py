@@ -22,7 +22,27 @@ from .errors import PfsegError
 
 
 def _choice(default, choices, doc):
+    """A key that takes one of ``choices``: the config's own switches, which no registry holds."""
     return field(default=default, metadata={"choices": tuple(choices), "doc": doc})
+
+
+def _registry(default, where: str, doc):
+    """A key that takes a name of the registry ``where`` (``"module:NAME"``), read when a value is checked.
+
+    The registry is the one owner of the names (a scheme added there is a choice here); it is imported
+    only when a config is validated or documented, so a bare ``Config()`` and ``pfseg --help`` stay light.
+    """
+    return field(default=default, metadata={"registry": where, "doc": doc})
+
+
+def choices_of(meta) -> tuple:
+    """The names a key's metadata allows: its registry's (in the registry's order) or its own list."""
+    if "registry" in meta:
+        import importlib
+
+        module, name = meta["registry"].split(":")
+        return tuple(getattr(importlib.import_module(module), name))
+    return tuple(meta.get("choices", ()))
 
 
 def _num(default, lo=None, hi=None, doc="", lo_open=False):
@@ -31,9 +51,9 @@ def _num(default, lo=None, hi=None, doc="", lo_open=False):
 
 @dataclass(frozen=True)
 class InputConfig:
-    axis: str = _choice(
+    axis: str = _registry(
         "z",
-        ("x", "y", "z"),
+        "pfseg.io.common:AXES",
         "volume axis to slice along (image axes; z is the first axis of SimpleITK's (z, y, x) array)",
     )
     window: tuple | None = field(
@@ -45,8 +65,10 @@ class InputConfig:
     series: str | None = field(
         default=None, metadata={"doc": "DICOM SeriesInstanceUID to read when a folder holds several"}
     )
-    nan: str = _choice(
-        "refuse", ("refuse", "fill"), "NaN/Inf voxels: an error naming the frames, or filled with their frame's median"
+    nan: str = _registry(
+        "refuse",
+        "pfseg.io.readers:NAN_POLICIES",
+        "NaN/Inf voxels: an error naming the frames, or filled with their frame's median",
     )
     stream_above_mb: float = _num(
         128.0, 0.0, None, "frames over this many MB as float32 are read from the file a slab at a time "
@@ -61,15 +83,13 @@ class EnergyConfig:
         ("region", "edge", "mixed"),
         "observation energy: Chan-Vese region, geodesic edge, or their weighted sum",
     )
-    potential: str = _choice(
-        "truncated", ("squared", "lorentzian", "leclerc", "truncated"), "error potential rho of the region term"
-    )
+    potential: str = _registry("truncated", "pfseg.levelset:POTENTIALS", "error potential rho of the region term")
     potential_scale: float = _num(
         0.35, 0.0, 10.0, "sigma/tau of the robust potential as a fraction of the contrast |c_in - c_out|", lo_open=True
     )
-    region_stats: str = _choice(
+    region_stats: str = _registry(
         "fixed",
-        ("band", "window", "fixed", "global"),
+        "pfseg.levelset.energy:STATS_MODES",
         "where c_in/c_out come from: a band around the contour, a window around it, fixed from the key frame, or the whole frame",
     )
     stats_band: float = _num(
@@ -138,14 +158,16 @@ class LevelSetConfig:
     band_width: float = _num(4.0, 2.0, 50.0, "half width in pixels of the narrow band that is evolved")
     dt: float = _num(0.4, 0.0, 1.0, "time step (pixels per step at unit speed)", lo_open=True)
     reinit_every: int = _num(5, 1, 1000, "steps between reinitialisations of the signed distance")
-    scheme: str = _choice("narrow", ("narrow", "sparse"), "narrow: the whole band moves; sparse: the zero layer only")
+    scheme: str = _registry(
+        "narrow", "pfseg.levelset.evolve:SCHEMES", "narrow: the whole band moves; sparse: the zero layer only"
+    )
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    method: str = _choice(
+    method: str = _registry(
         "deform_pfmt",
-        ("deform_pfmt", "affine_pfmt", "condensation", "single"),
+        "pfseg.tracking:TRACKERS",
         "tracking method: particle filter with mode tracking on a deformation or affine basis, "
         "Condensation (affine, no mode tracking) or a single per-frame level set",
     )
@@ -160,7 +182,9 @@ class TrackerConfig:
             "and a second pass with the K it measured",
         },
     )
-    interpolation: str = _choice("spline", ("spline", "fourier"), "deform_pfmt: periodic interpolation of the basis")
+    interpolation: str = _registry(
+        "spline", "pfseg.tracking.bases:INTERPOLATIONS", "deform_pfmt: periodic interpolation of the basis"
+    )
     ar_coef: float = _num(0.7, -1.0, 1.0, "A of the Gauss-Markov velocity v_t = A v_(t-1) + n_t (A = ar_coef * I)")
     motion: str = _choice(
         "measured",
@@ -189,9 +213,7 @@ class TrackerConfig:
         0.6, 0.0, 100.0, "weight of the shape memory: the key shape at the particle's affine pose (0 = off)"
     )
     ess_threshold: float = _num(0.5, 0.0, 1.0, "resample when ESS < ess_threshold * n_particles")
-    resampling: str = _choice(
-        "systematic", ("systematic", "stratified", "residual", "multinomial"), "resampling scheme"
-    )
+    resampling: str = _registry("systematic", "pfseg.smc.resampling:RESAMPLING", "resampling scheme")
     estimate: str = _choice(
         "mean", ("mean", "map"), "estimate: weighted-mean SDF thresholded at 0, or the MAP particle"
     )
@@ -233,9 +255,9 @@ class InitConfig:
         "a mask or label volume with several non-zero values: each value is its own object (each), or every "
         "non-zero pixel is one object (union)",
     )
-    coupling: str = _choice(
+    coupling: str = _registry(
         "outside",
-        ("outside", "settle"),
+        "pfseg.tracking.joint:COUPLINGS",
         "several objects: each object's frames show what the others have held for 3 steps as its outside, and a "
         "pixel two claim is settled (outside), or only the settling (settle): to the longer holder (a key frame's "
         "outline for ever), then the more probable",
@@ -253,9 +275,9 @@ class OutputConfig:
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    method: str = _choice(
+    method: str = _registry(
         "ffbsi",
-        ("ffbsi", "rejection", "mcmc"),
+        "pfseg.smc.backward:BACKWARD",
         "backward simulation: exact (ffbsi), by rejection with an exact fallback, or by a few "
         "Metropolis-Hastings moves from the filter's ancestor",
     )
@@ -363,7 +385,7 @@ def coerce_field(section_cls, fld, value, path: str):
     elif base is str:
         if not isinstance(value, str):
             raise PfsegError(f"{path}: expected a string, got {value!r}")
-    choices = meta.get("choices")
+    choices = choices_of(meta)
     if choices and value not in choices:
         raise PfsegError(f"{path}: {value!r} is not allowed; choose one of {', '.join(choices)}")
     lo, hi = meta.get("range", (None, None))
@@ -490,3 +512,50 @@ def load_config(path: str | Path | None = None, overrides: tuple[str, ...] | lis
             current = data[section] = {}
         current[key] = value
     return config_from_dict(data)
+
+
+# the commands whose config check() knows
+COMMANDS = ("track", "smooth", "run")
+
+
+def rebuildable(config: Config) -> str | None:
+    """None when the filter's image terms can be rebuilt offline (the smoother's moves), else why they cannot."""
+    if config.energy.illumination != "none":
+        return "energy.illumination: field (the filter's fitted fields are not stored)"
+    return None
+
+
+def check(config: Config, command: str) -> None:
+    """Every rule between keys, for the command about to run; a PfsegError names what to change.
+
+    Each key's own type, choices and range are checked when the config is
+    read; these are the rules that join two keys, or a key and the command,
+    in one place: ``tracker.K: auto`` (pfseg run only, with deform_pfmt and
+    sysid), a run's smoothing (a particle method) and its sysid's masks, and
+    the smoother's moves (they re-evaluate the image, which some energies
+    cannot offline).
+    """
+    if command not in COMMANDS:
+        raise ValueError(f"command must be one of {COMMANDS}, got {command!r}")
+    tc, pc = config.tracker, config.pipeline
+    if tc.K == "auto" and command != "run":
+        raise PfsegError(
+            "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
+        )
+    if command == "run":
+        if pc.smooth and tc.method == "single":
+            raise PfsegError(
+                "pipeline.smooth: true needs a particle method, but tracker.method is single; "
+                "set pipeline.smooth: false or pick deform_pfmt, affine_pfmt or condensation"
+            )
+        if pc.sysid and pc.sysid_source == "smooth" and not pc.smooth:
+            raise PfsegError("pipeline.sysid_source: smooth needs pipeline.smooth: true (or set sysid_source: track)")
+    smoothing = command == "smooth" or (command == "run" and pc.smooth)
+    if smoothing and config.smoother.moves > 0 and rebuildable(config) is not None:
+        way_out = " (or pipeline.smooth: false)" if command == "run" else ""
+        raise PfsegError(
+            f"smoother.moves re-evaluates the image, which it cannot under {rebuildable(config)}; "
+            f"set smoother.moves: 0{way_out}"
+        )
+    if command == "run" and tc.K == "auto" and (tc.method != "deform_pfmt" or not pc.sysid):
+        raise PfsegError("tracker.K: auto needs tracker.method: deform_pfmt and pipeline.sysid: true")

@@ -7,7 +7,7 @@ from typing import get_type_hints
 
 import yaml
 
-from .config import SECTIONS, Config, _type_name, config_to_dict
+from .config import SECTIONS, Config, _type_name, choices_of, config_to_dict
 
 
 def describe_schema() -> str:
@@ -18,8 +18,8 @@ def describe_schema() -> str:
         for f in dataclasses.fields(cls):
             meta = f.metadata
             allowed = ""
-            if meta.get("choices"):
-                allowed = f" [{'|'.join(meta['choices'])}]"
+            if choices_of(meta):
+                allowed = f" [{'|'.join(choices_of(meta))}]"
             elif meta.get("range", (None, None)) != (None, None):
                 lo, hi = meta["range"]
                 allowed = f" [{lo}..{hi}]"
@@ -30,8 +30,8 @@ def describe_schema() -> str:
 def _allowed(cls, f) -> str:
     """What a key accepts, for the reference: its choices, its range, or its type."""
     meta = f.metadata
-    if meta.get("choices"):
-        return ", ".join(f"`{c}`" for c in meta["choices"])
+    if choices_of(meta):
+        return ", ".join(f"`{c}`" for c in choices_of(meta))
     words = ", ".join(f"`{k}`" for k in meta.get("keywords", ()))
     lo, hi = meta.get("range", (None, None))
     if lo is not None or hi is not None:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config, config_to_dict, updated
+from .config import Config, check, config_to_dict, updated
 from .errors import PfsegError
 from .init import spec_path
 from .inputs import LoadedTrack, TrackOutput, load_track, read_input, read_masks
@@ -27,7 +27,6 @@ from .reports import report_header, smooth_summary, sysid_report, sysid_summary,
 from .results import Track
 from .stage_outputs import Written, page_into, write_smooth, write_sysid, write_track
 from .stages import smooth_objects, track_sequence
-from .tracking.frame_terms import rebuildable
 
 # pfseg run: the K a second pass uses is what sysid measured, within these bounds
 AUTO_K_RANGE = (3, 256)
@@ -74,10 +73,7 @@ def track(
     out = Path(out)
     check_output_dir(out, overwrite, (input_path, spec_path(init), labels))  # fail before the slow part
     names = None if labels is None else read_label_names(labels)
-    if config.tracker.K == "auto":
-        raise PfsegError(
-            "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
-        )
+    check(config, "track")
     t0 = time.perf_counter()
     sequence = read_input(input_path, config)
     timings = {"read": time.perf_counter() - t0}
@@ -123,6 +119,7 @@ def smooth(
         loaded.config, "smoother", trajectories=trajectories, seed=seed, method=method, moves=moves,
         halfway_pull=halfway_pull,
     )  # fmt: skip
+    check(config, "smooth")
     timings = {"read": time.perf_counter() - t0}
     with atomic_output_dir(out, overwrite, keep) as tmp:
         return smooth_into(tmp, loaded, config, str(track_out.resolve()), command, timings, t0)[0].report
@@ -197,23 +194,9 @@ def sysid(
 
 
 def _check_run(config: Config, spec) -> None:
-    pc = config.pipeline
     if not spec:
         raise PfsegError("pfseg run needs the first contour: give --init SPEC or pipeline.init in the config")
-    if pc.smooth and config.tracker.method == "single":
-        raise PfsegError(
-            "pipeline.smooth: true needs a particle method, but tracker.method is single; "
-            "set pipeline.smooth: false or pick deform_pfmt, affine_pfmt or condensation"
-        )
-    if pc.sysid and pc.sysid_source == "smooth" and not pc.smooth:
-        raise PfsegError("pipeline.sysid_source: smooth needs pipeline.smooth: true (or set sysid_source: track)")
-    if pc.smooth and config.smoother.moves > 0 and rebuildable(config) is not None:
-        raise PfsegError(
-            f"smoother.moves re-evaluates the image, which it cannot under {rebuildable(config)}; "
-            "set smoother.moves: 0 (or pipeline.smooth: false)"
-        )
-    if config.tracker.K == "auto" and (config.tracker.method != "deform_pfmt" or not pc.sysid):
-        raise PfsegError("tracker.K: auto needs tracker.method: deform_pfmt and pipeline.sysid: true")
+    check(config, "run")
 
 
 def _stage_folder(tmp: Path, name: str) -> Path:

@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .config import Config, SmootherConfig
+from .config import Config, SmootherConfig, check
 from .errors import PfsegError
 from .init import initial_objects
 from .io.common import Sequence
@@ -74,10 +74,7 @@ def track_sequence(
     Track
         A :class:`~pfseg.results.Tracked` per object (label value), masks disjoint.
     """
-    if config.tracker.K == "auto":
-        raise PfsegError(
-            "tracker.K: auto is for pfseg run (a first pass, sysid, then a second pass); give a number for pfseg track"
-        )
+    check(config, "track")
     timings: dict[str, float | dict] = {}
     t0 = time.perf_counter()
     ic = config.init
@@ -275,13 +272,9 @@ def smoothing_moves(
     ``sweeps`` and ``halfway_pull`` (default ``config.smoother``'s) are the smoothing's own.
     """
     from .smoothing import Moves
-    from .tracking.frame_terms import ImageTerms, mode_tracking, rebuildable, speck_area
+    from .tracking.frame_terms import ImageTerms, mode_tracking, speck_area
 
-    reason = rebuildable(config)
-    if reason is not None:
-        raise PfsegError(
-            f"smoother.moves re-evaluates the image, which it cannot under {reason}; set smoother.moves: 0"
-        )
+    check(replace(config, smoother=replace(config.smoother, moves=sweeps)), "smooth")
     mt = mode_tracking(config, bool((history.model or {}).get("mode_tracking", True)))
     terms = ImageTerms(config, frames, key_masks, tracked_masks)
     pull = config.smoother.halfway_pull if halfway_pull is None else halfway_pull

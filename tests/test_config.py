@@ -6,7 +6,6 @@ import yaml
 
 from pfseg.config import Config, config_from_dict, config_to_dict, load_config, parse_override
 from pfseg.errors import PfsegError
-from pfseg.levelset import SCHEMES
 from pfseg.tracking import TRACKERS
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -32,14 +31,25 @@ def test_config_is_frozen():
         Config().levelset.iterations = 3
 
 
-def test_tracker_choices_match_registry():
-    field = next(f for f in dataclasses.fields(type(Config().tracker)) if f.name == "method")
-    assert set(field.metadata["choices"]) == set(TRACKERS)
+def test_choices_are_the_registries_names():
+    """Every key whose names a registry owns takes them from it, in its order: one list, not two copies."""
+    import importlib
 
+    from pfseg.config import SECTIONS, choices_of
 
-def test_scheme_choices_match_the_level_sets():
-    field = next(f for f in dataclasses.fields(type(Config().levelset)) if f.name == "scheme")
-    assert field.metadata["choices"] == SCHEMES
+    registries = 0
+    for cls in SECTIONS.values():
+        for f in dataclasses.fields(cls):
+            if "registry" in f.metadata:
+                module, name = f.metadata["registry"].split(":")
+                assert choices_of(f.metadata) == tuple(getattr(importlib.import_module(module), name))
+                assert f.default in choices_of(f.metadata)
+                registries += 1
+    assert registries >= 10
+    method = next(f for f in dataclasses.fields(type(Config().tracker)) if f.name == "method")
+    assert set(choices_of(method.metadata)) == set(TRACKERS)
+    with pytest.raises(PfsegError, match=r"tracker\.resampling: 'sorted' is not allowed; choose one of systematic, "):
+        load_config(overrides=["tracker.resampling=sorted"])
 
 
 @pytest.mark.parametrize(
@@ -122,10 +132,11 @@ def test_empty_yaml_is_defaults(tmp_path):
 
 
 def test_smoother_choices_are_the_backward_registry_and_k_takes_auto():
+    from pfseg.config import choices_of
     from pfseg.smc import BACKWARD
 
     fld = {f.name: f for f in dataclasses.fields(Config().smoother)}["method"]
-    assert list(fld.metadata["choices"]) == list(BACKWARD)
+    assert list(choices_of(fld.metadata)) == list(BACKWARD)
     assert load_config(overrides=["tracker.K=auto"]).tracker.K == "auto"
     assert load_config(overrides=["tracker.K=12"]).tracker.K == 12
     for bad, message in (
@@ -146,3 +157,31 @@ def test_a_pair_is_given_to_set_as_window_is_given_to_the_cli():
     assert list(load_config(None, ["input.window=1e3,5e3"]).input.window) == [1000.0, 5000.0]
     with pytest.raises(PfsegError, match=r"expected a pair of numbers \[lo, hi\], got \[2, 'x'\]"):
         load_config(None, ["input.percentiles=2,x"])
+
+
+@pytest.mark.parametrize(
+    "overrides, command, message",
+    [
+        (["tracker.K=auto"], "track", "tracker.K: auto is for pfseg run"),
+        (["tracker.K=auto", "tracker.method=affine_pfmt"], "run", "tracker.K: auto needs tracker.method: deform_pfmt"),
+        (["tracker.method=single"], "run", "pipeline.smooth: true needs a particle method"),
+        (["pipeline.smooth=false"], "run", "pipeline.sysid_source: smooth needs pipeline.smooth: true"),
+        (["smoother.moves=2", "energy.illumination=field"], "smooth", "set smoother.moves: 0$"),
+        (["smoother.moves=2", "energy.illumination=field"], "run", r"set smoother.moves: 0 \(or pipeline.smooth"),
+    ],
+)
+def test_the_rules_between_keys_are_checked_in_one_place(overrides, command, message):
+    from pfseg.config import check
+
+    with pytest.raises(PfsegError, match=message):
+        check(load_config(overrides=overrides), command)
+
+
+def test_a_config_each_command_accepts():
+    from pfseg.config import check
+
+    for command in ("track", "smooth", "run"):
+        check(Config(), command)
+    check(load_config(overrides=["tracker.K=auto"]), "run")
+    check(load_config(overrides=["smoother.moves=2", "energy.illumination=field", "pipeline.smooth=false",
+                                 "pipeline.sysid_source=track"]), "run")  # fmt: skip  # no smoothing, no moves

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, rebuildable
 from ..levelset import Flow, edges_for, energy, region_stats, reinitialise, sdf_from_mask
 from .base import flow_from_config
 from .filter_state import MIN_SPECK_PX, SPECK_SHARE, key_flow
@@ -85,13 +85,6 @@ class FrameTerms:
         if carried is None:
             return total + self.shape_weight * self.size
         return total + self.shape_weight * symmetric_difference(phi, carried, on.hold)
-
-
-def rebuildable(config: Config) -> str | None:
-    """None when the filter's image terms can be rebuilt offline, else the reason they cannot."""
-    if config.energy.illumination != "none":
-        return "energy.illumination: field (the filter's fitted fields are not stored)"
-    return None
 
 
 def speck_area(key_mask) -> float:
