@@ -54,7 +54,7 @@ BASELINES = {
 
 def run_baseline(fn, frames, keys):
     """A per-frame script over pfseg's key-frame schedule: each frame started from its source frame's mask."""
-    from pfseg.tracking.base import schedule
+    from pfseg.tracking.schedule import schedule
 
     masks = [None] * len(frames)
     for target, source in schedule(len(frames), keys):

@@ -37,12 +37,12 @@ import numpy as np
 from pfseg.config import load_config
 from pfseg.levelset import energy, reinitialise, sdf_from_mask
 from pfseg.smc.css import covariance_from_hessian, equal_volume_spherical_std, hessian
-from pfseg.tracking.base import flow_from_config
 from pfseg.tracking.bases import DeformBasis
 from pfseg.tracking.frame_terms import mode_tracking
 from pfseg.tracking.particle_work import converged_evolution
 from pfseg.tracking.regions import mode_groups
 from pfseg.tracking.single import fixed_flow
+from pfseg.tracking.tracker import flow_from_config
 
 from .challenges import make
 

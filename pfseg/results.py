@@ -18,7 +18,7 @@ from .config import Config, SmootherConfig
 from .io.common import Sequence
 from .labels import ONE_OBJECT, Label, label_dtype
 from .smc import ParticleHistory
-from .tracking.base import FrameResult
+from .tracking.frame_result import FrameResult
 
 # a smoothed frame whose Dice with the tracked one is below this counts as changed by the smoother
 CHANGED_DICE = 0.95

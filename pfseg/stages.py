@@ -28,8 +28,8 @@ from .objects import PaintedFrames, disjoint, probability_of, saw_others, steppe
 from .results import Smoothed, Track, Tracked
 from .smc import ParticleHistory
 from .tracking import TRACKERS, assess, planned_steps, track_frames, warm_up
-from .tracking.base import warm_frames, warm_run
 from .tracking.joint import run_joint
+from .tracking.warm import warm_frames, warm_run
 
 
 def _no_progress(total):

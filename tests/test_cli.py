@@ -1127,7 +1127,7 @@ def test_a_slow_warm_up_says_it_is_compiling(monkeypatch):
     """The notice comes from a timer during the warm-up; a warm-up that ends first cancels it."""
     import threading
 
-    import pfseg.tracking.base as base
+    import pfseg.tracking.warm as warm
     from pfseg.config import load_config
     from pfseg.tracking import TRACKERS
 
@@ -1138,14 +1138,14 @@ def test_a_slow_warm_up_says_it_is_compiling(monkeypatch):
         fired.set()
 
     # a warm-up that lasts until the notice has come (as a first run's compile does)
-    monkeypatch.setattr(base, "COMPILE_NOTICE_S", 0.0)
+    monkeypatch.setattr(warm, "COMPILE_NOTICE_S", 0.0)
     with monkeypatch.context() as m:
-        m.setattr(base, "warm_run", lambda cls, config: fired.wait(60))
-        base.warm_up(TRACKERS["single"], load_config(), notice)
-    assert told == [base.COMPILE_NOTICE]
+        m.setattr(warm, "warm_run", lambda cls, config: fired.wait(60))
+        warm.warm_up(TRACKERS["single"], load_config(), notice)
+    assert told == [warm.COMPILE_NOTICE]
     told.clear()
-    monkeypatch.setattr(base, "COMPILE_NOTICE_S", 600.0)
-    base.warm_up(TRACKERS["single"], load_config(), told.append)
+    monkeypatch.setattr(warm, "COMPILE_NOTICE_S", 600.0)
+    warm.warm_up(TRACKERS["single"], load_config(), told.append)
     assert told == []
 
 

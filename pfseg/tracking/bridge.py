@@ -61,7 +61,8 @@ from ..levelset import sdf_from_mask
 from ..levelset.intensity_band import GainTrial, IntensityRatio, band_samples, best_gain, ratio_of, refined
 from ..levelset.interpolation import interpolated_sdfs
 from ..metrics import dice
-from .base import FrameResult, TrackResult, run_schedule
+from .frame_result import FrameResult, TrackResult
+from .schedule import run_schedule
 
 # the image trusts tried, and how much better a trust must predict the keys than the lowest one near it
 TRUST_GRID = np.linspace(0.0, 1.0, 11)

@@ -17,7 +17,7 @@ from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_w
 from ..levelset.illumination import Fields
 from ..smc import Weights
 from ..smc.css import GaussianMixture
-from .base import FrameResult
+from .frame_result import FrameResult
 from .motion import Persistence
 from .particle_work import FrameWork
 from .regions import centroid, held_share, presmooth_sigma, presmoothed, remembered_size, symmetric_difference
@@ -154,7 +154,7 @@ def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, 
 
 
 def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float, resampled: bool) -> FrameResult:
-    """The :class:`~pfseg.tracking.base.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
+    """The :class:`~pfseg.tracking.frame_result.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
     e, hold = est.energy, p.work.hold
     return FrameResult(
         index=index,

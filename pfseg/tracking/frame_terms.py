@@ -25,11 +25,11 @@ import numpy as np
 
 from ..config import Config, rebuildable
 from ..levelset import Flow, edges_for, energy, region_stats, reinitialise, sdf_from_mask
-from .base import flow_from_config
 from .filter_state import MIN_SPECK_PX, SPECK_SHARE, key_flow
 from .particle_work import ModeTracking
 from .regions import neutral_frame, presmoothed, symmetric_difference
 from .shape import ShapeMemory
+from .tracker import flow_from_config
 from .window import Window
 
 

@@ -1,7 +1,7 @@
 """Several objects tracked together: every object's tracker steps through the frames side by side.
 
 Each object keeps its own tracker, key frames and schedule
-(:func:`~pfseg.tracking.base.schedule`); :func:`run_joint` advances them one
+(:func:`~pfseg.tracking.schedule.schedule`); :func:`run_joint` advances them one
 step each in turn, so they work on the same frames at about the same time.
 Each object's *tenure* of a pixel is for how many of its steps in a row the
 pixel has been inside its estimate (an outline on a key frame: for ever,
@@ -30,7 +30,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .base import Patch, ScheduledRun
+from .frame_result import Patch
+from .schedule import ScheduledRun
 
 COUPLINGS = ("outside", "settle")
 # the tenure of an outline on a key frame: longer than any track's

@@ -50,7 +50,6 @@ from ..levelset import area_preserving, edges_for, energy, kernels, region_stats
 from ..levelset.energy import region_gain
 from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
 from ..smc.pfmt import propagate
-from .base import FrameResult, Tracker, flow_from_config
 from .bases import AffineBasis, DeformBasis
 from .css_proposal import CssModes, CssSettings, found_modes
 from .dynamics import GaussMarkovModel, StepDynamics
@@ -64,6 +63,7 @@ from .filter_state import (
     key_flow,
     step_result,
 )
+from .frame_result import FrameResult
 from .frame_terms import mode_tracking
 from .illumination import Illumination, illuminated
 from .motion import MAX_AREA_CHANGE, Persistence
@@ -81,6 +81,7 @@ from .regions import (
     weighted_median,
 )
 from .shape import ShapeMemory
+from .tracker import Tracker, flow_from_config
 from .window import Window, step_window
 
 

@@ -8,7 +8,8 @@ import numpy as np
 
 from ..config import Config
 from ..levelset import edges_for, energy, evolve, means_and_spread, sdf_from_mask
-from .base import FrameResult, Tracker, flow_from_config
+from .frame_result import FrameResult
+from .tracker import Tracker, flow_from_config
 
 
 def key_stats(image, mask, band):

@@ -6,8 +6,9 @@ import pytest
 from pfseg.config import load_config
 from pfseg.metrics import dice
 from pfseg.tracking import TRACKERS, run_schedule
-from pfseg.tracking.base import Patch, ScheduledRun
+from pfseg.tracking.frame_result import Patch
 from pfseg.tracking.joint import PAINT_TENURE, _others, _ring, outside_painted, run_joint
+from pfseg.tracking.schedule import ScheduledRun
 
 from ..helpers import disk
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pfseg.tracking.base import FrameResult, Patch
+from pfseg.tracking.frame_result import FrameResult, Patch
 
 
 @pytest.mark.parametrize("box", [(2, 5, 3, 7), (0, 10, 0, 12), None])
