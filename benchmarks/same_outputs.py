@@ -54,7 +54,28 @@ def runs(out: Path) -> list[list[str]]:
         ["run", v, *TWO, *MRI, "-o", f"{o}/r2"],
         ["run", str(SAMPLE / "synthetic" / "frames"), "--init", "circle:32,32,10", "-o", f"{o}/r3",
          "--set", "tracker.K=auto"],
+        *variants(out),
     ]  # fmt: skip
+
+
+# the tracker's other paths, each on the synthetic frames: the proposals, the illumination fits, the methods
+VARIANTS = {
+    "css": ["--set", "tracker.proposal=css"],
+    "lit_frame": ["--set", "energy.illumination=field"],
+    "lit_particle": ["--set", "energy.illumination=field", "--set", "energy.illumination_fit=particle"],
+    "lit_sampled": ["--set", "energy.illumination=field", "--set", "energy.illumination_fit=sampled"],
+    "affine": ["--method", "affine_pfmt"],
+    "condensation": ["--method", "condensation"],
+    "single": ["--method", "single"],
+    "map_forward": ["--set", "tracker.estimate=map", "--set", "tracker.motion=fixed",
+                    "--set", "energy.occlusion=none", "--set", "energy.evidence=full"],
+}  # fmt: skip
+
+
+def variants(out: Path) -> list[list[str]]:
+    frames = str(SAMPLE / "synthetic" / "frames")
+    return [["track", frames, "--init", "circle:32,32,10", "-o", f"{out}/v_{name}", *extra]
+            for name, extra in VARIANTS.items()]  # fmt: skip
 
 
 def write(out: Path) -> None:

@@ -1,179 +1,89 @@
-"""The state a particle filter step reads and the intermediate results of a step (propose, estimate).
+"""The state a particle filter step moves from frame to frame, in its four kinds.
 
 :class:`FilterState` is what :meth:`~pfseg.tracking.particle.ParticleTracker.step`
-moves from frame to frame; the next state is the last one with the step's
-fields replaced (``dataclasses.replace``), so what a key frame fixed (its
-flow, scale, shape memory, evidence weight) is carried without naming it.
+reads and returns: what the key frame fixed for its run (:class:`KeyTerms`:
+the flow, the likelihood's scale, the shape memory, the evidence weight),
+the particles (:class:`Cloud`), what the estimates so far taught the next
+step (:class:`Memory`: the last estimate, the believed size, the motion's
+persistence, the occluder's share, the fitted fields) and, under ``proposal:
+css``, the posterior's modes (:class:`CssMixture`).  A step builds a new
+cloud and memory and carries the key terms as they are.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..levelset import Flow, sdf_from_mask
-from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
+from ..levelset import Flow
+from ..levelset.energy import Explained
 from ..levelset.illumination import Fields
 from ..smc import Weights
 from ..smc.css import GaussianMixture
-from .frame_result import FrameResult
 from .motion import Persistence
-from .particle_work import FrameWork
-from .regions import centroid, held_share, presmooth_sigma, presmoothed, remembered_size, symmetric_difference
 from .shape import ShapeMemory
-from .single import fixed_flow
 from .window import Window
 
 
 @dataclass(frozen=True)
-class KeyFlow:
-    """What a key frame fixes of the image for its run."""
+class KeyTerms:
+    """What the key frame fixed for its run (a step whose fields faded reads a copy with less evidence)."""
 
-    flow: Flow  # the level-set flow: region means fixed at the key frame when configured, evidence-weighted
-    weight: float  # the evidence weight of the image energy (energy.evidence)
-    cnr: float  # the smoothed contrast-to-noise ratio it comes from
-    presmooth: float  # Gaussian std (pixels) of the frames the particles see
-    explained: Explained | None  # energy.occlusion: the intensities the key frame showed (None: off)
-
-
-def key_flow(base_flow, ec, image, mask) -> KeyFlow:
-    """What a key frame fixes of the image, from the run's flow and the ``energy`` config section ``ec``.
-
-    ``image`` is the key frame before presmoothing.
-    """
-    cnr = evidence(image, mask, ec.stats_band)
-    sigma = presmooth_sigma(mask, ec.presmooth)
-    image = presmoothed(image, sigma)
-    explained = None
-    if ec.occlusion == "neutral":
-        # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
-        # lie past it
-        beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
-        explained = explained_range(image, mask, ec.stats_band, beyond_inside)
-    flow = base_flow
-    if flow.stats == "fixed":
-        flow = fixed_flow(flow, image, mask, ec.stats_band)
-    # where the image says little, its energy counts little against the prior (dynamics, shape memory)
-    w = evidence_weight(cnr) if ec.evidence == "measured" else 1.0
-    flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
-    return KeyFlow(flow, w, cnr, sigma, explained)
+    flow: Flow  # the key frame's flow (fixed means when configured), its weights scaled by the evidence
+    scale: float  # sigma_obs^2: the energy scale of the likelihood
+    shape: ShapeMemory  # the key frame's shape, carried to each particle's pose
+    evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
+    presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see
+    explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
+    cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
+    contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
+    noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
 
 
 @dataclass
-class FilterState:
-    index: int  # the frame these particles belong to
+class Cloud:
+    """The particles: their level sets on a window of the frame, their states, weights and where they are."""
+
     phis: list  # N signed distances of the current particles, on ``window``
     window: Window  # the part of the frame the particles' level sets cover
     v: np.ndarray  # (N, d) effective-basis velocities
     weights: Weights
     ancestors: np.ndarray  # (N,) index in the stored previous frame each particle descends from
-    flow: Flow  # the key frame's flow (fixed means when configured)
-    estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
-    scale: float  # sigma_obs^2: the energy scale of the likelihood
-    shape: ShapeMemory  # the key frame's shape, carried to each particle's pose
     rotations: np.ndarray  # (N,) rotation of each particle's pose relative to the key frame
     centres: np.ndarray  # (N, 2) centroid of each particle's region, in frame coordinates
     boxes: np.ndarray  # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
-    mixture: GaussianMixture | None = None  # css: the posterior's modes over the next step's basis state
-    reps: np.ndarray | None = None  # css: the particle (index into phis) each mode's contour is
-    evidence: float = 1.0  # weight of the image energy, measured at the key frame (energy.evidence)
-    presmooth: float = 0.0  # Gaussian std (pixels) of the frames the particles see, set at the key frame
-    explained: Explained | None = None  # energy.occlusion: the intensities the key frame showed (None: off)
-    size: float = 0.0  # the area the object is believed to have: the estimates' where the image showed them
-    motion: Persistence = Persistence()  # how far a translation velocity carries, measured from the estimates
-    hidden: float = 0.0  # share of the estimate's outline an occluder hid
-    slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
-    areas: np.ndarray | None = None  # (N,) each particle's region in pixels
-    fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
-    contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
-    cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
-    noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
-    faded: bool = False  # energy.illumination: field: the fields' contrast faded the last step's evidence
+    areas: np.ndarray  # (N,) each particle's region in pixels
     particle_fields: np.ndarray | None = None  # illumination_fit particle/sampled: (N, 2K) each particle's fields
 
 
-# islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
-SPECK_SHARE = 0.005
-MIN_SPECK_PX = 3.0
+@dataclass
+class Memory:
+    """What the estimates so far taught the next step."""
+
+    estimate: np.ndarray  # (M, N) signed distance of the last estimate, on the whole frame
+    size: float  # the area the object is believed to have: the estimates' where the image showed them
+    motion: Persistence  # how far a translation velocity carries, measured from the estimates
+    hidden: float = 0.0  # share of the estimate's outline an occluder hid
+    slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
+    fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
+    faded: bool = False  # energy.illumination: field: the fields' contrast faded the last step's evidence
+
+
+@dataclass(frozen=True)
+class CssMixture:
+    """proposal: css: the posterior's modes over the next step's basis state, and the particle each one is."""
+
+    mixture: GaussianMixture
+    reps: np.ndarray  # the particle (index into the cloud's phis) each mode's contour is
 
 
 @dataclass
-class Proposal:
-    """What step 1 (propose) hands on: the drawn and the moved states, the parents, the frame's shared work."""
+class FilterState:
+    """What a filter step reads and hands on: the frame, the key terms, the cloud, the memory, css's modes."""
 
-    v: np.ndarray  # (N, d) states drawn from the dynamics (or the css mixture)
-    moved: np.ndarray  # (N, d) the same with the re-detected particles' jump
-    parents: np.ndarray  # (N,) the particle of the last state each one was moved from
-    sources: np.ndarray | None  # css: the last frame's mode each draw came from; None for the prior
-    redetected: np.ndarray | None  # the particles sent to a detection, or None
-    hidden_on: bool  # the search ran because an occluder hides the object (not after a slip)
-    work: FrameWork
-    sampled: list  # N moved level sets on the window
-    predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
-
-
-@dataclass
-class Estimate:
-    """What step 4 (estimate) found: the estimate, the states the next step carries on, and what it measured."""
-
-    v: np.ndarray
-    drawn: np.ndarray  # (N, 2) the drawn translations (kept by re-detected particles behind an occluder)
-    areas: np.ndarray
-    centres: np.ndarray
-    rotations: np.ndarray
-    energy: dict
-    estimate: np.ndarray
-    probability: np.ndarray
-    modes: int
-    hidden: float
-    size: float
-    motion: Persistence
-    shape_from_key: float
-    slipped: bool
-
-
-def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, rotation: float):
-    """What a new estimate tells the next step: (hidden share, believed size, motion, shape_from_key).
-
-    The believed size follows the estimate where the image shows the
-    outline and keeps where it does not; the motion persistence is
-    measured where it was seen; ``shape_from_key`` (for the suspect
-    flags) is how far the estimate is from the key shape at its own
-    affine pose: a scale or viewpoint change is not, a glued neighbour
-    or a lost part is.
-    """
-    hidden = held_share(estimate, window, hold)
-    area = float((estimate < 0).sum())
-    size = remembered_size(state.size, area, hidden)
-    centre = centroid(est_phi)
-    motion = state.motion.updated(None if centre is None else centre + window.origin, hidden, area)
-    carried, _ = state.shape.carried(est_phi, rotation, window)
-    shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
-    return hidden, size, motion, shape_from_key
-
-
-def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float, resampled: bool) -> FrameResult:
-    """The :class:`~pfseg.tracking.frame_result.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
-    e, hold = est.energy, p.work.hold
-    return FrameResult(
-        index=index,
-        mask=est.estimate < 0,
-        energy=e["total"],
-        is_key=False,
-        probability=p.work.window.paste(est.probability, frame_shape, 0),
-        extra={
-            "ess": round(ess, 3),
-            "modes": est.modes,
-            "resampled": resampled,
-            "evidence_weight": round(p.work.state.evidence, 4),
-            "c_in": e["c_in"],
-            "c_out": e["c_out"],
-            "length": e["length"],
-            "region_per_length": e["region"] / max(e["length"], 1.0),
-            "window_px": int(p.work.frame.size),
-            "unexplained_px": 0 if hold is None else int(hold.sum()),
-            "hidden_share": round(est.hidden, 3),
-            "shape_from_key": round(est.shape_from_key, 3),
-        },
-    )
+    index: int  # the frame these particles belong to
+    key: KeyTerms
+    cloud: Cloud
+    memory: Memory
+    css: CssMixture | None = None

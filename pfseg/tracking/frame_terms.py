@@ -7,7 +7,7 @@ the frames and the track's masks, by the functions the filter itself uses:
 
 - the key frame of a run fixes its flow (region means, evidence weight,
   presmoothing, and the intensities past which a pixel is an occluder's:
-  :func:`~pfseg.tracking.filter_state.key_flow`);
+  :func:`~pfseg.tracking.filter_step.key_flow`);
 - each frame's region means, unless fixed at the key frame, are measured
   around the run's last estimate (the tracked mask of the frame before);
 - an occluder's pixels are made neutral and held
@@ -25,7 +25,7 @@ import numpy as np
 
 from ..config import Config, rebuildable
 from ..levelset import Flow, edges_for, energy, region_stats, reinitialise, sdf_from_mask
-from .filter_state import MIN_SPECK_PX, SPECK_SHARE, key_flow
+from .filter_step import MIN_SPECK_PX, SPECK_SHARE, key_flow
 from .particle_work import ModeTracking
 from .regions import neutral_frame, presmoothed, symmetric_difference
 from .shape import ShapeMemory

@@ -106,7 +106,7 @@ class Illumination:
 def predicted_motion(state, translation: slice, ar_coef: float, translation_noise: float) -> float:
     """How far (pixels) the object may have moved since the last frame: the cloud's weighted mean velocity
     carried by the dynamics, plus twice their translation noise."""
-    drift = float(np.hypot(*(state.weights.W @ state.v[:, translation]))) * abs(ar_coef)
+    drift = float(np.hypot(*(state.cloud.weights.W @ state.cloud.v[:, translation]))) * abs(ar_coef)
     return drift + 2.0 * translation_noise
 
 
@@ -124,16 +124,17 @@ def illuminated(illumination: Illumination, image, state, translation: slice, co
     tc = config.tracker
     motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
     image, fields, now = illumination.step(
-        image, state.estimate, state.fields, state.contrast, motion, keep_inside=state.faded
+        image, state.memory.estimate, state.memory.fields, state.key.contrast, motion, keep_inside=state.memory.faded
     )
-    if config.energy.evidence != "measured" or now >= state.contrast:
+    if config.energy.evidence != "measured" or now >= state.key.contrast:
         return image, fields, state
-    weight = evidence_weight(state.cnr * now / max(state.contrast, 1e-12))
-    fade = min(1.0, weight / max(state.evidence, 1e-12))
+    weight = evidence_weight(state.key.cnr * now / max(state.key.contrast, 1e-12))
+    fade = min(1.0, weight / max(state.key.evidence, 1e-12))
     if fade >= 1.0:
         return image, fields, state
-    f = state.flow
+    f = state.key.flow
     flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
     # once faded, the inside field stays and the frame is searched until the object is found again
-    faded = state.faded or (fade < FADED and config.tracker.proposal != "css")
-    return image, fields, replace(state, evidence=state.evidence * fade, flow=flow, faded=faded)
+    faded = state.memory.faded or (fade < FADED and config.tracker.proposal != "css")
+    key = replace(state.key, evidence=state.key.evidence * fade, flow=flow)
+    return image, fields, replace(state, key=key, memory=replace(state.memory, faded=faded))

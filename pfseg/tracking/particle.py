@@ -53,16 +53,8 @@ from ..smc.pfmt import propagate
 from .bases import AffineBasis, DeformBasis
 from .css_proposal import CssModes, CssSettings, found_modes
 from .dynamics import GaussMarkovModel, StepDynamics
-from .filter_state import (
-    MIN_SPECK_PX,
-    SPECK_SHARE,
-    Estimate,
-    FilterState,
-    Proposal,
-    after_estimate,
-    key_flow,
-    step_result,
-)
+from .filter_state import Cloud, CssMixture, FilterState, KeyTerms, Memory
+from .filter_step import MIN_SPECK_PX, SPECK_SHARE, Estimate, Proposal, after_estimate, key_flow, step_result
 from .frame_result import FrameResult
 from .frame_terms import mode_tracking
 from .illumination import Illumination, illuminated
@@ -160,40 +152,27 @@ class ParticleTracker(Tracker):
         shape = ShapeMemory(phi, mask, self.reach)
         self.dynamics.add_run(index, self._noise_std(shape), scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
-        state = FilterState(
-            index=index,
-            phis=phis,
-            window=window,
-            v=v,
-            weights=weights,
-            ancestors=np.arange(self.n),
-            flow=flow,
-            estimate=phi,
-            scale=scale,
-            shape=shape,
-            rotations=np.zeros(self.n),
-            centres=np.tile(shape.centre, (self.n, 1)),
-            boxes=np.tile(box, (self.n, 1)),
-            evidence=w,
-            cnr=cnr,
-            presmooth=sigma,
-            explained=key.explained,
-            size=float(shape.area),
-            motion=Persistence(centres=(shape.centre,), area=float(shape.area)),
+        terms = KeyTerms(
+            flow=flow, scale=scale, shape=shape, evidence=w, presmooth=sigma, explained=key.explained, cnr=cnr,
+            contrast=1.0 if lit is None else lit.contrast, noise=0.0 if lit is None else lit.noise,
+        )  # fmt: skip
+        cloud = Cloud(
+            phis=phis, window=window, v=v, weights=weights, ancestors=np.arange(self.n), rotations=np.zeros(self.n),
+            centres=np.tile(shape.centre, (self.n, 1)), boxes=np.tile(box, (self.n, 1)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
-            fields=fields,
-            contrast=1.0 if lit is None else lit.contrast,
-            noise=0.0 if lit is None else lit.noise,
             particle_fields=key_particle_fields(self.illumination, lit, self.n),
-        )
+        )  # fmt: skip
+        motion = Persistence(centres=(shape.centre,), area=float(shape.area))
+        memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields)
+        state = FilterState(index, terms, cloud, memory)
         if self.config.tracker.proposal == "css":
             rows, cols = window.slices
             frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
             edges = self._edges(image)
             edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
             modes = self._found_modes(frame, flow, edges, None, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
-            state.mixture = modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef)
-            state.reps = modes.reps
+            mixture = modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef)
+            state.css = CssMixture(mixture, modes.reps)
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(
@@ -254,18 +233,18 @@ class ParticleTracker(Tracker):
         decided by its optimisation, so no p/q weight is kept.
         """
         tc = self.config.tracker
-        if tc.proposal == "css" and state.mixture is not None:
-            v, modes = state.mixture.sample(self.n, tc.css_scale, self.rng)
-            return v, state.reps[modes], modes
-        return step.sample(state.v, self.rng), np.arange(self.n), None
+        if tc.proposal == "css" and state.css is not None:
+            v, modes = state.css.mixture.sample(self.n, tc.css_scale, self.rng)
+            return v, state.css.reps[modes], modes
+        return step.sample(state.cloud.v, self.rng), np.arange(self.n), None
 
     def _step_dynamics(self, state) -> StepDynamics:
         """This step's dynamics: the run's, or with the translation's measured (``tracker.motion: measured``)."""
         tc = self.config.tracker
-        noise_std = self._noise_std(state.shape)
+        noise_std = self._noise_std(state.key.shape)
         if tc.motion != "measured":
             return StepDynamics(np.full(self.basis.dim, tc.ar_coef), noise_std)
-        return self.dynamics.measured_step(noise_std, state.motion, state.hidden, tc.translation_noise)
+        return self.dynamics.measured_step(noise_std, state.memory.motion, state.memory.hidden, tc.translation_noise)
 
     def _redetected(self, frame, flow, state, window, v, parents, min_share=MIN_GAIN_SHARE):
         """(states, indices moved or None): ``REDETECT_SHARE`` of the particles moved where the frame shows the object.
@@ -277,13 +256,15 @@ class ParticleTracker(Tracker):
             return v, None
         c_in, c_out = flow.fixed_means
         gain = region_gain(frame, c_in, c_out, flow, flow.fixed_spread)
-        found = detect(gain, np.asarray(state.estimate[window.slices]) < 0, self.reach + 1, min_share)
+        found = detect(gain, np.asarray(state.memory.estimate[window.slices]) < 0, self.reach + 1, min_share)
         if found is None:
             return v, None
         chosen = self.rng.choice(self.n, max(1, int(round(REDETECT_SHARE * self.n))), replace=False)
         noise = self.rng.normal(size=(len(chosen), 2)) * self.config.tracker.translation_noise
         moved = v.copy()
-        moved[chosen, self.basis.translation] = found.centre + window.origin - state.centres[parents[chosen]] + noise
+        moved[chosen, self.basis.translation] = (
+            found.centre + window.origin - state.cloud.centres[parents[chosen]] + noise
+        )
         return moved, chosen
 
     def _window(self, state, v, frame_shape):
@@ -295,15 +276,15 @@ class ParticleTracker(Tracker):
         def margin(extent):
             return self.reach + (self.basis.max_displacement(v, extent) + evolved) + 2.0
 
-        return step_window(state.boxes, state.window, margin, frame_shape)
+        return step_window(state.cloud.boxes, state.cloud.window, margin, frame_shape)
 
     def step(self, index, image, state: FilterState):
-        key_state, fields = state, state.fields
+        key_state, fields = state, state.memory.fields
         # each particle's own fields see the frame before the cloud's normalisation
-        raw = None if state.particle_fields is None else presmoothed(image, state.presmooth)
+        raw = None if state.cloud.particle_fields is None else presmoothed(image, state.key.presmooth)
         if self.illumination is not None and fields is not None:
             image, fields, state = illuminated(self.illumination, image, state, self.basis.translation, self.config)
-        image = presmoothed(image, state.presmooth)
+        image = presmoothed(image, state.key.presmooth)
 
         def propose():
             with self.timer("propose"):
@@ -315,33 +296,35 @@ class ParticleTracker(Tracker):
 
         def increment(p, out):  # 3. reweight: log of exp(-cost / sigma_obs^2); css weighs its minima below
             with self.timer("weight"):
-                return None if p.sources is not None else -np.array([t.cost for t in out[1]]) / state.scale
+                return None if p.sources is not None else -np.array([t.cost for t in out[1]]) / state.key.scale
 
         # 1-3 as every PF-MT step (pfseg.smc.pfmt); 5, resampling or css's next mixture, after the estimate
-        out = propagate(state.weights, propose, mode_track, increment)
+        out = propagate(state.cloud.weights, propose, mode_track, increment)
         p, (stack, tracked), weights, modes = out.proposal, out.tracked, out.weights, None
-        if p.sources is not None and state.mixture is not None:  # css: the minima found, each weighed by its mass
+        if p.sources is not None and state.css is not None:  # css: the minima found, each weighed by its mass
             with self.timer("weight"), self.timer("css"):
-                w, prior, costs = p.work, state.mixture.log_weights[p.sources], np.array([t.cost for t in tracked])
+                w, prior, costs = p.work, state.css.mixture.log_weights[p.sources], np.array([t.cost for t in tracked])
                 on_window = (w.frame, w.flow, w.edges, w.hold)
-                modes = self._found_modes(*on_window, stack, costs, prior, state.shape, state.scale)
+                modes = self._found_modes(*on_window, stack, costs, prior, state.key.shape, state.key.scale)
             weights = Weights(modes.particle_log_weights(self.n))
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)
         with self.timer("history"):
-            self._record(index, state.index, [t.polygons for t in tracked], est.v, weights, state.ancestors[p.parents])
+            self._record(
+                index, state.index, [t.polygons for t in tracked], est.v, weights, state.cloud.ancestors[p.parents]
+            )
         if p.redetected is not None:
             # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
             # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
             est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
         new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights, modes)
         # what the key frame fixed stays (the illumination may have faded this frame's evidence)
-        new_state.fields, new_state.evidence, new_state.flow = fields, key_state.evidence, key_state.flow
+        new_state.key, new_state.memory.fields = key_state.key, fields
         # a faded search ends once a search found the object
-        new_state.faded = state.faded and p.redetected is None
+        new_state.memory.faded = state.memory.faded and p.redetected is None
         thetas, mean_fields = carried(tracked, weights.W)
         if thetas is not None:
-            new_state.particle_fields = thetas[new_state.ancestors]
+            new_state.cloud.particle_fields = thetas[new_state.cloud.ancestors]
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
         if fields is not None:
             reported = fields.as_vector() if mean_fields is None else mean_fields
@@ -354,38 +337,38 @@ class ParticleTracker(Tracker):
         ``raw`` is the presmoothed frame before the cloud's normalisation when each particle has its own fields.
         """
         full_edges = self._edges(image)
-        flow = self._frame_flow(image, state.flow, state.estimate)
+        flow = self._frame_flow(image, state.key.flow, state.memory.estimate)
         step = self._step_dynamics(state)
         v, parents, sources = self._propose(state, step)
         if sources is None:  # what the smoother's transition density needs of this step
             self.dynamics.record(index, step)
         moved, redetected = v, None
-        if state.faded and sources is None:
+        if state.memory.faded and sources is None:
             # the contrast faded: the object may have moved anywhere meanwhile; the whole frame is searched
             full = Window.full(image.shape)
-            seen, _ = neutral_frame(np.asarray(image, dtype=np.float64), flow, state.explained)
+            seen, _ = neutral_frame(np.asarray(image, dtype=np.float64), flow, state.key.explained)
             moved, redetected = self._redetected(seen, flow, state, full, v, parents, FADED_GAIN_SHARE)
         window = self._window(state, moved, image.shape)
         rows, cols = window.slices
         frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-        frame, hold = neutral_frame(frame, flow, state.explained)
-        share = held_share(state.estimate, window, hold)
+        frame, hold = neutral_frame(frame, flow, state.key.explained)
+        share = held_share(state.memory.estimate, window, hold)
         # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
         # outlier frame more often than an occluder)
-        hidden_on = hold is not None and state.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
-        if (hidden_on or (state.slipped and sources is None)) and redetected is None:
+        hidden_on = hold is not None and state.memory.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
+        if (hidden_on or (state.memory.slipped and sources is None)) and redetected is None:
             moved, redetected = self._redetected(frame, flow, state, window, v, parents)
         edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
-        previous = window.take_each(state.phis, parents.tolist(), state.window, self.reach)
-        speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.shape.area)
+        previous = window.take_each(state.cloud.phis, parents.tolist(), state.cloud.window, self.reach)
+        speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.key.shape.area)
         sampled = moved_each(self.basis, previous, moved, self.reach, speck_area, self._map)
         # where the evidence is weak, particles are also measured against the last estimate (its weight
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
-        last_estimate = np.ascontiguousarray(state.estimate[rows, cols]) if state.evidence < 1.0 else None
+        last_estimate = np.ascontiguousarray(state.memory.estimate[rows, cols]) if state.key.evidence < 1.0 else None
         lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
-        prior = (state.size, share)
+        prior = (state.memory.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted)
 
@@ -410,12 +393,12 @@ class ParticleTracker(Tracker):
         """4. estimate: the weighted mean at the median area, its probability map and what the next step reads."""
         window, hold = p.work.window, p.work.hold
         mean, prob, areas = kernels.weighted_mean_probability(stack, W)
-        before = state.centres[p.parents]
+        before = state.cloud.centres[p.parents]
         centres = np.array([t.centre + window.origin if t.centre is not None else c for t, c in zip(tracked, before)])
         # the state's translation is the motion the particle really made, mode tracking included, unless its
         # region gained or lost a part (a look-alike glued on or let go): that centroid jump is not motion,
         # and carried on by the dynamics it threw the particle off
-        was = state.areas[p.parents].astype(float)
+        was = state.cloud.areas[p.parents].astype(float)
         steady = np.abs(areas - was) <= MAX_AREA_CHANGE * np.maximum(was, 1.0)
         drawn = p.v[:, self.basis.translation].copy()
         v = p.moved.copy()
@@ -432,7 +415,7 @@ class ParticleTracker(Tracker):
         )
         # shrank suddenly and lost the key's shape (cut off at the frame's edge after a turn the dynamics did
         # not foresee, a part left behind): the next step searches for the object too
-        slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.motion.area and shape_from_key > SHAPE_SUSPECT
+        slipped = motion.area < (1.0 - MAX_AREA_CHANGE) * state.memory.motion.area and shape_from_key > SHAPE_SUSPECT
         return Estimate(
             v=v, drawn=drawn, areas=areas, centres=centres, rotations=rotations, energy=e,
             estimate=estimate, probability=np.clip(np.round(prob * 255), 0, 255).astype(np.uint8),
@@ -441,29 +424,27 @@ class ParticleTracker(Tracker):
         )  # fmt: skip
 
     def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights, modes=None):
-        """5. resample (or, under css, the minima's mixture as the next proposal); (FilterState, resampled)."""
+        """5. resample (or, under css, the minima's mixture as the next proposal); (FilterState, resampled).
+
+        The key terms are carried as they are; the memory is the estimate's; the cloud the tracked
+        particles, resampled (or, under css, as they are, the mixture of their minima beside them).
+        """
         tc = self.config.tracker
         boxes = np.array([t.box for t in tracked], dtype=np.int64)
-        common = dict(
-            index=index, window=p.work.window, estimate=est.estimate, size=est.size, motion=est.motion,
-            hidden=est.hidden, slipped=est.slipped,
-        )  # fmt: skip
+        m = state.memory
+        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, m.fields, m.faded)
+        fields, window = state.cloud.particle_fields, p.work.window  # the fields: replaced by the step's
         if modes is not None:
-            mixture = modes.mixture(est.v, self._noise_std(state.shape), tc.ar_coef)
-            new = replace(
-                state, **common, phis=phis, v=est.v, weights=weights, ancestors=np.arange(self.n),
-                rotations=est.rotations, centres=est.centres, boxes=boxes, mixture=mixture, reps=modes.reps,
-                areas=est.areas,
-            )  # fmt: skip
-            return new, False
+            mixture = modes.mixture(est.v, self._noise_std(state.key.shape), tc.ar_coef)
+            cloud = Cloud(phis, window, est.v, weights, np.arange(self.n), est.rotations, est.centres, boxes,
+                          est.areas, fields)  # fmt: skip
+            return FilterState(index, state.key, cloud, memory, CssMixture(mixture, modes.reps)), False
         with self.timer("resample"):
             ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-            new = replace(
-                state, **common, phis=[phis[a] for a in ancestors], v=est.v[ancestors], weights=weights,
-                ancestors=ancestors, rotations=est.rotations[ancestors], centres=est.centres[ancestors],
-                boxes=boxes[ancestors], mixture=None, reps=None, areas=est.areas[ancestors],
-            )  # fmt: skip
-        return new, resampled
+            cloud = Cloud([phis[a] for a in ancestors], window, est.v[ancestors], weights, ancestors,
+                          est.rotations[ancestors], est.centres[ancestors], boxes[ancestors], est.areas[ancestors],
+                          fields)  # fmt: skip
+        return FilterState(index, state.key, cloud, memory), resampled
 
     def close(self):
         if self.pool is not None:

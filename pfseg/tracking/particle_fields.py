@@ -115,14 +115,14 @@ def particle_work(illumination, state, parents, raw, seen, hold, window, rng):
     window's cloud-normalised frame and held pixels; under ``sampled`` the
     random walk's noise is drawn here, in the calling thread, from ``rng``.
     """
-    if state.particle_fields is None or raw is None:
+    if state.cloud.particle_fields is None or raw is None:
         return None, None
     rows, cols = window.slices
     basis = np.ascontiguousarray(illumination.basis(raw.shape)[:, rows, cols])
-    predicted = state.particle_fields[parents]
+    predicted = state.cloud.particle_fields[parents]
     fit = illumination.fit == "particle"
     if not fit:
-        predicted = predicted + rng.normal(size=predicted.shape) * step_std(illumination, state.noise)
+        predicted = predicted + rng.normal(size=predicted.shape) * step_std(illumination, state.key.noise)
     work = ParticleFields(
         fit,
         np.ascontiguousarray(raw[rows, cols], dtype=np.float64),
@@ -131,7 +131,7 @@ def particle_work(illumination, state, parents, raw, seen, hold, window, rng):
         basis,
         illumination.prior_weight,
         illumination.band,
-        state.contrast,
+        state.key.contrast,
     )
     return work, predicted
 

@@ -9,14 +9,13 @@ particle's sampled level set to :func:`track_particle` with the frame's
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 import numpy as np
 
 from ..levelset import Flow, energy, evolve, kernels, reinitialise
+from .filter_state import FilterState
 from .particle_fields import ParticleFields
 from .regions import centroid, drop_unsupported, particle_polygons, symmetric_difference
-from .shape import ShapeMemory
 from .window import Window
 
 
@@ -44,15 +43,6 @@ CONVERGED_SHARE = 0.002
 CONVERGED_MIN_PX = 2
 
 
-class MovedFrom(Protocol):
-    """What a particle's work reads of the filter state it is moved from (a FilterState, which imports this)."""
-
-    shape: ShapeMemory
-    rotations: np.ndarray
-    evidence: float
-    size: float
-
-
 @dataclass(frozen=True)
 class FrameWork:
     """What every particle of one step shares: the frame on the step's window and the priors' inputs.
@@ -68,7 +58,7 @@ class FrameWork:
     flow: Flow
     edges: tuple | None
     window: Window
-    state: MovedFrom  # the FilterState the particles are moved from
+    state: FilterState  # the particles are moved from
     speck_area: float
     last_estimate: np.ndarray | None = None
     hold: np.ndarray | None = None
@@ -115,9 +105,9 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     weights are flat, and a cloud free in pose wandered off.
     """
     state, hold, prior = work.state, work.hold, work.prior
-    rotation, shape_phi, carried = state.rotations[parent], sampled, None
+    rotation, shape_phi, carried = state.cloud.rotations[parent], sampled, None
     if mt.shape_weight > 0:
-        carried, rotation = state.shape.carried(sampled, rotation, work.window, *prior)
+        carried, rotation = state.key.shape.carried(sampled, rotation, work.window, *prior)
         shape_phi = sampled if carried is None else carried
     phi, lit, theta = sampled, work.fields, None
     if lit is not None:
@@ -138,11 +128,11 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
         # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
         # size the object was believed to have: left free, an empty particle cost less than one that had
         # to move to the object
-        lost = mt.shape_weight * state.size if carried is None else 0.0
+        lost = mt.shape_weight * state.memory.size if carried is None else 0.0
         cost += mt.shape_weight * symmetric_difference(phi, shape_phi, hold) + lost
     if work.last_estimate is not None:
         # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
-        cost += (1.0 - state.evidence) * symmetric_difference(phi, work.last_estimate)
+        cost += (1.0 - state.key.evidence) * symmetric_difference(phi, work.last_estimate)
     r0, r1, c0, c1 = kernels.region_box(phi)
     w = work.window
     box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
@@ -227,7 +217,7 @@ def _mode_tracked(work: FrameWork, mt: ModeTracking, sampled, shape_phi, rotatio
         phi = pulled_evolution(mt, sampled, shape_phi, work.frame, work.flow, work.edges, hold, work.speck_area)
     if hold is not None and prior[1] > 0 and mt.shape_weight > 0:
         # the hidden part is where the seen part says the object is: the key shape fitted to what is seen
-        fitted = work.state.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)
+        fitted = work.state.key.shape.fitted_to_seen(phi, hold, rotation, work.window, *prior)
         if fitted is not None:
             phi = reinitialise(np.where(hold > 0, fitted, phi), mt.reach)
     return drop_unsupported(phi, sampled, mt.reach)
@@ -242,7 +232,7 @@ def _static_priors(mt: ModeTracking, work: FrameWork, shape_phi):
     """
     if work.last_estimate is None:
         return mt, shape_phi
-    shape_w, last_w = mt.shape_weight, 1.0 - work.state.evidence
+    shape_w, last_w = mt.shape_weight, 1.0 - work.state.key.evidence
     if shape_w + last_w <= 0:
         return mt, shape_phi
     anchor = (shape_w * shape_phi + last_w * work.last_estimate) / (shape_w + last_w)

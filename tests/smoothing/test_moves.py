@@ -11,7 +11,7 @@ from pfseg.levelset import edges_for, sdf_from_mask
 from pfseg.smoothing.moves import Candidate, ContourMoveKernel, ContourProposal
 from pfseg.stages import smooth_tracked, smoothing_moves
 from pfseg.tracking import TRACKERS, run_schedule
-from pfseg.tracking.filter_state import key_flow
+from pfseg.tracking.filter_step import key_flow
 from pfseg.tracking.frame_terms import ImageTerms, mode_tracking, speck_area
 from pfseg.tracking.regions import presmoothed
 from pfseg.tracking.tracker import flow_from_config

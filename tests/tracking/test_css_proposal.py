@@ -126,7 +126,8 @@ def test_css_descends_the_priors_it_weighs():
 
     mt = replace(optimiser(), shape_weight=0.5)
     shape_phi, last = np.full((4, 4), 2.0), np.full((4, 4), -1.0)
-    work = FrameWork(np.zeros((4, 4)), flow(), None, None, SimpleNamespace(evidence=0.75), 0.0, last_estimate=last)
+    work = FrameWork(np.zeros((4, 4)), flow(), None, None, SimpleNamespace(key=SimpleNamespace(evidence=0.75)), 0.0,
+                     last_estimate=last)  # fmt: skip
     pulled, anchor = _static_priors(mt, work, shape_phi)
     assert pulled.shape_weight == 0.75  # 0.5 + (1 - 0.75)
     np.testing.assert_allclose(anchor, (0.5 * 2.0 + 0.25 * -1.0) / 0.75)

@@ -75,8 +75,8 @@ def test_where_the_contrast_fades_the_evidence_weight_falls():
         # the object gone to its surroundings' level
         faded_frame = 0.1 + np.random.default_rng(2).normal(0, 0.02, truth[0].shape)
         faded = illuminated(args[0], faded_frame, *args[1:])[2]
-    assert same.evidence == state.evidence == 1.0
-    assert faded.evidence < 0.7 and faded.flow.w_region < state.flow.w_region
+    assert same.key.evidence == state.key.evidence == 1.0
+    assert faded.key.evidence < 0.7 and faded.key.flow.w_region < state.key.flow.w_region
 
 
 @pytest.mark.parametrize("fit", ["particle", "sampled"])
@@ -103,14 +103,14 @@ def test_each_particle_carries_its_own_fields_through_resampling():
     frames, truth = shade_to_light(n_frames=2)
     overrides = ["tracker.n_particles=8", "energy.illumination=field", "energy.illumination_fit=particle"]
     with started(overrides, frames[0], truth[0]) as (tracker, state):
-        assert state.particle_fields.shape == (8, 12)
-        assert np.allclose(state.particle_fields, state.fields.as_vector())
+        assert state.cloud.particle_fields.shape == (8, 12)
+        assert np.allclose(state.cloud.particle_fields, state.memory.fields.as_vector())
         new, result = tracker.step(1, frames[1], state)
-    assert new.particle_fields.shape == (8, 12)
+    assert new.cloud.particle_fields.shape == (8, 12)
     # refitted per particle given its own contour: not all the same any more
-    assert np.ptp(new.particle_fields, axis=0).max() > 0
+    assert np.ptp(new.cloud.particle_fields, axis=0).max() > 0
     mean = np.array(result.extra["illumination"])
-    assert np.allclose(mean, new.particle_fields.mean(axis=0), atol=np.ptp(new.particle_fields) + 1e-9)
+    assert np.allclose(mean, new.cloud.particle_fields.mean(axis=0), atol=np.ptp(new.cloud.particle_fields) + 1e-9)
 
 
 def test_after_the_contrast_faded_the_whole_frame_is_searched_for_the_object():
@@ -124,10 +124,10 @@ def test_after_the_contrast_faded_the_whole_frame_is_searched_for_the_object():
     scores = {}
     for faded in (False, True):
         with started(["tracker.n_particles=16", "energy.illumination=field"], frames[0], key) as (tracker, state):
-            after, result = tracker.step(1, frames[1], replace(state, faded=faded))
+            after, result = tracker.step(1, frames[1], replace(state, memory=replace(state.memory, faded=faded)))
         scores[faded] = dice(result.mask, jumped)
         # found again: the search stops
-        assert not after.faded
+        assert not after.memory.faded
     assert scores[True] > 0.8 > 0.2 > scores[False], scores
 
 
@@ -144,9 +144,16 @@ def test_a_contrast_that_fades_marks_the_state_faded_and_the_next_fit_keeps_the_
         step = (tracker.basis.translation, tracker.config)
         _, fields, faded = illuminated(tracker.illumination, faded_frame, state, *step)
         # the object back at full contrast: a faded state keeps the inside field, a seen one refits it
-        _, kept, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields), *step)
-        _, refit, _ = illuminated(tracker.illumination, frames[0], replace(faded, fields=fields, faded=False), *step)
-    assert faded.faded and not state.faded
+        _, kept, _ = illuminated(
+            tracker.illumination, frames[0], replace(faded, memory=replace(faded.memory, fields=fields)), *step
+        )
+        _, refit, _ = illuminated(
+            tracker.illumination,
+            frames[0],
+            replace(faded, memory=replace(faded.memory, fields=fields, faded=False)),
+            *step,
+        )
+    assert faded.memory.faded and not state.memory.faded
     assert np.array_equal(kept.inside, fields.inside)
     assert not np.allclose(refit.inside, fields.inside)
 
@@ -169,4 +176,4 @@ def test_css_never_enters_the_faded_search_it_could_not_leave():
     for proposal, expected in (("stp", True), ("css", False)):
         with started([*overrides, f"tracker.proposal={proposal}"], frames[0], truth[0]) as (tracker, state):
             faded = illuminated(tracker.illumination, flat, state, tracker.basis.translation, tracker.config)[2]
-        assert faded.faded is expected and faded.evidence < state.evidence
+        assert faded.memory.faded is expected and faded.key.evidence < state.key.evidence

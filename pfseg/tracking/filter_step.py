@@ -1,0 +1,144 @@
+"""What a key frame fixes of the image, and the intermediate results of a filter step (propose, estimate).
+
+:func:`key_flow` is what :meth:`~pfseg.tracking.particle.ParticleTracker.start`
+takes from a key frame; :class:`Proposal` is what step 1 (propose) hands on,
+:class:`Estimate` what step 4 (estimate) found; :func:`step_result` the
+frame's report. The state a step moves from frame to frame is
+:class:`~pfseg.tracking.filter_state.FilterState`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..levelset import Flow, sdf_from_mask
+from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
+from .filter_state import FilterState
+from .frame_result import FrameResult
+from .motion import Persistence
+from .particle_work import FrameWork
+from .regions import centroid, held_share, presmooth_sigma, presmoothed, remembered_size, symmetric_difference
+from .single import fixed_flow
+from .window import Window
+
+
+@dataclass(frozen=True)
+class KeyFlow:
+    """What a key frame fixes of the image for its run."""
+
+    flow: Flow  # the level-set flow: region means fixed at the key frame when configured, evidence-weighted
+    weight: float  # the evidence weight of the image energy (energy.evidence)
+    cnr: float  # the smoothed contrast-to-noise ratio it comes from
+    presmooth: float  # Gaussian std (pixels) of the frames the particles see
+    explained: Explained | None  # energy.occlusion: the intensities the key frame showed (None: off)
+
+
+def key_flow(base_flow, ec, image, mask) -> KeyFlow:
+    """What a key frame fixes of the image, from the run's flow and the ``energy`` config section ``ec``.
+
+    ``image`` is the key frame before presmoothing.
+    """
+    cnr = evidence(image, mask, ec.stats_band)
+    sigma = presmooth_sigma(mask, ec.presmooth)
+    image = presmoothed(image, sigma)
+    explained = None
+    if ec.occlusion == "neutral":
+        # a key region thinner than the smoothing has its inside pulled towards the outside: its own pixels
+        # lie past it
+        beyond_inside = -float(sdf_from_mask(mask).min()) >= UNEXPLAINED_REACH
+        explained = explained_range(image, mask, ec.stats_band, beyond_inside)
+    flow = base_flow
+    if flow.stats == "fixed":
+        flow = fixed_flow(flow, image, mask, ec.stats_band)
+    # where the image says little, its energy counts little against the prior (dynamics, shape memory)
+    w = evidence_weight(cnr) if ec.evidence == "measured" else 1.0
+    flow = replace(flow, w_region=flow.w_region * w, mu=flow.mu * w, w_edge=flow.w_edge * w)
+    return KeyFlow(flow, w, cnr, sigma, explained)
+
+
+# islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
+SPECK_SHARE = 0.005
+MIN_SPECK_PX = 3.0
+
+
+@dataclass
+class Proposal:
+    """What step 1 (propose) hands on: the drawn and the moved states, the parents, the frame's shared work."""
+
+    v: np.ndarray  # (N, d) states drawn from the dynamics (or the css mixture)
+    moved: np.ndarray  # (N, d) the same with the re-detected particles' jump
+    parents: np.ndarray  # (N,) the particle of the last state each one was moved from
+    sources: np.ndarray | None  # css: the last frame's mode each draw came from; None for the prior
+    redetected: np.ndarray | None  # the particles sent to a detection, or None
+    hidden_on: bool  # the search ran because an occluder hides the object (not after a slip)
+    work: FrameWork
+    sampled: list  # N moved level sets on the window
+    predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
+
+
+@dataclass
+class Estimate:
+    """What step 4 (estimate) found: the estimate, the states the next step carries on, and what it measured."""
+
+    v: np.ndarray
+    drawn: np.ndarray  # (N, 2) the drawn translations (kept by re-detected particles behind an occluder)
+    areas: np.ndarray
+    centres: np.ndarray
+    rotations: np.ndarray
+    energy: dict
+    estimate: np.ndarray
+    probability: np.ndarray
+    modes: int
+    hidden: float
+    size: float
+    motion: Persistence
+    shape_from_key: float
+    slipped: bool
+
+
+def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, rotation: float):
+    """What a new estimate tells the next step: (hidden share, believed size, motion, shape_from_key).
+
+    The believed size follows the estimate where the image shows the
+    outline and keeps where it does not; the motion persistence is
+    measured where it was seen; ``shape_from_key`` (for the suspect
+    flags) is how far the estimate is from the key shape at its own
+    affine pose: a scale or viewpoint change is not, a glued neighbour
+    or a lost part is.
+    """
+    hidden = held_share(estimate, window, hold)
+    area = float((estimate < 0).sum())
+    size = remembered_size(state.memory.size, area, hidden)
+    centre = centroid(est_phi)
+    motion = state.memory.motion.updated(None if centre is None else centre + window.origin, hidden, area)
+    carried, _ = state.key.shape.carried(est_phi, rotation, window)
+    shape_from_key = symmetric_difference(est_phi, carried) / area if carried is not None and area else 1.0
+    return hidden, size, motion, shape_from_key
+
+
+def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float, resampled: bool) -> FrameResult:
+    """The :class:`~pfseg.tracking.frame_result.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
+    e, hold = est.energy, p.work.hold
+    return FrameResult(
+        index=index,
+        mask=est.estimate < 0,
+        energy=e["total"],
+        is_key=False,
+        probability=p.work.window.paste(est.probability, frame_shape, 0),
+        extra={
+            "ess": round(ess, 3),
+            "modes": est.modes,
+            "resampled": resampled,
+            "evidence_weight": round(p.work.state.key.evidence, 4),
+            "c_in": e["c_in"],
+            "c_out": e["c_out"],
+            "length": e["length"],
+            "region_per_length": e["region"] / max(e["length"], 1.0),
+            "window_px": int(p.work.frame.size),
+            "unexplained_px": 0 if hold is None else int(hold.sum()),
+            "hidden_share": round(est.hidden, 3),
+            "shape_from_key": round(est.shape_from_key, 3),
+        },
+    )
