@@ -200,6 +200,8 @@ def markdown(rows, methods):
             lines.append(f"| {m} | {q['poor_frames']} | {q['flagged']} | {q['recall']:.2f} | {q['precision']:.2f} |")
         lines += [
             "",
+            "| time | " + " | ".join(methods) + " |",
+            "|---|" + "---|" * len(methods),
             "| ms per frame | "
             + " | ".join(f"{1000 * np.mean([r['s_per_frame'] for r in rows if r['method'] == m]):.0f}" for m in methods)
             + " |",

@@ -376,8 +376,8 @@ def main(argv=None):
             "",
             *phase_lines,
             "",
-            f"Cost against the object's size on a {RADIUS_FRAME}x{RADIUS_FRAME} frame (linear in the contour: "
-            "a constant last-but-one column):",
+            f"Cost against the object's size on a {RADIUS_FRAME}x{RADIUS_FRAME} frame (a cost linear in the "
+            "contour's length keeps the ms per 100 px columns constant):",
             "",
             *radius_lines,
             "",
