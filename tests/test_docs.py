@@ -67,3 +67,35 @@ def test_a_benchmark_writes_its_block_of_the_docs(tmp_path, monkeypatch):
     markdown.emit("| new | table |", tmp_path / "benchmarks" / "x.md")
     assert docs.read_text(encoding="utf-8") == f"# intro\n{start}\n| new | table |\n{end}\nafter\n"
     assert not markdown.include(tmp_path / "elsewhere.md", docs)  # no block of its own: the docs are left alone
+
+
+def _target_files() -> dict:
+    """{make target: the benchmark files it writes (``--markdown`` / ``--json``)} from the Makefile."""
+    targets, current = {}, None
+    for line in (ROOT / "Makefile").read_text(encoding="utf-8").splitlines():
+        head = re.match(r"^([a-z][\w-]*):", line)
+        if head:
+            current = head.group(1)
+        for path in re.findall(r"--(?:markdown|json) (benchmarks/\S+)", line):
+            targets.setdefault(current, []).append(ROOT / path)
+    return targets
+
+
+def test_every_readme_figure_is_in_what_the_command_beside_it_wrote():
+    """A figure of the README (a number with a decimal point) must stand in a file the `make` target named in its
+    table row or paragraph writes: copied from a command's output, and still what its last run wrote."""
+    targets = _target_files()
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    pieces = [line for line in text.splitlines() if line.startswith("|")] + [
+        p for p in text.split("\n\n") if not p.lstrip().startswith("|")
+    ]
+    checked = 0
+    for piece in pieces:
+        named = re.findall(r"`make (bench[\w-]*)`", piece)
+        if not named:
+            continue
+        written = "".join(f.read_text(encoding="utf-8") for t in named for f in targets.get(t, []) if f.is_file())
+        for number in re.findall(r"(?<![\w.])\d+\.\d+(?![\d.])", piece):  # 0.38x, 28.5 s, 43.7 %
+            assert re.search(rf"(?<![\d.]){re.escape(number)}", written), f"{number} ({named}) is in no file they write"
+            checked += 1
+    assert checked >= 15
