@@ -38,9 +38,8 @@ from pfseg.config import load_config
 from pfseg.levelset import energy, reinitialise, sdf_from_mask
 from pfseg.smc.css import covariance_from_hessian, equal_volume_spherical_std, hessian
 from pfseg.tracking.bases import DeformBasis
-from pfseg.tracking.frame_terms import mode_tracking
-from pfseg.tracking.particle_work import converged_evolution
-from pfseg.tracking.regions import mode_groups
+from pfseg.tracking.modes import mode_groups
+from pfseg.tracking.particle_work import converged_evolution, mode_tracking_settings
 from pfseg.tracking.single import fixed_flow
 from pfseg.tracking.tracker import flow_from_config
 
@@ -75,7 +74,9 @@ class FrameCost:
         tc = config.tracker
         self.steps = self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
         # css's descent without the shape memory: the image's own minima
-        self.mt = replace(mode_tracking(config, True), iterations=MAX_STEPS, to_convergence=True, shape_weight=0.0)
+        self.mt = replace(
+            mode_tracking_settings(config, True), iterations=MAX_STEPS, to_convergence=True, shape_weight=0.0
+        )
 
     def level_set(self, v):
         return self.basis.apply(self.mode, v, self.reach)

@@ -272,10 +272,11 @@ def smoothing_moves(
     ``sweeps`` and ``halfway_pull`` (default ``config.smoother``'s) are the smoothing's own.
     """
     from .smoothing import Moves
-    from .tracking.frame_terms import ImageTerms, mode_tracking, speck_area
+    from .smoothing.frame_terms import ImageTerms, speck_area
+    from .tracking.particle_work import mode_tracking_settings
 
     check(replace(config, smoother=replace(config.smoother, moves=sweeps)), "smooth")
-    mt = mode_tracking(config, bool((history.model or {}).get("mode_tracking", True)))
+    mt = mode_tracking_settings(config, bool((history.model or {}).get("mode_tracking", True)))
     terms = ImageTerms(config, frames, key_masks, tracked_masks)
     pull = config.smoother.halfway_pull if halfway_pull is None else halfway_pull
     return Moves(sweeps, terms, mt, {k: speck_area(m) for k, m in key_masks.items()}, pull)

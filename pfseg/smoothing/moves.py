@@ -24,7 +24,7 @@ proposed from its smoothed neighbours at t-1 and t+1:
 
 The target is the full conditional ``g_t(C) f_t(x | x_{t-1}) f_{t+1}(x_{t+1} | x)``:
 the image energy and the shape memory of frame t as the filter weighed them
-(:class:`~pfseg.tracking.frame_terms.ImageTerms`) and the contour
+(:class:`~pfseg.smoothing.frame_terms.ImageTerms`) and the contour
 transition density (:mod:`.transition`) into and out of the frame.  Not
 part of it: the filter's pull towards the last estimate (a weak-evidence
 term) and its refit of the key shape to what an occluder leaves seen.
@@ -49,10 +49,11 @@ import numpy as np
 from ..levelset import band_sdf_from_polygons, reinitialise
 from ..smc.gaussian import log_diagonal_normal
 from ..tracking.dynamics import MIN_STD, GaussMarkovModel
-from ..tracking.frame_terms import ImageTerms
+from ..tracking.moved import drop_unsupported
 from ..tracking.particle_work import ModeTracking, pulled_evolution
-from ..tracking.regions import drop_unsupported, particle_polygons
+from ..tracking.region_measures import particle_polygons
 from ..tracking.window import Window
+from .frame_terms import ImageTerms
 from .transition import FrameContours, PreparedContour, prepared_contour, transition_matrix
 
 # the two ways a contour is proposed, each half the time: carried by the dynamics, or between the neighbours

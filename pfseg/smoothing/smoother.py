@@ -19,8 +19,8 @@ from ..levelset import area_preserving, band_sdf_from_polygons
 from ..smc import BACKWARD, ParticleHistory
 from ..smc.rejuvenation import MoveStats, rejuvenate
 from ..tracking.dynamics import GaussMarkovModel
-from ..tracking.frame_terms import ImageTerms
 from ..tracking.particle_work import ModeTracking
+from .frame_terms import ImageTerms
 from .moves import ContourMoveKernel, filter_candidates
 from .transition import FrameContours, transition_matrix
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..levelset import energy, kernels
 from ..smc.css import GaussianMixture, covariance_from_hessian, hessian
-from .regions import mode_groups
+from .modes import mode_groups
 
 DICE_SAME_MINIMUM = 0.9  # optimised regions this close are one minimum
 LOCAL_STATS = ("fixed", "band")  # region statistics a crop around the contour leaves unchanged

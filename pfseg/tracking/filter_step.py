@@ -18,8 +18,10 @@ from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_w
 from .filter_state import FilterState
 from .frame_result import FrameResult
 from .motion import Persistence
+from .occlusion import held_share, remembered_size
 from .particle_work import FrameWork
-from .regions import centroid, held_share, presmooth_sigma, presmoothed, remembered_size, symmetric_difference
+from .presmooth import presmooth_sigma, presmoothed
+from .region_measures import centroid, symmetric_difference
 from .single import fixed_flow
 from .window import Window
 

@@ -56,22 +56,17 @@ from .dynamics import GaussMarkovModel, StepDynamics
 from .filter_state import Cloud, CssMixture, FilterState, KeyTerms, Memory
 from .filter_step import MIN_SPECK_PX, SPECK_SHARE, Estimate, Proposal, after_estimate, key_flow, step_result
 from .frame_result import FrameResult
-from .frame_terms import mode_tracking
 from .illumination import Illumination, illuminated
+from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
+from .moved import moved_each
+from .occlusion import held_share, neutral_frame
 from .particle_fields import carried, check_sampled, key_particle_fields, particle_work
-from .particle_work import FrameWork, ModeTracking, track_particle
+from .particle_work import FrameWork, ModeTracking, mode_tracking_settings, track_particle
+from .presmooth import presmoothed
 from .quality import SHAPE_SUSPECT
 from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETECT_SHARE, detect
-from .regions import (
-    distinct_modes,
-    held_share,
-    moved_each,
-    neutral_frame,
-    particle_polygons,
-    presmoothed,
-    weighted_median,
-)
+from .region_measures import particle_polygons
 from .shape import ShapeMemory
 from .tracker import Tracker, flow_from_config
 from .window import Window, step_window
@@ -81,7 +76,7 @@ class ParticleTracker(Tracker):
     """The shared particle-filter loop; subclasses choose the basis and whether to mode-track."""
 
     name = "particle"
-    mode_tracking = True
+    tracks_modes = True  # False: Condensation weighs the sampled contours as they are
 
     def __init__(self, config: Config, rng: np.random.Generator):
         super().__init__(config, rng)
@@ -93,7 +88,7 @@ class ParticleTracker(Tracker):
         self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
         workers = tc.workers or os.cpu_count() or 1
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
-        self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.mode_tracking)
+        self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.tracks_modes)
         self._history = ParticleHistory()
         ec = config.energy
         self.illumination = None
@@ -202,10 +197,10 @@ class ParticleTracker(Tracker):
         radius = np.sqrt(shape.area / np.pi)  # the key region's equivalent radius: the unit of deformation
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
-    def _mode_tracking(self) -> ModeTracking:
-        mt = mode_tracking(self.config, self.mode_tracking)
+    def _mode_tracking_settings(self) -> ModeTracking:
+        mt = mode_tracking_settings(self.config, self.tracks_modes)
         tc = self.config.tracker
-        if tc.proposal == "css" and self.mode_tracking:
+        if tc.proposal == "css" and self.tracks_modes:
             # each sample optimised to its minimum: the source's local descent to convergence
             return replace(mt, iterations=tc.css_iterations, to_convergence=True)
         return mt
@@ -271,7 +266,7 @@ class ParticleTracker(Tracker):
         """The window of this step: the particles' regions grown by how far one step can move a contour."""
         ls = self.config.levelset
         # level-set speeds stay near a pixel per unit time
-        evolved = 2.0 * self._mode_tracking().iterations * ls.dt if self.mode_tracking else 0.0
+        evolved = 2.0 * self._mode_tracking_settings().iterations * ls.dt if self.tracks_modes else 0.0
 
         def margin(extent):
             return self.reach + (self.basis.max_displacement(v, extent) + evolved) + 2.0
@@ -374,7 +369,7 @@ class ParticleTracker(Tracker):
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
-        mt = self._mode_tracking()
+        mt = self._mode_tracking_settings()
         # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
         stack = np.empty((self.n,) + p.work.frame.shape)
 
@@ -474,7 +469,7 @@ class Condensation(ParticleTracker):
     """Affine sampling weighted by the likelihood alone, no mode tracking (the classical baseline)."""
 
     name = "condensation"
-    mode_tracking = False
+    tracks_modes = False
 
     def make_basis(self):
         return AffineBasis()

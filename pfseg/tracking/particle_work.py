@@ -14,8 +14,9 @@ import numpy as np
 
 from ..levelset import Flow, energy, evolve, kernels, reinitialise
 from .filter_state import FilterState
+from .moved import drop_unsupported
 from .particle_fields import ParticleFields
-from .regions import centroid, drop_unsupported, particle_polygons, symmetric_difference
+from .region_measures import centroid, particle_polygons, symmetric_difference
 from .window import Window
 
 
@@ -35,6 +36,18 @@ class ModeTracking:
     # css: the sample is a starting point only: no pull towards it, and steps until the region settles
     # (at most ``iterations``), so samples in one basin reach one minimum
     to_convergence: bool = False
+
+
+def mode_tracking_settings(config, enabled: bool) -> ModeTracking:
+    """Mode tracking's numbers from a config's ``tracker`` and ``levelset`` (the filter's and the smoother's moves).
+
+    ``enabled`` is the method's own (Condensation does not mode-track)."""
+    tc, ls = config.tracker, config.levelset
+    reach = max(ls.band_width, config.energy.stats_band + 1.0)
+    return ModeTracking(
+        enabled, tc.mt_iterations, tc.residual_var, tc.shape_weight, reach, ls.band_width, ls.dt, ls.reinit_every,
+        ls.scheme,
+    )  # fmt: skip
 
 
 # mode tracking to convergence: checked every reinitialisation (levelset.reinit_every steps); settled when

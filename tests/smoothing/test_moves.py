@@ -8,12 +8,13 @@ import pytest
 from pfseg.config import load_config
 from pfseg.errors import PfsegError
 from pfseg.levelset import edges_for, sdf_from_mask
+from pfseg.smoothing.frame_terms import ImageTerms, speck_area
 from pfseg.smoothing.moves import Candidate, ContourMoveKernel, ContourProposal
 from pfseg.stages import smooth_tracked, smoothing_moves
 from pfseg.tracking import TRACKERS, run_schedule
 from pfseg.tracking.filter_step import key_flow
-from pfseg.tracking.frame_terms import ImageTerms, mode_tracking, speck_area
-from pfseg.tracking.regions import presmoothed
+from pfseg.tracking.particle_work import mode_tracking_settings
+from pfseg.tracking.presmooth import presmoothed
 from pfseg.tracking.tracker import flow_from_config
 
 from ..helpers import dice, disk, moving_disk_sequence
@@ -110,7 +111,9 @@ def test_the_proposals_state_is_the_dynamics_conditional_given_both_neighbours(o
 
     model = GaussMarkovModel.from_dict(history.model)
     terms = ImageTerms(config, frames, {0: truth[0]}, result.masks)
-    kernel = ContourMoveKernel(list(range(10)), model, terms, mode_tracking(config, True), 3.0, frames.shape[1:])
+    kernel = ContourMoveKernel(
+        list(range(10)), model, terms, mode_tracking_settings(config, True), 3.0, frames.shape[1:]
+    )
     d = model.dim
     prev = Candidate(polygons_of(truth[2]), np.linspace(-1, 1, d))
     nxt = Candidate(polygons_of(truth[4]), np.linspace(2, 0, d))
@@ -148,7 +151,9 @@ def test_an_empty_neighbour_or_state_is_carried_and_weighed(outlier_track):
 
     model = GaussMarkovModel.from_dict(history.model)
     terms = ImageTerms(config, frames, {0: truth[0]}, result.masks)
-    kernel = ContourMoveKernel(list(range(10)), model, terms, mode_tracking(config, True), 3.0, frames.shape[1:])
+    kernel = ContourMoveKernel(
+        list(range(10)), model, terms, mode_tracking_settings(config, True), 3.0, frames.shape[1:]
+    )
     empty = Candidate([], np.zeros(model.dim))
     full = Candidate(polygons_of(truth[4]), np.zeros(model.dim))
     rng = np.random.default_rng(1)
@@ -168,7 +173,7 @@ def test_halfway_contours_are_mode_tracked_only_with_a_pull(outlier_track):
 
     model = GaussMarkovModel.from_dict(history.model)
     terms = ImageTerms(config, frames, {0: truth[0]}, result.masks)
-    mt = mode_tracking(config, True)
+    mt = mode_tracking_settings(config, True)
     prev = Candidate(polygons_of(truth[2]), np.zeros(model.dim))
     nxt = Candidate(polygons_of(truth[6]), np.zeros(model.dim))  # two frames apart: halfway is not frame 4 exactly
 

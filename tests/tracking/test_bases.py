@@ -125,7 +125,7 @@ def test_shape_memory_keeps_the_believed_size_for_the_hidden_share():
 
 
 def test_remembered_size_follows_what_is_seen_and_keeps_what_is_hidden():
-    from pfseg.tracking.regions import remembered_size
+    from pfseg.tracking.occlusion import remembered_size
 
     assert remembered_size(800.0, 400.0, 0.0) == pytest.approx(400.0)
     assert remembered_size(800.0, 400.0, 1.0) == pytest.approx(800.0)

@@ -9,8 +9,7 @@ from pfseg.levelset import Flow, energy, reinitialise, sdf_from_mask
 from pfseg.smc.css import hessian
 from pfseg.tracking.bases import DeformBasis
 from pfseg.tracking.css_proposal import CssModes, CssSettings, _hessian_box, found_modes
-from pfseg.tracking.frame_terms import mode_tracking
-from pfseg.tracking.particle_work import converged_evolution
+from pfseg.tracking.particle_work import converged_evolution, mode_tracking_settings
 
 from ..helpers import dice, disk
 
@@ -39,7 +38,7 @@ def sdf(mask):
 
 
 def optimiser(iterations=200):
-    mt = mode_tracking(load_config(), True)
+    mt = mode_tracking_settings(load_config(), True)
     return replace(mt, iterations=iterations, to_convergence=True, shape_weight=0.0)
 
 

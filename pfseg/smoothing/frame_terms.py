@@ -11,10 +11,10 @@ the frames and the track's masks, by the functions the filter itself uses:
 - each frame's region means, unless fixed at the key frame, are measured
   around the run's last estimate (the tracked mask of the frame before);
 - an occluder's pixels are made neutral and held
-  (:func:`~pfseg.tracking.regions.neutral_frame`).
+  (:func:`~pfseg.tracking.occlusion.neutral_frame`).
 
 Not rebuilt: illumination fields (``energy.illumination: field``), which
-the filter fitted frame by frame; :func:`rebuildable` says so.
+the filter fitted frame by frame; :func:`pfseg.config.rebuildable` says so.
 """
 
 from __future__ import annotations
@@ -25,12 +25,14 @@ import numpy as np
 
 from ..config import Config, rebuildable
 from ..levelset import Flow, edges_for, energy, region_stats, reinitialise, sdf_from_mask
-from .filter_step import MIN_SPECK_PX, SPECK_SHARE, key_flow
-from .particle_work import ModeTracking
-from .regions import neutral_frame, presmoothed, symmetric_difference
-from .shape import ShapeMemory
-from .tracker import flow_from_config
-from .window import Window
+from ..tracking.filter_step import MIN_SPECK_PX, SPECK_SHARE, key_flow
+from ..tracking.occlusion import neutral_frame
+from ..tracking.particle_work import mode_tracking_settings
+from ..tracking.presmooth import presmoothed
+from ..tracking.region_measures import symmetric_difference
+from ..tracking.shape import ShapeMemory
+from ..tracking.tracker import flow_from_config
+from ..tracking.window import Window
 
 
 @dataclass(frozen=True)
@@ -92,16 +94,6 @@ def speck_area(key_mask) -> float:
     return max(MIN_SPECK_PX, SPECK_SHARE * float(np.count_nonzero(key_mask)))
 
 
-def mode_tracking(config: Config, enabled: bool) -> ModeTracking:
-    """Mode tracking's numbers from ``tracker`` and ``levelset`` (the filter's and the smoother's moves)."""
-    tc, ls = config.tracker, config.levelset
-    reach = max(ls.band_width, config.energy.stats_band + 1.0)
-    return ModeTracking(
-        enabled, tc.mt_iterations, tc.residual_var, tc.shape_weight, reach, ls.band_width, ls.dt, ls.reinit_every,
-        ls.scheme,
-    )  # fmt: skip
-
-
 class ImageTerms:
     """Every frame's :class:`FrameTerms`, built when first asked for and kept for the frame asked last.
 
@@ -124,7 +116,7 @@ class ImageTerms:
         self.config, self.frames, self.tracked = config, frames, tracked_masks
         base = flow_from_config(config, fixed_means=(0.0, 1.0))
         self.keys = {int(k): key_flow(base, config.energy, frames[int(k)], m) for k, m in key_masks.items()}
-        reach = mode_tracking(config, True).reach
+        reach = mode_tracking_settings(config, True).reach
         self.shapes = {
             int(k): ShapeMemory(reinitialise(sdf_from_mask(m), reach), m, reach)
             for k, m in key_masks.items()
