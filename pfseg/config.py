@@ -224,9 +224,9 @@ class TrackerConfig:
         "the keys show the image can be trusted (both_ends), or tracked forwards from the lower key only (forward)",
     )
     workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
-    proposal: str = _choice(
+    proposal: str = _registry(
         "stp",
-        ("stp", "css"),
+        "pfseg.tracking.proposals:PROPOSALS",
         "importance sampling from the state-transition prior (stp) or "
         "covariance scaled sampling from the posterior's modes (css)",
     )

@@ -25,8 +25,10 @@ reweight -> estimate -> resample:
    number of distinct modes;
 5. resample when ESS < ess_threshold * N.
 
-Under css, step 2 optimises each sample to convergence without the pull towards it, and steps 3 and 5
-are replaced: the samples are merged into minima weighed by Laplace mass, whose mixture is the next proposal.
+How steps 1, 3 and 5 go is the proposal's (:mod:`pfseg.tracking.proposals`, one strategy per
+``tracker.proposal``): under css, step 2 optimises each sample to convergence without the pull towards it,
+and steps 3 and 5 are replaced: the samples are merged into minima weighed by Laplace mass, whose mixture
+is the next proposal.
 
 All per-particle work (move, mode tracking, cost, polygons) runs in one
 worker job per particle, in compiled code free of the GIL; every random
@@ -48,12 +50,12 @@ import numpy as np
 from ..config import Config
 from ..levelset import area_preserving, edges_for, energy, kernels, region_stats, reinitialise, sdf_from_mask
 from ..levelset.energy import region_gain
-from ..smc import FrameParticles, ParticleHistory, Weights, resample_if_needed
+from ..smc import FrameParticles, ParticleHistory, Weights
 from ..smc.pfmt import propagate
 from .bases import AffineBasis, DeformBasis
 from .css_proposal import CssModes, CssSettings, found_modes
 from .dynamics import GaussMarkovModel, StepDynamics
-from .filter_state import Cloud, CssMixture, FilterState, KeyTerms, Memory
+from .filter_state import Cloud, FilterState, KeyTerms, Memory
 from .filter_step import MIN_SPECK_PX, SPECK_SHARE, Estimate, Proposal, after_estimate, key_flow, step_result
 from .frame_result import FrameResult
 from .illumination import Illumination, illuminated
@@ -64,6 +66,7 @@ from .occlusion import held_share, neutral_frame
 from .particle_fields import carried, check_sampled, key_particle_fields, particle_work
 from .particle_work import FrameWork, ModeTracking, mode_tracking_settings, track_particle
 from .presmooth import presmoothed
+from .proposals import PROPOSALS
 from .quality import SHAPE_SUSPECT
 from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .region_measures import particle_polygons
@@ -90,6 +93,7 @@ class ParticleTracker(Tracker):
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
         self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.tracks_modes)
         self._history = ParticleHistory()
+        self.proposal = PROPOSALS[tc.proposal]()
         ec = config.energy
         self.illumination = None
         if ec.illumination == "field":
@@ -160,14 +164,7 @@ class ParticleTracker(Tracker):
         motion = Persistence(centres=(shape.centre,), area=float(shape.area))
         memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields)
         state = FilterState(index, terms, cloud, memory)
-        if self.config.tracker.proposal == "css":
-            rows, cols = window.slices
-            frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-            edges = self._edges(image)
-            edges = None if edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in edges)
-            modes = self._found_modes(frame, flow, edges, None, phis[:1], np.zeros(1), np.zeros(1), shape, scale)
-            mixture = modes.mixture(v[:1], self._noise_std(shape), self.config.tracker.ar_coef)
-            state.css = CssMixture(mixture, modes.reps)
+        self.proposal.at_key(self, state, image, window)
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
         key_mask = np.asarray(mask, bool).copy()
         result = FrameResult(
@@ -198,12 +195,8 @@ class ParticleTracker(Tracker):
         return self.basis.noise_std(tc.translation_noise, tc.deform_noise * radius, tc.affine_noise)
 
     def _mode_tracking_settings(self) -> ModeTracking:
-        mt = mode_tracking_settings(self.config, self.tracks_modes)
-        tc = self.config.tracker
-        if tc.proposal == "css" and self.tracks_modes:
-            # each sample optimised to its minimum: the source's local descent to convergence
-            return replace(mt, iterations=tc.css_iterations, to_convergence=True)
-        return mt
+        """The method's mode tracking as its proposal runs it (css: each sample to its minimum)."""
+        return self.proposal.settings(mode_tracking_settings(self.config, self.tracks_modes), self)
 
     def _found_modes(self, frame, flow, edges, hold, phis, costs, prior_log_w, shape, scale) -> CssModes:
         """css: the optimised particles merged into minima and weighed (:func:`~pfseg.tracking.css_proposal.found_modes`)."""
@@ -217,21 +210,6 @@ class ParticleTracker(Tracker):
         """Every frame's particles so far, with the dynamics that moved them (saved as plain values)."""
         self._history.model = self.dynamics.to_dict()
         return self._history
-
-    def _propose(self, state, step: StepDynamics):
-        """Basis states of the new particles, the particle each moves, and the mode each came from (None: the prior).
-
-        ``step`` is this step's dynamics (:meth:`_step_dynamics`).  ``stp``
-        samples the state-transition prior ``v = A v_prev + n`` from every
-        particle.  ``css`` samples the mixture of the last frame's modes,
-        covariances inflated by ``css_scale^2``; where a sample ends is
-        decided by its optimisation, so no p/q weight is kept.
-        """
-        tc = self.config.tracker
-        if tc.proposal == "css" and state.css is not None:
-            v, modes = state.css.mixture.sample(self.n, tc.css_scale, self.rng)
-            return v, state.css.reps[modes], modes
-        return step.sample(state.cloud.v, self.rng), np.arange(self.n), None
 
     def _step_dynamics(self, state) -> StepDynamics:
         """This step's dynamics: the run's, or with the translation's measured (``tracker.motion: measured``)."""
@@ -289,19 +267,15 @@ class ParticleTracker(Tracker):
             with self.timer("mode_track"):
                 return self._mode_tracked(p)
 
-        def increment(p, out):  # 3. reweight: log of exp(-cost / sigma_obs^2); css weighs its minima below
+        def increment(p, out):  # 3. reweight (css weighs the minima it found instead, below)
             with self.timer("weight"):
-                return None if p.sources is not None else -np.array([t.cost for t in out[1]]) / state.key.scale
+                return self.proposal.increment(p, out[1], state.key.scale)
 
         # 1-3 as every PF-MT step (pfseg.smc.pfmt); 5, resampling or css's next mixture, after the estimate
         out = propagate(state.cloud.weights, propose, mode_track, increment)
-        p, (stack, tracked), weights, modes = out.proposal, out.tracked, out.weights, None
-        if p.sources is not None and state.css is not None:  # css: the minima found, each weighed by its mass
-            with self.timer("weight"), self.timer("css"):
-                w, prior, costs = p.work, state.css.mixture.log_weights[p.sources], np.array([t.cost for t in tracked])
-                on_window = (w.frame, w.flow, w.edges, w.hold)
-                modes = self._found_modes(*on_window, stack, costs, prior, state.key.shape, state.key.scale)
-            weights = Weights(modes.particle_log_weights(self.n))
+        p, (stack, tracked) = out.proposal, out.tracked
+        with self.timer("weight"):
+            weights, modes = self.proposal.reweighted(self, state, p, stack, tracked, out.weights)
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)
         with self.timer("history"):
@@ -334,7 +308,7 @@ class ParticleTracker(Tracker):
         full_edges = self._edges(image)
         flow = self._frame_flow(image, state.key.flow, state.memory.estimate)
         step = self._step_dynamics(state)
-        v, parents, sources = self._propose(state, step)
+        v, parents, sources = self.proposal.draw(self, state, step)
         if sources is None:  # what the smoother's transition density needs of this step
             self.dynamics.record(index, step)
         moved, redetected = v, None
@@ -419,27 +393,15 @@ class ParticleTracker(Tracker):
         )  # fmt: skip
 
     def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights, modes=None):
-        """5. resample (or, under css, the minima's mixture as the next proposal); (FilterState, resampled).
+        """5. the cloud handed on by the proposal (resampled, or css's minima); (FilterState, resampled).
 
-        The key terms are carried as they are; the memory is the estimate's; the cloud the tracked
-        particles, resampled (or, under css, as they are, the mixture of their minima beside them).
+        The key terms are carried as they are; the memory is the estimate's.
         """
-        tc = self.config.tracker
         boxes = np.array([t.box for t in tracked], dtype=np.int64)
         m = state.memory
         memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, m.fields, m.faded)
-        fields, window = state.cloud.particle_fields, p.work.window  # the fields: replaced by the step's
-        if modes is not None:
-            mixture = modes.mixture(est.v, self._noise_std(state.key.shape), tc.ar_coef)
-            cloud = Cloud(phis, window, est.v, weights, np.arange(self.n), est.rotations, est.centres, boxes,
-                          est.areas, fields)  # fmt: skip
-            return FilterState(index, state.key, cloud, memory, CssMixture(mixture, modes.reps)), False
-        with self.timer("resample"):
-            ancestors, weights, resampled = resample_if_needed(weights, tc.ess_threshold, tc.resampling, self.rng)
-            cloud = Cloud([phis[a] for a in ancestors], window, est.v[ancestors], weights, ancestors,
-                          est.rotations[ancestors], est.centres[ancestors], boxes[ancestors], est.areas[ancestors],
-                          fields)  # fmt: skip
-        return FilterState(index, state.key, cloud, memory), resampled
+        cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
+        return FilterState(index, state.key, cloud, memory, css), resampled
 
     def close(self):
         if self.pool is not None:
