@@ -50,8 +50,13 @@ class KeyIllumination:
 
 @dataclass(frozen=True)
 class Illumination:
-    """How the tracker follows the illumination: basis degree, the dynamics' ridge weight, the outside band,
-    and whether the fields are estimated for the cloud (``frame``) or per particle (``particle``, ``sampled``)."""
+    """How the tracker follows the illumination (``illumination_fit: frame``): basis degree, the dynamics'
+    ridge weight, the outside band; the fields fitted once per frame for the whole cloud.
+
+    The one object the tracker asks: the key frame's fit (:meth:`key`), each frame seen through its fields
+    (:meth:`seen`), and the per-particle parts, which do nothing here and are
+    :class:`~pfseg.tracking.particle_fields.PerParticle`'s (``particle``, ``sampled``).
+    """
 
     degree: int
     prior_weight: float
@@ -102,39 +107,57 @@ class Illumination:
         now = float(np.mean(np.abs(a - b)[inside])) if inside.any() else contrast
         return normalised_by(image, a, b, contrast), fields, now
 
+    def seen(self, image, state, translation: slice, config):
+        """(normalised frame, its fields, the state this step reads) for one filter step.
+
+        Where the fields' contrast at the last estimate has faded below the key
+        frame's (a contrast that reverses passes through zero), the frame says
+        less: with ``energy.evidence: measured`` the step reads the state with
+        the evidence weight of the key frame's contrast-to-noise ratio scaled by
+        that fade (the same function the key frame's weight comes from), and the
+        image energy's weights scaled alike, so the contour follows its prior
+        there instead of the normalised frame's amplified noise.
+        """
+        tc = config.tracker
+        motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
+        image, fields, now = self.step(
+            image,
+            state.memory.estimate,
+            state.memory.fields,
+            state.key.contrast,
+            motion,
+            keep_inside=state.memory.faded,
+        )
+        if config.energy.evidence != "measured" or now >= state.key.contrast:
+            return image, fields, state
+        weight = evidence_weight(state.key.cnr * now / max(state.key.contrast, 1e-12))
+        fade = min(1.0, weight / max(state.key.evidence, 1e-12))
+        if fade >= 1.0:
+            return image, fields, state
+        f = state.key.flow
+        flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
+        # once faded, the inside field stays and the frame is searched until the object is found again
+        faded = state.memory.faded or (fade < FADED and config.tracker.proposal != "css")
+        key = replace(state.key, evidence=state.key.evidence * fade, flow=flow)
+        return image, fields, replace(state, key=key, memory=replace(state.memory, faded=faded))
+
+    # the per-particle parts (pfseg.tracking.particle_fields.PerParticle): none when the cloud shares the fields
+
+    def key_fields(self, lit: KeyIllumination | None, n: int):
+        """(n, 2K) every particle's fields at a key frame, or None: the cloud shares the frame's fields."""
+        return None
+
+    def work(self, state, parents, raw, seen, hold, window, rng):
+        """(ParticleFields, predicted (N, 2K)) for a step's particles, or (None, None): the cloud's fields only."""
+        return None, None
+
+    def carried(self, tracked, W):
+        """((N, 2K) the tracked particles' fields, their weighted mean), or (None, None) when they carry none."""
+        return None, None
+
 
 def predicted_motion(state, translation: slice, ar_coef: float, translation_noise: float) -> float:
     """How far (pixels) the object may have moved since the last frame: the cloud's weighted mean velocity
     carried by the dynamics, plus twice their translation noise."""
     drift = float(np.hypot(*(state.cloud.weights.W @ state.cloud.v[:, translation]))) * abs(ar_coef)
     return drift + 2.0 * translation_noise
-
-
-def illuminated(illumination: Illumination, image, state, translation: slice, config):
-    """(normalised frame, its fields, the state this step reads) for one filter step.
-
-    Where the fields' contrast at the last estimate has faded below the key
-    frame's (a contrast that reverses passes through zero), the frame says
-    less: with ``energy.evidence: measured`` the step reads the state with
-    the evidence weight of the key frame's contrast-to-noise ratio scaled by
-    that fade (the same function the key frame's weight comes from), and the
-    image energy's weights scaled alike, so the contour follows its prior
-    there instead of the normalised frame's amplified noise.
-    """
-    tc = config.tracker
-    motion = predicted_motion(state, translation, tc.ar_coef, tc.translation_noise)
-    image, fields, now = illumination.step(
-        image, state.memory.estimate, state.memory.fields, state.key.contrast, motion, keep_inside=state.memory.faded
-    )
-    if config.energy.evidence != "measured" or now >= state.key.contrast:
-        return image, fields, state
-    weight = evidence_weight(state.key.cnr * now / max(state.key.contrast, 1e-12))
-    fade = min(1.0, weight / max(state.key.evidence, 1e-12))
-    if fade >= 1.0:
-        return image, fields, state
-    f = state.key.flow
-    flow = replace(f, w_region=f.w_region * fade, mu=f.mu * fade, w_edge=f.w_edge * fade)
-    # once faded, the inside field stays and the frame is searched until the object is found again
-    faded = state.memory.faded or (fade < FADED and config.tracker.proposal != "css")
-    key = replace(state.key, evidence=state.key.evidence * fade, flow=flow)
-    return image, fields, replace(state, key=key, memory=replace(state.memory, faded=faded))

@@ -58,12 +58,11 @@ from .dynamics import GaussMarkovModel, StepDynamics
 from .filter_state import Cloud, FilterState, KeyTerms, Memory
 from .filter_step import MIN_SPECK_PX, SPECK_SHARE, Estimate, Proposal, after_estimate, key_flow, step_result
 from .frame_result import FrameResult
-from .illumination import Illumination, illuminated
 from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
 from .moved import moved_each
 from .occlusion import held_share, neutral_frame
-from .particle_fields import carried, check_sampled, key_particle_fields, particle_work
+from .particle_fields import illumination_of
 from .particle_work import FrameWork, ModeTracking, mode_tracking_settings, track_particle
 from .presmooth import presmoothed
 from .proposals import PROPOSALS
@@ -94,13 +93,8 @@ class ParticleTracker(Tracker):
         self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.tracks_modes)
         self._history = ParticleHistory()
         self.proposal = PROPOSALS[tc.proposal]()
-        ec = config.energy
-        self.illumination = None
-        if ec.illumination == "field":
-            self.illumination = Illumination(
-                ec.illumination_degree, ec.illumination_prior, ec.stats_band, ec.illumination_fit
-            )
-            check_sampled(self.illumination)
+        # energy.illumination: field: the fields fitted for the cloud, and per particle under particle/sampled
+        self.illumination = illumination_of(config.energy)
 
     def make_basis(self):
         raise NotImplementedError
@@ -159,7 +153,7 @@ class ParticleTracker(Tracker):
             phis=phis, window=window, v=v, weights=weights, ancestors=np.arange(self.n), rotations=np.zeros(self.n),
             centres=np.tile(shape.centre, (self.n, 1)), boxes=np.tile(box, (self.n, 1)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
-            particle_fields=key_particle_fields(self.illumination, lit, self.n),
+            particle_fields=None if self.illumination is None else self.illumination.key_fields(lit, self.n),
         )  # fmt: skip
         motion = Persistence(centres=(shape.centre,), area=float(shape.area))
         memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields)
@@ -256,7 +250,7 @@ class ParticleTracker(Tracker):
         # each particle's own fields see the frame before the cloud's normalisation
         raw = None if state.cloud.particle_fields is None else presmoothed(image, state.key.presmooth)
         if self.illumination is not None and fields is not None:
-            image, fields, state = illuminated(self.illumination, image, state, self.basis.translation, self.config)
+            image, fields, state = self.illumination.seen(image, state, self.basis.translation, self.config)
         image = presmoothed(image, state.key.presmooth)
 
         def propose():
@@ -291,7 +285,9 @@ class ParticleTracker(Tracker):
         new_state.key, new_state.memory.fields = key_state.key, fields
         # a faded search ends once a search found the object
         new_state.memory.faded = state.memory.faded and p.redetected is None
-        thetas, mean_fields = carried(tracked, weights.W)
+        thetas, mean_fields = (
+            (None, None) if self.illumination is None else self.illumination.carried(tracked, weights.W)
+        )
         if thetas is not None:
             new_state.cloud.particle_fields = thetas[new_state.cloud.ancestors]
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
@@ -336,7 +332,9 @@ class ParticleTracker(Tracker):
         # where the evidence is weak, particles are also measured against the last estimate (its weight
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
         last_estimate = np.ascontiguousarray(state.memory.estimate[rows, cols]) if state.key.evidence < 1.0 else None
-        lit, predicted = particle_work(self.illumination, state, parents, raw, frame, hold, window, self.rng)
+        lit, predicted = (None, None)
+        if self.illumination is not None:
+            lit, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
         prior = (state.memory.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted)

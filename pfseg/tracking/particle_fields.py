@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import PfsegError
 from ..levelset.illumination import Fields, fit_fields, normalised_by
-from .illumination import UNCERTAIN_PX
+from .illumination import UNCERTAIN_PX, Illumination
 
 PER_PARTICLE = ("particle", "sampled")
 
@@ -87,58 +87,60 @@ class ParticleFields:
         return float(self.prior_weight * np.dot(d, d) / max(self.contrast**2, 1e-12))
 
 
-def key_particle_fields(illumination, lit, n: int):
-    """(n, 2K) every particle's fields at a key frame (the key fit), or None when the fields are the cloud's."""
-    if illumination is None or lit is None or illumination.fit not in PER_PARTICLE:
-        return None
-    return np.tile(lit.fields.as_vector(), (n, 1))
+@dataclass(frozen=True)
+class PerParticle(Illumination):
+    """``illumination_fit: particle`` (PF-MT over the fields) or ``sampled`` (drawn): each particle's own fields.
 
-
-def check_sampled(illumination) -> None:
-    """Sampled fields need a random walk with a finite noise: ``illumination_prior`` > 0."""
-    if illumination.fit == "sampled" and illumination.prior_weight <= 0:
-        raise PfsegError(
-            "energy.illumination_prior: must be above 0 with energy.illumination_fit: sampled (the random walk's "
-            f"noise is the key residual over its square root), got {illumination.prior_weight}"
-        )
-
-
-def step_std(illumination, noise: float) -> float:
-    """The random walk's std per coefficient: the key residual ``noise`` over the square root of the ridge weight."""
-    return float(noise) / np.sqrt(illumination.prior_weight)  # > 0: check_sampled
-
-
-def particle_work(illumination, state, parents, raw, seen, hold, window, rng):
-    """(ParticleFields, predicted (N, 2K)) for a step, or (None, None) when the fields are the cloud's.
-
-    ``raw`` is the whole presmoothed frame, ``seen`` and ``hold`` the
-    window's cloud-normalised frame and held pixels; under ``sampled`` the
-    random walk's noise is drawn here, in the calling thread, from ``rng``.
+    The cloud's fit (:class:`~pfseg.tracking.illumination.Illumination`) still runs beside it.
     """
-    if state.cloud.particle_fields is None or raw is None:
-        return None, None
-    rows, cols = window.slices
-    basis = np.ascontiguousarray(illumination.basis(raw.shape)[:, rows, cols])
-    predicted = state.cloud.particle_fields[parents]
-    fit = illumination.fit == "particle"
-    if not fit:
-        predicted = predicted + rng.normal(size=predicted.shape) * step_std(illumination, state.key.noise)
-    work = ParticleFields(
-        fit,
-        np.ascontiguousarray(raw[rows, cols], dtype=np.float64),
-        seen,
-        hold,
-        basis,
-        illumination.prior_weight,
-        illumination.band,
-        state.key.contrast,
-    )
-    return work, predicted
+
+    def __post_init__(self):
+        if self.fit not in PER_PARTICLE:
+            raise ValueError(f"fit must be one of {PER_PARTICLE}, got {self.fit!r}")
+        if self.fit == "sampled" and self.prior_weight <= 0:  # the random walk needs a finite noise
+            raise PfsegError(
+                "energy.illumination_prior: must be above 0 with energy.illumination_fit: sampled (the random walk's "
+                f"noise is the key residual over its square root), got {self.prior_weight}"
+            )
+
+    def key_fields(self, lit, n: int):
+        """(n, 2K) every particle's fields at a key frame: the key fit."""
+        return None if lit is None else np.tile(lit.fields.as_vector(), (n, 1))
+
+    def step_std(self, noise: float) -> float:
+        """The random walk's std per coefficient: the key residual ``noise`` over the square root of the ridge weight."""
+        return float(noise) / np.sqrt(self.prior_weight)  # > 0: checked when made
+
+    def work(self, state, parents, raw, seen, hold, window, rng):
+        """(ParticleFields, predicted (N, 2K)) for a step.
+
+        ``raw`` is the whole presmoothed frame, ``seen`` and ``hold`` the
+        window's cloud-normalised frame and held pixels; under ``sampled`` the
+        random walk's noise is drawn here, in the calling thread, from ``rng``.
+        """
+        if state.cloud.particle_fields is None or raw is None:
+            return None, None
+        rows, cols = window.slices
+        basis = np.ascontiguousarray(self.basis(raw.shape)[:, rows, cols])
+        predicted = state.cloud.particle_fields[parents]
+        fit = self.fit == "particle"
+        if not fit:
+            predicted = predicted + rng.normal(size=predicted.shape) * self.step_std(state.key.noise)
+        raw_window = np.ascontiguousarray(raw[rows, cols], dtype=np.float64)
+        work = ParticleFields(fit, raw_window, seen, hold, basis, self.prior_weight, self.band, state.key.contrast)
+        return work, predicted
+
+    def carried(self, tracked, W):
+        """((N, 2K) the tracked particles' fields, their weighted mean (2K,)); (None, None) if they carry none."""
+        if not tracked or tracked[0].fields is None:
+            return None, None
+        thetas = np.array([t.fields for t in tracked])
+        return thetas, np.asarray(W) @ thetas
 
 
-def carried(tracked, W):
-    """((N, 2K) the tracked particles' fields, their weighted mean (2K,)); (None, None) if they carry none."""
-    if not tracked or tracked[0].fields is None:
-        return None, None
-    thetas = np.array([t.fields for t in tracked])
-    return thetas, np.asarray(W) @ thetas
+def illumination_of(ec) -> Illumination | None:
+    """How the tracker follows the illumination under the ``energy`` config section ``ec``; None when it does not."""
+    if ec.illumination != "field":
+        return None
+    cls = PerParticle if ec.illumination_fit in PER_PARTICLE else Illumination
+    return cls(ec.illumination_degree, ec.illumination_prior, ec.stats_band, ec.illumination_fit)

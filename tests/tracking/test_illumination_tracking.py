@@ -64,17 +64,16 @@ def test_fixed_means_lose_it_there(scene):
 
 def test_where_the_contrast_fades_the_evidence_weight_falls():
     """A frame whose object has nearly the surroundings' level says less: its step reads a lower evidence weight."""
-    from pfseg.tracking.illumination import illuminated
 
     frames, truth = shade_to_light(n_frames=2)
     # refitted freely (no pull to the last fields), so the fields follow the frame at once
     overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
     with started(overrides, frames[0], truth[0]) as (tracker, state):
         args = (tracker.illumination, state, tracker.basis.translation, tracker.config)
-        same = illuminated(args[0], frames[0], *args[1:])[2]
+        same = args[0].seen(frames[0], *args[1:])[2]
         # the object gone to its surroundings' level
         faded_frame = 0.1 + np.random.default_rng(2).normal(0, 0.02, truth[0].shape)
-        faded = illuminated(args[0], faded_frame, *args[1:])[2]
+        faded = args[0].seen(faded_frame, *args[1:])[2]
     assert same.key.evidence == state.key.evidence == 1.0
     assert faded.key.evidence < 0.7 and faded.key.flow.w_region < state.key.flow.w_region
 
@@ -134,21 +133,18 @@ def test_after_the_contrast_faded_the_whole_frame_is_searched_for_the_object():
 def test_a_contrast_that_fades_marks_the_state_faded_and_the_next_fit_keeps_the_inside_field():
     from dataclasses import replace
 
-    from pfseg.tracking.illumination import illuminated
-
     frames, truth = shade_to_light(n_frames=2)
     # refitted freely (no pull to the last fields), so the fields follow the frame at once
     overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
     with started(overrides, frames[0], truth[0]) as (tracker, state):
         faded_frame = np.full(truth[0].shape, 0.1)  # the object gone to its surroundings' level
         step = (tracker.basis.translation, tracker.config)
-        _, fields, faded = illuminated(tracker.illumination, faded_frame, state, *step)
+        _, fields, faded = tracker.illumination.seen(faded_frame, state, *step)
         # the object back at full contrast: a faded state keeps the inside field, a seen one refits it
-        _, kept, _ = illuminated(
-            tracker.illumination, frames[0], replace(faded, memory=replace(faded.memory, fields=fields)), *step
+        _, kept, _ = tracker.illumination.seen(
+            frames[0], replace(faded, memory=replace(faded.memory, fields=fields)), *step
         )
-        _, refit, _ = illuminated(
-            tracker.illumination,
+        _, refit, _ = tracker.illumination.seen(
             frames[0],
             replace(faded, memory=replace(faded.memory, fields=fields, faded=False)),
             *step,
@@ -168,12 +164,11 @@ def test_sampled_fields_need_a_random_walk_with_finite_noise():
 
 def test_css_never_enters_the_faded_search_it_could_not_leave():
     """css proposals cannot jump to a detection, so a faded contrast there only lowers the evidence."""
-    from pfseg.tracking.illumination import illuminated
 
     frames, truth = shade_to_light(n_frames=2)
     overrides = ["tracker.n_particles=4", "energy.illumination=field", "energy.illumination_prior=0"]
     flat = np.full(truth[0].shape, 0.1)
     for proposal, expected in (("stp", True), ("css", False)):
         with started([*overrides, f"tracker.proposal={proposal}"], frames[0], truth[0]) as (tracker, state):
-            faded = illuminated(tracker.illumination, flat, state, tracker.basis.translation, tracker.config)[2]
+            faded = tracker.illumination.seen(flat, state, tracker.basis.translation, tracker.config)[2]
         assert faded.memory.faded is expected and faded.key.evidence < state.key.evidence
