@@ -2,11 +2,12 @@
 
 A refactor must change no result.  This runs ``pfseg`` on the sample data
 as a user would (track, smooth and sysid on a folder; run; one object and
-two; ``tracker.K: auto``) into a folder, and compares two such folders:
+two; ``tracker.K: auto``; css, the three illumination fits, the other
+methods; outlines on every few slices of one structure and of three) into a folder, and compares two such folders:
 every mask and probability image and mask volume pixel for pixel, every
 particle array, the label files, and every number and string of every
-report (timings, the command line, the versions and the output folders'
-own paths left out). A version-1 labelled report is read as version 2
+report (timings, the command line, the versions, the config hash and the
+output folders' own paths left out). A version-1 labelled report is read as version 2
 shapes it (:func:`pfseg.io.outputs.upgraded`), so a schema bump alone is
 not a difference.
 
@@ -35,8 +36,11 @@ ONE = ["--init", str(SAMPLE / "colin27_ventricles_init.png")]
 TWO = ["--init", str(SAMPLE / "colin27_ventricles_lr_init.png"), "--labels",
        str(SAMPLE / "colin27_ventricles_lr_labels.txt")]  # fmt: skip
 MRI = ["-c", str(ROOT / "configs" / "mri.yaml")]
-# report keys that differ between two runs of the same code
-UNSTABLE = {"timings", "seconds", "command", "pfseg_version", "schema_version", "track_phases", "report_html"}
+# report keys that differ between two runs of the same code (config_hash names the init's path, which lies in the
+# output folder for the bridged runs; the resolved config itself is compared)
+UNSTABLE = {
+    "timings", "seconds", "command", "pfseg_version", "schema_version", "track_phases", "report_html", "config_hash",
+}  # fmt: skip
 
 
 def runs(out: Path) -> list[list[str]]:
@@ -55,6 +59,7 @@ def runs(out: Path) -> list[list[str]]:
         ["run", str(SAMPLE / "synthetic" / "frames"), "--init", "circle:32,32,10", "-o", f"{o}/r3",
          "--set", "tracker.K=auto"],
         *variants(out),
+        *bridged(out),
     ]  # fmt: skip
 
 
@@ -78,10 +83,36 @@ def variants(out: Path) -> list[list[str]]:
             for name, extra in VARIANTS.items()]  # fmt: skip
 
 
+# outlines on every few slices (the bridges between them): one structure, and three objects of a label volume
+BRIDGED = {"caudate_l": 5, "basal_ganglia_l": 6}
+
+
+def bridged(out: Path) -> list[list[str]]:
+    atlas = SAMPLE / "atlas"
+    return [["track", str(atlas / f"{name}.nii.gz"), "--init", str(out / f"keys_{name}.nii.gz"), "-o", f"{out}/b_{name}"]
+            for name in BRIDGED]  # fmt: skip
+
+
+def write_keys(out: Path) -> None:
+    """Each BRIDGED structure's truth kept on every k-th slice it covers: the outlines a user would draw."""
+    import SimpleITK as sitk
+
+    for name, k in BRIDGED.items():
+        truth = sitk.ReadImage(str(SAMPLE / "atlas" / f"{name}_truth.nii.gz"))
+        labels = sitk.GetArrayFromImage(truth)
+        seen = np.flatnonzero(labels.any(axis=(1, 2)))
+        keep = np.zeros(len(labels), bool)
+        keep[seen[::k]] = True
+        keys = sitk.GetImageFromArray(np.where(keep[:, None, None], labels, 0).astype(labels.dtype))
+        keys.CopyInformation(truth)
+        sitk.WriteImage(keys, str(out / f"keys_{name}.nii.gz"))
+
+
 def write(out: Path) -> None:
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
+    write_keys(out)
     for args in runs(out):
         cli = [sys.executable, "-c", "import sys; from pfseg.entry import main; sys.exit(main())"]
         subprocess.run([*cli, *args, "-q"], check=True, stderr=subprocess.DEVNULL)
