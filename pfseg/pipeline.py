@@ -24,7 +24,7 @@ from .io.html_report import PageInputs
 from .io.writers import atomic_output_dir, check_output_dir, write_json
 from .labels import read_label_names
 from .reports import report_header, smooth_summary, sysid_report, sysid_summary, track_summary
-from .results import Track
+from .results import Identified, Track
 from .stage_outputs import Written, page_into, write_smooth, write_sysid, write_track
 from .stages import smooth_objects, track_sequence
 
@@ -188,7 +188,7 @@ def sysid(
     for label, masks, described in read_masks(source):
         report = identify_masks(masks, described, command, segments=segments, **options)
         report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
-        results.append((label, report))
+        results.append(Identified(label, report))
     with atomic_output_dir(out, overwrite) as tmp:
         return write_sysid(tmp, results, {"path": str(source), "kind": "labelled output"}, command, t0)
 
@@ -304,7 +304,7 @@ def _sysid_stage(folder: Path, source: Path, track: Track, masks: list, residual
     for tracked, m in zip(track.objects, masks):
         where = source if len(track.objects) == 1 else source / tracked.label.folder
         described = {"path": str(where), "kind": f"{source.name} output", "frames": len(m)}
-        results.append((tracked.label, identify_masks(m, described, command, residual=residual)))
+        results.append(Identified(tracked.label, identify_masks(m, described, command, residual=residual)))
     return write_sysid(folder, results, {"path": str(source), "kind": f"{source.name} output"}, command, t0)
 
 
@@ -322,12 +322,12 @@ def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timings: dict
     for tracked in t1.objects:
         where = source if len(t1.objects) == 1 else source / tracked.label.folder
         described = {"path": str(where), "kind": "track output", "frames": len(tracked.frames)}
-        results.append((tracked.label, identify_masks(tracked.masks, described, residual=pc.residual)))
+        results.append(Identified(tracked.label, identify_masks(tracked.masks, described, residual=pc.residual)))
     timings["first_pass_sysid"] = round(time.perf_counter() - t, 4)
     write_sysid(tmp / "first_pass" / "sysid", results, {"path": str(source), "kind": "track output"}, "", t)
-    ks = {lab.value: int(min(max(s["K"], AUTO_K_RANGE[0]), AUTO_K_RANGE[1])) for lab, s in results}
-    entries = [{**lab.as_dict(), "K_measured": s["K"], "K_used": ks[lab.value], "f_min": s["f_min"]}
-               for lab, s in results]  # fmt: skip
+    ks = {r.label.value: int(min(max(r.report["K"], AUTO_K_RANGE[0]), AUTO_K_RANGE[1])) for r in results}
+    entries = [{**r.label.as_dict(), "K_measured": r.report["K"], "K_used": ks[r.label.value],
+                "f_min": r.report["f_min"]} for r in results]  # fmt: skip
     one = entries[0] if len(entries) == 1 else {}
     summary = {
         "K_tracked": pc.first_pass_K,
@@ -338,7 +338,7 @@ def _first_pass(tmp: Path, out: Path, config: Config, track_stage, timings: dict
         "labels": entries,
         "outputs": "first_pass/",
     }
-    k_first = ks[results[0][0].value]
+    k_first = ks[results[0].label.value]
     return replace(config, tracker=replace(config.tracker, K=k_first)), ks, summary
 
 

@@ -3,7 +3,8 @@
 A run tracks a list of objects; one object is the case of one label.
 :func:`pfseg.stages.track_sequence` returns a :class:`Track` (a
 :class:`Tracked` per object, masks disjoint), the smooth stage a
-:class:`Smoothed` per object, and the writers of
+:class:`Smoothed` per object, the sysid stage an :class:`Identified` per
+object, and the writers of
 :mod:`pfseg.stage_outputs` lay either out as one folder.
 """
 
@@ -141,6 +142,14 @@ class Smoothed:
     def changed(self) -> list[int]:
         """Frames the smoother changed: Dice with the tracked mask below ``CHANGED_DICE``."""
         return [f["index"] for f in self.frames if f["dice_tracked_vs_smoothed"] < CHANGED_DICE]
+
+
+@dataclass
+class Identified:
+    """What the sysid stage found of one object: its label and its sysid report (K, spectrum, AR, changes)."""
+
+    label: Label
+    report: dict
 
 
 def union_keys(keys: dict) -> list:

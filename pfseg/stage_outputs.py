@@ -34,7 +34,7 @@ from .reports import (
     sysid_entry,
     track_report,
 )
-from .results import Smoothed, Track, Tracked, label_masks, union_keys
+from .results import Identified, Smoothed, Track, Tracked, label_masks, union_keys
 
 LABEL_FILES = {"itksnap": "labels.txt", "slicer": "labels.ctbl"}
 
@@ -245,15 +245,16 @@ def write_sysid_files(folder: Path, report: dict) -> dict:
     return report
 
 
-def write_sysid(folder: Path, results: list, described: dict, command: str, t0: float) -> dict:
-    """Each object's sysid (``results``: (label, report) per object) in its folder; the root ``sysid.json``."""
+def write_sysid(folder: Path, results: list[Identified], described: dict, command: str, t0: float) -> dict:
+    """Each object's sysid (``results``: an :class:`~pfseg.results.Identified` per object) in its folder; the
+    root ``sysid.json``."""
     if len(results) == 1:
-        (label, rep), *_ = results
-        return write_sysid_files(folder, {**rep, "labels": [sysid_entry(label, rep, ROOT_FOLDER)]})
+        one = results[0]
+        return write_sysid_files(folder, {**one.report, "labels": [sysid_entry(one.label, one.report, ROOT_FOLDER)]})
     entries = []
-    for label, rep in results:
-        write_sysid_files(folder / label.folder, {**rep, "label": label.as_dict()})
-        entries.append(sysid_entry(label, rep, label.folder))
+    for r in results:
+        write_sysid_files(folder / r.label.folder, {**r.report, "label": r.label.as_dict()})
+        entries.append(sysid_entry(r.label, r.report, r.label.folder))
     report = {**report_header("sysid", command), "source": described, "labels": entries,
               "timings": {"total": round(time.perf_counter() - t0, 4)}}  # fmt: skip
     folder.mkdir(parents=True, exist_ok=True)
