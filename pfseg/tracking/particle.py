@@ -246,12 +246,8 @@ class ParticleTracker(Tracker):
         return step_window(state.cloud.boxes, state.cloud.window, margin, frame_shape)
 
     def step(self, index, image, state: FilterState):
-        key_state, fields = state, state.memory.fields
-        # each particle's own fields see the frame before the cloud's normalisation
-        raw = None if state.cloud.particle_fields is None else presmoothed(image, state.key.presmooth)
-        if self.illumination is not None and fields is not None:
-            image, fields, state = self.illumination.seen(image, state, self.basis.translation, self.config)
-        image = presmoothed(image, state.key.presmooth)
+        key_terms = state.key
+        image, raw, fields, state = self._seen(image, state)
 
         def propose():
             with self.timer("propose"):
@@ -265,43 +261,45 @@ class ParticleTracker(Tracker):
             with self.timer("weight"):
                 return self.proposal.increment(p, out[1], state.key.scale)
 
-        # 1-3 as every PF-MT step (pfseg.smc.pfmt); 5, resampling or css's next mixture, after the estimate
+        # 1-3: propose -> mode-track -> reweight, as every PF-MT step (pfseg.smc.pfmt)
         out = propagate(state.cloud.weights, propose, mode_track, increment)
         p, (stack, tracked) = out.proposal, out.tracked
         with self.timer("weight"):
             weights, modes = self.proposal.reweighted(self, state, p, stack, tracked, out.weights)
+        # 4. estimate
         with self.timer("estimate"):
             est = self._estimated(image, state, p, stack, tracked, weights.W)
         with self.timer("history"):
             self._record(
                 index, state.index, [t.polygons for t in tracked], est.v, weights, state.cloud.ancestors[p.parents]
             )
-        if p.redetected is not None:
-            # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
-            # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
-            est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
-        new_state, resampled = self._next_state(index, state, p, est, list(stack), tracked, weights, modes)
-        # what the key frame fixed stays (the illumination may have faded this frame's evidence)
-        new_state.key, new_state.memory.fields = key_state.key, fields
-        # a faded search ends once a search found the object
-        new_state.memory.faded = state.memory.faded and p.redetected is None
+        # 5. resample (or css's mixture): the state the next step moves from
         thetas, mean_fields = (
             (None, None) if self.illumination is None else self.illumination.carried(tracked, weights.W)
         )
-        if thetas is not None:
-            new_state.cloud.particle_fields = thetas[new_state.cloud.ancestors]
+        carried = (key_terms, fields, thetas)
+        new_state, resampled = self._next_state(index, state, p, est, (list(stack), tracked), weights, modes, carried)
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
         if fields is not None:
             reported = fields.as_vector() if mean_fields is None else mean_fields
             result.extra["illumination"] = [round(float(x), 5) for x in reported]
         return new_state, result
 
+    def _seen(self, image, state: FilterState):
+        """The frame as the particles see it: (presmoothed frame, the raw one for particles' own fields or None,
+        the frame's illumination fields or None, the state the step reads: its evidence faded with the fields)."""
+        fields = state.memory.fields
+        # each particle's own fields see the frame before the cloud's normalisation
+        raw = None if state.cloud.particle_fields is None else presmoothed(image, state.key.presmooth)
+        if self.illumination is not None and fields is not None:
+            image, fields, state = self.illumination.seen(image, state, self.basis.translation, self.config)
+        return presmoothed(image, state.key.presmooth), raw, fields, state
+
     def _proposed(self, index, image, state, raw=None) -> Proposal:
         """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it.
 
         ``raw`` is the presmoothed frame before the cloud's normalisation when each particle has its own fields.
         """
-        full_edges = self._edges(image)
         flow = self._frame_flow(image, state.key.flow, state.memory.estimate)
         step = self._step_dynamics(state)
         v, parents, sources = self.proposal.draw(self, state, step)
@@ -314,9 +312,7 @@ class ParticleTracker(Tracker):
             seen, _ = neutral_frame(np.asarray(image, dtype=np.float64), flow, state.key.explained)
             moved, redetected = self._redetected(seen, flow, state, full, v, parents, FADED_GAIN_SHARE)
         window = self._window(state, moved, image.shape)
-        rows, cols = window.slices
-        frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
-        frame, hold = neutral_frame(frame, flow, state.key.explained)
+        frame, hold, edges = self._on_window(image, flow, state, window)
         share = held_share(state.memory.estimate, window, hold)
         # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
@@ -324,20 +320,30 @@ class ParticleTracker(Tracker):
         hidden_on = hold is not None and state.memory.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
         if (hidden_on or (state.memory.slipped and sources is None)) and redetected is None:
             moved, redetected = self._redetected(frame, flow, state, window, v, parents)
-        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
         previous = window.take_each(state.cloud.phis, parents.tolist(), state.cloud.window, self.reach)
         speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.key.shape.area)
         sampled = moved_each(self.basis, previous, moved, self.reach, speck_area, self._map)
         # where the evidence is weak, particles are also measured against the last estimate (its weight
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
-        last_estimate = np.ascontiguousarray(state.memory.estimate[rows, cols]) if state.key.evidence < 1.0 else None
+        on_window = state.memory.estimate[window.slices]
+        last_estimate = np.ascontiguousarray(on_window) if state.key.evidence < 1.0 else None
         lit, predicted = (None, None)
         if self.illumination is not None:
             lit, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
         prior = (state.memory.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted)
+
+    def _on_window(self, image, flow, state: FilterState, window: Window):
+        """The step's window of the frame: (frame (m, n) with an occluder's pixels neutral, the held pixels or None,
+        the edge maps or None)."""
+        rows, cols = window.slices
+        frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
+        frame, hold = neutral_frame(frame, flow, state.key.explained)
+        full_edges = self._edges(image)
+        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
+        return frame, hold, edges
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
@@ -390,16 +396,26 @@ class ParticleTracker(Tracker):
             shape_from_key=shape_from_key, slipped=slipped,
         )  # fmt: skip
 
-    def _next_state(self, index, state, p: Proposal, est: Estimate, phis, tracked, weights, modes=None):
-        """5. the cloud handed on by the proposal (resampled, or css's minima); (FilterState, resampled).
+    def _next_state(self, index, state, p: Proposal, est: Estimate, tracked: tuple, weights, modes, carried: tuple):
+        """5. the cloud the proposal hands on (resampled, or css's minima); (FilterState, resampled).
 
-        The key terms are carried as they are; the memory is the estimate's.
+        ``tracked`` is (the step's level sets, its TrackedParticles); ``carried`` is (the key terms as the
+        key frame fixed them, the frame's illumination fields, each tracked particle's own fields or None):
+        the illumination may have faded this frame's evidence, and the next step starts from the key's again.
         """
-        boxes = np.array([t.box for t in tracked], dtype=np.int64)
-        m = state.memory
-        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, m.fields, m.faded)
+        key, fields, thetas = carried
+        if p.redetected is not None:
+            # the jump to a detection is where a particle went, not a velocity it keeps: behind an occluder the
+            # velocity drawn goes on; after a slip (a turn the dynamics did not foresee) it is unknown
+            est.v[p.redetected, self.basis.translation] = est.drawn[p.redetected] if p.hidden_on else 0.0
+        phis, particles = tracked
+        boxes = np.array([t.box for t in particles], dtype=np.int64)
+        faded = state.memory.faded and p.redetected is None  # a faded search ends once a search found the object
+        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded)
         cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
-        return FilterState(index, state.key, cloud, memory, css), resampled
+        if thetas is not None:
+            cloud.particle_fields = thetas[cloud.ancestors]
+        return FilterState(index, key, cloud, memory, css), resampled
 
     def close(self):
         if self.pool is not None:
