@@ -68,7 +68,7 @@ def cli():
 )
 @click.option(
     "--axis",
-    type=RegistryChoice(".io.common", "AXES"),
+    type=RegistryChoice(".io.axes", "AXES"),
     default=None,
     help="Volume axis to slice along (default z, the first axis of SimpleITK's (z, y, x) array).",
 )

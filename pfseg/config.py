@@ -53,7 +53,7 @@ def _num(default, lo=None, hi=None, doc="", lo_open=False):
 class InputConfig:
     axis: str = _registry(
         "z",
-        "pfseg.io.common:AXES",
+        "pfseg.io.axes:AXES",
         "volume axis to slice along (image axes; z is the first axis of SimpleITK's (z, y, x) array)",
     )
     window: tuple | None = field(

@@ -80,6 +80,11 @@ def load_track(track_out: Path) -> LoadedTrack:
     """
     track_out = Path(track_out)
     root = read_report(track_out, "track")
+    stage = root.get("stage", "track")
+    if stage == "run":
+        raise PfsegError(f"{str(track_out)!r} is a pfseg run output; give its track/ folder ({track_out / 'track'})")
+    if stage != "track":
+        raise PfsegError(f"{str(track_out)!r} is a {stage} output; smooth the track output it came from")
     folders = object_folders(track_out, root)
     read = [read_track_report(folder) for _, folder in folders]
     recorded = read[0][0].get("input") or {}

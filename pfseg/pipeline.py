@@ -185,9 +185,11 @@ def sysid(
         "residual": residual, "M": points, "signal": signal, "max_order": max_order, "window": window, "model": model,
     }  # fmt: skip
     results = []
-    for label, masks, described in read_masks(source):
+    objects = read_masks(source)
+    for label, masks, described in objects:
         report = identify_masks(masks, described, command, segments=segments, **options)
-        report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
+        if len(objects) == 1:  # one object: the command's time, reading included; several: each its own
+            report["timings"] = {"total": round(time.perf_counter() - t0, 4)}
         results.append(Identified(label, report))
     with atomic_output_dir(out, overwrite) as tmp:
         return write_sysid(tmp, results, {"path": str(source), "kind": "labelled output"}, command, t0)

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, config_to_dict
-from .io.common import AXES
+from .io.axes import AXES
 from .io.writers import REPORT_SCHEMA_VERSION
 from .labels import ROOT_FOLDER
 from .results import Smoothed, Track, Tracked

@@ -16,7 +16,7 @@ either way (:func:`pfseg.reports.root_report`).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .config import Config, config_to_dict
@@ -185,7 +185,8 @@ def write_smooth(folder: Path, smoothed: list[Smoothed], loaded, config: Config,
         t_obj = time.perf_counter()
         sub = _object_folder(folder, n, x.label)
         own = f"{smoothed_from}/{x.label.folder}" if n > 1 else smoothed_from
-        rep = smooth_report(s, config, sequence, x.report.get("init"), x.report["method"], own, command)
+        mine = replace(x.config, smoother=config.smoother)  # the object's own config (its K), smoothed as asked
+        rep = smooth_report(s, mine, sequence, x.report.get("init"), x.report["method"], own, command)
         title = f"pfseg smooth ({config.smoother.method}): {source if n == 1 else x.label.name}"
         rep["outputs"] = write_segmentation(sub, s.masks, s.probability, sequence, x.key_frames, config, title)
         page_into(sub, rep, PageInputs(rep, sequence.frames, x.masks, sub / "overview.png", x.report, rep), title)

@@ -294,3 +294,40 @@ def test_a_version_1_one_object_output_is_still_read(labelled, capsys):
     assert code == 0, err
     smoothed = json.loads((tmp / "s" / "report.json").read_text(encoding="utf-8"))
     assert smoothed["schema_version"] == 2 and [e["folder"] for e in smoothed["labels"]] == ["."]
+
+
+def test_one_objects_own_folder_is_smoothed_and_identified_alone(labelled_track, capsys):
+    tmp, _ = labelled_track
+    sub = tmp / "t" / "labels" / "3_label_3"
+    code, _, err = run(["smooth", sub, "-o", tmp / "s", "--trajectories", "8"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp / "s" / "report.json").read_text(encoding="utf-8"))
+    assert [(e["value"], e["folder"]) for e in report["labels"]] == [(3, ".")]
+    code, _, err = run(["sysid", sub, "-o", tmp / "y"], capsys)
+    assert code == 0, err
+
+
+@pytest.mark.parametrize(
+    "labels",
+    [None, "x", [], [{"value": "abc", "name": "a", "colour": [1, 2, 3]}], [{"value": 3, "name": "a"}],
+     [{"value": 3, "name": "a", "colour": [1, 2, 3], "folder": "../../etc"}]],
+)  # fmt: skip
+def test_a_report_whose_objects_are_garbled_is_refused_in_one_line(labelled_track, capsys, labels):
+    tmp, _ = labelled_track
+    path = tmp / "t" / "report.json"
+    report = json.loads(path.read_text(encoding="utf-8"))
+    path.write_text(json.dumps({**report, "labels": labels}), encoding="utf-8")
+    for command in (["smooth", tmp / "t", "-o", tmp / "s"], ["sysid", tmp / "t", "-o", tmp / "y"]):
+        code, _, err = run(command, capsys)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "labels" in lines[0], err
+
+
+def test_a_run_folder_given_to_smooth_names_its_track_folder(tmp_path):
+    from pfseg.errors import PfsegError
+    from pfseg.inputs import load_track
+
+    (tmp_path / "report.json").write_text(json.dumps({"schema_version": 2, "stage": "run", "labels": [
+        {"value": 255, "name": "object", "colour": [255, 0, 0], "folder": "."}]}))  # fmt: skip
+    with pytest.raises(PfsegError, match="is a pfseg run output; give its track/ folder"):
+        load_track(tmp_path)

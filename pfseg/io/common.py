@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import SimpleITK as sitk
 
+from .axes import AXES
 from .frames import Frames
 
 # ITK prints warnings straight to stderr (e.g. "No Series were found" for every non-DICOM folder);
@@ -21,7 +22,6 @@ sitk.ProcessObject.SetGlobalWarningDisplay(False)
 IMAGE_EXTS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 VOLUME_EXTS = (".nii.gz", ".nii", ".mha", ".mhd", ".nrrd", ".nhdr")
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv")
-AXES = {"z": 0, "y": 1, "x": 2}
 
 
 def short_reason(exc: Exception) -> str:

@@ -25,8 +25,9 @@ MIN_SYSID_FRAMES = 3
 def read_report(folder: Path, wanted: str = "track") -> dict:
     """The root ``report.json`` of a track or smooth output, as this pfseg writes it (version 1 upgraded).
 
-    ``wanted`` names what the command takes (``"track"``, or ``"output"`` for a track or a smooth
-    output) for the error that says what to give instead.
+    ``wanted`` names what the command takes (``"track"``, or ``"track or smooth"``) for the error that
+    says what to give instead. An object's own output inside a labelled one (``labels/<value>_<name>/``,
+    whose report names its ``label``) reads as that one object at its root.
     """
     path = Path(folder) / "report.json"
     if not Path(folder).is_dir() or not path.is_file():
@@ -45,14 +46,39 @@ def read_report(folder: Path, wanted: str = "track") -> dict:
             f"{str(path)!r} has report schema_version {version!r}, newer than this pfseg reads "
             f"({REPORT_SCHEMA_VERSION}); upgrade pfseg"
         )
-    return upgraded(report) if version < 2 else report
+    report = upgraded(report) if version < 2 else report
+    if "labels" not in report and isinstance(report.get("label"), dict):
+        # one object's own output inside a labelled one (labels/<value>_<name>/): that object, at its root
+        report = {**report, "labels": [{**report["label"], "folder": ROOT_FOLDER}]}
+    _check_labels(path, report.get("labels"))
+    return report
+
+
+def _check_labels(path: Path, labels) -> None:
+    """A PfsegError unless ``labels`` lists objects as pfseg writes them (value, name, colour, a folder inside)."""
+
+    def fine(e) -> bool:
+        folder = Path(str(e.get("folder", ROOT_FOLDER)))
+        colour = e.get("colour")
+        return (
+            isinstance(e.get("value"), int) and isinstance(e.get("name"), str)
+            and isinstance(colour, list) and len(colour) == 3 and all(isinstance(c, int) for c in colour)
+            and not folder.is_absolute() and ".." not in folder.parts
+        )  # fmt: skip
+
+    if not isinstance(labels, list) or not labels or not all(isinstance(e, dict) and fine(e) for e in labels):
+        raise PfsegError(
+            f"{str(path)!r}: its labels are not a list of objects as pfseg writes them (value, name, colour, "
+            "folder); give the folder `pfseg track -o` wrote, or track again"
+        )
 
 
 def upgraded(report: dict) -> dict:
     """A version-1 report in version 2's shape: its objects in ``labels``, a labelled one's frames' areas summed."""
     report = dict(report)
     if not report.get("labels"):
-        report["labels"] = [{**ONE_OBJECT.as_dict(), "folder": ROOT_FOLDER}]
+        if not isinstance(report.get("label"), dict):  # an object's own report in a labelled output names it
+            report["labels"] = [{**ONE_OBJECT.as_dict(), "folder": ROOT_FOLDER}]
         return report
     frames = []
     for f in report.get("frames", []):

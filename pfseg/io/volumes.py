@@ -23,7 +23,8 @@ import numpy as np
 import SimpleITK as sitk
 
 from ..errors import PfsegError
-from .common import AXES, held, short_reason
+from .axes import AXES
+from .common import held, short_reason
 from .frames import InMemory, Streamed
 
 

@@ -17,7 +17,7 @@ from ..errors import PfsegError
 from ..levelset import closed_length, mask_polygons, resample_closed
 from .common import Geometry
 
-# 2: every track, smooth, run and sysid report lists its objects in ``labels`` (one for a single region), and a
+# 2: the report at every output's root lists its objects in ``labels`` (one for a single region), and a
 # labelled output's frames hold ``area_px`` (all objects) and ``area_px_by_label``; 1 is still read
 REPORT_SCHEMA_VERSION = 2
 CONTOURS_SCHEMA_VERSION = 1
