@@ -25,6 +25,7 @@ from pfseg.tracking import TRACKERS, run_schedule
 
 from .baselines import BASELINES, dice, run_baseline
 from .challenges import CASES, make
+from .markdown import emit
 
 SMOOTHED = "+smooth"  # a method name with this suffix: the same track, smoothed offline
 
@@ -116,9 +117,7 @@ def main(argv=None):
     rows = evaluate(args.cases.split(","), methods, args.seed, args.overrides)
     table = markdown_table(rows, methods)
     print("\nmean Dice / min Dice / lost frames (Dice < 0.5) over every frame but the first (the given outline)\n")
-    print(table)
-    if args.markdown:
-        args.markdown.write_text(table + "\n", encoding="utf-8")
+    emit(table, args.markdown)
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ from pfseg.tracking.single import fixed_flow
 from pfseg.tracking.tracker import flow_from_config
 
 from .challenges import make
+from .markdown import emit
 
 CASES = (
     ("e_lookalike_neighbour", 10, "(e) look-alike touching, frame 10"),
@@ -175,9 +176,8 @@ def main(argv=None):
             *lines,
         ]
     )
-    print("\n" + text)
-    if args.markdown:
-        args.markdown.write_text(text + "\n", encoding="utf-8")
+    print()
+    emit(text, args.markdown)
 
 
 if __name__ == "__main__":

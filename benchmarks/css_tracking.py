@@ -24,6 +24,7 @@ import numpy as np
 
 from .cases import load_case, per_frame
 from .kinds import GENERATORS
+from .markdown import emit
 from .robust import SPLITS, case_row, kind_of, parse_seeds, run_pfseg
 
 PROPOSALS = ("stp", "css")
@@ -103,9 +104,8 @@ def main(argv=None):
         + (f"; css with {' '.join(args.overrides)}" if args.overrides else "")
     )
     text = markdown(summary(rows), header)
-    print("\n" + text)
-    if args.markdown:
-        args.markdown.write_text(text + "\n", encoding="utf-8")
+    print()
+    emit(text, args.markdown)
     if args.json:
         args.json.write_text(json.dumps({"seeds": seeds, "rows": rows}, indent=1), encoding="utf-8")
 

@@ -39,6 +39,7 @@ from .anatomy import real_case_names
 from .baselines import BASELINES
 from .cases import cached_baselines, load_case, per_frame
 from .kinds import GENERATORS
+from .markdown import emit
 
 SPLITS = {"dev": list(range(0, 10)), "heldout": list(range(1000, 1020))}
 LOST_MIN_PX = 50
@@ -242,13 +243,12 @@ def main(argv=None):
     methods = args.methods.split(",")
     rows = evaluate(cases, methods, args.seed, args.overrides, args.jobs)
     table = markdown(rows, methods)
+    settings = f"; pfseg with {', '.join(args.overrides)}" if args.overrides else ""
     header = (
-        f"split {args.split if not args.seeds else 'seeds ' + args.seeds}; cells: mean Dice of the sequences / "
-        f"10th percentile / lost frames (Dice < 0.5 where truth >= {LOST_MIN_PX} px); real: mean / lost"
+        f"split {args.split if not args.seeds else 'seeds ' + args.seeds}{settings}; cells: mean Dice of the "
+        f"sequences / 10th percentile / lost frames (Dice < 0.5 where truth >= {LOST_MIN_PX} px); real: mean / lost"
     )
-    print("\n" + header + "\n\n" + table)
-    if args.markdown:
-        args.markdown.write_text(header + "\n\n" + table + "\n", encoding="utf-8")
+    emit(header + "\n\n" + table, args.markdown)
     if args.json:
         args.json.write_text(
             json.dumps({"split": args.split, "seeds": seeds, "overrides": args.overrides, "rows": rows}, indent=1)

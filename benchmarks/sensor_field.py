@@ -65,7 +65,7 @@ from pfseg.smc.pfmt import (
     prior_mean,
 )
 
-from .markdown import emit
+from .markdown import emit, include
 
 NODES = 10
 DELTA_S, DELTA_R = 10.0, 1.0  # step variances of the common mode and of each ripple
@@ -389,6 +389,7 @@ def main(argv=None):
         if args.markdown:
             with open(args.markdown, "a", encoding="utf-8") as f:
                 f.write("\n" + text)
+            include(args.markdown)  # the block of the docs holds the sweep too
         if args.sweep_plot:
             plot_sweep(table, args.particles, args.sweep_plot)
 

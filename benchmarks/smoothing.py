@@ -30,6 +30,7 @@ import numpy as np
 from .anatomy import real_case_names
 from .cases import load_case, per_frame
 from .kinds import make_sequence
+from .markdown import emit
 from .robust import SPLITS, parse_seeds
 
 DEFAULT_KINDS = "c"
@@ -152,10 +153,7 @@ def main(argv=None):
             with open(args.json, "w", encoding="utf-8") as f:
                 json.dump(rows, f)
     text = markdown(rows, sweeps, args.split)
-    print(text)
-    if args.markdown:
-        with open(args.markdown, "w", encoding="utf-8") as f:
-            f.write(text)
+    emit(text, args.markdown)
 
 
 if __name__ == "__main__":

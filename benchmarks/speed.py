@@ -38,6 +38,7 @@ from pfseg.metrics import dice
 from pfseg.tracking import TRACKERS, run_schedule, warm_up
 
 from .challenges import star
+from .markdown import emit
 
 ITERATIONS = 100
 # frames of the long memory run
@@ -388,9 +389,8 @@ def main(argv=None):
             *[f"- {s}" for s in scaling + smoothing + memory],
         ]
     )
-    print("\n" + text)
-    if args.markdown:
-        args.markdown.write_text(text + "\n", encoding="utf-8")
+    print()
+    emit(text, args.markdown)
 
 
 if __name__ == "__main__":
