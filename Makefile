@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip install --disable-pip-version-check -q
 
-.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes bench-evidence bench-interp docs clean
+.PHONY: demo test install bench bench-speed bench-css bench-css-tracking bench-robust bench-seed-noise bench-sysid bench-compile bench-illumination bench-objects bench-smooth bench-pfmt bench-shapes bench-evidence bench-interp docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -38,7 +38,16 @@ bench: $(VENV)/.installed-test
 
 # held-out seeds only: the development seeds (--split dev) are for tuning; see benchmarks/robust.py
 bench-robust: $(VENV)/.installed-test
-	$(BIN)/python -m benchmarks.robust --split heldout --markdown benchmarks/robust.md --json benchmarks/robust.json
+	$(BIN)/python -m benchmarks.robust --split heldout --kinds a,b,c,d,e,f,g,h,i,real \
+		--markdown benchmarks/robust.md --json benchmarks/robust.json
+	$(BIN)/python -m benchmarks.robust --split heldout --kinds j,k --markdown benchmarks/robust_jk.md
+	$(BIN)/python -m benchmarks.robust --split heldout --kinds j,k --methods deform_pfmt \
+		--set energy.illumination=field --markdown benchmarks/robust_jk_field.md
+
+# how far pfseg's own sampling moves each kind's held-out mean: the defaults at three --seed values (about
+# two hours; resumable: every case's rows are kept under benchmarks/.cache/seed_noise/ per version of pfseg)
+bench-seed-noise: $(VENV)/.installed-test
+	$(BIN)/python -m benchmarks.seed_noise --split heldout --pfseg-seeds 0,1,2 --markdown benchmarks/seed_noise.md
 
 # K and AR(1) recovered from known deformations, over seeds (the README's sysid figures)
 bench-sysid: $(VENV)/.installed-test
@@ -56,6 +65,7 @@ bench-compile: $(VENV)/.installed
 bench-illumination: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.illumination --split heldout --markdown benchmarks/illumination.md \
 		--plot docs/images/illumination_comparison.png
+	$(BIN)/python -m benchmarks.illumination --split heldout --reversal-stats --markdown benchmarks/reversal.md
 
 bench-css: $(VENV)/.installed-test
 	$(BIN)/python -m benchmarks.css_minima --markdown benchmarks/css.md

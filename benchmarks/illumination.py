@@ -40,6 +40,7 @@ from .cases import load_case, per_frame
 from .kinds import make_sequence
 from .markdown import emit
 from .robust import LOST_MIN_PX, SPLITS, parse_seeds, run_pfseg
+from .visibility import sequence_cnr
 
 FIELD = ["energy.illumination=field"]
 METHODS = {
@@ -101,7 +102,7 @@ def summary(rows):
 
 
 def table(groups, title):
-    lines = [f"### {title}", "", "| method | particles | mean Dice | p10 | worst | lost | centroid error (px) | ms per frame |",
+    lines = [f"#### {title}", "", "| method | particles | mean Dice | p10 | worst | lost | centroid error (px) | ms per frame |",
              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for label, rows in groups.items():
         s = summary(rows)
@@ -169,23 +170,16 @@ def reversal_stats(cases):
     """Per reversal sequence: how long its contrast stays below the pixel noise, and how often the path turns
     within the span of those frames.
 
-    The contrast-to-noise ratio of a frame is |mean inside - mean of a ring
-    2-8 px outside| over the pooled std of the two, on the truth.
+    A frame's contrast-to-noise ratio is the robust benchmark's (:func:`benchmarks.visibility.sequence_cnr`):
+    |mean inside - mean of the ring just outside| over the frame's pixel noise, on the truth.
     """
-    from scipy import ndimage
-
     lines = ["| sequence | frames | CNR at the key | " + " | ".join(f"frames (turns) with CNR < {c}" for c in UNSEEN_CNR) + " |",
              "|---|---|---|" + "---|" * len(UNSEEN_CNR)]  # fmt: skip
     for case in cases:
         if make_sequence(case[0], int(case[1:])).params["variant"] != "reversal":
             continue
         frames, truth, _ = load_case(case)
-        cnr = []
-        for f, m in zip(frames, truth):
-            ring = ndimage.binary_dilation(m, iterations=8) & ~ndimage.binary_dilation(m, iterations=2)
-            inner = ndimage.binary_erosion(m, iterations=2)
-            spread = np.sqrt(0.5 * (f[inner].var() + f[ring].var()))
-            cnr.append(abs(f[inner].mean() - f[ring].mean()) / max(spread, 1e-12))
+        cnr = sequence_cnr(frames, truth)
         steps = np.diff([np.argwhere(m).mean(0) for m in truth], axis=0)
         cos = np.sum(steps[1:] * steps[:-1], axis=1) / np.maximum(
             np.linalg.norm(steps[1:], axis=1) * np.linalg.norm(steps[:-1], axis=1), 1e-12
@@ -227,7 +221,7 @@ def main(argv=None):
         equal_t[label] = run(cases, label, METHODS[label], n) if n != a.particles else equal_n[label]
     seeds_text = a.seeds or a.split
     lines = [
-        f"## Illumination, kind (j), seeds {seeds_text} ({len(cases)} sequences)",
+        f"### Illumination, kind (j), seeds {seeds_text} ({len(cases)} sequences)",
         "",
         "`python -m benchmarks.illumination " + (f"--seeds {a.seeds}`" if a.seeds else f"--split {a.split}`"),
         "",
@@ -235,7 +229,7 @@ def main(argv=None):
         "",
         *table(equal_t, f"Equal time (about {budget:.0f} ms per frame, PF-MT's at {a.particles} particles)"),
         "",
-        "### Mean Dice per variant, equal particle counts",
+        "#### Mean Dice per variant, equal particle counts",
         "",
         *by_variant(equal_n),
     ]

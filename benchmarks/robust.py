@@ -20,7 +20,11 @@ generator and baseline code, so a rerun only tracks with pfseg.
 Reported per kind and method: the mean over sequences of each sequence's
 mean Dice (over every frame but the key frames), the 10th percentile and the
 worst of those sequence means, and the share of lost frames (Dice < 0.5 where
-the truth has at least ``LOST_MIN_PX`` pixels).  For pfseg methods also the
+the truth has at least ``LOST_MIN_PX`` pixels).  Then, per kind that has
+any, the frames that do not show the object (the truth's contrast-to-noise
+below ``VISIBLE_CNR``, :mod:`benchmarks.visibility`) and the frames whose
+truth is empty: the lost share over the frames that show the object, and
+how many empty truths were estimated empty.  For pfseg methods also the
 suspect flags against truth: recall (the share of frames with Dice <
 ``POOR_DICE`` that are flagged) and precision (the share of flagged frames
 that are below it), and the time per frame.
@@ -40,6 +44,7 @@ from .baselines import BASELINES
 from .cases import cached_baselines, load_case, per_frame
 from .kinds import GENERATORS
 from .markdown import emit
+from .visibility import VISIBLE_CNR, sequence_cnr
 
 SPLITS = {"dev": list(range(0, 10)), "heldout": list(range(1000, 1020))}
 LOST_MIN_PX = 50
@@ -85,11 +90,19 @@ def run_pfseg(method, frames, keys, seed, overrides=()):
     return result.masks, suspect, seconds, features
 
 
-def case_row(case, kind, method, d, truth, keys, seconds, suspect=None):
+def case_row(case, kind, method, d, truth, keys, seconds, suspect=None, cnr=None):
+    """One (case, method)'s row: per-frame Dice ``d`` (T,) against ``truth`` (T, M, N) and what is counted of it.
+
+    ``cnr`` (T,), the truth's contrast-to-noise per frame (:func:`benchmarks.visibility.sequence_cnr`), adds
+    the lost frames counted over the frames that show the object only; without it every counted frame shows it.
+    Frames whose truth is empty count apart: ``empty_hit`` of the ``empty`` ones were estimated empty.
+    """
     tracked = np.ones(len(d), bool)
     tracked[list(keys)] = False
     area = truth.sum(axis=(1, 2))
     counted = tracked & (area >= LOST_MIN_PX)
+    visible = counted if cnr is None else counted & (np.nan_to_num(np.asarray(cnr), nan=0.0) >= VISIBLE_CNR)
+    empty = tracked & (area == 0)
     row = {
         "case": case,
         "kind": kind,
@@ -98,6 +111,10 @@ def case_row(case, kind, method, d, truth, keys, seconds, suspect=None):
         "min": float(d[tracked].min()),
         "lost": int((d[counted] < 0.5).sum()),
         "counted": int(counted.sum()),
+        "lost_visible": int((d[visible] < 0.5).sum()),
+        "counted_visible": int(visible.sum()),
+        "empty": int(empty.sum()),
+        "empty_hit": int((d[empty] == 1.0).sum()),  # Dice is 1 on an empty truth only if the estimate is empty
         "frames": int(tracked.sum()),
         "keys": sorted(int(k) for k in keys),
         "s_per_frame": seconds,
@@ -118,15 +135,15 @@ def evaluate(cases, methods, seed=0, overrides=(), jobs=2):
     rows = []
     for case in cases:
         frames, truth, keys = load_case(case)
+        cnr = sequence_cnr(frames, truth)
         for method in methods:
             if method in BASELINES:
                 d, seconds = cached[(case, method)]
-                rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds))
+                rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds, cnr=cnr))
             else:
                 masks, suspect, seconds, features = run_pfseg(method, frames, keys, seed, overrides)
-                rows.append(
-                    case_row(case, kind_of(case), method, per_frame(masks, truth), truth, keys, seconds, suspect)
-                )
+                d = per_frame(masks, truth)
+                rows.append(case_row(case, kind_of(case), method, d, truth, keys, seconds, suspect, cnr))
                 rows[-1]["features"] = features
             r = rows[-1]
             print(
@@ -149,6 +166,12 @@ def summarise(rows, group):
             "p10": float(np.percentile(means, 10)),
             "worst": float(means.min()),
             "lost": sum(r["lost"] for r in rs) / max(sum(r["counted"] for r in rs), 1),
+            "lost_visible": sum(r.get("lost_visible", r["lost"]) for r in rs)
+            / max(sum(r.get("counted_visible", r["counted"]) for r in rs), 1),
+            "left_out": sum(r["counted"] - r.get("counted_visible", r["counted"]) for r in rs),
+            "counted": sum(r["counted"] for r in rs),
+            "empty": sum(r.get("empty", 0) for r in rs),
+            "empty_hit": sum(r.get("empty_hit", 0) for r in rs),
             "s_per_frame": float(np.mean([r["s_per_frame"] for r in rs])),
         }
         if "suspect" in rs[0]:
@@ -189,6 +212,7 @@ def markdown(rows, methods):
     for case in dict.fromkeys(r["case"] for r in real):
         cells = [f"{by_case[(case, m)]['mean']:.3f} / {100 * by_case[(case, m)]['lost']:.0f} %" for m in methods]
         lines.append(f"| real: {case} | 1 | " + " | ".join(cells) + " |")
+    lines += visibility_table(by_kind, methods)
     suspects = [m for m in methods if m not in BASELINES]
     if suspects:
         lines += [
@@ -208,6 +232,31 @@ def markdown(rows, methods):
             + " |",
         ]
     return "\n".join(lines)
+
+
+def visibility_table(by_kind, methods):
+    """The lines of the table of the frames that do not show the object or have none, per kind that has any."""
+    kinds = [k for k in dict.fromkeys(k for k, _ in by_kind) if by_kind[(k, methods[0])]["left_out"] or
+             by_kind[(k, methods[0])]["empty"]]  # fmt: skip
+    if not kinds:
+        return []
+    lines = [
+        "",
+        f"| kind | frames counted / not showing the object (CNR < {VISIBLE_CNR:.0f}) / truth empty | "
+        + " | ".join(methods) + " |",
+        "|---|---|" + "---|" * len(methods),
+    ]  # fmt: skip
+    for kind in kinds:
+        first = by_kind[(kind, methods[0])]
+        cells = []
+        for m in methods:
+            s = by_kind[(kind, m)]
+            empty = f"{s['empty_hit']} / {s['empty']} empty" if s["empty"] else "-"
+            cells.append(f"{100 * s['lost_visible']:.1f} % lost where seen; {empty}")
+        lines.append(
+            f"| {kind} | {first['counted']} / {first['left_out']} / {first['empty']} | " + " | ".join(cells) + " |"
+        )
+    return lines
 
 
 def parse_seeds(text):

@@ -38,6 +38,39 @@ def test_scores_and_suspect_quality():
     assert parse_seeds("0-2,7") == [0, 1, 2, 7]
 
 
+def test_lost_frames_are_also_counted_over_the_frames_that_show_the_object_and_empty_truths_apart():
+    truth = np.zeros((5, 20, 20), bool)
+    truth[:4, 4:14, 4:14] = True  # the last frame has no object
+    d = np.array([1.0, 0.3, 0.2, 0.9, 1.0])
+    cnr = np.array([5.0, 0.4, 3.0, 2.0, np.nan])  # frame 1 does not show the object
+    row = case_row("x", "j", "m", d, truth, {0: truth[0]}, 0.1, cnr=cnr)
+    assert (row["lost"], row["counted"]) == (2, 3) and (row["lost_visible"], row["counted_visible"]) == (1, 2)
+    assert (row["empty"], row["empty_hit"]) == (1, 1)
+    assert case_row("x", "j", "m", d, truth, {0: truth[0]}, 0.1)["counted_visible"] == 3  # no cnr: all seen
+    from benchmarks.robust import markdown
+
+    row["suspect"] = [False] * 5
+    row["s_per_frame"] = 0.1
+    assert "| j | 3 / 1 / 1 | 50.0 % lost where seen; 1 / 1 empty |" in markdown([row], ["m"])
+
+
+def test_visibility_is_contrast_over_the_pixel_noise():
+    from benchmarks.visibility import frame_cnr, pixel_noise, sequence_cnr
+
+    rng = np.random.default_rng(0)
+    truth = np.zeros((2, 96, 96), bool)
+    truth[:, 30:60, 30:60] = True
+    # a smooth illumination ramp does not count as noise; the contrast is measured against the ring around
+    ramp = np.linspace(0.0, 1.0, 96)[None, :]
+    frames = np.stack([ramp + 0.5 * truth[0], ramp + 0.05 * truth[1]]) + rng.normal(0, 0.1, (2, 96, 96))
+    assert pixel_noise(frames[0]) == pytest.approx(0.1, rel=0.1)
+    cnr = sequence_cnr(frames, truth)
+    assert cnr[0] == pytest.approx(5.0, rel=0.15) and cnr[1] < 1.0
+    assert np.isnan(frame_cnr(frames[0], np.zeros((96, 96), bool)))
+    with pytest.raises(ValueError, match="differ in shape"):
+        sequence_cnr(frames, truth[:1])
+
+
 def test_compare_flags_only_a_kind_moved_beyond_the_tolerance_and_the_seed_noise(tmp_path):
     import json
 
@@ -236,3 +269,24 @@ def test_same_outputs_sees_a_changed_number_or_pixel_and_nothing_else(tmp_path):
         "masks/0000.png: differs",
         "report.json.frames[0].area_px: 10 -> 11",
     ]
+
+
+def test_seed_noise_resumes_where_it_stopped_and_reports_the_largest_difference(tmp_path, monkeypatch):
+    from benchmarks import seed_noise
+
+    calls = []
+
+    def fake_evaluate(cases, methods, seed=0):
+        (case,) = cases
+        calls.append((case, seed))
+        mean = {"a1000": 0.9, "a1001": 0.8}[case] + 0.01 * seed
+        return [{"case": case, "kind": "a", "method": "deform_pfmt", "mean": mean, "lost": 0, "counted": 10,
+                 "s_per_frame": 0.1, "features": [{}]}]  # fmt: skip
+
+    monkeypatch.setattr(seed_noise, "evaluate", fake_evaluate)
+    seed_noise.measured(["a1000"], [0, 1, 2], tmp_path)  # interrupted after the first case
+    rows = seed_noise.measured(["a1000", "a1001"], [0, 1, 2], tmp_path)
+    assert calls.count(("a1000", 0)) == 1 and len(calls) == 6 and len(rows) == 6
+    assert "features" not in rows[0]
+    table = seed_noise.markdown(rows, [0, 1, 2], "header")
+    assert "| a | 2 | 0.8500 | 0.8600 | 0.8700 | 0.0200 | 0.0 % / 0.0 % / 0.0 % | 0.800 / 0.810 / 0.820 |" in table

@@ -99,3 +99,23 @@ def test_every_readme_figure_is_in_what_the_command_beside_it_wrote():
             assert re.search(rf"(?<![\d.]){re.escape(number)}", written), f"{number} ({named}) is in no file they write"
             checked += 1
     assert checked >= 15
+
+
+def test_every_figure_of_the_benchmark_docs_is_in_a_file_a_benchmark_wrote():
+    """docs/benchmarks.md's prose reads its tables: a figure outside the generated blocks (a number with a decimal
+    point, not inside backticks: a setting or a command) must stand in one of the files the benchmarks write, so a
+    rerun that moves a figure shows here instead of leaving the prose behind. Measurements kept only as the record
+    of a decision live in docs/decisions.md, at the commit they were made."""
+    from benchmarks.markdown import blocks, markers
+
+    prose = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    for name, body in blocks(prose).items():
+        start, end = markers(name)
+        prose = prose.replace(f"{start}\n{body}{end}", "")
+    prose = re.sub(r"`[^`]*`", "", prose)
+    written = "".join(p.read_text(encoding="utf-8") for p in sorted((ROOT / "benchmarks").glob("*.md")))
+    # a figure read off a table may be rounded: 1.157 in a table is 1.16 in the prose
+    read = {f"{float(n):.{d}f}" for n in re.findall(r"\d+\.\d+", written) for d in range(1, len(n.split(".")[1]) + 1)}
+    figures = re.findall(r"(?<![\w.])\d+\.\d+(?![\d.])", prose)
+    missing = sorted(set(figures) - read)
+    assert len(figures) >= 100 and not missing, f"figures of docs/benchmarks.md in no benchmark's file: {missing}"
