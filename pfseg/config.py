@@ -224,6 +224,13 @@ class TrackerConfig:
         "the keys show the image can be trusted (both_ends), or tracked forwards from the lower key only (forward)",
     )
     workers: int = _num(0, 0, 256, "threads for mode tracking (0 = all cores)")
+    frame_modes: str = _registry(
+        "seen",
+        "pfseg.tracking.jump:MODE_SETS",
+        "which models a particle may explain its frame with, switched per particle as a Markov chain: "
+        "seen, absent (no object: an empty mask) and outlier (the frame not explained) (jump); "
+        "seen and absent (absent); seen alone (seen). stp only: css weighs its minima as seen",
+    )
     proposal: str = _registry(
         "stp",
         "pfseg.tracking.proposals:PROPOSALS",

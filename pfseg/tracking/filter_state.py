@@ -39,6 +39,8 @@ class KeyTerms:
     cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
     contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
     noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
+    cost_per_px: float = 0.0  # frame modes: the key contour's image energy per pixel of its window
+    margin: float = 0.0  # frame modes: how much lower that energy is than with no contour (the object's evidence)
 
 
 @dataclass
@@ -55,6 +57,7 @@ class Cloud:
     boxes: np.ndarray  # (N, 4) bounding box (r0, r1, c0, c1) of each particle's region, in frame coordinates
     areas: np.ndarray  # (N,) each particle's region in pixels
     particle_fields: np.ndarray | None = None  # illumination_fit particle/sampled: (N, 2K) each particle's fields
+    frame_modes: np.ndarray | None = None  # tracker.frame_modes: (N,) each particle's mode (pfseg.tracking.jump)
 
 
 @dataclass

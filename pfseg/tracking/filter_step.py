@@ -13,10 +13,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..levelset import Flow, sdf_from_mask
+from ..levelset import Flow, energy, region_stats, sdf_from_mask
 from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
 from .filter_state import FilterState
 from .frame_result import FrameResult
+from .jump import ABSENT, ABSENT_SHARE, MODES, ModeLevels, Posterior
 from .motion import Persistence
 from .occlusion import held_share, remembered_size
 from .particle_work import FrameWork
@@ -60,6 +61,33 @@ def key_flow(base_flow, ec, image, mask) -> KeyFlow:
     return KeyFlow(flow, w, cnr, sigma, explained)
 
 
+def key_mode_costs(frame, phi, flow: Flow, edges=None) -> tuple[float, float]:
+    """(image energy per pixel, margin over no contour) of the key contour ``phi`` on its window ``frame``.
+
+    What the frame modes measure their flat ``outlier`` level from
+    (:class:`~pfseg.tracking.jump.ModeLevels`): how much a frame the key's
+    model explains costs, and how much the object lowers it.
+    """
+    means = region_stats(frame, phi, flow)
+    box = (0, frame.shape[0], 0, frame.shape[1])
+    seen = energy(frame, phi, flow, means=means, edges=edges, window=box)["total"]
+    empty = energy(frame, np.abs(phi) + 1.0, flow, means=means, edges=edges, window=box)["total"]
+    return float(seen / frame.size), float(max(empty - seen, 0.0))
+
+
+def mode_levels(frame, flow: Flow, edges, hold, key) -> ModeLevels:
+    """This step's ``absent`` and ``outlier`` costs on its window (``key`` the run's :class:`KeyTerms`).
+
+    ``absent``: the window's region energy with no contour; ``outlier``: the
+    key's cost per pixel over the window's seen pixels plus the key's margin.
+    """
+    box = (0, frame.shape[0], 0, frame.shape[1])
+    empty = np.ones(frame.shape)
+    absent = energy(frame, empty, flow, edges=edges, window=box, hold=hold)["total"]
+    seen_px = frame.size if hold is None else int(np.count_nonzero(hold == 0))
+    return ModeLevels(absent=float(absent), outlier=key.cost_per_px * seen_px + key.margin)
+
+
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
 SPECK_SHARE = 0.005
 MIN_SPECK_PX = 3.0
@@ -78,6 +106,8 @@ class Proposal:
     work: FrameWork
     sampled: list  # N moved level sets on the window
     predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
+    levels: ModeLevels | None = None  # tracker.frame_modes: the absent and outlier costs (None: seen alone)
+    posterior: Posterior | None = None  # the particles' mode posteriors, set when they are reweighed
 
 
 @dataclass
@@ -98,6 +128,7 @@ class Estimate:
     motion: Persistence
     shape_from_key: float
     slipped: bool
+    frame_modes: np.ndarray | None = None  # (M,) the frame's share of each frame mode (tracker.frame_modes) or None
 
 
 def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, rotation: float):
@@ -123,12 +154,16 @@ def after_estimate(state: FilterState, est_phi, estimate, window: Window, hold, 
 def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float, resampled: bool) -> FrameResult:
     """The :class:`~pfseg.tracking.frame_result.FrameResult` of a filter step: the estimate's mask and the report's numbers."""
     e, hold = est.energy, p.work.hold
-    return FrameResult(
+    mask, probability = est.estimate < 0, p.work.window.paste(est.probability, frame_shape, 0)
+    if est.frame_modes is not None and est.frame_modes[ABSENT] > ABSENT_SHARE:
+        # the frame shows no object: its estimate is nothing (the cloud still carries where it would be)
+        mask, probability = np.zeros_like(mask), np.zeros_like(probability)
+    result = FrameResult(
         index=index,
-        mask=est.estimate < 0,
+        mask=mask,
         energy=e["total"],
         is_key=False,
-        probability=p.work.window.paste(est.probability, frame_shape, 0),
+        probability=probability,
         extra={
             "ess": round(ess, 3),
             "modes": est.modes,
@@ -144,3 +179,6 @@ def step_result(index: int, frame_shape, p: Proposal, est: Estimate, ess: float,
             "shape_from_key": round(est.shape_from_key, 3),
         },
     )
+    if est.frame_modes is not None:
+        result.extra["frame_modes"] = {m: round(float(x), 4) for m, x in zip(MODES, est.frame_modes)}
+    return result

@@ -56,14 +56,25 @@ from .bases import AffineBasis, DeformBasis
 from .css_proposal import CssModes, CssSettings, found_modes
 from .dynamics import GaussMarkovModel, StepDynamics
 from .filter_state import Cloud, FilterState, KeyTerms, Memory
-from .filter_step import MIN_SPECK_PX, SPECK_SHARE, Estimate, Proposal, after_estimate, key_flow, step_result
+from .filter_step import (
+    MIN_SPECK_PX,
+    SPECK_SHARE,
+    Estimate,
+    Proposal,
+    after_estimate,
+    key_flow,
+    key_mode_costs,
+    mode_levels,
+    step_result,
+)
 from .frame_result import FrameResult
+from .jump import ABSENT, MODE_SETS, SEEN, Switching, predictive
 from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
 from .moved import moved_each
 from .occlusion import held_share, neutral_frame
 from .particle_fields import illumination_of
-from .particle_work import FrameWork, ModeTracking, mode_tracking_settings, track_particle
+from .particle_work import FrameWork, ModeTracking, carried_particle, mode_tracking_settings, track_particle
 from .presmooth import presmoothed
 from .proposals import PROPOSALS
 from .quality import SHAPE_SUSPECT
@@ -95,6 +106,8 @@ class ParticleTracker(Tracker):
         self.proposal = PROPOSALS[tc.proposal]()
         # energy.illumination: field: the fields fitted for the cloud, and per particle under particle/sampled
         self.illumination = illumination_of(config.energy)
+        # tracker.frame_modes: the models a particle may explain its frame with (css weighs its minima as seen)
+        self.switching = Switching.of(MODE_SETS[tc.frame_modes] if tc.proposal == "stp" else ("seen",))
 
     def make_basis(self):
         raise NotImplementedError
@@ -108,6 +121,12 @@ class ParticleTracker(Tracker):
 
     def _edges(self, image):
         return edges_for(image, self.base_flow)
+
+    def _window_edges(self, image, window: Window):
+        """The edge maps of ``image`` on ``window`` (contiguous), or None."""
+        rows, cols = window.slices
+        full = self._edges(image)
+        return None if full is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full)
 
     def _frame_flow(self, image, state_flow, estimate):
         """The flow of this frame: every particle shares the region means."""
@@ -145,15 +164,21 @@ class ParticleTracker(Tracker):
         shape = ShapeMemory(phi, mask, self.reach)
         self.dynamics.add_run(index, self._noise_std(shape), scale)
         box = np.array(kernels.region_box(np.ascontiguousarray(phi)))
+        cost_per_px, margin = 0.0, 0.0
+        if self.switching.switching:
+            on_window = np.ascontiguousarray(image[window.slices], dtype=np.float64)
+            cost_per_px, margin = key_mode_costs(on_window, phi[window.slices], flow, self._window_edges(image, window))
         terms = KeyTerms(
             flow=flow, scale=scale, shape=shape, evidence=w, presmooth=sigma, explained=key.explained, cnr=cnr,
             contrast=1.0 if lit is None else lit.contrast, noise=0.0 if lit is None else lit.noise,
+            cost_per_px=cost_per_px, margin=margin,
         )  # fmt: skip
         cloud = Cloud(
             phis=phis, window=window, v=v, weights=weights, ancestors=np.arange(self.n), rotations=np.zeros(self.n),
             centres=np.tile(shape.centre, (self.n, 1)), boxes=np.tile(box, (self.n, 1)),
             areas=np.full(self.n, np.count_nonzero(phis[0] < 0)),
             particle_fields=None if self.illumination is None else self.illumination.key_fields(lit, self.n),
+            frame_modes=np.full(self.n, SEEN, dtype=np.int8) if self.switching.switching else None,
         )  # fmt: skip
         motion = Persistence(centres=(shape.centre,), area=float(shape.area))
         memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields)
@@ -259,16 +284,18 @@ class ParticleTracker(Tracker):
 
         def increment(p, out):  # 3. reweight (css weighs the minima it found instead, below)
             with self.timer("weight"):
-                return self.proposal.increment(p, out[1], state.key.scale)
+                return self._with_frame_modes(state, p, out[1], self.proposal.increment(p, out[1], state.key.scale))
 
         # 1-3: propose -> mode-track -> reweight, as every PF-MT step (pfseg.smc.pfmt)
         out = propagate(state.cloud.weights, propose, mode_track, increment)
         p, (stack, tracked) = out.proposal, out.tracked
         with self.timer("weight"):
             weights, modes = self.proposal.reweighted(self, state, p, stack, tracked, out.weights)
+            chosen, W_estimate, shares = self._chosen_modes(p, stack, tracked, weights)
         # 4. estimate
         with self.timer("estimate"):
-            est = self._estimated(image, state, p, stack, tracked, weights.W)
+            est = self._estimated(image, state, p, stack, tracked, W_estimate)
+            est.frame_modes = shares
         with self.timer("history"):
             self._record(
                 index, state.index, [t.polygons for t in tracked], est.v, weights, state.cloud.ancestors[p.parents]
@@ -278,12 +305,47 @@ class ParticleTracker(Tracker):
             (None, None) if self.illumination is None else self.illumination.carried(tracked, weights.W)
         )
         carried = (key_terms, fields, thetas)
-        new_state, resampled = self._next_state(index, state, p, est, (list(stack), tracked), weights, modes, carried)
+        new_state, resampled = self._next_state(
+            index, state, p, est, (list(stack), tracked), weights, modes, carried, frame_modes=chosen
+        )
         result = step_result(index, image.shape, p, est, weights.ESS, resampled)
         if fields is not None:
             reported = fields.as_vector() if mean_fields is None else mean_fields
             result.extra["illumination"] = [round(float(x), 5) for x in reported]
         return new_state, result
+
+    def _with_frame_modes(self, state: FilterState, p: Proposal, tracked, increment):
+        """3. reweight under the frame modes: each particle's predictive likelihood over its modes.
+
+        ``increment`` is the proposal's (``-cost / sigma_obs^2``, or None
+        where it weighs the particles another way); the particles' mode
+        posteriors are kept on ``p`` for the draw of their new modes.
+        """
+        if increment is None or p.levels is None or state.cloud.frame_modes is None:
+            return increment
+        costs = np.array([t.cost for t in tracked])
+        p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, p.levels, self.switching, state.key.scale)
+        return increment + costs / state.key.scale + p.posterior.log_increment
+
+    def _chosen_modes(self, p: Proposal, stack, tracked, weights):
+        """Each particle's new frame mode, drawn from its posterior: (modes or None, the estimate's weights, shares).
+
+        A particle whose frame ``absent`` or ``outlier`` explains carries the
+        dynamics' contour on, not the tracked one; the estimate is the
+        particles' that show the object (all of them when none does, so the
+        memory has where it would be); the shares are the frame's
+        (Rao-Blackwellised: the posteriors' weighted mean).
+        """
+        if p.posterior is None:
+            return None, weights.W, None
+        chosen = p.posterior.drawn(self.rng)
+        for i in np.flatnonzero(chosen != SEEN):
+            stack[i] = p.sampled[i]
+            tracked[i] = carried_particle(stack[i], tracked[i].rotation, p.work.window, shows=chosen[i] != ABSENT)
+        p.sampled[:] = [None] * len(p.sampled)
+        shown = weights.W * (chosen != ABSENT)
+        W = shown / shown.sum() if shown.sum() > 0 else weights.W
+        return chosen, W, p.posterior.shares(weights.W)
 
     def _seen(self, image, state: FilterState):
         """The frame as the particles see it: (presmoothed frame, the raw one for particles' own fields or None,
@@ -333,17 +395,15 @@ class ParticleTracker(Tracker):
             lit, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
         prior = (state.memory.size, share)
         work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
-        return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted)
+        levels = mode_levels(frame, flow, edges, hold, state.key) if self.switching.switching else None
+        return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
 
     def _on_window(self, image, flow, state: FilterState, window: Window):
         """The step's window of the frame: (frame (m, n) with an occluder's pixels neutral, the held pixels or None,
         the edge maps or None)."""
-        rows, cols = window.slices
-        frame = np.ascontiguousarray(image[rows, cols], dtype=np.float64)
+        frame = np.ascontiguousarray(image[window.slices], dtype=np.float64)
         frame, hold = neutral_frame(frame, flow, state.key.explained)
-        full_edges = self._edges(image)
-        edges = None if full_edges is None else tuple(np.ascontiguousarray(a[rows, cols]) for a in full_edges)
-        return frame, hold, edges
+        return frame, hold, self._window_edges(image, window)
 
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
@@ -356,8 +416,10 @@ class ParticleTracker(Tracker):
             out = track_particle(p.work, mt, p.parents[i], p.sampled[i], predicted)
             stack[i] = out.phi
             # one set of level sets fewer alive: the sampled one is done with, the tracked one lives in the stack
-            # (64 level sets on the window of a radius-80 object are 27 MB)
-            p.sampled[i] = None
+            # (64 level sets on the window of a radius-80 object are 27 MB); under frame modes it is kept until
+            # the particle's mode is drawn (absent and outlier carry it on)
+            if p.levels is None:
+                p.sampled[i] = None
             return replace(out, phi=stack[i])
 
         return stack, self._map(track, range(self.n))
@@ -396,12 +458,15 @@ class ParticleTracker(Tracker):
             shape_from_key=shape_from_key, slipped=slipped,
         )  # fmt: skip
 
-    def _next_state(self, index, state, p: Proposal, est: Estimate, tracked: tuple, weights, modes, carried: tuple):
+    def _next_state(
+        self, index, state, p: Proposal, est: Estimate, tracked: tuple, weights, modes, carried: tuple, frame_modes=None
+    ):
         """5. the cloud the proposal hands on (resampled, or css's minima); (FilterState, resampled).
 
         ``tracked`` is (the step's level sets, its TrackedParticles); ``carried`` is (the key terms as the
         key frame fixed them, the frame's illumination fields, each tracked particle's own fields or None):
         the illumination may have faded this frame's evidence, and the next step starts from the key's again.
+        ``frame_modes`` (N,) each tracked particle's frame mode, or None.
         """
         key, fields, thetas = carried
         if p.redetected is not None:
@@ -415,6 +480,8 @@ class ParticleTracker(Tracker):
         cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
         if thetas is not None:
             cloud.particle_fields = thetas[cloud.ancestors]
+        if frame_modes is not None:
+            cloud.frame_modes = frame_modes[cloud.ancestors]
         return FilterState(index, key, cloud, memory, css), resampled
 
     def close(self):

@@ -153,6 +153,19 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta)
 
 
+def carried_particle(phi: np.ndarray, rotation: float, window: Window, shows: bool) -> TrackedParticle:
+    """A particle whose frame a mode other than ``seen`` explains: its contour the dynamics' (``phi``), not tracked.
+
+    ``shows``: whether the frame shows its contour (``outlier``) or nothing
+    (``absent``: no polygons, so the history and the smoother read an empty
+    frame); its level set is still the one carried on.
+    """
+    r0, r1, c0, c1 = kernels.region_box(phi)
+    box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
+    polygons = particle_polygons(phi, window.origin) if shows else []
+    return TrackedParticle(phi, float(rotation), centroid(phi), 0.0, polygons, box)
+
+
 def pulled_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges, hold, speck_area):
     """Mode tracking's level-set steps: from ``sampled`` towards the data and the pull of the sampled and carried shapes.
 

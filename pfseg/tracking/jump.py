@@ -1,0 +1,159 @@
+"""Frame modes: which model explains a particle's frame, switched as a Markov chain (a jump-Markov particle filter).
+
+Each particle carries, beside its contour and velocity, a discrete mode
+``m`` (Doucet, Gordon & Krishnamurthy 2001: the discrete part of a
+jump-Markov system sampled per particle, the continuous part here
+PF-MT's):
+
+- ``seen``: the frame shows the object; the likelihood is today's,
+  ``exp(-cost / sigma_obs^2)`` of the mode-tracked contour;
+- ``absent``: the frame shows no object; the window is scored as
+  background alone (every pixel outside: the region energy of an empty
+  contour), and the contour the particle carries is the dynamics' (it is
+  where the object would come back);
+- ``outlier``: the frame is not explained; a flat likelihood, the same for
+  every particle, and the contour carried by the dynamics.
+
+The modes are switched by a Markov chain, ``P(m_t = b | m_{t-1} = a)``
+(:class:`Switching`).  The discrete mode is drawn from its optimal
+proposal, which costs nothing extra since the ``absent`` and ``outlier``
+likelihoods are one number per frame: every particle is mode-tracked as
+``seen``, its weight gains the predictive likelihood ``sum_b P(b | a_i)
+l_b(i)``, and its new mode is drawn from ``P(b | a_i) l_b(i)`` normalised
+(:func:`predictive`).  A frame's share of a mode is the weighted mean of
+those posteriors (Rao-Blackwellised); a frame whose ``absent`` share is
+above one half is an empty mask.
+
+The ``seen`` cost is the whole of today's: the image energy and the
+terms that say what the seen object is (the shape memory at its believed
+size, the mode-tracking residual, the last estimate's pull); an
+``absent`` particle pays none of them, since its frame has no object to
+be like the key.  So a ``seen`` particle that shrank to nothing pays the
+shape memory's whole believed size and ``absent`` takes the frame, while
+a ``seen`` contour that fits the frame wins by the evidence it explains.
+No further complexity penalty is added between ``seen`` and ``absent``:
+the prior terms are what the marginal likelihood's Occam factor is in a
+particle filter, a contour fitted to noise paying for its distance from
+the prior contour.
+
+What the chain's probabilities and the outlier level are, and why, is in
+docs/method.md ("Frame modes").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MODES = ("seen", "absent", "outlier")
+SEEN, ABSENT, OUTLIER = 0, 1, 2
+
+# tracker.frame_modes: the modes a particle may take (seen alone is the filter without switching)
+MODE_SETS = {
+    "jump": ("seen", "absent", "outlier"),
+    "absent": ("seen", "absent"),
+    "seen": ("seen",),
+}
+
+# the prior probability per frame that a frame's mode changes to another one: a structure ends, an object
+# leaves or comes back, a frame fails, about once in fifty frames; it is what a mode must gain in likelihood
+# to be taken (log 50 = 3.9 nats)
+SWITCH_PRIOR = 0.02
+
+# an absent share above this makes the frame's estimate an empty mask
+ABSENT_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class Switching:
+    """The Markov chain of the frame modes: ``log_p[a, b] = log P(m_t = b | m_{t-1} = a)`` over :data:`MODES`.
+
+    A mode left out of the set has probability 0 (log -inf) to be entered;
+    leaving a mode, each other mode of the set is entered with probability
+    :data:`SWITCH_PRIOR`.
+    """
+
+    log_p: np.ndarray  # (M, M)
+    modes: tuple
+
+    @classmethod
+    def of(cls, names: tuple, switch=SWITCH_PRIOR) -> Switching:
+        unknown = [n for n in names if n not in MODES]
+        if unknown or "seen" not in names:
+            raise ValueError(f"frame modes must include seen and come from {MODES}, got {names}")
+        on = np.array([m in names for m in MODES])
+        p = np.tile(np.where(on, switch, 0.0), (len(MODES), 1))
+        np.fill_diagonal(p, 0.0)
+        np.fill_diagonal(p, 1.0 - p.sum(axis=1))
+        with np.errstate(divide="ignore"):
+            return cls(np.log(p), tuple(names))
+
+    @property
+    def switching(self) -> bool:
+        """Whether any mode but ``seen`` can be taken."""
+        return len(self.modes) > 1
+
+
+@dataclass(frozen=True)
+class ModeLevels:
+    """The likelihoods of the modes that do not depend on the contour, as costs (the units of ``energy``).
+
+    ``absent`` is the region energy of the window with no object in it;
+    ``outlier`` the flat level: what a frame the key frame's model explains
+    costs on this window (the key's cost per pixel times the window's
+    pixels), plus the key contour's margin over an empty one (a frame less
+    like the key's model than the object is unlike its background).
+    """
+
+    absent: float
+    outlier: float
+
+
+@dataclass(frozen=True)
+class Posterior:
+    """One step's modes: each particle's log predictive likelihood and its posterior over :data:`MODES`."""
+
+    log_increment: np.ndarray  # (N,) log sum_b P(b | a_i) l_b(i)
+    probabilities: np.ndarray  # (N, M) P(m_t = b | a_i, Y_t), rows summing to 1
+
+    def shares(self, W: np.ndarray) -> np.ndarray:
+        """(M,) the frame's share of each mode: the posteriors' mean under the normalised weights ``W``."""
+        return np.asarray(W, dtype=float) @ self.probabilities
+
+    def drawn(self, rng: np.random.Generator) -> np.ndarray:
+        """(N,) each particle's new mode, drawn from its posterior (one uniform per particle)."""
+        cdf = np.cumsum(self.probabilities, axis=1)
+        u = rng.random(len(cdf))[:, None] * cdf[:, -1:]
+        return np.minimum((u > cdf).sum(axis=1), len(MODES) - 1).astype(np.int8)
+
+
+def predictive(previous: np.ndarray, costs: np.ndarray, levels: ModeLevels, switching: Switching, scale: float):
+    """Each particle's mode posterior and the log-likelihood its weight gains (a :class:`Posterior`).
+
+    Parameters
+    ----------
+    previous : (N,) int
+        Each particle's mode in the last frame (an index into :data:`MODES`).
+    costs : (N,) float
+        Each particle's cost as ``seen``: its mode-tracked contour's image energy and prior terms.
+    levels : ModeLevels
+        The ``absent`` and ``outlier`` costs of this frame.
+    switching : Switching
+    scale : float
+        sigma_obs^2: a cost ``c`` is the log-likelihood ``-c / scale``.
+    """
+    costs = np.asarray(costs, dtype=float)
+    previous = np.asarray(previous, dtype=np.int64)
+    if costs.shape != previous.shape:
+        raise ValueError(f"costs and previous must have one entry per particle, got {costs.shape} and {previous.shape}")
+    if not scale > 0:
+        raise ValueError(f"scale must be > 0, got {scale}")
+    log_l = np.empty((len(costs), len(MODES)))
+    log_l[:, SEEN] = -costs / scale
+    log_l[:, ABSENT] = -levels.absent / scale
+    log_l[:, OUTLIER] = -levels.outlier / scale
+    joint = switching.log_p[previous] + log_l
+    top = joint.max(axis=1, keepdims=True)
+    total = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
+    return Posterior(total, np.exp(joint - total[:, None]))

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from pfseg.config import load_config
+from pfseg.tracking import TRACKERS, run_schedule
+from pfseg.tracking.jump import ABSENT, MODES, OUTLIER, SEEN, SWITCH_PRIOR, ModeLevels, Switching, predictive
+
+from ..helpers import moving_disk_sequence
+
+
+def test_switching_rows_are_distributions_and_modes_left_out_are_never_entered():
+    full = Switching.of(("seen", "absent", "outlier"))
+    np.testing.assert_allclose(np.exp(full.log_p).sum(axis=1), 1.0)
+    assert np.exp(full.log_p[SEEN, ABSENT]) == pytest.approx(SWITCH_PRIOR)
+    assert np.exp(full.log_p[SEEN, SEEN]) == pytest.approx(1 - 2 * SWITCH_PRIOR)
+    two = Switching.of(("seen", "absent"))
+    assert np.isneginf(two.log_p[[SEEN, ABSENT], OUTLIER]).all() and two.switching
+    np.testing.assert_allclose(np.exp(two.log_p).sum(axis=1), 1.0)
+    assert not Switching.of(("seen",)).switching
+    with pytest.raises(ValueError, match="include seen"):
+        Switching.of(("absent",))
+
+
+def test_predictive_is_the_sum_over_modes_and_the_posterior_its_normalised_terms():
+    switching = Switching.of(MODES)
+    P = np.exp(switching.log_p)
+    previous = np.array([SEEN, ABSENT, OUTLIER, SEEN])
+    costs = np.array([10.0, 30.0, 12.0, 50.0])
+    levels, scale = ModeLevels(absent=25.0, outlier=40.0), 4.0
+    post = predictive(previous, costs, levels, switching, scale)
+    for i, a in enumerate(previous):  # by hand: P(b | a) exp(-c_b / scale)
+        terms = P[a] * np.exp(-np.array([costs[i], levels.absent, levels.outlier]) / scale)
+        assert post.log_increment[i] == pytest.approx(np.log(terms.sum()))
+        np.testing.assert_allclose(post.probabilities[i], terms / terms.sum())
+    W = np.array([0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_allclose(post.shares(W), W @ post.probabilities)
+    with pytest.raises(ValueError, match="one entry per particle"):
+        predictive(previous[:2], costs, levels, switching, scale)
+
+
+def test_drawn_modes_follow_the_posterior():
+    switching = Switching.of(MODES)
+    n = 20000
+    post = predictive(np.zeros(n, int), np.full(n, 10.0), ModeLevels(11.0, 12.0), switching, 1.0)
+    drawn = post.drawn(np.random.default_rng(0))
+    freq = np.bincount(drawn, minlength=3) / n
+    # 4 binomial standard errors
+    np.testing.assert_allclose(freq, post.probabilities[0], atol=4 * np.sqrt(0.25 / n))
+
+
+@pytest.fixture(scope="module")
+def vanishing():
+    """A disk for 7 frames, then frames of noise alone."""
+    frames, truth = moving_disk_sequence(n_frames=10, shape=(48, 56), noise=0.15, radius=8.0)
+    rng = np.random.default_rng(1)
+    frames, truth = frames.copy(), truth.copy()
+    for t in range(7, 10):
+        frames[t] = rng.normal(np.median(frames[0]), 0.15, frames[t].shape)
+        truth[t] = False
+    return frames, truth
+
+
+def _track(frames, truth, modes):
+    config = load_config(overrides=["tracker.n_particles=16", f"tracker.frame_modes={modes}"])
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        return tracker, run_schedule(tracker, frames, {0: truth[0]})
+    finally:
+        tracker.close()
+
+
+def test_frames_with_no_object_are_absent_and_empty_and_the_rest_seen(vanishing):
+    frames, truth = vanishing
+    tracker, result = _track(frames, truth, "jump")
+    shares = [f.extra["frame_modes"] for f in result.frames[1:]]
+    assert all(s["seen"] > 0.9 for s in shares[:6]), shares
+    assert all(s["absent"] > 0.9 for s in shares[7:]), shares
+    assert all(sum(s.values()) == pytest.approx(1.0, abs=1e-3) for s in shares)
+    assert not result.masks[8:].any() and result.masks[6].sum() > 150
+    # the history holds what each particle said the frame shows: an absent particle has no contour
+    last = tracker.history.frames[9]
+    assert all(len(last.polygons(i)) == 0 for i in range(16))
+
+
+def test_seen_alone_reports_no_modes(vanishing):
+    frames, truth = vanishing
+    _, result = _track(frames[:4], truth[:4], "seen")
+    assert all("frame_modes" not in f.extra for f in result.frames)
