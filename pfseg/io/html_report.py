@@ -249,7 +249,24 @@ def _track_plots(track: dict) -> str:
         png = _plot(frames, [("ess", "effective sample size", "tab:purple")], "ESS",
                     "particles: effective sample size and distinct modes", twin=("modes", "distinct modes", "tab:orange"))  # fmt: skip
         out.append(_image(png, "ESS and distinct modes per frame", "ess_modes"))
+    if any("frame_modes" in f for f in frames):
+        out.append(_frame_modes_plot(frames))
     return "".join(out)
+
+
+MODE_COLOURS = {"seen": "tab:blue", "absent": "tab:grey", "outlier": "tab:red", "lit": "tab:orange"}
+
+
+def _frame_modes_plot(frames) -> str:
+    """tracker.frame_modes: each mode's posterior share per frame (the key frames are seen)."""
+    names = next(list(f["frame_modes"]) for f in frames if "frame_modes" in f)
+    shares = [
+        {"index": f["index"], **{f"mode_{m}": float(f.get("frame_modes", {m: float(m == "seen")})[m]) for m in names}}
+        for f in frames
+    ]
+    series = [(f"mode_{m}", m, MODE_COLOURS.get(m, "black")) for m in names]
+    png = _plot(shares, series, "posterior share", "frame modes: which model explains each frame", ylim=(-0.02, 1.02))
+    return _image(png, "frame mode shares per frame", "frame_modes")
 
 
 def _suspects(track: dict, frames, masks) -> str:

@@ -44,6 +44,12 @@ over every spacing (0.63-0.85 and 0.43-0.64 by spacing, ``make
 bench-interp``), where the tracker's signs flagged almost every slice
 (recall 0.97, precision 0.05-0.65 by spacing).
 
+Under ``tracker.frame_modes`` (:mod:`pfseg.tracking.jump`), a frame whose
+``absent`` share is above one half is empty as meant: its confidence is
+that share, and it is suspect ("the object may be absent from this frame")
+below 0.9; a frame whose ``outlier`` share is above one half is suspect
+("outlier frame"), and one minus that share is a sixth sign.
+
 An empty mask has confidence 0 ("region lost").  The thresholds were chosen
 on the development seeds of ``benchmarks/robust.py`` and its real structures
 (recall and precision of the flag for frames with Dice < 0.8, synthetic
@@ -55,6 +61,8 @@ condition on the fit and no ESS reason took them from 0.87 / 0.43 to
 from __future__ import annotations
 
 import numpy as np
+
+from .jump import ABSENT_SHARE
 
 
 def run_keys(results) -> dict:
@@ -76,6 +84,10 @@ KEY_FULL, KEY_SUSPECT, KEY_ZERO = 0.3, 0.5, 0.7
 SHAPE_SUSPECT = 0.2
 WEAK_EVIDENCE = 0.5
 BRIDGE_KEYS_DIFFER, BRIDGE_DISAGREE = 0.7, 0.85
+# tracker.frame_modes: a frame whose outlier share is above this is flagged; an absent frame is flagged
+# unless its absent share is at least SURE_ABSENT
+OUTLIER_SHARE = 0.5
+SURE_ABSENT = 0.9
 BRIDGE_REASON = "the keys on either side differ and the image disagrees with the shape between them"
 
 
@@ -97,6 +109,8 @@ def assess(results, n_particles: int):
             continue
         if "ended" in r.extra:  # beyond the outlines, where the structure has ended: empty, as meant
             r.extra.update(confidence=1.0, suspect=False, suspect_reasons=[])
+            continue
+        if _assess_absent(r):
             continue
         key = by_index[keys[r.index]]
         reasons, scores = [], []
@@ -123,6 +137,10 @@ def assess(results, n_particles: int):
         scores.append(float(evidence))
         if evidence < WEAK_EVIDENCE:
             reasons.append("weak evidence: the contour follows the prior")
+        outlier = r.extra.get("frame_modes", {}).get("outlier", 0.0)
+        scores.append(1.0 - outlier)
+        if outlier > OUTLIER_SHARE:
+            reasons.append("outlier frame: no contour explains it, the contour is the dynamics'")
         confidence = min(scores)
         if r.area == 0:
             confidence = 0.0
@@ -135,6 +153,16 @@ def assess(results, n_particles: int):
             suspect=bool(reasons),
             suspect_reasons=reasons,
         )
+
+
+def _assess_absent(r) -> bool:
+    """A frame the frame modes judged to show no object: its confidence is that share; whether it was one."""
+    absent = r.extra.get("frame_modes", {}).get("absent", 0.0)
+    if absent <= ABSENT_SHARE:
+        return False
+    reasons = [] if absent >= SURE_ABSENT else ["the object may be absent from this frame"]
+    r.extra.update(confidence=round(absent, 3), suspect=bool(reasons), suspect_reasons=reasons)
+    return True
 
 
 def _assess_bridged(r) -> None:

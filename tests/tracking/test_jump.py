@@ -86,3 +86,40 @@ def test_seen_alone_reports_no_modes(vanishing):
     frames, truth = vanishing
     _, result = _track(frames[:4], truth[:4], "seen")
     assert all("frame_modes" not in f.extra for f in result.frames)
+
+
+def test_absent_frames_are_not_flagged_when_sure_and_outlier_frames_are():
+    from pfseg.tracking import assess
+    from pfseg.tracking.frame_result import FrameResult
+
+    mask = np.zeros((20, 20), bool)
+    mask[5:12, 5:12] = True
+    shares = [None, (0.0, 0.95, 0.05), (0.1, 0.6, 0.3), (0.2, 0.1, 0.7), (1.0, 0.0, 0.0)]
+    results = []
+    for t, s in enumerate(shares):
+        extra = {"ess": 10.0, "region_per_length": 1.0, "shape_from_key": 0.0}
+        if s is not None:
+            extra["frame_modes"] = dict(zip(MODES, s))
+        empty = s is not None and s[ABSENT] > 0.5
+        m = np.zeros_like(mask) if empty else mask
+        results.append(FrameResult(t, m, 0.0, t == 0, source=0 if t else None, extra=extra))
+    assess(results, 16)
+    sure, unsure, outlier, seen = (r.extra for r in results[1:])
+    assert not sure["suspect"] and sure["confidence"] == pytest.approx(0.95)
+    assert unsure["suspect"] and "absent" in unsure["suspect_reasons"][0]
+    assert outlier["suspect"] and any("outlier" in r for r in outlier["suspect_reasons"])
+    assert outlier["confidence"] == pytest.approx(0.3)
+    assert not seen["suspect"]
+
+
+def test_the_report_page_plots_the_mode_shares():
+    from pfseg.io.html_report import PageInputs, page
+
+    from ..io.test_html_report import Page
+
+    frames, masks = np.zeros((3, 20, 20)), np.zeros((3, 20, 20), bool)
+    rows = [{"index": 0, "area_px": 0}] + [
+        {"index": t, "area_px": 0, "frame_modes": {"seen": 0.5, "absent": 0.5, "outlier": 0.0}} for t in (1, 2)
+    ]
+    parsed = Page(page(PageInputs({"stage": "track", "frames": rows, "status": "complete"}, frames, masks), "m"))
+    assert "frame_modes" in parsed.quantities
