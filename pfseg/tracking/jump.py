@@ -24,17 +24,19 @@ l_b(i)``, and its new mode is drawn from ``P(b | a_i) l_b(i)`` normalised
 those posteriors (Rao-Blackwellised); a frame whose ``absent`` share is
 above one half is an empty mask.
 
-The ``seen`` cost is the whole of today's: the image energy and the
-terms that say what the seen object is (the shape memory at its believed
-size, the mode-tracking residual, the last estimate's pull); an
-``absent`` particle pays none of them, since its frame has no object to
-be like the key.  So a ``seen`` particle that shrank to nothing pays the
-shape memory's whole believed size and ``absent`` takes the frame, while
-a ``seen`` contour that fits the frame wins by the evidence it explains.
-No further complexity penalty is added between ``seen`` and ``absent``:
-the prior terms are what the marginal likelihood's Occam factor is in a
-particle filter, a contour fitted to noise paying for its distance from
-the prior contour.
+The prior terms belong to a particle's contour whichever mode explains
+the frame: under ``seen`` they are today's (the mode-tracking residual,
+the shape memory at the believed size, the last estimate's pull) of the
+mode-tracked contour; under ``absent`` and ``outlier`` those of the
+contour the dynamics carried it to, which was not moved (no residual).  So
+a ``seen`` particle that shrank to nothing on a frame with no object pays
+the residual and the shape memory's whole believed size, and ``absent``
+takes the frame, while on a frame that shows the object ``seen`` wins by
+the evidence its contour explains, less what moving there cost.  No
+further complexity penalty is put between ``seen`` and ``absent``: the
+prior terms are what the marginal likelihood's Occam factor is in a
+particle filter (a contour fitted to noise pays for its distance from the
+prior contour).
 
 What the chain's probabilities and the outlier level are, and why, is in
 docs/method.md ("Frame modes").
@@ -128,32 +130,47 @@ class Posterior:
         return np.minimum((u > cdf).sum(axis=1), len(MODES) - 1).astype(np.int8)
 
 
-def predictive(previous: np.ndarray, costs: np.ndarray, levels: ModeLevels, switching: Switching, scale: float):
+def mode_costs(seen: np.ndarray, carried: np.ndarray, levels: ModeLevels) -> np.ndarray:
+    """(N, M) each particle's cost under each of :data:`MODES`.
+
+    ``seen`` (N,) is each particle's step-3 cost of its mode-tracked
+    contour; ``carried`` (N,) the prior terms of the contour the dynamics
+    carried it to (the shape memory's and the last estimate's, no
+    residual: it was not moved), which an ``absent`` or ``outlier``
+    particle keeps; ``levels`` the frame's image terms of those two modes.
+    """
+    seen, carried = np.asarray(seen, dtype=float), np.asarray(carried, dtype=float)
+    if seen.shape != carried.shape:
+        raise ValueError(f"seen and carried must have one entry per particle, got {seen.shape} and {carried.shape}")
+    costs = np.empty((len(seen), len(MODES)))
+    costs[:, SEEN] = seen
+    costs[:, ABSENT] = levels.absent + carried
+    costs[:, OUTLIER] = levels.outlier + carried
+    return costs
+
+
+def predictive(previous: np.ndarray, costs: np.ndarray, switching: Switching, scale: float) -> Posterior:
     """Each particle's mode posterior and the log-likelihood its weight gains (a :class:`Posterior`).
 
     Parameters
     ----------
     previous : (N,) int
         Each particle's mode in the last frame (an index into :data:`MODES`).
-    costs : (N,) float
-        Each particle's cost as ``seen``: its mode-tracked contour's image energy and prior terms.
-    levels : ModeLevels
-        The ``absent`` and ``outlier`` costs of this frame.
+    costs : (N, M) float
+        Each particle's cost under each mode (:func:`mode_costs`).
     switching : Switching
     scale : float
         sigma_obs^2: a cost ``c`` is the log-likelihood ``-c / scale``.
     """
     costs = np.asarray(costs, dtype=float)
     previous = np.asarray(previous, dtype=np.int64)
-    if costs.shape != previous.shape:
-        raise ValueError(f"costs and previous must have one entry per particle, got {costs.shape} and {previous.shape}")
+    if costs.shape != (len(previous), len(MODES)):
+        raise ValueError(
+            f"costs must be (N, {len(MODES)}) with one row per particle, got {costs.shape} for {len(previous)} particles"
+        )
     if not scale > 0:
         raise ValueError(f"scale must be > 0, got {scale}")
-    log_l = np.empty((len(costs), len(MODES)))
-    log_l[:, SEEN] = -costs / scale
-    log_l[:, ABSENT] = -levels.absent / scale
-    log_l[:, OUTLIER] = -levels.outlier / scale
-    joint = switching.log_p[previous] + log_l
+    joint = switching.log_p[previous] - costs / scale
     top = joint.max(axis=1, keepdims=True)
     total = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
     return Posterior(total, np.exp(joint - total[:, None]))

@@ -68,7 +68,7 @@ from .filter_step import (
     step_result,
 )
 from .frame_result import FrameResult
-from .jump import ABSENT, MODE_SETS, SEEN, Switching, predictive
+from .jump import ABSENT, MODE_SETS, SEEN, Switching, mode_costs, predictive
 from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
 from .moved import moved_each
@@ -323,9 +323,10 @@ class ParticleTracker(Tracker):
         """
         if increment is None or p.levels is None or state.cloud.frame_modes is None:
             return increment
-        costs = np.array([t.cost for t in tracked])
-        p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, p.levels, self.switching, state.key.scale)
-        return increment + costs / state.key.scale + p.posterior.log_increment
+        seen = np.array([t.cost for t in tracked])
+        costs = mode_costs(seen, np.array([t.carried_cost for t in tracked]), p.levels)
+        p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, self.switching, state.key.scale)
+        return increment + seen / state.key.scale + p.posterior.log_increment
 
     def _chosen_modes(self, p: Proposal, stack, tracked, weights):
         """Each particle's new frame mode, drawn from its posterior: (modes or None, the estimate's weights, shares).
@@ -394,8 +395,9 @@ class ParticleTracker(Tracker):
         if self.illumination is not None:
             lit, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
         prior = (state.memory.size, share)
-        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit)
-        levels = mode_levels(frame, flow, edges, hold, state.key) if self.switching.switching else None
+        switching = self.switching.switching
+        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit, switching)
+        levels = mode_levels(frame, flow, edges, hold, state.key) if switching else None
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
 
     def _on_window(self, image, flow, state: FilterState, window: Window):

@@ -77,6 +77,7 @@ class FrameWork:
     hold: np.ndarray | None = None
     prior: tuple = (None, 0.0)
     fields: ParticleFields | None = None  # illumination_fit particle/sampled: each particle's own fields
+    frame_modes: bool = False  # tracker.frame_modes: also measure the prior terms of the contour as carried
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,7 @@ class TrackedParticle:
     polygons: list
     box: tuple
     fields: np.ndarray | None = None  # (2K,) its region fields (illumination_fit particle/sampled)
+    carried_cost: float = 0.0  # frame modes: the prior terms of the sampled contour (absent, outlier keep it)
 
 
 def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray, predicted=None):
@@ -146,11 +148,23 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     if work.last_estimate is not None:
         # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
         cost += (1.0 - state.key.evidence) * symmetric_difference(phi, work.last_estimate)
+    carried_cost = _prior_terms(work, mt, sampled, shape_phi, carried is None) if work.frame_modes else 0.0
     r0, r1, c0, c1 = kernels.region_box(phi)
     w = work.window
     box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
     polygons = particle_polygons(phi, w.origin)
-    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta)
+    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta, carried_cost)
+
+
+def _prior_terms(work: FrameWork, mt: ModeTracking, phi, shape_phi, gone: bool) -> float:
+    """The step-3 prior terms of ``phi`` not moved by mode tracking: shape memory and last estimate, no residual."""
+    cost = 0.0
+    if mt.shape_weight > 0:
+        lost = mt.shape_weight * work.state.memory.size if gone else 0.0
+        cost += mt.shape_weight * symmetric_difference(phi, shape_phi, work.hold) + lost
+    if work.last_estimate is not None:
+        cost += (1.0 - work.state.key.evidence) * symmetric_difference(phi, work.last_estimate)
+    return float(cost)
 
 
 def carried_particle(phi: np.ndarray, rotation: float, window: Window, shows: bool) -> TrackedParticle:

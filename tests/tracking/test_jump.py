@@ -3,7 +3,17 @@ import pytest
 
 from pfseg.config import load_config
 from pfseg.tracking import TRACKERS, run_schedule
-from pfseg.tracking.jump import ABSENT, MODES, OUTLIER, SEEN, SWITCH_PRIOR, ModeLevels, Switching, predictive
+from pfseg.tracking.jump import (
+    ABSENT,
+    MODES,
+    OUTLIER,
+    SEEN,
+    SWITCH_PRIOR,
+    ModeLevels,
+    Switching,
+    mode_costs,
+    predictive,
+)
 
 from ..helpers import moving_disk_sequence
 
@@ -25,23 +35,29 @@ def test_predictive_is_the_sum_over_modes_and_the_posterior_its_normalised_terms
     switching = Switching.of(MODES)
     P = np.exp(switching.log_p)
     previous = np.array([SEEN, ABSENT, OUTLIER, SEEN])
-    costs = np.array([10.0, 30.0, 12.0, 50.0])
+    seen, carried = np.array([10.0, 30.0, 12.0, 50.0]), np.array([1.0, 0.0, 2.0, 5.0])
     levels, scale = ModeLevels(absent=25.0, outlier=40.0), 4.0
-    post = predictive(previous, costs, levels, switching, scale)
+    costs = mode_costs(seen, carried, levels)
+    np.testing.assert_allclose(costs[:, ABSENT], 25.0 + carried)
+    np.testing.assert_allclose(costs[:, OUTLIER], 40.0 + carried)
+    post = predictive(previous, costs, switching, scale)
     for i, a in enumerate(previous):  # by hand: P(b | a) exp(-c_b / scale)
-        terms = P[a] * np.exp(-np.array([costs[i], levels.absent, levels.outlier]) / scale)
+        terms = P[a] * np.exp(-np.array([seen[i], 25.0 + carried[i], 40.0 + carried[i]]) / scale)
         assert post.log_increment[i] == pytest.approx(np.log(terms.sum()))
         np.testing.assert_allclose(post.probabilities[i], terms / terms.sum())
     W = np.array([0.1, 0.2, 0.3, 0.4])
     np.testing.assert_allclose(post.shares(W), W @ post.probabilities)
+    with pytest.raises(ValueError, match="one row per particle"):
+        predictive(previous[:2], costs, switching, scale)
     with pytest.raises(ValueError, match="one entry per particle"):
-        predictive(previous[:2], costs, levels, switching, scale)
+        mode_costs(seen[:2], carried, levels)
 
 
 def test_drawn_modes_follow_the_posterior():
     switching = Switching.of(MODES)
     n = 20000
-    post = predictive(np.zeros(n, int), np.full(n, 10.0), ModeLevels(11.0, 12.0), switching, 1.0)
+    costs = mode_costs(np.full(n, 10.0), np.zeros(n), ModeLevels(11.0, 12.0))
+    post = predictive(np.zeros(n, int), costs, switching, 1.0)
     drawn = post.drawn(np.random.default_rng(0))
     freq = np.bincount(drawn, minlength=3) / n
     # 4 binomial standard errors
