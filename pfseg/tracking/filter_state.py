@@ -21,6 +21,7 @@ from ..levelset.energy import Explained
 from ..levelset.illumination import Fields
 from ..smc import Weights
 from ..smc.css import GaussianMixture
+from .lit import LitKey
 from .motion import Persistence
 from .shape import ShapeMemory
 from .window import Window
@@ -41,6 +42,7 @@ class KeyTerms:
     noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
     cost_per_px: float = 0.0  # frame modes: the key contour's image energy per pixel of its window
     margin: float = 0.0  # frame modes: how much lower that energy is than with no contour (the object's evidence)
+    lit: LitKey | None = None  # the lit frame mode's key terms (pfseg.tracking.lit), or None
 
 
 @dataclass
@@ -71,6 +73,7 @@ class Memory:
     slipped: bool = False  # the estimate shrank suddenly and lost the key's shape: the cloud may have lost it
     fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
     faded: bool = False  # energy.illumination: field: the fields' contrast faded the last step's evidence
+    lit: bool = False  # frame modes: the lit mode explained more of the last frame than seen did
 
 
 @dataclass(frozen=True)

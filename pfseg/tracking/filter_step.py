@@ -15,6 +15,7 @@ import numpy as np
 
 from ..levelset import Flow, energy, region_stats, sdf_from_mask
 from ..levelset.energy import UNEXPLAINED_REACH, Explained, evidence, evidence_weight, explained_range
+from ..levelset.illumination import Fields
 from .filter_state import FilterState
 from .frame_result import FrameResult
 from .jump import ABSENT, ABSENT_SHARE, MODES, ModeLevels, Posterior
@@ -91,6 +92,17 @@ def mode_levels(frame, flow: Flow, edges, hold, key) -> ModeLevels:
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
 SPECK_SHARE = 0.005
 MIN_SPECK_PX = 3.0
+
+
+@dataclass(frozen=True)
+class SeenFrame:
+    """The frame as a step's particles see it."""
+
+    frame: np.ndarray  # presmoothed (through the cloud's fields under energy.illumination: field)
+    raw: np.ndarray | None  # presmoothed before the cloud's normalisation, when each particle has its own fields
+    fields: Fields | None  # the frame's illumination fields (energy.illumination: field, or the lit mode's)
+    state: FilterState  # the state the step reads: its evidence faded with the fields
+    lit: np.ndarray | None = None  # the lit frame mode: presmoothed, through the cloud's fields; or None
 
 
 @dataclass

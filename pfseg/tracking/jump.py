@@ -7,6 +7,10 @@ PF-MT's):
 
 - ``seen``: the frame shows the object; the likelihood is today's,
   ``exp(-cost / sigma_obs^2)`` of the mode-tracked contour;
+- ``lit``: the frame shows the object under a light that changed; the
+  same cost on the frame seen through the cloud's illumination fields,
+  plus the fields' penalty measured at the key frame
+  (:mod:`pfseg.tracking.lit`);
 - ``absent``: the frame shows no object; the window is scored as
   background alone (every pixel outside: the region energy of an empty
   contour), and the contour the particle carries is the dynamics' (it is
@@ -48,12 +52,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MODES = ("seen", "absent", "outlier")
-SEEN, ABSENT, OUTLIER = 0, 1, 2
+MODES = ("seen", "lit", "absent", "outlier")
+SEEN, LIT, ABSENT, OUTLIER = 0, 1, 2, 3
 
 # tracker.frame_modes: the modes a particle may take (seen alone is the filter without switching)
 MODE_SETS = {
-    "jump": ("seen", "absent", "outlier"),
+    "jump": ("seen", "lit", "absent", "outlier"),
+    "lit": ("seen", "lit", "absent"),
     "absent": ("seen", "absent"),
     "seen": ("seen",),
 }
@@ -130,20 +135,23 @@ class Posterior:
         return np.minimum((u > cdf).sum(axis=1), len(MODES) - 1).astype(np.int8)
 
 
-def mode_costs(seen: np.ndarray, carried: np.ndarray, levels: ModeLevels) -> np.ndarray:
+def mode_costs(seen: np.ndarray, carried: np.ndarray, levels: ModeLevels, lit=None) -> np.ndarray:
     """(N, M) each particle's cost under each of :data:`MODES`.
 
     ``seen`` (N,) is each particle's step-3 cost of its mode-tracked
     contour; ``carried`` (N,) the prior terms of the contour the dynamics
     carried it to (the shape memory's and the last estimate's, no
     residual: it was not moved), which an ``absent`` or ``outlier``
-    particle keeps; ``levels`` the frame's image terms of those two modes.
+    particle keeps; ``levels`` the frame's image terms of those two modes;
+    ``lit`` (N,) each particle's cost on the lit frame with the lit
+    penalty, or None (the mode is not taken: an infinite cost).
     """
     seen, carried = np.asarray(seen, dtype=float), np.asarray(carried, dtype=float)
     if seen.shape != carried.shape:
         raise ValueError(f"seen and carried must have one entry per particle, got {seen.shape} and {carried.shape}")
     costs = np.empty((len(seen), len(MODES)))
     costs[:, SEEN] = seen
+    costs[:, LIT] = np.inf if lit is None else np.asarray(lit, dtype=float)
     costs[:, ABSENT] = levels.absent + carried
     costs[:, OUTLIER] = levels.outlier + carried
     return costs

@@ -61,6 +61,7 @@ from .filter_step import (
     SPECK_SHARE,
     Estimate,
     Proposal,
+    SeenFrame,
     after_estimate,
     key_flow,
     key_mode_costs,
@@ -68,7 +69,9 @@ from .filter_step import (
     step_result,
 )
 from .frame_result import FrameResult
-from .jump import ABSENT, MODE_SETS, SEEN, Switching, mode_costs, predictive
+from .illumination import predicted_motion
+from .jump import ABSENT, LIT, MODE_SETS, OUTLIER, SEEN, Switching, mode_costs, predictive
+from .lit import illumination_for_lit, lit_frame, lit_key, lit_on_window
 from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
 from .moved import moved_each
@@ -106,8 +109,13 @@ class ParticleTracker(Tracker):
         self.proposal = PROPOSALS[tc.proposal]()
         # energy.illumination: field: the fields fitted for the cloud, and per particle under particle/sampled
         self.illumination = illumination_of(config.energy)
-        # tracker.frame_modes: the models a particle may explain its frame with (css weighs its minima as seen)
-        self.switching = Switching.of(MODE_SETS[tc.frame_modes] if tc.proposal == "stp" else ("seen",))
+        # tracker.frame_modes: the models a particle may explain its frame with (css weighs its minima as seen;
+        # under energy.illumination: field every frame is seen through its fields already: no lit mode)
+        frame_modes = MODE_SETS[tc.frame_modes] if tc.proposal == "stp" else ("seen",)
+        if self.illumination is not None:
+            frame_modes = tuple(m for m in frame_modes if m != "lit")
+        self.switching = Switching.of(frame_modes)
+        self.lit_model = illumination_for_lit(config.energy) if "lit" in frame_modes else None
 
     def make_basis(self):
         raise NotImplementedError
@@ -142,7 +150,7 @@ class ParticleTracker(Tracker):
     # --- the tracker interface -----------------------------------------------------------
 
     def start(self, index, image, mask):
-        lit = None
+        raw, lit = image, None
         if self.illumination is not None:
             # the particles see every frame through its fields: the object at 1, its surroundings at 0
             lit = self.illumination.key(image, mask)
@@ -168,10 +176,19 @@ class ParticleTracker(Tracker):
         if self.switching.switching:
             on_window = np.ascontiguousarray(image[window.slices], dtype=np.float64)
             cost_per_px, margin = key_mode_costs(on_window, phi[window.slices], flow, self._window_edges(image, window))
+        lit_terms = None
+        if self.lit_model is not None:  # the lit frame mode: the key frame through its fields, and their penalty
+            lit = self.lit_model.key(raw, mask)
+            fields = lit.fields
+            lit_flow = key_flow(self.base_flow, self.config.energy, lit.frame, mask)
+            seen_flow = self._frame_flow(image, flow, phi)  # the key's means and spread on its own frame
+            inside = np.asarray(mask, bool)[window.slices]
+            motion = 2.0 * self.config.tracker.translation_noise  # a step's at rest (predicted_motion)
+            lit_terms = lit_key(self.lit_model, raw, lit, inside, seen_flow, lit_flow, sigma, window, motion)
         terms = KeyTerms(
             flow=flow, scale=scale, shape=shape, evidence=w, presmooth=sigma, explained=key.explained, cnr=cnr,
             contrast=1.0 if lit is None else lit.contrast, noise=0.0 if lit is None else lit.noise,
-            cost_per_px=cost_per_px, margin=margin,
+            cost_per_px=cost_per_px, margin=margin, lit=lit_terms,
         )  # fmt: skip
         cloud = Cloud(
             phis=phis, window=window, v=v, weights=weights, ancestors=np.arange(self.n), rotations=np.zeros(self.n),
@@ -272,11 +289,12 @@ class ParticleTracker(Tracker):
 
     def step(self, index, image, state: FilterState):
         key_terms = state.key
-        image, raw, fields, state = self._seen(image, state)
+        seen = self._seen(image, state)
+        image, fields, state = seen.frame, seen.fields, seen.state
 
         def propose():
             with self.timer("propose"):
-                return self._proposed(index, image, state, raw)
+                return self._proposed(index, image, state, seen.raw, seen.lit, seen.fields)
 
         def mode_track(p):
             with self.timer("mode_track"):
@@ -294,7 +312,8 @@ class ParticleTracker(Tracker):
             chosen, W_estimate, shares = self._chosen_modes(p, stack, tracked, weights)
         # 4. estimate
         with self.timer("estimate"):
-            est = self._estimated(image, state, p, stack, tracked, W_estimate)
+            lit = shares is not None and shares[LIT] > shares[SEEN]
+            est = self._estimated(image, state, p, stack, tracked, W_estimate, lit)
             est.frame_modes = shares
         with self.timer("history"):
             self._record(
@@ -324,7 +343,11 @@ class ParticleTracker(Tracker):
         if increment is None or p.levels is None or state.cloud.frame_modes is None:
             return increment
         seen = np.array([t.cost for t in tracked])
-        costs = mode_costs(seen, np.array([t.carried_cost for t in tracked]), p.levels)
+        lit = None if p.work.lit is None else np.array([t.lit_cost for t in tracked])
+        costs = mode_costs(seen, np.array([t.carried_cost for t in tracked]), p.levels, lit)
+        # a particle whose region is gone shows no object: seen and lit say there is one
+        costs[[t.centre is None for t in tracked], SEEN] = np.inf
+        costs[[t.centre is None for t in tracked], LIT] = np.inf
         p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, self.switching, state.key.scale)
         return increment + seen / state.key.scale + p.posterior.log_increment
 
@@ -332,7 +355,7 @@ class ParticleTracker(Tracker):
         """Each particle's new frame mode, drawn from its posterior: (modes or None, the estimate's weights, shares).
 
         A particle whose frame ``absent`` or ``outlier`` explains carries the
-        dynamics' contour on, not the tracked one; the estimate is the
+        dynamics' contour on, not the tracked one (``seen`` and ``lit`` keep the tracked one); the estimate is the
         particles' that show the object (all of them when none does, so the
         memory has where it would be); the shares are the frame's
         (Rao-Blackwellised: the posteriors' weighted mean).
@@ -340,7 +363,7 @@ class ParticleTracker(Tracker):
         if p.posterior is None:
             return None, weights.W, None
         chosen = p.posterior.drawn(self.rng)
-        for i in np.flatnonzero(chosen != SEEN):
+        for i in np.flatnonzero(np.isin(chosen, (ABSENT, OUTLIER))):
             stack[i] = p.sampled[i]
             tracked[i] = carried_particle(stack[i], tracked[i].rotation, p.work.window, shows=chosen[i] != ABSENT)
         p.sampled[:] = [None] * len(p.sampled)
@@ -348,20 +371,24 @@ class ParticleTracker(Tracker):
         W = shown / shown.sum() if shown.sum() > 0 else weights.W
         return chosen, W, p.posterior.shares(weights.W)
 
-    def _seen(self, image, state: FilterState):
-        """The frame as the particles see it: (presmoothed frame, the raw one for particles' own fields or None,
-        the frame's illumination fields or None, the state the step reads: its evidence faded with the fields)."""
-        fields = state.memory.fields
+    def _seen(self, image, state: FilterState) -> SeenFrame:
+        """The frame as the particles see it (a :class:`~pfseg.tracking.filter_step.SeenFrame`)."""
+        fields, lit = state.memory.fields, None
         # each particle's own fields see the frame before the cloud's normalisation
         raw = None if state.cloud.particle_fields is None else presmoothed(image, state.key.presmooth)
+        if self.lit_model is not None and fields is not None:
+            tc = self.config.tracker
+            motion = predicted_motion(state, self.basis.translation, tc.ar_coef, tc.translation_noise)
+            lit, fields = lit_frame(self.lit_model, image, state, motion)
         if self.illumination is not None and fields is not None:
             image, fields, state = self.illumination.seen(image, state, self.basis.translation, self.config)
-        return presmoothed(image, state.key.presmooth), raw, fields, state
+        return SeenFrame(presmoothed(image, state.key.presmooth), raw, fields, state, lit)
 
-    def _proposed(self, index, image, state, raw=None) -> Proposal:
+    def _proposed(self, index, image, state, raw=None, lit=None, fields=None) -> Proposal:
         """1. propose: every draw of the step, in the calling thread, so the worker threads never touch it.
 
-        ``raw`` is the presmoothed frame before the cloud's normalisation when each particle has its own fields.
+        ``raw`` is the presmoothed frame before the cloud's normalisation when each particle has its own fields;
+        ``lit`` the presmoothed frame through the cloud's ``fields`` for the lit frame mode, or None.
         """
         flow = self._frame_flow(image, state.key.flow, state.memory.estimate)
         step = self._step_dynamics(state)
@@ -376,13 +403,24 @@ class ParticleTracker(Tracker):
             moved, redetected = self._redetected(seen, flow, state, full, v, parents, FADED_GAIN_SHARE)
         window = self._window(state, moved, image.shape)
         frame, hold, edges = self._on_window(image, flow, state, window)
-        share = held_share(state.memory.estimate, window, hold)
+        lit_window = None
+        if lit is not None and state.key.lit is not None and self.lit_model is not None:
+            seen_as = (flow, self._frame_flow(lit, state.key.lit.flow, state.memory.estimate))
+            plain = np.ascontiguousarray(image[window.slices], dtype=np.float64)
+            lit_edges = self._window_edges(lit, window)
+            lit_window = lit_on_window(self.lit_model, lit, fields, plain, seen_as, state.key.lit, window, lit_edges)
+        # what an occluder hides and where the object shows are read on the frame the last frame's model saw
+        shown = lit_window if state.memory.lit and lit_window is not None else None
+        step_frame, step_flow, step_hold = (
+            (frame, flow, hold) if shown is None else (shown.frame, shown.flow, shown.hold)
+        )
+        share = held_share(state.memory.estimate, window, step_hold)
         # most of the object hidden in the last frame and in this one, or the last estimate slipped: some
         # particles go where the seen part of the frame shows the object (one hidden frame alone is an
         # outlier frame more often than an occluder)
-        hidden_on = hold is not None and state.memory.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
+        hidden_on = step_hold is not None and state.memory.hidden > REDETECT_HIDDEN and share > REDETECT_HIDDEN
         if (hidden_on or (state.memory.slipped and sources is None)) and redetected is None:
-            moved, redetected = self._redetected(frame, flow, state, window, v, parents)
+            moved, redetected = self._redetected(step_frame, step_flow, state, window, v, parents)
         # the copies onto the new window hold the GIL: made here, so the threads only run compiled moves
         previous = window.take_each(state.cloud.phis, parents.tolist(), state.cloud.window, self.reach)
         speck_area = max(MIN_SPECK_PX, SPECK_SHARE * state.key.shape.area)
@@ -391,12 +429,14 @@ class ParticleTracker(Tracker):
         # 1 - evidence): the pose and shape memory alone let a cloud with flat weights wander off
         on_window = state.memory.estimate[window.slices]
         last_estimate = np.ascontiguousarray(on_window) if state.key.evidence < 1.0 else None
-        lit, predicted = (None, None)
+        own, predicted = (None, None)
         if self.illumination is not None:
-            lit, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
+            own, predicted = self.illumination.work(state, parents, raw, frame, hold, window, self.rng)
         prior = (state.memory.size, share)
         switching = self.switching.switching
-        work = FrameWork(frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, lit, switching)
+        work = FrameWork(
+            frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, own, switching, lit_window
+        )
         levels = mode_levels(frame, flow, edges, hold, state.key) if switching else None
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
 
@@ -413,9 +453,12 @@ class ParticleTracker(Tracker):
         # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
         stack = np.empty((self.n,) + p.work.frame.shape)
 
+        modes = p.work.state.cloud.frame_modes
+        lit = np.zeros(self.n, bool) if modes is None else modes[p.parents] == LIT
+
         def track(i):
             predicted = None if p.predicted is None else p.predicted[i]
-            out = track_particle(p.work, mt, p.parents[i], p.sampled[i], predicted)
+            out = track_particle(p.work, mt, p.parents[i], p.sampled[i], predicted, bool(lit[i]))
             stack[i] = out.phi
             # one set of level sets fewer alive: the sampled one is done with, the tracked one lives in the stack
             # (64 level sets on the window of a radius-80 object are 27 MB); under frame modes it is kept until
@@ -426,9 +469,14 @@ class ParticleTracker(Tracker):
 
         return stack, self._map(track, range(self.n))
 
-    def _estimated(self, image, state, p: Proposal, stack, tracked, W) -> Estimate:
-        """4. estimate: the weighted mean at the median area, its probability map and what the next step reads."""
+    def _estimated(self, image, state, p: Proposal, stack, tracked, W, lit=False) -> Estimate:
+        """4. estimate: the weighted mean at the median area, its probability map and what the next step reads.
+
+        ``lit``: the lit frame mode explained most of the frame: what an occluder hid is read on its frame.
+        """
         window, hold = p.work.window, p.work.hold
+        if lit and p.work.lit is not None:
+            hold = p.work.lit.hold
         mean, prob, areas = kernels.weighted_mean_probability(stack, W)
         before = state.cloud.centres[p.parents]
         centres = np.array([t.centre + window.origin if t.centre is not None else c for t, c in zip(tracked, before)])
@@ -478,7 +526,8 @@ class ParticleTracker(Tracker):
         phis, particles = tracked
         boxes = np.array([t.box for t in particles], dtype=np.int64)
         faded = state.memory.faded and p.redetected is None  # a faded search ends once a search found the object
-        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded)
+        lit = est.frame_modes is not None and est.frame_modes[LIT] > est.frame_modes[SEEN]
+        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded, lit)
         cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
         if thetas is not None:
             cloud.particle_fields = thetas[cloud.ancestors]

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..levelset import Flow, energy, evolve, kernels, reinitialise
 from .filter_state import FilterState
+from .lit import LitFrame
 from .moved import drop_unsupported
 from .particle_fields import ParticleFields
 from .region_measures import centroid, particle_polygons, symmetric_difference
@@ -78,6 +79,7 @@ class FrameWork:
     prior: tuple = (None, 0.0)
     fields: ParticleFields | None = None  # illumination_fit particle/sampled: each particle's own fields
     frame_modes: bool = False  # tracker.frame_modes: also measure the prior terms of the contour as carried
+    lit: LitFrame | None = None  # the lit frame mode's frame on the window (pfseg.tracking.lit), or None
 
 
 @dataclass(frozen=True)
@@ -96,9 +98,10 @@ class TrackedParticle:
     box: tuple
     fields: np.ndarray | None = None  # (2K,) its region fields (illumination_fit particle/sampled)
     carried_cost: float = 0.0  # frame modes: the prior terms of the sampled contour (absent, outlier keep it)
+    lit_cost: float = float("inf")  # frame modes: the cost on the lit frame, with its penalty (inf: no lit frame)
 
 
-def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray, predicted=None):
+def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.ndarray, predicted=None, lit=False):
     """Mode-track a particle from its sampled level set and measure its cost (a :class:`TrackedParticle`).
 
     ``parent`` is the index in ``work.state`` of the particle it was moved
@@ -118,27 +121,38 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     band sum favours shorter contours).  ``work.last_estimate`` adds
     ``(1 - evidence) d^2(C, C_prev)``: with little evidence the particles'
     weights are flat, and a cloud free in pose wandered off.
+
+    Under the frame modes (:mod:`pfseg.tracking.jump`) a particle whose
+    last mode was ``lit`` is mode-tracked on ``work.lit``'s frame; every
+    particle's cost is then measured on both frames (``cost``, ``lit_cost``).
     """
     state, hold, prior = work.state, work.hold, work.prior
     rotation, shape_phi, carried = state.cloud.rotations[parent], sampled, None
     if mt.shape_weight > 0:
         carried, rotation = state.key.shape.carried(sampled, rotation, work.window, *prior)
         shape_phi = sampled if carried is None else carried
-    phi, lit, theta = sampled, work.fields, None
-    if lit is not None:
-        theta, frame = lit.seen_through(sampled, predicted)
-        work = replace(work, frame=frame)
+    seen = work
+    if lit and work.lit is not None:  # explained last by the light that changed: mode-tracked on its frame
+        work = replace(work, frame=work.lit.frame, flow=work.lit.flow, edges=work.lit.edges, hold=work.lit.hold)
+        hold = work.hold  # and its prior terms read what that frame hides
+    phi, own, theta = sampled, work.fields, None
+    if own is not None:
+        theta, frame = own.seen_through(sampled, predicted)
+        seen = work = replace(work, frame=frame)
     if mt.enabled and mt.iterations > 0:
         phi = _mode_tracked(work, mt, sampled, shape_phi, rotation)
-        if lit is not None and lit.fit:
-            theta, frame = lit.seen_through(phi, predicted)
-            work = replace(work, frame=frame)
+        if own is not None and own.fit:
+            theta, frame = own.seen_through(phi, predicted)
+            seen = work = replace(work, frame=frame)
     window_box = (0, work.frame.shape[0], 0, work.frame.shape[1])
-    cost = energy(work.frame, phi, work.flow, edges=work.edges, window=window_box, hold=hold)["total"]
-    if lit is not None:
-        cost += lit.change_cost(theta, predicted)
-    if mt.enabled and not mt.to_convergence:
-        cost += symmetric_difference(phi, sampled, hold)
+    e = energy(seen.frame, phi, seen.flow, edges=seen.edges, window=window_box, hold=hold)
+    cost = e["total"]
+    lit_cost = float("inf") if seen.lit is None else seen.lit.cost(phi, e, seen.flow.w_region)
+    if own is not None:
+        cost += own.change_cost(theta, predicted)
+    priors = cost
+    residual = symmetric_difference(phi, sampled, hold) if mt.enabled and not mt.to_convergence else 0.0
+    cost += residual
     if mt.shape_weight > 0:
         # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
         # size the object was believed to have: left free, an empty particle cost less than one that had
@@ -148,12 +162,17 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     if work.last_estimate is not None:
         # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
         cost += (1.0 - state.key.evidence) * symmetric_difference(phi, work.last_estimate)
-    carried_cost = _prior_terms(work, mt, sampled, shape_phi, carried is None) if work.frame_modes else 0.0
+    lit_cost += cost - priors  # the same prior terms: they belong to the contour, whichever frame explains it
+    # the residual is what the particle's proposal cost, paid whichever mode explains its frame: the modes
+    # compete on what the frame says and on how like the key their contours are
+    carried_cost = residual + _prior_terms(seen, mt, sampled, shape_phi, carried is None) if seen.frame_modes else 0.0
     r0, r1, c0, c1 = kernels.region_box(phi)
     w = work.window
     box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
     polygons = particle_polygons(phi, w.origin)
-    return TrackedParticle(phi, float(rotation), centroid(phi), float(cost), polygons, box, theta, carried_cost)
+    return TrackedParticle(
+        phi, float(rotation), centroid(phi), float(cost), polygons, box, theta, carried_cost, float(lit_cost)
+    )
 
 
 def _prior_terms(work: FrameWork, mt: ModeTracking, phi, shape_phi, gone: bool) -> float:

@@ -5,6 +5,7 @@ from pfseg.config import load_config
 from pfseg.tracking import TRACKERS, run_schedule
 from pfseg.tracking.jump import (
     ABSENT,
+    LIT,
     MODES,
     OUTLIER,
     SEEN,
@@ -19,12 +20,12 @@ from ..helpers import moving_disk_sequence
 
 
 def test_switching_rows_are_distributions_and_modes_left_out_are_never_entered():
-    full = Switching.of(("seen", "absent", "outlier"))
+    full = Switching.of(MODES)
     np.testing.assert_allclose(np.exp(full.log_p).sum(axis=1), 1.0)
     assert np.exp(full.log_p[SEEN, ABSENT]) == pytest.approx(SWITCH_PRIOR)
-    assert np.exp(full.log_p[SEEN, SEEN]) == pytest.approx(1 - 2 * SWITCH_PRIOR)
+    assert np.exp(full.log_p[SEEN, SEEN]) == pytest.approx(1 - 3 * SWITCH_PRIOR)
     two = Switching.of(("seen", "absent"))
-    assert np.isneginf(two.log_p[[SEEN, ABSENT], OUTLIER]).all() and two.switching
+    assert np.isneginf(two.log_p[[SEEN, ABSENT]][:, [LIT, OUTLIER]]).all() and two.switching
     np.testing.assert_allclose(np.exp(two.log_p).sum(axis=1), 1.0)
     assert not Switching.of(("seen",)).switching
     with pytest.raises(ValueError, match="include seen"):
@@ -42,7 +43,7 @@ def test_predictive_is_the_sum_over_modes_and_the_posterior_its_normalised_terms
     np.testing.assert_allclose(costs[:, OUTLIER], 40.0 + carried)
     post = predictive(previous, costs, switching, scale)
     for i, a in enumerate(previous):  # by hand: P(b | a) exp(-c_b / scale)
-        terms = P[a] * np.exp(-np.array([seen[i], 25.0 + carried[i], 40.0 + carried[i]]) / scale)
+        terms = P[a] * np.exp(-np.array([seen[i], np.inf, 25.0 + carried[i], 40.0 + carried[i]]) / scale)
         assert post.log_increment[i] == pytest.approx(np.log(terms.sum()))
         np.testing.assert_allclose(post.probabilities[i], terms / terms.sum())
     W = np.array([0.1, 0.2, 0.3, 0.4])
@@ -59,7 +60,7 @@ def test_drawn_modes_follow_the_posterior():
     costs = mode_costs(np.full(n, 10.0), np.zeros(n), ModeLevels(11.0, 12.0))
     post = predictive(np.zeros(n, int), costs, switching, 1.0)
     drawn = post.drawn(np.random.default_rng(0))
-    freq = np.bincount(drawn, minlength=3) / n
+    freq = np.bincount(drawn, minlength=len(MODES)) / n
     # 4 binomial standard errors
     np.testing.assert_allclose(freq, post.probabilities[0], atol=4 * np.sqrt(0.25 / n))
 
@@ -87,7 +88,7 @@ def _track(frames, truth, modes):
 
 def test_frames_with_no_object_are_absent_and_empty_and_the_rest_seen(vanishing):
     frames, truth = vanishing
-    tracker, result = _track(frames, truth, "jump")
+    tracker, result = _track(frames, truth, "absent")
     shares = [f.extra["frame_modes"] for f in result.frames[1:]]
     assert all(s["seen"] > 0.9 for s in shares[:6]), shares
     assert all(s["absent"] > 0.9 for s in shares[7:]), shares
@@ -110,7 +111,7 @@ def test_absent_frames_are_not_flagged_when_sure_and_outlier_frames_are():
 
     mask = np.zeros((20, 20), bool)
     mask[5:12, 5:12] = True
-    shares = [None, (0.0, 0.95, 0.05), (0.1, 0.6, 0.3), (0.2, 0.1, 0.7), (1.0, 0.0, 0.0)]
+    shares = [None, (0.0, 0.0, 0.95, 0.05), (0.1, 0.0, 0.6, 0.3), (0.2, 0.0, 0.1, 0.7), (0.5, 0.5, 0.0, 0.0)]
     results = []
     for t, s in enumerate(shares):
         extra = {"ess": 10.0, "region_per_length": 1.0, "shape_from_key": 0.0}
