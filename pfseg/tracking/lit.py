@@ -79,6 +79,8 @@ def field_costs(frame, a, b, flow: Flow, hold=None):
     normaliser are used (the key's), so the costs compare with the region
     energy of :func:`pfseg.levelset.energy`; held pixels cost nothing.
     """
+    if flow.fixed_means is None:
+        raise ValueError("flow must have fixed region means (the step's flow)")
     c_in, c_out = flow.fixed_means
     scale, norm = potential_scale(flow, c_in, c_out, flow.fixed_spread)
     outside = rho_array(frame - b, flow.potential, scale) * flow.w_region / norm
@@ -106,6 +108,8 @@ def lit_key(model: Illumination, image, lit: KeyIllumination, inside, seen_flow:
     full[window.slices] = inside
     _, fields, _ = model.step(image, sdf_from_mask(full), lit.fields, lit.contrast, motion)
     a, b = (v[window.slices] for v in fields.values(model.basis(image.shape)))
+    if seen_flow.fixed_means is None:
+        raise ValueError("seen_flow must have fixed region means (the key's)")
     c_in, c_out = seen_flow.fixed_means
 
     def region(a, b):  # the key region's region energy on the window, under inside and outside means a, b
