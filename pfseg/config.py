@@ -227,9 +227,10 @@ class TrackerConfig:
     frame_modes: str = _registry(
         "seen",
         "pfseg.tracking.jump:MODE_SETS",
-        "which models a particle may explain its frame with, switched per particle as a Markov chain: "
-        "seen, absent (no object: an empty mask) and outlier (the frame not explained) (jump); "
-        "seen and absent (absent); seen alone (seen). stp only: css weighs its minima as seen",
+        "which models a particle may explain its frame with, switched per particle as a Markov chain "
+        "(docs/method.md, Frame modes): seen alone (seen); seen and absent, no object: an empty mask (absent); "
+        "those and lit, the light changed (lit); those and outlier, the frame not explained (jump). "
+        "stp only: css weighs its minima as seen",
     )
     proposal: str = _registry(
         "stp",

@@ -140,3 +140,12 @@ def test_the_report_page_plots_the_mode_shares():
     ]
     parsed = Page(page(PageInputs({"stage": "track", "frames": rows, "status": "complete"}, frames, masks), "m"))
     assert "frame_modes" in parsed.quantities
+
+
+def test_the_smoother_reads_absent_frames_as_empty(vanishing):
+    from pfseg.smoothing.smoother import smooth_history
+
+    frames, truth = vanishing
+    tracker, result = _track(frames, truth, "absent")
+    smoothed = smooth_history(tracker.history, frames.shape[1:], {0: truth[0]}, 20, rng=np.random.default_rng(0))
+    assert not smoothed.masks[8:].any() and smoothed.masks[6].sum() > 150
