@@ -149,3 +149,15 @@ def test_the_smoother_reads_absent_frames_as_empty(vanishing):
     tracker, result = _track(frames, truth, "absent")
     smoothed = smooth_history(tracker.history, frames.shape[1:], {0: truth[0]}, 20, rng=np.random.default_rng(0))
     assert not smoothed.masks[8:].any() and smoothed.masks[6].sum() > 150
+
+
+def test_a_dimming_object_is_tracked_as_lit_where_seen_loses_it():
+    frames, truth = moving_disk_sequence(n_frames=8, shape=(48, 56), noise=0.05, radius=8.0)
+    frames = frames * np.linspace(1.0, 0.5, 8)[:, None, None]  # the light fades to half
+    dice = {}
+    for modes in ("lit", "seen"):
+        _, result = _track(frames, truth, modes)
+        dice[modes] = [2 * (m & t).sum() / (m.sum() + t.sum()) for m, t in zip(result.masks, truth)]
+        if modes == "lit":
+            assert all(f.extra["frame_modes"]["lit"] > 0.5 for f in result.frames[2:])
+    assert min(dice["lit"][2:]) > 0.9 and dice["seen"][-1] < 0.8, dice
