@@ -178,13 +178,8 @@ class ParticleTracker(Tracker):
             cost_per_px, margin = key_mode_costs(on_window, phi[window.slices], flow, self._window_edges(image, window))
         lit_terms = None
         if self.lit_model is not None:  # the lit frame mode: the key frame through its fields, and their penalty
-            lit = self.lit_model.key(raw, mask)
+            lit, lit_terms = self._lit_key(raw, image, mask, phi, (flow, sigma), window)
             fields = lit.fields
-            lit_flow = key_flow(self.base_flow, self.config.energy, lit.frame, mask)
-            seen_flow = self._frame_flow(image, flow, phi)  # the key's means and spread on its own frame
-            inside = np.asarray(mask, bool)[window.slices]
-            motion = 2.0 * self.config.tracker.translation_noise  # a step's at rest (predicted_motion)
-            lit_terms = lit_key(self.lit_model, raw, lit, inside, seen_flow, lit_flow, sigma, window, motion)
         terms = KeyTerms(
             flow=flow, scale=scale, shape=shape, evidence=w, presmooth=sigma, explained=key.explained, cnr=cnr,
             contrast=1.0 if lit is None else lit.contrast, noise=0.0 if lit is None else lit.noise,
@@ -224,6 +219,20 @@ class ParticleTracker(Tracker):
         if fields is not None:
             result.extra["illumination"] = [round(float(x), 5) for x in fields.as_vector()]
         return state, result
+
+    def _lit_key(self, raw, image, mask, phi, seen: tuple, window: Window):
+        """(the key frame's illumination fit, the lit mode's :class:`~pfseg.tracking.lit.LitKey`).
+
+        ``raw`` is the key frame before presmoothing, ``image`` after, ``seen`` (its flow, presmoothing).
+        """
+        assert self.lit_model is not None  # the lit mode is on
+        flow, sigma = seen
+        lit = self.lit_model.key(raw, mask)
+        lit_flow = key_flow(self.base_flow, self.config.energy, lit.frame, mask)
+        seen_flow = self._frame_flow(image, flow, phi)  # the key's means and spread on its own frame
+        inside = np.asarray(mask, bool)[window.slices]
+        motion = 2.0 * self.config.tracker.translation_noise  # a step's at rest (predicted_motion)
+        return lit, lit_key(self.lit_model, raw, lit, inside, seen_flow, lit_flow, sigma, window, motion)
 
     def _noise_std(self, shape):
         tc = self.config.tracker
