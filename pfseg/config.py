@@ -229,7 +229,8 @@ class TrackerConfig:
         "pfseg.tracking.jump:MODE_SETS",
         "which models a particle may explain its frame with, switched per particle as a Markov chain "
         "(docs/method.md, Frame modes): seen alone (seen); seen and absent, no object: an empty mask (absent); "
-        "those and lit, the light changed (lit); those and outlier, the frame not explained (jump). "
+        "seen, absent and outlier, the frame not explained (outlier); seen, absent and lit, the light changed "
+        "(lit); all four (jump). "
         "stp only: css weighs its minima as seen",
     )
     proposal: str = _registry(

@@ -59,6 +59,7 @@ SEEN, LIT, ABSENT, OUTLIER = 0, 1, 2, 3
 MODE_SETS = {
     "jump": ("seen", "lit", "absent", "outlier"),
     "lit": ("seen", "lit", "absent"),
+    "outlier": ("seen", "absent", "outlier"),
     "absent": ("seen", "absent"),
     "seen": ("seen",),
 }
