@@ -76,15 +76,22 @@ def key_mode_costs(frame, phi, flow: Flow, edges=None) -> tuple[float, float]:
     return float(seen / frame.size), float(max(empty - seen, 0.0))
 
 
-def mode_levels(frame, flow: Flow, edges, hold, key) -> ModeLevels:
+def mode_levels(frame, flow: Flow, edges, hold, key, lit=None) -> ModeLevels:
     """This step's ``absent`` and ``outlier`` costs on its window (``key`` the run's :class:`KeyTerms`).
 
-    ``absent``: the window's region energy with no contour; ``outlier``: the
-    key's cost per pixel over the window's seen pixels plus the key's margin.
+    ``absent``: the window's region energy with no contour; where the lit
+    mode is on (``lit`` its :class:`~pfseg.tracking.lit.LitFrame`), the
+    lower of that and the same under the outside field with the lit
+    penalty: a frame with no object may be under a light that changed too,
+    and fields fitted to its background are no evidence of an object.
+    ``outlier``: the key's cost per pixel over the window's seen pixels plus
+    the key's margin.
     """
     box = (0, frame.shape[0], 0, frame.shape[1])
     empty = np.ones(frame.shape)
     absent = energy(frame, empty, flow, edges=edges, window=box, hold=hold)["total"]
+    if lit is not None:
+        absent = min(absent, lit.outside + lit.penalty)
     seen_px = frame.size if hold is None else int(np.count_nonzero(hold == 0))
     return ModeLevels(absent=float(absent), outlier=key.cost_per_px * seen_px + key.margin)
 

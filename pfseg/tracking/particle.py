@@ -446,7 +446,7 @@ class ParticleTracker(Tracker):
         work = FrameWork(
             frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, own, switching, lit_window
         )
-        levels = mode_levels(frame, flow, edges, hold, state.key) if switching else None
+        levels = mode_levels(frame, flow, edges, hold, state.key, lit_window) if switching else None
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
 
     def _on_window(self, image, flow, state: FilterState, window: Window):

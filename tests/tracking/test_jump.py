@@ -86,11 +86,12 @@ def _track(frames, truth, modes):
         tracker.close()
 
 
-def test_frames_with_no_object_are_absent_and_empty_and_the_rest_seen(vanishing):
+@pytest.mark.parametrize("modes", ["absent", "jump"])
+def test_frames_with_no_object_are_absent_and_empty_and_the_rest_seen(vanishing, modes):
     frames, truth = vanishing
-    tracker, result = _track(frames, truth, "absent")
+    tracker, result = _track(frames, truth, modes)
     shares = [f.extra["frame_modes"] for f in result.frames[1:]]
-    assert all(s["seen"] > 0.9 for s in shares[:6]), shares
+    assert all(s["seen"] + s["lit"] > 0.9 for s in shares[:6]), shares
     assert all(s["absent"] > 0.9 for s in shares[7:]), shares
     assert all(sum(s.values()) == pytest.approx(1.0, abs=1e-3) for s in shares)
     assert not result.masks[8:].any() and result.masks[6].sum() > 150
