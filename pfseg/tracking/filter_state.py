@@ -74,6 +74,7 @@ class Memory:
     fields: Fields | None = None  # energy.illumination: field: the region fields of the last frame
     faded: bool = False  # energy.illumination: field: the fields' contrast faded the last step's evidence
     lit: bool = False  # frame modes: the lit mode explained more of the last frame than seen did
+    cost_per_px: float = 0.0  # frame modes: what the frames so far cost per pixel at their best (outlier's level)
 
 
 @dataclass(frozen=True)

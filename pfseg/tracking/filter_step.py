@@ -76,16 +76,17 @@ def key_mode_costs(frame, phi, flow: Flow, edges=None) -> tuple[float, float]:
     return float(seen / frame.size), float(max(empty - seen, 0.0))
 
 
-def mode_levels(frame, flow: Flow, edges, hold, key, lit=None) -> ModeLevels:
-    """This step's ``absent`` and ``outlier`` costs on its window (``key`` the run's :class:`KeyTerms`).
+def mode_levels(frame, flow: Flow, edges, hold, state, lit=None) -> ModeLevels:
+    """This step's ``absent`` and ``outlier`` costs on its window (``state`` the :class:`FilterState` it moves from).
 
     ``absent``: the window's region energy with no contour; where the lit
     mode is on (``lit`` its :class:`~pfseg.tracking.lit.LitFrame`), the
     lower of that and the same under the outside field with the lit
     penalty: a frame with no object may be under a light that changed too,
     and fields fitted to its background are no evidence of an object.
-    ``outlier``: the key's cost per pixel over the window's seen pixels plus
-    the key's margin.
+    ``outlier``: what the frames so far cost per pixel at their best
+    (:func:`typical_cost`), over the window's seen pixels, plus the key's
+    margin.
     """
     box = (0, frame.shape[0], 0, frame.shape[1])
     empty = np.ones(frame.shape)
@@ -93,7 +94,24 @@ def mode_levels(frame, flow: Flow, edges, hold, key, lit=None) -> ModeLevels:
     if lit is not None:
         absent = min(absent, lit.outside + lit.penalty)
     seen_px = frame.size if hold is None else int(np.count_nonzero(hold == 0))
-    return ModeLevels(absent=float(absent), outlier=key.cost_per_px * seen_px + key.margin)
+    return ModeLevels(absent=float(absent), outlier=state.memory.cost_per_px * seen_px + state.key.margin)
+
+
+# the outlier level follows what the frames cost: each frame explained by a model moves it half way
+TYPICAL_WEIGHT = 0.5
+
+
+def typical_cost(last: float, best: float, seen_px: int) -> float:
+    """The outlier level's cost per pixel after a frame whose best particle cost ``best`` on ``seen_px`` pixels.
+
+    It moves :data:`TYPICAL_WEIGHT` of the way to the frame's, outlier frames
+    included: a frame is an outlier when it costs more than the frames
+    before it by more than the object's evidence, and clutter or an
+    occluder that stays in the window is what the frames cost from then on.
+    """
+    if not np.isfinite(best) or seen_px <= 0:
+        return last
+    return (1.0 - TYPICAL_WEIGHT) * last + TYPICAL_WEIGHT * best / seen_px
 
 
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise
@@ -127,6 +145,7 @@ class Proposal:
     predicted: np.ndarray | None = None  # (N, 2K) the fields the dynamics carry to each particle, if its own
     levels: ModeLevels | None = None  # tracker.frame_modes: the absent and outlier costs (None: seen alone)
     posterior: Posterior | None = None  # the particles' mode posteriors, set when they are reweighed
+    best_cost: float = float("inf")  # the lowest seen or lit cost of the step's particles, set with them
 
 
 @dataclass

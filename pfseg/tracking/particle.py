@@ -67,6 +67,7 @@ from .filter_step import (
     key_mode_costs,
     mode_levels,
     step_result,
+    typical_cost,
 )
 from .frame_result import FrameResult
 from .illumination import predicted_motion
@@ -193,7 +194,7 @@ class ParticleTracker(Tracker):
             frame_modes=np.full(self.n, SEEN, dtype=np.int8) if self.switching.switching else None,
         )  # fmt: skip
         motion = Persistence(centres=(shape.centre,), area=float(shape.area))
-        memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields)
+        memory = Memory(estimate=phi, size=float(shape.area), motion=motion, fields=fields, cost_per_px=cost_per_px)
         state = FilterState(index, terms, cloud, memory)
         self.proposal.at_key(self, state, image, window)
         self._record(index, None, [particle_polygons(phis[0], window.origin)] * self.n, v, weights, ancestors)
@@ -358,6 +359,7 @@ class ParticleTracker(Tracker):
         costs[[t.centre is None for t in tracked], SEEN] = np.inf
         costs[[t.centre is None for t in tracked], LIT] = np.inf
         p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, self.switching, state.key.scale)
+        p.best_cost = float(costs[:, [SEEN, LIT]].min())
         return increment + seen / state.key.scale + p.posterior.log_increment
 
     def _chosen_modes(self, p: Proposal, stack, tracked, weights):
@@ -446,7 +448,7 @@ class ParticleTracker(Tracker):
         work = FrameWork(
             frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, own, switching, lit_window
         )
-        levels = mode_levels(frame, flow, edges, hold, state.key, lit_window) if switching else None
+        levels = mode_levels(frame, flow, edges, hold, state, lit_window) if switching else None
         return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
 
     def _on_window(self, image, flow, state: FilterState, window: Window):
@@ -536,7 +538,12 @@ class ParticleTracker(Tracker):
         boxes = np.array([t.box for t in particles], dtype=np.int64)
         faded = state.memory.faded and p.redetected is None  # a faded search ends once a search found the object
         lit = est.frame_modes is not None and est.frame_modes[LIT] > est.frame_modes[SEEN]
-        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded, lit)
+        typical = state.memory.cost_per_px
+        if est.frame_modes is not None:
+            hold = p.work.hold
+            seen_px = p.work.frame.size if hold is None else int(np.count_nonzero(hold == 0))
+            typical = typical_cost(typical, p.best_cost, seen_px)
+        memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded, lit, typical)
         cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
         if thetas is not None:
             cloud.particle_fields = thetas[cloud.ancestors]
