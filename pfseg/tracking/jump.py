@@ -108,10 +108,10 @@ class ModeLevels:
     """The likelihoods of the modes that do not depend on the contour, as costs (the units of ``energy``).
 
     ``absent`` is the region energy of the window with no object in it;
-    ``outlier`` the flat level: what a frame the key frame's model explains
-    costs on this window (the key's cost per pixel times the window's
-    pixels), plus the key contour's margin over an empty one (a frame less
-    like the key's model than the object is unlike its background).
+    ``outlier`` the flat level: what the frames so far cost per pixel at
+    their best, times the window's pixels, plus the key contour's margin over
+    an empty one (a frame less like the frames before it than the object is
+    unlike its background).
     """
 
     absent: float
