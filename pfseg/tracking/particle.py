@@ -446,10 +446,13 @@ class ParticleTracker(Tracker):
         prior = (state.memory.size, share)
         switching = self.switching.switching
         work = FrameWork(
-            frame, flow, edges, window, state, speck_area, last_estimate, hold, prior, own, switching, lit_window
-        )
+            frame, flow, edges, window, state, speck_area, last_estimate=last_estimate, hold=hold, prior=prior,
+            fields=own, frame_modes=switching, lit=lit_window,
+        )  # fmt: skip
         levels = mode_levels(frame, flow, edges, hold, state, lit_window) if switching else None
-        return Proposal(v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted, levels)
+        return Proposal(
+            v, moved, parents, sources, redetected, hidden_on, work, sampled, predicted=predicted, levels=levels
+        )
 
     def _on_window(self, image, flow, state: FilterState, window: Window):
         """The step's window of the frame: (frame (m, n) with an occluder's pixels neutral, the held pixels or None,
