@@ -25,6 +25,11 @@ reweight -> estimate -> resample:
    number of distinct modes;
 5. resample when ESS < ess_threshold * N.
 
+Under ``tracker.frame_modes`` (:mod:`pfseg.tracking.jump`) each particle also carries which model explains
+its frame (seen, lit, absent, outlier): step 3 gains its predictive likelihood over the modes and draws its
+new mode; step 4 leaves out the particles that show no object, and a frame most of whose weight is absent is
+an empty mask.
+
 How steps 1, 3 and 5 go is the proposal's (:mod:`pfseg.tracking.proposals`, one strategy per
 ``tracker.proposal``): under css, step 2 optimises each sample to convergence without the pull towards it,
 and steps 3 and 5 are replaced: the samples are merged into minima weighed by Laplace mass, whose mixture
