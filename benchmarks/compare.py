@@ -7,8 +7,8 @@ Prints, per kind, the mean of the sequences' mean Dice in each run, the change, 
 sequences have per-frame Dice identical in both (a change that is bit for bit the same leaves
 them all so).  ``--noise`` is BEFORE's code run with another ``--seed``: its distance from BEFORE is
 how far a kind's mean moves by chance, and a change is flagged only where it moves further than
-that and than ``TOLERANCE``.  Measured this way (kinds a-h, seeds 0-2, ``--seed 1`` against
-``--seed 0``), the seed noise alone moved kind (b) by 0.027 and (h) by 0.006.
+that and than ``TOLERANCE``.  What the seed noise has measured, with its command and commit, is in
+docs/decisions.md ("Did a change move the Dice: seed noise", and "Frame modes").
 """
 
 from __future__ import annotations
