@@ -290,3 +290,18 @@ def test_seed_noise_resumes_where_it_stopped_and_reports_the_largest_difference(
     assert "features" not in rows[0]
     table = seed_noise.markdown(rows, [0, 1, 2], "header")
     assert "| a | 2 | 0.8500 | 0.8600 | 0.8700 | 0.0200 | 0.0 % / 0.0 % / 0.0 % | 0.800 / 0.810 / 0.820 |" in table
+
+
+def test_the_ends_cases_run_past_the_structure_and_score_its_empty_slices():
+    from benchmarks.anatomy import MIN_TRUTH_PX
+    from benchmarks.ends import EndsCase, ends_case, scored
+
+    case = ends_case("putamen_l", "z", margin=3)
+    areas = case.truth.sum(axis=(1, 2))
+    assert areas[:3].max() < MIN_TRUTH_PX and areas[-3:].max() < MIN_TRUTH_PX and areas[case.key] == areas.max()
+    truth = np.zeros((4, 6, 6), bool)
+    truth[1:3, 0:5, 0:5] = True  # slices 1, 2 covered (25 px); 0 and 3 empty
+    masks = truth.copy()
+    masks[3, 5, 5] = True  # one pixel put on an empty slice
+    row = scored(EndsCase("toy", np.zeros(truth.shape), truth, key=1), masks)
+    assert row["dice"] == 1.0 and row["empty"] == 2 and row["left_empty"] == 1 and row["area_on_empty"] == 0.5
