@@ -40,7 +40,6 @@ class KeyTerms:
     cnr: float = 0.0  # the key frame's smoothed contrast-to-noise ratio (energy.evidence)
     contrast: float = 1.0  # energy.illumination: field: the key frame's |a - b| at the region
     noise: float = 0.0  # energy.illumination: field: the key frame's rms residual about its fields
-    cost_per_px: float = 0.0  # frame modes: the key contour's image energy per pixel of its window
     margin: float = 0.0  # frame modes: how much lower that energy is than with no contour (the object's evidence)
     lit: LitKey | None = None  # the lit frame mode's key terms (pfseg.tracking.lit), or None
 

@@ -72,7 +72,7 @@ def key_mode_costs(frame, phi, flow: Flow, edges=None) -> tuple[float, float]:
     means = region_stats(frame, phi, flow)
     box = (0, frame.shape[0], 0, frame.shape[1])
     seen = energy(frame, phi, flow, means=means, edges=edges, window=box)["total"]
-    empty = energy(frame, np.abs(phi) + 1.0, flow, means=means, edges=edges, window=box)["total"]
+    empty = energy(frame, np.ones(frame.shape), flow, means=means, edges=edges, window=box)["total"]
     return float(seen / frame.size), float(max(empty - seen, 0.0))
 
 

@@ -136,6 +136,11 @@ class Posterior:
         return np.minimum((u > cdf).sum(axis=1), len(MODES) - 1).astype(np.int8)
 
 
+def lit_explained(shares) -> bool:
+    """Whether ``lit`` explained more of a frame than ``seen`` (``shares`` (M,) its mode shares, or None)."""
+    return shares is not None and bool(shares[LIT] > shares[SEEN])
+
+
 def mode_costs(seen: np.ndarray, carried: np.ndarray, levels: ModeLevels, lit=None) -> np.ndarray:
     """(N, M) each particle's cost under each of :data:`MODES`.
 

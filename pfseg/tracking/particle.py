@@ -76,7 +76,7 @@ from .filter_step import (
 )
 from .frame_result import FrameResult
 from .illumination import predicted_motion
-from .jump import ABSENT, LIT, MODE_SETS, OUTLIER, SEEN, Switching, mode_costs, predictive
+from .jump import ABSENT, LIT, MODE_SETS, OUTLIER, SEEN, Switching, lit_explained, mode_costs, predictive
 from .lit import illumination_for_lit, lit_frame, lit_key, lit_on_window
 from .modes import distinct_modes, weighted_median
 from .motion import MAX_AREA_CHANGE, Persistence
@@ -189,7 +189,7 @@ class ParticleTracker(Tracker):
         terms = KeyTerms(
             flow=flow, scale=scale, shape=shape, evidence=w, presmooth=sigma, explained=key.explained, cnr=cnr,
             contrast=1.0 if lit is None else lit.contrast, noise=0.0 if lit is None else lit.noise,
-            cost_per_px=cost_per_px, margin=margin, lit=lit_terms,
+            margin=margin, lit=lit_terms,
         )  # fmt: skip
         cloud = Cloud(
             phis=phis, window=window, v=v, weights=weights, ancestors=np.arange(self.n), rotations=np.zeros(self.n),
@@ -327,7 +327,7 @@ class ParticleTracker(Tracker):
             chosen, W_estimate, shares = self._chosen_modes(p, stack, tracked, weights)
         # 4. estimate
         with self.timer("estimate"):
-            lit = shares is not None and shares[LIT] > shares[SEEN]
+            lit = lit_explained(shares)
             est = self._estimated(image, state, p, stack, tracked, W_estimate, lit)
             est.frame_modes = shares
         with self.timer("history"):
@@ -361,8 +361,8 @@ class ParticleTracker(Tracker):
         lit = None if p.work.lit is None else np.array([t.lit_cost for t in tracked])
         costs = mode_costs(seen, np.array([t.carried_cost for t in tracked]), p.levels, lit)
         # a particle whose region is gone shows no object: seen and lit say there is one
-        costs[[t.centre is None for t in tracked], SEEN] = np.inf
-        costs[[t.centre is None for t in tracked], LIT] = np.inf
+        gone = np.array([t.centre is None for t in tracked])
+        costs[np.ix_(gone, np.array([SEEN, LIT]))] = np.inf
         p.posterior = predictive(state.cloud.frame_modes[p.parents], costs, self.switching, state.key.scale)
         p.best_cost = float(costs[:, [SEEN, LIT]].min())
         return increment + seen / state.key.scale + p.posterior.log_increment
@@ -545,7 +545,7 @@ class ParticleTracker(Tracker):
         phis, particles = tracked
         boxes = np.array([t.box for t in particles], dtype=np.int64)
         faded = state.memory.faded and p.redetected is None  # a faded search ends once a search found the object
-        lit = est.frame_modes is not None and est.frame_modes[LIT] > est.frame_modes[SEEN]
+        lit = lit_explained(est.frame_modes)
         typical = state.memory.cost_per_px
         if est.frame_modes is not None:
             hold = p.work.hold

@@ -150,40 +150,44 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     lit_cost = float("inf") if seen.lit is None else seen.lit.cost(phi, e, seen.flow.w_region)
     if own is not None:
         cost += own.change_cost(theta, predicted)
-    priors = cost
+    image_cost = cost
     residual = symmetric_difference(phi, sampled, hold) if mt.enabled and not mt.to_convergence else 0.0
-    cost += residual
+    cost = _with_prior_terms(cost + residual, work, mt, phi, shape_phi, carried is None)
+    lit_cost += cost - image_cost  # the same prior terms: they belong to the contour, whichever frame explains it
+    # the residual is what the particle's proposal cost, paid whichever mode explains its frame: the modes
+    # compete on what the frame says and on how like the key their contours are
+    carried_cost = (
+        _with_prior_terms(residual, seen, mt, sampled, shape_phi, carried is None) if seen.frame_modes else 0.0
+    )
+    polygons = particle_polygons(phi, work.window.origin)
+    return TrackedParticle(
+        phi, float(rotation), centroid(phi), float(cost), polygons, _frame_box(phi, work.window), theta,
+        carried_cost, float(lit_cost),
+    )  # fmt: skip
+
+
+def _with_prior_terms(cost: float, work: FrameWork, mt: ModeTracking, phi, shape_phi, gone: bool) -> float:
+    """``cost`` plus the step-3 prior terms of ``phi`` other than the residual: shape memory, last estimate.
+
+    ``gone``: the region left nothing to carry the key shape to; ``work.hold``
+    the pixels those terms leave out.
+    """
     if mt.shape_weight > 0:
         # a region gone (nothing to carry the key shape to) differs from the key shape by all of it, at the
         # size the object was believed to have: left free, an empty particle cost less than one that had
         # to move to the object
-        lost = mt.shape_weight * state.memory.size if carried is None else 0.0
-        cost += mt.shape_weight * symmetric_difference(phi, shape_phi, hold) + lost
-    if work.last_estimate is not None:
-        # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
-        cost += (1.0 - state.key.evidence) * symmetric_difference(phi, work.last_estimate)
-    lit_cost += cost - priors  # the same prior terms: they belong to the contour, whichever frame explains it
-    # the residual is what the particle's proposal cost, paid whichever mode explains its frame: the modes
-    # compete on what the frame says and on how like the key their contours are
-    carried_cost = residual + _prior_terms(seen, mt, sampled, shape_phi, carried is None) if seen.frame_modes else 0.0
-    r0, r1, c0, c1 = kernels.region_box(phi)
-    w = work.window
-    box = (r0 + w.r0, r1 + w.r0, c0 + w.c0, c1 + w.c0) if r1 > r0 else (0, 0, 0, 0)
-    polygons = particle_polygons(phi, w.origin)
-    return TrackedParticle(
-        phi, float(rotation), centroid(phi), float(cost), polygons, box, theta, carried_cost, float(lit_cost)
-    )
-
-
-def _prior_terms(work: FrameWork, mt: ModeTracking, phi, shape_phi, gone: bool) -> float:
-    """The step-3 prior terms of ``phi`` not moved by mode tracking: shape memory and last estimate, no residual."""
-    cost = 0.0
-    if mt.shape_weight > 0:
         lost = mt.shape_weight * work.state.memory.size if gone else 0.0
         cost += mt.shape_weight * symmetric_difference(phi, shape_phi, work.hold) + lost
     if work.last_estimate is not None:
+        # the part of the prior the image cannot outweigh where it says little: stay near the last estimate
         cost += (1.0 - work.state.key.evidence) * symmetric_difference(phi, work.last_estimate)
     return float(cost)
+
+
+def _frame_box(phi, window: Window) -> tuple:
+    """(r0, r1, c0, c1) of ``phi``'s region in frame coordinates; all zeros for an empty region."""
+    r0, r1, c0, c1 = kernels.region_box(phi)
+    return (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
 
 
 def carried_particle(phi: np.ndarray, rotation: float, window: Window, shows: bool) -> TrackedParticle:
@@ -193,10 +197,8 @@ def carried_particle(phi: np.ndarray, rotation: float, window: Window, shows: bo
     (``absent``: no polygons, so the history and the smoother read an empty
     frame); its level set is still the one carried on.
     """
-    r0, r1, c0, c1 = kernels.region_box(phi)
-    box = (r0 + window.r0, r1 + window.r0, c0 + window.c0, c1 + window.c0) if r1 > r0 else (0, 0, 0, 0)
     polygons = particle_polygons(phi, window.origin) if shows else []
-    return TrackedParticle(phi, float(rotation), centroid(phi), 0.0, polygons, box)
+    return TrackedParticle(phi, float(rotation), centroid(phi), 0.0, polygons, _frame_box(phi, window))
 
 
 def pulled_evolution(mt: ModeTracking, sampled, shape_phi, frame, flow, edges, hold, speck_area):
