@@ -85,16 +85,19 @@ def mode_levels(frame, flow: Flow, edges, hold, state, lit=None) -> ModeLevels:
     penalty: a frame with no object may be under a light that changed too,
     and fields fitted to its background are no evidence of an object.
     ``outlier``: what the frames so far cost per pixel at their best
-    (:func:`typical_cost`), over the window's seen pixels, plus the key's
-    margin.
+    (:func:`typical_cost`), over the window's pixels, plus the key's
+    margin.  Pixels ``hold`` marks cost what they cost with no contour, in
+    every mode (:class:`~pfseg.tracking.jump.ModeLevels`).
     """
     box = (0, frame.shape[0], 0, frame.shape[1])
     empty = np.ones(frame.shape)
     absent = energy(frame, empty, flow, edges=edges, window=box, hold=hold)["total"]
+    held = 0.0 if hold is None else energy(frame, empty, flow, edges=edges, window=box)["total"] - absent
+    absent += held
     if lit is not None:
-        absent = min(absent, lit.outside + lit.penalty)
-    seen_px = frame.size if hold is None else int(np.count_nonzero(hold == 0))
-    return ModeLevels(absent=float(absent), outlier=state.memory.cost_per_px * seen_px + state.key.margin)
+        absent = min(absent, lit.outside + lit.held + lit.penalty)
+    outlier = state.memory.cost_per_px * frame.size + state.key.margin
+    return ModeLevels(absent=float(absent), outlier=float(outlier), held=float(max(held, 0.0)))
 
 
 # the outlier level follows what the frames cost: each frame explained by a model moves it half way
@@ -102,7 +105,7 @@ TYPICAL_WEIGHT = 0.5
 
 
 def typical_cost(last: float, best: float, seen_px: int) -> float:
-    """The outlier level's cost per pixel after a frame whose best particle cost ``best`` on ``seen_px`` pixels.
+    """The outlier level's cost per pixel after a frame whose best particle cost ``best`` on a ``seen_px``-pixel window.
 
     It moves :data:`TYPICAL_WEIGHT` of the way to the frame's, outlier frames
     included: a frame is an outlier when it costs more than the frames

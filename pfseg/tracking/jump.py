@@ -111,11 +111,17 @@ class ModeLevels:
     ``outlier`` the flat level: what the frames so far cost per pixel at
     their best, times the window's pixels, plus the key contour's margin over
     an empty one (a frame less like the frames before it than the object is
-    unlike its background).
+    unlike its background).  ``held`` is what the pixels the seen frame
+    holds (an occluder's, :mod:`pfseg.tracking.occlusion`) cost with no
+    contour: held, they count for no contour, so the ``seen`` costs leave
+    them out, but the ``lit`` frame may explain them; every mode is scored
+    over the whole window, so ``seen`` pays them at that level (and
+    ``absent``'s level includes them).
     """
 
     absent: float
     outlier: float
+    held: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -156,7 +162,7 @@ def mode_costs(seen: np.ndarray, carried: np.ndarray, levels: ModeLevels, lit=No
     if seen.shape != carried.shape:
         raise ValueError(f"seen and carried must have one entry per particle, got {seen.shape} and {carried.shape}")
     costs = np.empty((len(seen), len(MODES)))
-    costs[:, SEEN] = seen
+    costs[:, SEEN] = seen + levels.held
     costs[:, LIT] = np.inf if lit is None else np.asarray(lit, dtype=float)
     costs[:, ABSENT] = levels.absent + carried
     costs[:, OUTLIER] = levels.outlier + carried

@@ -53,8 +53,9 @@ class LitFrame:
     edges: tuple | None
     hold: np.ndarray | None
     gain: np.ndarray  # (m, n) what a pixel gains inside rather than outside, under the fields (0 where held)
-    outside: float  # the window's region energy with every pixel outside, under the fields
-    penalty: float  # the lit mode's penalty on this window (the key's per pixel times its seen pixels)
+    outside: float  # the window's region energy with every pixel outside, under the fields, held pixels left out
+    held: float  # what the held pixels cost with no contour under the fields: every mode pays its frame's
+    penalty: float  # the lit mode's penalty on this window (the key's per pixel times the window's pixels)
 
     def cost(self, phi, seen: dict, w_region: float) -> float:
         """The image energy of a contour ``phi`` (m, n) under the fields, with the lit penalty.
@@ -64,7 +65,7 @@ class LitFrame:
         ``w_region``) replaced by the fields'.
         """
         region = self.outside - float(self.gain[np.asarray(phi) < 0].sum())
-        return float(seen["total"] - w_region * seen["region"] + region + self.penalty)
+        return float(seen["total"] - w_region * seen["region"] + region + self.held + self.penalty)
 
 
 def illumination_for_lit(ec) -> Illumination:
@@ -139,5 +140,6 @@ def lit_on_window(model: Illumination, lit_image, fields: Fields, frame, flows: 
     through, hold = neutral_frame(through, lit_flow, lit.explained)
     a, b = (v[window.slices] for v in fields.values(model.basis(lit_image.shape)))
     gain, outside = field_costs(frame, a, b, seen_flow, hold)
-    seen_px = through.size if hold is None else int(np.count_nonzero(hold == 0))
-    return LitFrame(through, lit_flow, edges, hold, gain, float(outside.sum()), lit.penalty_per_px * seen_px)
+    held = 0.0 if hold is None else float(field_costs(frame, a, b, seen_flow)[1].sum() - outside.sum())
+    penalty = lit.penalty_per_px * through.size
+    return LitFrame(through, lit_flow, edges, hold, gain, float(outside.sum()), held, penalty)

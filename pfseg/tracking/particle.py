@@ -548,9 +548,7 @@ class ParticleTracker(Tracker):
         lit = lit_explained(est.frame_modes)
         typical = state.memory.cost_per_px
         if est.frame_modes is not None:
-            hold = p.work.hold
-            seen_px = p.work.frame.size if hold is None else int(np.count_nonzero(hold == 0))
-            typical = typical_cost(typical, p.best_cost, seen_px)
+            typical = typical_cost(typical, p.best_cost, p.work.frame.size)
         memory = Memory(est.estimate, est.size, est.motion, est.hidden, est.slipped, fields, faded, lit, typical)
         cloud, css, resampled = self.proposal.handed_on(self, state, p, est, (phis, boxes), weights, modes)
         if thetas is not None:

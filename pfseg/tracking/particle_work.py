@@ -131,7 +131,7 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
     if mt.shape_weight > 0:
         carried, rotation = state.key.shape.carried(sampled, rotation, work.window, *prior)
         shape_phi = sampled if carried is None else carried
-    seen = work
+    seen, seen_hold = work, work.hold
     if lit and work.lit is not None:  # explained last by the light that changed: mode-tracked on its frame
         work = replace(work, frame=work.lit.frame, flow=work.lit.flow, edges=work.lit.edges, hold=work.lit.hold)
         hold = work.hold  # and its prior terms read what that frame hides
@@ -145,7 +145,9 @@ def track_particle(work: FrameWork, mt: ModeTracking, parent: int, sampled: np.n
             theta, frame = own.seen_through(phi, predicted)
             seen = work = replace(work, frame=frame)
     window_box = (0, work.frame.shape[0], 0, work.frame.shape[1])
-    e = energy(seen.frame, phi, seen.flow, edges=seen.edges, window=window_box, hold=hold)
+    # the seen cost reads what the seen frame hides, whichever frame the particle was tracked on: the absent
+    # level it is compared with reads the same
+    e = energy(seen.frame, phi, seen.flow, edges=seen.edges, window=window_box, hold=seen_hold)
     cost = e["total"]
     lit_cost = float("inf") if seen.lit is None else seen.lit.cost(phi, e, seen.flow.w_region)
     if own is not None:

@@ -162,3 +162,16 @@ def test_a_dimming_object_is_tracked_as_lit_where_seen_loses_it():
         if modes == "lit":
             assert all(f.extra["frame_modes"]["lit"] > 0.5 for f in result.frames[2:])
     assert min(dice["lit"][2:]) > 0.9 and dice["seen"][-1] < 0.8, dice
+
+
+def test_a_frame_whose_whole_light_jumps_is_lit_and_the_object_kept():
+    # the jump takes most pixels beyond what the key frame showed, so the seen frame holds them: held, they are
+    # no evidence for any mode, and every mode pays them (the lit frame explains them, the others cannot);
+    # before, absent paid nothing for them and the frame after the jump was lost
+    frames, truth = moving_disk_sequence(n_frames=8, shape=(48, 56), noise=0.05, radius=8.0)
+    frames = frames.copy()
+    frames[4] = 0.6 * frames[4] - 0.1
+    _, result = _track(frames, truth, "lit")
+    jump = result.frames[4].extra["frame_modes"]
+    dice = [2 * (m & t).sum() / (m.sum() + t.sum()) for m, t in zip(result.masks, truth)]
+    assert jump["lit"] > 0.5 and min(dice[4:]) > 0.8, (jump, dice)
