@@ -6,6 +6,7 @@ Exit status: 0 success, 2 bad input/config/usage, 1 internal failure,
 
 from __future__ import annotations
 
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -392,7 +393,8 @@ def compile_command():
     seconds = compile_kernels(load_config())
     for name, s in seconds.items():
         click.echo(f"{name:14s} {s:6.1f} s")
-    click.echo(f"compiled in {sum(seconds.values()):.1f} s; cached for every later run")
+    where = os.environ.get("NUMBA_CACHE_DIR") or "numba's __pycache__ folders beside pfseg's sources"
+    click.echo(f"compiled in {sum(seconds.values()):.1f} s; cached for every later run in {where}")
 
 
 @cli.group()
