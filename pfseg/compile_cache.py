@@ -14,7 +14,8 @@ anything imports numba) pfseg points ``NUMBA_CACHE_DIR`` at
 imports numba, of every pfseg module those import (the closure), and of
 numba's and Python's versions: a change to any of them compiles into a
 new folder.  Folders of other keys unused for :data:`STALE_AFTER_S` are
-removed.  A ``NUMBA_CACHE_DIR`` the user set is left as it is; where the
+removed.  A ``NUMBA_CACHE_DIR`` the user set is left as it is (one pfseg
+set, inherited by a child process of another checkout, is not); where the
 cache folder cannot be made, numba keeps its default (``__pycache__``
 beside the sources).
 
@@ -39,7 +40,10 @@ PREFIX = "numba-"
 # another key's folder not touched for this long is removed: a run of an older pfseg still using it meanwhile
 # would only compile again
 STALE_AFTER_S = 24 * 3600.0
-_IMPORTS_NUMBA = re.compile(r"^\s*(from numba\b|import numba\b)", re.MULTILINE)
+# a kernel module imports numba itself (tests/test_compile_cache.py checks every @njit file does): the roots
+_IMPORTS_NUMBA = re.compile(r"^[ \t]*(from[ \t]+numba\b|import[ \t][^\n]*\bnumba\b)", re.MULTILINE)
+# the variable pfseg set NUMBA_CACHE_DIR from: a child process that inherits both is not the user's choice
+OURS = "PFSEG_NUMBA_CACHE_DIR"
 # an import statement, indented or not, its parenthesised names over several lines
 _IMPORT = re.compile(
     r"^[ \t]*((?:from[ \t]+[\w.]+[ \t]+import[ \t]+(?:\([^)]*\)|[^\n]*))|(?:import[ \t]+[^\n]*))", re.MULTILINE
@@ -48,6 +52,7 @@ _IMPORT = re.compile(
 
 def kernel_sources(package: Path = PACKAGE) -> list[Path]:
     """The modules of ``package`` that import numba and every module of ``package`` they import, sorted."""
+    package = Path(package).resolve()
     files = sorted(package.rglob("*.py"))
     todo = [p for p in files if _IMPORTS_NUMBA.search(p.read_text(encoding="utf-8"))]
     seen: set[Path] = set()
@@ -61,14 +66,13 @@ def kernel_sources(package: Path = PACKAGE) -> list[Path]:
 
 
 def _imported(path: Path, package: Path) -> set[Path]:
-    """The files of ``package`` that ``path`` imports (relative imports and ``<package name>.`` ones)."""
+    """The files of ``package`` (resolved) that ``path`` imports (relative imports and ``<package name>.`` ones)."""
     # the import statements alone are parsed: the whole kernel files take several times longer, at every import
-    nodes = []
-    for m in _IMPORT.finditer(path.read_text(encoding="utf-8")):
-        try:
-            nodes.extend(ast.parse(m.group(1).strip()).body)
-        except SyntaxError:  # a docstring's line that reads like one
-            continue
+    text = path.read_text(encoding="utf-8")
+    try:
+        nodes: list[ast.AST] = [n for m in _IMPORT.finditer(text) for n in ast.parse(m.group(1).strip()).body]
+    except SyntaxError:  # a statement the pattern cut short (a comment holding a parenthesis, a continuation)
+        nodes = list(ast.walk(ast.parse(text)))
     here = path.parent
     out: set[Path | None] = set()
     for node in nodes:
@@ -124,17 +128,18 @@ def user_cache_dir(environ=os.environ) -> Path:
 
 def configure(environ=os.environ, package: Path = PACKAGE) -> Path | None:
     """Point numba's cache at this build's folder (see the module docstring); the folder, or None if left alone."""
-    if environ.get("NUMBA_CACHE_DIR"):
+    chosen = environ.get("NUMBA_CACHE_DIR")
+    if chosen and chosen != environ.get(OURS):
         return None
     try:
         root = user_cache_dir(environ) / "pfseg"
         folder = root / f"{PREFIX}{cache_key(package)}"
         folder.mkdir(parents=True, exist_ok=True)
         os.utime(folder)  # in use: not stale for the other builds' pruning
-    except OSError:
+    except (OSError, RuntimeError, ValueError):  # no home folder, a read-only one, a source not UTF-8
         return None
-    environ["NUMBA_CACHE_DIR"] = str(folder)
-    if "numba" in sys.modules:  # imported before pfseg: its config read the environment already
+    environ["NUMBA_CACHE_DIR"] = environ[OURS] = str(folder)
+    if environ is os.environ and "numba" in sys.modules:  # imported before pfseg: it read the environment already
         sys.modules["numba"].core.config.CACHE_DIR = str(folder)
     _prune(root, folder)
     return folder

@@ -1,4 +1,5 @@
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -7,7 +8,7 @@ import time
 import pytest
 
 from pfseg import compile_cache
-from pfseg.compile_cache import PREFIX, STALE_AFTER_S, cache_key, configure, kernel_sources
+from pfseg.compile_cache import _IMPORTS_NUMBA, OURS, PREFIX, STALE_AFTER_S, cache_key, configure, kernel_sources
 
 CALLEE = """from numba import njit
 
@@ -27,6 +28,7 @@ from ._probe_callee import scaled
 def doubled(x):
     return 2.0 * scaled(x)
 """
+KERNEL = re.compile(r"^[ \t]*@(njit|jit|vectorize|guvectorize|numba\.)", re.MULTILINE)
 RUN = "from pfseg.levelset.kernels._probe_caller import doubled; print(doubled(1.0))"
 
 
@@ -37,9 +39,26 @@ def test_the_kernel_sources_are_the_numba_modules_and_what_they_import():
     assert "cli.py" not in names and "compile_cache.py" not in names
 
 
+def test_every_file_with_a_kernel_imports_numba_itself():
+    # the key's roots are the modules that import numba: a kernel compiled through a pfseg wrapper would be missed
+    for path in compile_cache.PACKAGE.rglob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        if KERNEL.search(text):
+            assert _IMPORTS_NUMBA.search(text), path
+
+
 def test_a_cache_folder_the_user_chose_is_left_alone(tmp_path):
     environ = {"NUMBA_CACHE_DIR": str(tmp_path / "mine"), "XDG_CACHE_HOME": str(tmp_path)}
     assert configure(environ) is None and environ["NUMBA_CACHE_DIR"] == str(tmp_path / "mine")
+
+
+@pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="the XDG cache folder is Linux's")
+def test_a_folder_inherited_from_another_pfseg_is_chosen_again(tmp_path):
+    other = str(tmp_path / "pfseg" / f"{PREFIX}000000000000")
+    environ = {"NUMBA_CACHE_DIR": other, OURS: other, "XDG_CACHE_HOME": str(tmp_path)}
+    folder = configure(environ)
+    assert folder == tmp_path / "pfseg" / f"{PREFIX}{cache_key()}"
+    assert environ["NUMBA_CACHE_DIR"] == environ[OURS] == str(folder)
 
 
 @pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="the XDG cache folder is Linux's")
@@ -68,13 +87,15 @@ def _copy_with_probe(tmp_path):
 
 
 def _doubled(copy, environ) -> float:
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"} | environ | {"PYTHONPATH": str(copy)}
+    inherited = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", OURS)}
+    env = inherited | environ | {"PYTHONPATH": str(copy)}
     # run from the copy: python -c puts the working directory first on the path
     out = subprocess.run([sys.executable, "-c", RUN], env=env, capture_output=True, text=True, cwd=copy)
     assert out.returncode == 0, out.stderr
     return float(out.stdout.strip())
 
 
+@pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="the XDG cache folder is Linux's")
 def test_a_changed_callee_in_another_file_changes_the_callers_result(tmp_path):
     copy, callee = _copy_with_probe(tmp_path)
     keyed = {"XDG_CACHE_HOME": str(tmp_path / "cache")}
