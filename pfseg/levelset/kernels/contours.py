@@ -272,6 +272,21 @@ def zero_contours(phi, level):
 
 
 @njit(cache=True, nogil=True)
+def _longest_first(lengths):
+    """(C,) int64: the indices of ``lengths`` longest first, ties in their order (a stable insertion sort:
+    a contour has a few components)."""
+    order = np.arange(lengths.shape[0])
+    for i in range(1, lengths.shape[0]):
+        k = order[i]
+        j = i - 1
+        while j >= 0 and lengths[order[j]] < lengths[k]:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = k
+    return order
+
+
+@njit(cache=True, nogil=True)
 def arclength_segments(phi, pad):
     """Zero-level segments of ``phi`` padded by ``pad``, and the arclength parameter of their ends.
 
@@ -286,16 +301,20 @@ def arclength_segments(phi, pad):
     segments : (S, 4) ndarray of (r0, c0, r1, c1), in ``phi``'s coordinates
     params : (S, 2) ndarray, parameter of each segment's two ends
     """
+    # loops, not a slice assignment and np.argsort(kind="mergesort"): those two compiled numba's broadcasting
+    # checks, their error strings and its merge sort, about half of this kernel's compile time
     m, n = phi.shape
-    padded = np.full((m + 2, n + 2), pad)
-    padded[1 : m + 1, 1 : n + 1] = phi
+    padded = np.empty((m + 2, n + 2))
+    for i in range(m + 2):
+        for j in range(n + 2):
+            padded[i, j] = phi[i - 1, j - 1] if 0 < i <= m and 0 < j <= n else pad
     points, starts, _ = zero_contours(padded, 0.0)
     C = starts.shape[0] - 1
     lengths = np.zeros(C)
     for c in range(C):
         for p in range(starts[c], starts[c + 1] - 1):
             lengths[c] += math.hypot(points[p + 1, 0] - points[p, 0], points[p + 1, 1] - points[p, 1])
-    order = np.argsort(-lengths, kind="mergesort")  # stable: ties keep raster order
+    order = _longest_first(lengths)
     segments = np.empty((points.shape[0], 4))
     params = np.empty((points.shape[0], 2))
     S = 0
