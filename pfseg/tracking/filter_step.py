@@ -92,29 +92,29 @@ def mode_levels(frame, flow: Flow, edges, hold, state, lit=None) -> ModeLevels:
     box = (0, frame.shape[0], 0, frame.shape[1])
     empty = np.ones(frame.shape)
     absent = energy(frame, empty, flow, edges=edges, window=box, hold=hold)["total"]
-    held = 0.0 if hold is None else energy(frame, empty, flow, edges=edges, window=box)["total"] - absent
+    held = 0.0 if hold is None else max(energy(frame, empty, flow, edges=edges, window=box)["total"] - absent, 0.0)
     absent += held
     if lit is not None:
         absent = min(absent, lit.outside + lit.held + lit.penalty)
     outlier = state.memory.cost_per_px * frame.size + state.key.margin
-    return ModeLevels(absent=float(absent), outlier=float(outlier), held=float(max(held, 0.0)))
+    return ModeLevels(absent=float(absent), outlier=float(outlier), held=float(held))
 
 
 # the outlier level follows what the frames cost: each frame explained by a model moves it half way
 TYPICAL_WEIGHT = 0.5
 
 
-def typical_cost(last: float, best: float, seen_px: int) -> float:
-    """The outlier level's cost per pixel after a frame whose best particle cost ``best`` on a ``seen_px``-pixel window.
+def typical_cost(last: float, best: float, window_px: int) -> float:
+    """The outlier level's cost per pixel after a frame whose best particle cost ``best`` on a ``window_px``-pixel window.
 
     It moves :data:`TYPICAL_WEIGHT` of the way to the frame's, outlier frames
     included: a frame is an outlier when it costs more than the frames
     before it by more than the object's evidence, and clutter or an
     occluder that stays in the window is what the frames cost from then on.
     """
-    if not np.isfinite(best) or seen_px <= 0:
+    if not np.isfinite(best) or window_px <= 0:
         return last
-    return (1.0 - TYPICAL_WEIGHT) * last + TYPICAL_WEIGHT * best / seen_px
+    return (1.0 - TYPICAL_WEIGHT) * last + TYPICAL_WEIGHT * best / window_px
 
 
 # islands and holes below this share of the key region's area (and at least MIN_SPECK_PX) are noise

@@ -73,12 +73,12 @@ def illumination_for_lit(ec) -> Illumination:
     return Illumination(ec.illumination_degree, ec.illumination_prior, ec.stats_band, "frame")
 
 
-def field_costs(frame, a, b, flow: Flow, hold=None):
+def field_costs(frame, a, b, flow: Flow):
     """(gain (m, n), outside (m, n)): each pixel's region cost under the fields ``a``, ``b`` in ``flow``'s units.
 
     ``flow`` holds the region means and spread whose potential scale and
     normaliser are used (the key's), so the costs compare with the region
-    energy of :func:`pfseg.levelset.energy`; held pixels cost nothing.
+    energy of :func:`pfseg.levelset.energy`.
     """
     if flow.fixed_means is None:
         raise ValueError("flow must have fixed region means (the step's flow)")
@@ -86,9 +86,6 @@ def field_costs(frame, a, b, flow: Flow, hold=None):
     scale, norm = potential_scale(flow, c_in, c_out, flow.fixed_spread)
     outside = rho_array(frame - b, flow.potential, scale) * flow.w_region / norm
     inside = rho_array(frame - a, flow.potential, scale) * flow.w_region / norm
-    if hold is not None:
-        seen = hold == 0
-        outside, inside = outside * seen, inside * seen
     return outside - inside, outside
 
 
@@ -139,7 +136,11 @@ def lit_on_window(model: Illumination, lit_image, fields: Fields, frame, flows: 
     through = np.ascontiguousarray(lit_image[window.slices], dtype=np.float64)
     through, hold = neutral_frame(through, lit_flow, lit.explained)
     a, b = (v[window.slices] for v in fields.values(model.basis(lit_image.shape)))
-    gain, outside = field_costs(frame, a, b, seen_flow, hold)
-    held = 0.0 if hold is None else float(field_costs(frame, a, b, seen_flow)[1].sum() - outside.sum())
+    gain, outside = field_costs(frame, a, b, seen_flow)
+    held = 0.0
+    if hold is not None:  # held pixels count for no contour and cost what they cost outside
+        seen = hold == 0
+        held = float(outside[~seen].sum())
+        gain, outside = gain * seen, outside * seen
     penalty = lit.penalty_per_px * through.size
     return LitFrame(through, lit_flow, edges, hold, gain, float(outside.sum()), held, penalty)
