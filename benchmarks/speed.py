@@ -5,7 +5,8 @@
 On low-contrast deforming-blob sequences of 256x256 and 512x512 pixels (the
 same object in both, and the object scaled with the frame), and on a hard
 sequence at both sizes (contrast / noise 0.7, a large non-affine change
-every frame, radius 34 px), prints the time
+every frame, radius 34 px), and on a wiggly outline (twelve lobes: 3x the
+blob's perimeter at its area, 256x256), prints the time
 per frame of ``deform_pfmt`` with 64 particles and default settings, split
 into its phases, next to scikit-image's ``chan_vese`` (100 iterations),
 ``morphological_chan_vese`` (100 iterations) and SimpleITK's dense
@@ -15,8 +16,8 @@ mode-tracking step of one particle) and the narrow-band pixel updates per
 second they come to (the truth's perimeter times the band's width, times
 particles and steps), so the distance to the machine's floor shows, and
 the same tracker with ``levelset.scheme: sparse`` (the sparse field).  Also the cost against the object's
-radius (10-120 px on a 512x512 frame: it should grow with the contour's length, not its area), against
-the number of particles, and with ``--memory`` the peak resident memory of ``pfseg track`` on a 200-frame
+radius (10-120 px on a 512x512 frame: it should grow with the contour's length, not its area), with one
+thread against two, against the number of particles, and with ``--memory`` the peak resident memory of ``pfseg track`` on a 200-frame
 512x512 volume and on a 1000-frame one (read a slab at a time).  ``make bench-speed`` runs it and writes
 the tables to benchmarks/speed.md.
 """
@@ -89,6 +90,27 @@ def hard_sequence(size, n_frames, radius=HARD_RADIUS, seed=0):
     return np.stack(frames), np.stack(truth)
 
 
+# the wiggly outline: twelve lobes of 0.4 the radius, which at this radius encloses the blob's area (radius 40)
+# with 3.1x its perimeter (measured with skimage.measure.perimeter on the frames)
+WIGGLY_LOBES = (12, 0.4)
+WIGGLY_RADIUS = 38.9
+
+
+def wiggly_sequence(size, n_frames, radius=WIGGLY_RADIUS, seed=0):
+    """The blob's motion and contrast with a wiggly outline: twelve lobes that turn slowly, the blob's two harmonics."""
+    rng = np.random.default_rng(seed)
+    frames, truth = [], []
+    k, a = WIGGLY_LOBES
+    for t in range(n_frames):
+        harm = [(k, a, 0.05 * t), (2, 0.1 * np.sin(0.45 * t), 0.3 * t)]
+        c = size / 2
+        m = star((size, size), c + 0.3 * radius * np.sin(0.2 * t), c - 0.2 * radius + 0.6 * radius * np.sin(0.05 * t),
+                 radius, harm)  # fmt: skip
+        truth.append(m)
+        frames.append(np.clip(np.where(m, 0.52, 0.40) + rng.normal(0, 0.08, m.shape), 0, 1))
+    return np.stack(frames), np.stack(truth)
+
+
 def outline_length(truth) -> float:
     """Mean perimeter (pixels) of the truth masks (T, M, N)."""
     from skimage.measure import perimeter
@@ -108,6 +130,13 @@ def band_updates_per_second(per_frame, truth, n_particles=64):
     return 1000 * per_frame / steps, steps * band / per_frame
 
 
+# the main table's sequences by kind: (size, radius, n_frames) -> (frames, truth)
+SEQUENCES = {
+    "blob": blob_sequence,
+    "hard": lambda size, radius, n: hard_sequence(size, n, radius),
+    "wiggly": lambda size, radius, n: wiggly_sequence(size, n, radius),
+}
+
 # the other level-set scheme, timed next to the default in the same run
 SPARSE = ("levelset.scheme=sparse",)
 
@@ -123,15 +152,30 @@ def radius_table(n_frames):
         "sparse: ms per frame | ms per 100 px | Dice |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    per_length = {}
     for radius in RADII:
         frames, truth = blob_sequence(RADIUS_FRAME, radius, n_frames)
         pf, _, mean_dice = time_pfseg(frames, truth)
         sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
         length = outline_length(truth[1:])
+        per_length[radius] = pf / length
         rows.append(
             f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {mean_dice:.3f} | "
             f"{1000 * sp:.0f} | {100_000 * sp / length:.1f} | {sparse_dice:.3f} |"
         )
+        print(rows[-1], flush=True)
+    return rows, per_length
+
+
+def thread_table(cases, n_frames):
+    """Rows of ms per frame with one thread and with two, and their ratio, for each of the main table's sequences."""
+    rows = ["| frame | object radius | one thread | two threads | scaling |", "|---|---|---|---|---|"]
+    for kind, size, radius in cases:
+        frames, truth = SEQUENCES[kind](size, radius, n_frames)
+        one, _, _ = time_pfseg(frames, truth, repeat=2, overrides=("tracker.workers=1",))
+        two, _, _ = time_pfseg(frames, truth, repeat=2, overrides=("tracker.workers=2",))
+        rows.append(f"| {kind} {size}x{size} | {radius:g} | {1000 * one:.0f} ms | {1000 * two:.0f} ms | "
+                    f"{one / two:.2f}x |")  # fmt: skip
         print(rows[-1], flush=True)
     return rows
 
@@ -311,14 +355,15 @@ def main(argv=None):
     ]
     per = {}
     cases = [("blob", 256, 40), ("blob", 512, 40), ("blob", 512, 80), ("hard", 256, HARD_RADIUS),
-             ("hard", 512, HARD_RADIUS)]  # fmt: skip
+             ("hard", 512, HARD_RADIUS), ("wiggly", 256, WIGGLY_RADIUS)]  # fmt: skip
     for kind, size, radius in cases:
-        make = blob_sequence if kind == "blob" else (lambda s, r, n: hard_sequence(s, n, r))
-        frames, truth = make(size, radius, args.frames)
+        frames, truth = SEQUENCES[kind](size, radius, args.frames)
         pf, phases, mean_dice = time_pfseg(frames, truth)
         io_s = time_io(frames, truth)
         others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
         per[(kind, size, radius)] = pf
+        if kind == "wiggly":
+            per["wiggly_length"] = outline_length(truth) / outline_length(blob_sequence(size, 40, args.frames)[1])
         cells = [f"{1000 * pf:.0f} ms", f"{mean_dice:.3f}"]
         for t in others.values():
             cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
@@ -326,9 +371,9 @@ def main(argv=None):
         cells += [f"{step_ms:.3f}", f"{updates / 1e6:.1f} M"]
         sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
         cells += [f"{1000 * sp:.0f} ms", f"{sparse_dice:.3f}", f"{sp / others['skimage chan_vese']:.2f}"]
-        lines.append(f"| {kind} {size}x{size} | {radius} | " + " | ".join(cells) + " |")
+        lines.append(f"| {kind} {size}x{size} | {radius:g} | " + " | ".join(cells) + " |")
         phase_lines.append(
-            f"| {kind} {size}x{size} | {radius} | "
+            f"| {kind} {size}x{size} | {radius:g} | "
             + " | ".join(
                 f"{1000 * phases.get(k, 0.0):.1f}"
                 for k in ("propose", "mode_track", "weight", "estimate", "history", "resample")
@@ -337,7 +382,8 @@ def main(argv=None):
         )
         print(lines[-1], flush=True)
 
-    radius_lines = radius_table(args.frames)
+    thread_lines = thread_table(cases, args.frames)
+    radius_lines, per_length = radius_table(args.frames)
     frames, truth = blob_sequence(256, 40, args.frames)
     count_lines = ["| particles | ms per frame (256x256) | per particle |", "|---|---|---|"]
     for n in (16, 32, 64, 128):
@@ -349,6 +395,10 @@ def main(argv=None):
         f"512x512 / 256x256, same object (radius 40): {per[('blob', 512, 40)] / per[('blob', 256, 40)]:.2f}x (a dense-grid method: 4x)",
         f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[('blob', 512, 80)] / per[('blob', 256, 40)]:.2f}x "
         f"(contour twice as long; a dense-grid method: 4x)",
+        f"ms per 100 px of contour at radius {RADII[-1]} / at radius 40, {RADIUS_FRAME}x{RADIUS_FRAME}: "
+        f"{per_length[RADII[-1]] / per_length[40]:.2f} (a cost linear in the contour's length: 1.00)",
+        f"wiggly outline (perimeter {per['wiggly_length']:.1f}x the blob's, the same area) / blob, 256x256: "
+        f"{per[('wiggly', 256, WIGGLY_RADIUS)] / per[('blob', 256, 40)]:.2f}x",
     ]
     track_s, smooth_s = time_smoothing()
     smoothing = [
@@ -381,6 +431,10 @@ def main(argv=None):
             "contour's length keeps the ms per 100 px columns constant):",
             "",
             *radius_lines,
+            "",
+            "Two threads against one (`tracker.workers` 2 and 1, the best of two runs each):",
+            "",
+            *thread_lines,
             "",
             "Cost against the number of particles:",
             "",

@@ -305,3 +305,12 @@ def test_the_ends_cases_run_past_the_structure_and_score_its_empty_slices():
     masks[3, 5, 5] = True  # one pixel put on an empty slice
     row = scored(EndsCase("toy", np.zeros(truth.shape), truth, key=1), masks)
     assert row["dice"] == 1.0 and row["empty"] == 2 and row["left_empty"] == 1 and row["area_on_empty"] == 0.5
+
+
+def test_the_speed_benchmarks_wiggly_outline_is_three_blob_perimeters_at_the_blobs_area():
+    from benchmarks.speed import blob_sequence, outline_length, wiggly_sequence
+
+    _, wiggly = wiggly_sequence(256, 3)
+    _, blob = blob_sequence(256, 40, 3)
+    assert 2.9 < outline_length(wiggly) / outline_length(blob) < 3.2
+    assert abs(wiggly.sum() / blob.sum() - 1.0) < 0.02
