@@ -141,7 +141,7 @@ def _sparse_updating(a, flow, iterations, reinit_every, anchor_weight, speck_are
 
 def _evolve_updating(a, flow, iterations, band_width, reinit_every, anchor_weight, speck_area, settle):
     """:func:`evolve` with region means measured again at every reinitialisation; (phi, steps run)."""
-    phi = a.phi
+    phi = a.phi.copy()  # band_steps works in place
     done = 0
     share, min_px = settle
     while done < iterations:
@@ -170,7 +170,7 @@ class _Inputs:
     """An evolution's arrays as the kernels take them, checked, and its effective time step and reach."""
 
     image: np.ndarray
-    phi: np.ndarray  # a C-contiguous copy: the caller's array is never changed
+    phi: np.ndarray  # C-contiguous, the caller's own array when it already is: no kernel changes it
     edges: tuple  # (g, g_r, g_c), placeholders without an edge term
     code: int  # the potential's kernel code
     dt: float
@@ -204,11 +204,13 @@ def _prepared(phi, image, flow, iterations, band_width, dt, reinit_every, edges,
     reach = max(band_width, flow.stats_band + 1.0)
     if reinit_start:
         phi = reinitialise(phi, reach)
-    phi = np.array(phi, dtype=np.float64, order="C")
+    # no copy: the kernels copy what they change (the narrow band's updating evolution copies it itself), and a
+    # window-sized copy per particle held the GIL
+    phi = np.ascontiguousarray(phi, dtype=np.float64)
     if anchor_weight <= 0:
         anchor = np.zeros((1, 1))
     elif anchor is None:
-        anchor = phi.copy()
+        anchor = phi
     else:
         anchor = np.ascontiguousarray(anchor, dtype=np.float64)
         if anchor.shape != phi.shape:

@@ -245,7 +245,10 @@ def _evolution(mt, sampled, shape_phi, frame, flow, edges, hold, speck_area, ite
     if mt.to_convergence:
         anchor, weight = shape_phi, pull * mt.shape_weight
     else:
-        anchor = (sampled + mt.shape_weight * shape_phi) / (1.0 + mt.shape_weight)
+        # (sampled + w shape_phi) / (1 + w) in one window-sized array, not three (NumPy holds the GIL meanwhile)
+        anchor = np.multiply(shape_phi, mt.shape_weight)
+        anchor += sampled
+        anchor /= 1.0 + mt.shape_weight
         weight = pull * (1.0 + mt.shape_weight)
     return evolve(
         sampled,

@@ -173,4 +173,5 @@ class ShapeMemory:
             int(shape[0]),
             int(shape[1]),
         )
-        return moved * np.sqrt(abs(np.linalg.det(A)))
+        moved *= np.sqrt(abs(np.linalg.det(A)))  # in place: a second window-sized array per particle held the GIL
+        return moved

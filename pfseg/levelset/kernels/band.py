@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from .components import _fill_isolated, flip_specks
-from .distance import band_of, signed_distance
+from .distance import band_of, reinitialise_in_place
 from .measures import rho
 
 
@@ -197,6 +197,7 @@ def evolve_fixed(
     signed distance out to ``reach``; the number of steps run).
     """
     phi = phi.copy()
+    scratch = np.empty(phi.shape)  # the reinitialisations' squared distances, one array for all of them
     # between steps the band and its neighbours (up to a diagonal step beyond) need exact distances, no more:
     # the same evolution as reinitialising out to reach, on a smaller box per segment
     inner = min(reach, band_width + 1.5)
@@ -232,8 +233,9 @@ def evolve_fixed(
         if settled:
             break
         if done < iterations:
-            phi = signed_distance(phi, inner)
+            reinitialise_in_place(phi, inner, scratch)
     specks = flip_specks(phi, speck_area) if speck_area > 0.0 else 0
     if done == 0 and specks == 0:
         return phi, done
-    return signed_distance(phi, reach), done
+    reinitialise_in_place(phi, reach, scratch)
+    return phi, done

@@ -142,22 +142,45 @@ def _edge_id(i, j, e, m, n):
 
 
 @njit(cache=True, nogil=True)
-def _other(slot0, slot1, edge, seg):
-    return slot1[edge] if slot0[edge] == seg else slot0[edge]
+def _edge_slot(keys, e):
+    """The slot of edge id ``e`` in the open-addressing table ``keys`` (size a power of two): its own, or the
+    empty one (-1) it would take."""
+    mask = keys.shape[0] - 1
+    h = ((e * _HASH_MULTIPLIER) >> _HASH_SHIFT) & mask
+    while keys[h] != -1 and keys[h] != e:
+        h = (h + 1) & mask
+    return h
+
+
+# multiplicative hashing of edge ids; the shift keeps the product's well-mixed middle bits (a product that wraps
+# past 2**63, on a grid of billions of pixels, is still a slot: the mask keeps it in the table)
+_HASH_MULTIPLIER = 2654435761
+_HASH_SHIFT = 16
 
 
 @njit(cache=True, nogil=True)
 def _segment_table(phi, level):
-    """Every marching-squares segment: its cell, type and two edge ids, and per edge the (up to) two segments on it."""
+    """Every marching-squares segment: its cell, type and two edge ids, and ``partner`` (S, 2): the other
+    segment on each of its two edges, or -1 (an edge on the grid's border).
+
+    An edge holds at most two segments, one from each cell beside it.  The
+    partners are found with a hash table of the crossed edges, sized by the
+    segments: a table indexed by every edge of the grid was 32 bytes a
+    pixel, and on a radius-120 object's window its first writes (fresh
+    pages) cost more than the contour.
+    """
     m, n = phi.shape
     cells = _crossing_cells(phi, level)
     count = cells.shape[0]
     seg_cell = np.empty(2 * count, dtype=np.int64)
     seg_type = np.empty(2 * count, dtype=np.int64)
     seg_edge = np.empty((2 * count, 2), dtype=np.int64)
-    n_edges = m * (n - 1) + (m - 1) * n
-    slot0 = np.full(n_edges, -1, dtype=np.int64)
-    slot1 = np.full(n_edges, -1, dtype=np.int64)
+    partner = np.full((2 * count, 2), -1, dtype=np.int64)
+    size = 4
+    while size < 8 * count:  # at most 4 * count edges: the table stays at most half full
+        size *= 2
+    keys = np.full(size, -1, dtype=np.int64)
+    first = np.empty(size, dtype=np.int64)  # the first segment seen on the edge, times 2, plus its end
     S = 0
     for c in range(count):
         i = cells[c] // n
@@ -171,22 +194,26 @@ def _segment_table(phi, level):
             for k in range(2):
                 e = _edge_id(i, j, _SEG_TYPES[t, k], m, n)
                 seg_edge[S, k] = e
-                if slot0[e] == -1:
-                    slot0[e] = S
+                h = _edge_slot(keys, e)
+                if keys[h] == -1:
+                    keys[h] = e
+                    first[h] = 2 * S + k
                 else:
-                    slot1[e] = S
+                    other = first[h] // 2
+                    partner[S, k] = other
+                    partner[other, first[h] % 2] = S
             S += 1
-    return seg_cell[:S], seg_type[:S], seg_edge[:S], slot0, slot1
+    return seg_cell[:S], seg_type[:S], seg_edge[:S], partner[:S]
 
 
 @njit(cache=True, nogil=True)
-def _chain_start(s0, slot0, slot1, seg_edge):
+def _chain_start(s0, partner, seg_edge):
     """Where the chain through segment ``s0`` starts: (segment, its entry end, closed)."""
     # walk back through end 0 to the free end of an open chain, or round to s0
     s = s0
     k_out = 0
     while True:
-        nxt = _other(slot0, slot1, seg_edge[s, k_out], s)
+        nxt = partner[s, k_out]
         if nxt == -1:
             return s, k_out, False
         if nxt == s0:
@@ -219,7 +246,7 @@ def zero_contours(phi, level):
     :func:`zero_segments` does.
     """
     n = phi.shape[1]
-    seg_cell, seg_type, seg_edge, slot0, slot1 = _segment_table(phi, level)
+    seg_cell, seg_type, seg_edge, partner = _segment_table(phi, level)
     S = seg_cell.shape[0]
     visited = np.zeros(S, dtype=np.bool_)
     points = np.empty((2 * S, 2))
@@ -230,7 +257,7 @@ def zero_contours(phi, level):
     for s0 in range(S):
         if visited[s0]:
             continue
-        s, k_in, is_closed = _chain_start(s0, slot0, slot1, seg_edge)
+        s, k_in, is_closed = _chain_start(s0, partner, seg_edge)
         begin = P
         best_len = -1.0
         best_cross = 0.0
@@ -257,7 +284,7 @@ def zero_contours(phi, level):
                 best_cross = cross if phi[xr, xc] < level else -cross
                 best_len = seg_len
             e = seg_edge[s, 1 - k_in]
-            nxt = _other(slot0, slot1, e, s)
+            nxt = partner[s, 1 - k_in]
             if nxt == -1 or visited[nxt]:
                 break
             k_in = 0 if seg_edge[nxt, 0] == e else 1

@@ -22,18 +22,30 @@ def _segment_box(ar, ac, br, bc, w, shape_r, shape_c):
     return r_lo, r_hi, c_lo, c_hi
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+@njit(cache=True, nogil=True)
 def band_distance(segments, shape_r, shape_c, width):
     """Unsigned distance to line segments, exact within ``width``, ``width`` beyond.
 
-    ``segments`` is (S, 4) rows of (r0, c0, r1, c1).  Each segment only visits
-    the pixels of its bounding box grown by ``width``, so the cost scales
-    with contour length times band area, not with the image area.  The
-    inner loop keeps only a running minimum of squared distances, without
-    branches, so it vectorises (2x faster than tracking which segment is
-    nearest, as :func:`band_distance_values` must).
+    ``segments`` is (S, 4) rows of (r0, c0, r1, c1); see :func:`_squared_distances_into`.
     """
-    d2 = np.full((shape_r, shape_c), width * width)
+    d2 = np.empty((shape_r, shape_c))
+    _squared_distances_into(segments, d2, width)
+    _sqrt_in_place(d2)
+    return d2
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _squared_distances_into(segments, d2, width):
+    """``d2`` (M, N) set to the squared distance to line segments, exact within ``width``, ``width**2`` beyond.
+
+    Each segment only visits the pixels of its bounding box grown by ``width``,
+    so the cost scales with contour length times band area, not with the
+    image area.  The inner loop keeps only a running minimum of squared
+    distances, without branches, so it vectorises (2x faster than tracking
+    which segment is nearest, as :func:`band_distance_values` must).
+    """
+    shape_r, shape_c = d2.shape
+    d2[:, :] = width * width
     w = int(math.ceil(width))
     for s in range(segments.shape[0]):
         ar = segments[s, 0]
@@ -51,7 +63,6 @@ def band_distance(segments, shape_r, shape_c, width):
                 er = pr - t * dr
                 ec = pc - t * dc
                 d2[i, j] = min(d2[i, j], er * er + ec * ec)
-    return np.sqrt(d2)
 
 
 @njit(cache=True, nogil=True)
@@ -87,7 +98,17 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
                 if d2 < dist[i, j]:
                     dist[i, j] = d2
                     val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
-    return np.sqrt(dist), val
+    _sqrt_in_place(dist)
+    return dist, val
+
+
+@njit(cache=True, nogil=True)
+def _sqrt_in_place(a):
+    """``a`` (2-D) replaced by its square root: ``np.sqrt(a)`` would take a second window-sized array, whose
+    fresh pages fault on their first write."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] = math.sqrt(a[i, j])
 
 
 @njit(cache=True, nogil=True)
@@ -97,17 +118,41 @@ def signed_distance(phi, width):
     The sign is ``phi``'s own, so the zero level stays where it was; beyond
     ``width`` the result is clamped to +-width.
     """
-    m, n = phi.shape
+    out = np.empty(phi.shape)
+    _squared_distances_to_level(phi, width, out)
+    _signed_roots(phi, out, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def reinitialise_in_place(phi, width, scratch):
+    """``phi`` replaced by :func:`signed_distance` ``(phi, width)``; ``scratch`` an array of its shape to work in.
+
+    An evolution that reinitialises every few steps keeps one scratch array
+    rather than a new window-sized result each time (new memory faults in
+    on its first write).
+    """
+    _squared_distances_to_level(phi, width, scratch)
+    _signed_roots(phi, scratch, phi)
+
+
+@njit(cache=True, nogil=True)
+def _squared_distances_to_level(phi, width, d2):
+    """``d2`` set to the squared distance to ``phi``'s zero level, exact within ``width``, ``width**2`` beyond."""
     segments = zero_segments(phi, 0.0)
     if segments.shape[0] == 0:
-        out = np.full((m, n), width)
+        d2[:, :] = width * width
     else:
-        out = band_distance(segments, m, n, width)
-    for i in range(m):
-        for j in range(n):
-            if phi[i, j] < 0.0:
-                out[i, j] = -out[i, j]
-    return out
+        _squared_distances_into(segments, d2, width)
+
+
+@njit(cache=True, nogil=True)
+def _signed_roots(phi, d2, out):
+    """``out = sign(phi) sqrt(d2)`` (negative where ``phi < 0``), element by element: ``out`` may be ``phi`` or ``d2``."""
+    for i in range(phi.shape[0]):
+        for j in range(phi.shape[1]):
+            d = math.sqrt(d2[i, j])
+            out[i, j] = -d if phi[i, j] < 0.0 else d
 
 
 @njit(cache=True, nogil=True)

@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from .contours import arclength_segments
-from .distance import band_distance_values, signed_distance
+from .distance import band_distance_values, reinitialise_in_place, signed_distance
 from .interpolants import interpolant_values
 from .measures import _bilinear, region_moments
 
@@ -46,13 +46,21 @@ def deform_move(phi, reach, t_r, t_c, deform, spline, y, second, freq, a, b):
     if segments.shape[0] == 0:
         return phi.copy()
     m, n = phi.shape
+    if not deform and t_r == 0.0 and t_c == 0.0:
+        return signed_distance(phi, reach)
     moved = phi
+    # the displacement map, once used, is the reinitialisation's scratch: one window-sized array fewer (new
+    # memory faults in on its first write)
+    scratch = np.empty((0, 0))
     if deform:
         ends = interpolant_values(params.ravel(), spline, y, second, freq, a, b).reshape((-1, 2))
-        moved = moved_level_set(phi, segments, ends, reach)
+        moved, scratch = _moved_and_displacement(phi, segments, ends, reach)
     if t_r != 0.0 or t_c != 0.0:
         moved = warp_affine(moved, 1.0, 0.0, 0.0, 1.0, -t_r, -t_c, reach, m, n)
-    return signed_distance(moved, reach)
+    if scratch.shape[0] != m or scratch.shape[1] != n:
+        scratch = np.empty((m, n))
+    reinitialise_in_place(moved, reach, scratch)
+    return moved
 
 
 @njit(cache=True, nogil=True)
@@ -80,10 +88,16 @@ def moved_level_set(phi, segments, values, width):
     ``dist`` and ``disp`` are :func:`band_distance_values` of the zero-level
     ``segments`` with ``values`` at their ends.
     """
+    return _moved_and_displacement(phi, segments, values, width)[0]
+
+
+@njit(cache=True, nogil=True)
+def _moved_and_displacement(phi, segments, values, width):
+    """(:func:`moved_level_set`, the displacement map it subtracted)."""
     dist, disp = band_distance_values(segments, values, phi.shape[0], phi.shape[1], width)
     m, n = phi.shape
     for i in range(m):
         for j in range(n):
             d = -dist[i, j] if phi[i, j] < 0.0 else dist[i, j]
             dist[i, j] = d - disp[i, j]
-    return dist
+    return dist, disp
