@@ -90,7 +90,6 @@ from .quality import SHAPE_SUSPECT
 from .redetect import FADED_GAIN_SHARE, MIN_GAIN_SHARE, REDETECT_HIDDEN, REDETECT_SHARE, detect
 from .region_measures import particle_polygons
 from .shape import ShapeMemory
-from .stacks import StackPool
 from .tracker import Tracker, flow_from_config
 from .window import Window, step_window
 
@@ -111,7 +110,6 @@ class ParticleTracker(Tracker):
         self.reach = max(config.levelset.band_width, config.energy.stats_band + 1.0)
         workers = tc.workers or os.cpu_count() or 1
         self.pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
-        self.stacks = StackPool()
         self.dynamics = GaussMarkovModel(self.basis, tc.ar_coef, self.reach, self.tracks_modes)
         self._history = ParticleHistory()
         self.proposal = PROPOSALS[tc.proposal]()
@@ -471,9 +469,8 @@ class ParticleTracker(Tracker):
     def _mode_tracked(self, p: Proposal):
         """2. mode-track, and each particle's cost (in the worker threads); (stack (N, M, N'), TrackedParticles)."""
         mt = self._mode_tracking_settings()
-        # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once; a buffer
-        # no earlier state still uses (pfseg.tracking.stacks: new memory faulted in cost up to 9 % of a particle)
-        stack = self.stacks.take((self.n,) + p.work.frame.shape)
+        # each worker copies its particle into one (N, M, N') stack, which the estimate reads at once
+        stack = np.empty((self.n,) + p.work.frame.shape)
 
         modes = p.work.state.cloud.frame_modes
         lit = np.zeros(self.n, bool) if modes is None else modes[p.parents] == LIT
@@ -561,7 +558,6 @@ class ParticleTracker(Tracker):
         return FilterState(index, key, cloud, memory, css), resampled
 
     def close(self):
-        self.stacks.clear()
         if self.pool is not None:
             # on an interrupt the frame's queued particles are dropped, so the process stops within a frame
             self.pool.shutdown(wait=True, cancel_futures=True)

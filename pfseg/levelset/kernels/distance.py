@@ -148,11 +148,17 @@ def _squared_distances_to_level(phi, width, d2):
 
 @njit(cache=True, nogil=True)
 def _signed_roots(phi, d2, out):
-    """``out = sign(phi) sqrt(d2)`` (negative where ``phi < 0``), element by element: ``out`` may be ``phi`` or ``d2``."""
+    """``out = sign(phi) sqrt(d2)`` (negative where ``phi < 0``); ``out`` may be ``phi`` or ``d2``, and ``d2``
+    holds the roots afterwards.
+
+    Two passes, not one: a single loop that reads and writes ``d2`` in place
+    did not vectorise its square roots (6x slower, measured on a 160 x 158
+    window).
+    """
+    _sqrt_in_place(d2)
     for i in range(phi.shape[0]):
         for j in range(phi.shape[1]):
-            d = math.sqrt(d2[i, j])
-            out[i, j] = -d if phi[i, j] < 0.0 else d
+            out[i, j] = -d2[i, j] if phi[i, j] < 0.0 else d2[i, j]
 
 
 @njit(cache=True, nogil=True)
