@@ -11,7 +11,9 @@ per frame of ``deform_pfmt`` with 64 particles and default settings, split
 into its phases, next to scikit-image's ``chan_vese`` (100 iterations),
 ``morphological_chan_vese`` (100 iterations) and SimpleITK's dense
 Chan-Vese and sparse-field geodesic active contour (100 iterations each)
-on the same frame, as ratios, with the ms per particle-step (one
+on the same frame, as ratios (each the median over five rounds of the
+ratio within a round, where every tool ran once back to back: this
+machine's speed swings by a third over minutes), with the ms per particle-step (one
 mode-tracking step of one particle) and the narrow-band pixel updates per
 second they come to (the truth's perimeter times the band's width, times
 particles and steps), so the distance to the machine's floor shows, and
@@ -44,8 +46,11 @@ from .markdown import emit
 ITERATIONS = 100
 # frames of the long memory run
 LONG_FRAMES = 1000
-# every time is the best of this many runs: the minimum is the least disturbed by whatever else the machine does
+# every time of the other tables is the best of this many runs: the minimum is the least disturbed by whatever
+# else the machine does
 REPEAT = 3
+# rounds of the first table: each times pfseg and every other tool once; its cells are medians over them
+ROUNDS = 5
 
 
 def blob_sequence(size, radius, n_frames, seed=0):
@@ -198,20 +203,50 @@ def time_pfseg(frames, truth, n_particles=64, repeat=REPEAT, overrides=()):
     """
     config = load_config(overrides=[f"tracker.n_particles={n_particles}", *overrides])
     warm_up(TRACKERS["deform_pfmt"], config)
-    best = None
-    for _ in range(repeat):
-        tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
-        try:
-            result = run_schedule(tracker, frames, {0: truth[0]})
-            per_frame = float(np.mean([f.seconds for f in result.frames if f.source is not None]))
-        finally:
-            tracker.close()
-        if best is None or per_frame < best[0]:
-            phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
-            best = per_frame, phases, result
-    per_frame, phases, result = best
+    runs = [tracked_once(config, frames, truth) for _ in range(repeat)]
+    return min(runs, key=lambda run: run[0])
+
+
+def tracked_once(config, frames, truth):
+    """(seconds per tracked frame, phases per frame, mean Dice) of one ``deform_pfmt`` run (compiled already)."""
+    tracker = TRACKERS["deform_pfmt"](config, np.random.default_rng(0))
+    try:
+        result = run_schedule(tracker, frames, {0: truth[0]})
+        per_frame = float(np.mean([f.seconds for f in result.frames if f.source is not None]))
+    finally:
+        tracker.close()
+    phases = {k: v / (len(frames) - 1) for k, v in tracker.timer.seconds.items()}
     mean_dice = np.mean([dice(m, t) for m, t in zip(result.masks[1:], truth[1:])])
     return per_frame, phases, float(mean_dice)
+
+
+def paired_rounds(frames, truth, others: dict, rounds=ROUNDS):
+    """Medians over ``rounds`` rounds, each timing pfseg (both schemes) and every other tool once, back to back.
+
+    This machine's speed swings by 30 % over minutes (the same sequence took 139 and 190 ms per frame in one
+    run of this benchmark), so a ratio is taken within each round, where both sides saw the same machine, and
+    its median reported.  ``others`` maps a tool's name to a callable running it once on one frame.  Returns
+    (pfseg's median seconds per frame, its phases in its median round, its Dice, the sparse field's median
+    seconds and Dice, {tool: median seconds}, {tool: median ratio pfseg / tool}, {tool: median ratio sparse /
+    tool}).
+    """
+    narrow_config, sparse_config = load_config(), load_config(overrides=list(SPARSE))
+    warm_up(TRACKERS["deform_pfmt"], narrow_config)
+    warm_up(TRACKERS["deform_pfmt"], sparse_config)
+    narrow, sparse, tools = [], [], {name: [] for name in others}
+    for _ in range(rounds):
+        narrow.append(tracked_once(narrow_config, frames, truth))
+        sparse.append(tracked_once(sparse_config, frames, truth))
+        for name, run in others.items():
+            tools[name].append(seconds(run, repeat=1))
+    pf = np.array([r[0] for r in narrow])
+    sp = np.array([r[0] for r in sparse])
+    median_round = int(np.argsort(pf)[len(pf) // 2])
+    times = {name: float(np.median(t)) for name, t in tools.items()}
+    ratios = {name: float(np.median(pf / np.array(t))) for name, t in tools.items()}
+    sparse_ratios = {name: float(np.median(sp / np.array(t))) for name, t in tools.items()}
+    return (float(np.median(pf)), narrow[median_round][1], narrow[0][2], float(np.median(sp)), sparse[0][2], times,
+            ratios, sparse_ratios)  # fmt: skip
 
 
 def time_smoothing(n_frames=100, size=256, radius=40, trajectories=100):
@@ -258,16 +293,21 @@ def time_io(frames, masks):
     return (read + write) / len(frames)
 
 
-def time_skimage(frame, init_mask):
+def skimage_tools(frame, init_mask) -> dict:
+    """scikit-image's two Chan-Vese fits of ``frame`` from ``init_mask``, as callables by name."""
     from skimage.segmentation import chan_vese, morphological_chan_vese
 
     init_ls = np.where(init_mask, 1.0, -1.0)
-    cv = seconds(lambda: chan_vese(frame, mu=0.2, max_num_iter=ITERATIONS, tol=0.0, init_level_set=init_ls))
-    mcv = seconds(lambda: morphological_chan_vese(frame, ITERATIONS, init_level_set=init_mask.astype(np.int8)))
-    return {"skimage chan_vese": cv, "skimage morphological_chan_vese": mcv}
+    return {
+        "skimage chan_vese": lambda: chan_vese(frame, mu=0.2, max_num_iter=ITERATIONS, tol=0.0, init_level_set=init_ls),
+        "skimage morphological_chan_vese": lambda: morphological_chan_vese(
+            frame, ITERATIONS, init_level_set=init_mask.astype(np.int8)
+        ),
+    }
 
 
-def time_simpleitk(frame, init_mask):
+def simpleitk_tools(frame, init_mask) -> dict:
+    """SimpleITK's dense Chan-Vese and sparse-field geodesic active contour on ``frame``, as callables by name."""
     import SimpleITK as sitk
 
     from pfseg.levelset import sdf_from_mask
@@ -293,7 +333,7 @@ def time_simpleitk(frame, init_mask):
         f.SetAdvectionScaling(1.0)
         f.Execute(phi, speed)
 
-    return {"SimpleITK dense Chan-Vese": seconds(dense_cv), "SimpleITK sparse-field GAC": seconds(sparse_gac)}
+    return {"SimpleITK dense Chan-Vese": dense_cv, "SimpleITK sparse-field GAC": sparse_gac}
 
 
 def peak_memory_mb(n_frames=200, size=512, radius=80):
@@ -339,7 +379,8 @@ def main(argv=None):
     parser.add_argument("--memory", action="store_true", help="also measure peak memory on 200 frames of 512x512")
     parser.add_argument("--markdown", type=Path, default=None, help="also write the tables to this file")
     args = parser.parse_args(argv)
-    print(f"{os.cpu_count()} cores; times are per frame, the best of {REPEAT} runs each", flush=True)
+    print(f"{os.cpu_count()} cores; times are per frame: the first table's medians of {ROUNDS} rounds, the other "
+          f"tables' the best of {REPEAT} runs", flush=True)  # fmt: skip
 
     lines = [
         "| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
@@ -358,19 +399,18 @@ def main(argv=None):
              ("hard", 512, HARD_RADIUS), ("wiggly", 256, WIGGLY_RADIUS)]  # fmt: skip
     for kind, size, radius in cases:
         frames, truth = SEQUENCES[kind](size, radius, args.frames)
-        pf, phases, mean_dice = time_pfseg(frames, truth)
+        tools = {**skimage_tools(frames[1], truth[0]), **simpleitk_tools(frames[1], truth[0])}
+        pf, phases, mean_dice, sp, sparse_dice, others, ratios, sparse_ratios = paired_rounds(frames, truth, tools)
         io_s = time_io(frames, truth)
-        others = {**time_skimage(frames[1], truth[0]), **time_simpleitk(frames[1], truth[0])}
         per[(kind, size, radius)] = pf
         if kind == "wiggly":
             per["wiggly_length"] = outline_length(truth) / outline_length(blob_sequence(size, 40, args.frames)[1])
         cells = [f"{1000 * pf:.0f} ms", f"{mean_dice:.3f}"]
-        for t in others.values():
-            cells += [f"{1000 * t:.0f} ms", f"{pf / t:.2f}"]
+        for name, t in others.items():
+            cells += [f"{1000 * t:.0f} ms", f"{ratios[name]:.2f}"]
         step_ms, updates = band_updates_per_second(pf, truth[1:])
         cells += [f"{step_ms:.3f}", f"{updates / 1e6:.1f} M"]
-        sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
-        cells += [f"{1000 * sp:.0f} ms", f"{sparse_dice:.3f}", f"{sp / others['skimage chan_vese']:.2f}"]
+        cells += [f"{1000 * sp:.0f} ms", f"{sparse_dice:.3f}", f"{sparse_ratios['skimage chan_vese']:.2f}"]
         lines.append(f"| {kind} {size}x{size} | {radius:g} | " + " | ".join(cells) + " |")
         phase_lines.append(
             f"| {kind} {size}x{size} | {radius:g} | "
@@ -419,7 +459,8 @@ def main(argv=None):
         ]
     text = "\n".join(
         [
-            "Time per frame (ratio = deform_pfmt / the other tool on one frame):",
+            f"Time per frame, the median of {ROUNDS} rounds that each time every tool once (ratio = the median "
+            "over the rounds of deform_pfmt's time / the other tool's on one frame, both timed in the round):",
             "",
             *lines,
             "",
