@@ -150,37 +150,64 @@ RADII = (10, 20, 40, 80, 120)
 RADIUS_FRAME = 512
 
 
-def radius_table(n_frames):
-    """Rows of ms per frame against the object's radius on a 512x512 frame: the cost should follow the contour."""
+def radius_table(n_frames, rounds=ROUNDS):
+    """Rows of ms per frame against the object's radius on a 512x512 frame, and the linearity ratio.
+
+    Every round tracks each radius once with each scheme, so the ratio of the largest radius's cost per
+    100 px of contour to radius 40's is taken within a round (its median is returned, with the rows'
+    median times): the cost should follow the contour.
+    """
     rows = [
         "| object radius | contour length (px) | ms per frame | ms per 100 px of contour | Dice | "
         "sparse: ms per frame | ms per 100 px | Dice |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    per_length = {}
+    configs = {"narrow": load_config(), "sparse": load_config(overrides=list(SPARSE))}
+    for config in configs.values():
+        warm_up(TRACKERS["deform_pfmt"], config)
+    sequences = {radius: blob_sequence(RADIUS_FRAME, radius, n_frames) for radius in RADII}
+    lengths = {radius: outline_length(truth[1:]) for radius, (_, truth) in sequences.items()}
+    runs = {(r, k): [] for r in RADII for k in configs}
+    for _ in range(rounds):
+        for radius, (frames, truth) in sequences.items():
+            for name, config in configs.items():
+                runs[(radius, name)].append(tracked_once(config, frames, truth))
+    per = {key: np.array([run[0] for run in value]) for key, value in runs.items()}
     for radius in RADII:
-        frames, truth = blob_sequence(RADIUS_FRAME, radius, n_frames)
-        pf, _, mean_dice = time_pfseg(frames, truth)
-        sp, _, sparse_dice = time_pfseg(frames, truth, overrides=SPARSE)
-        length = outline_length(truth[1:])
-        per_length[radius] = pf / length
+        pf, sp, length = np.median(per[(radius, "narrow")]), np.median(per[(radius, "sparse")]), lengths[radius]
         rows.append(
-            f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | {mean_dice:.3f} | "
-            f"{1000 * sp:.0f} | {100_000 * sp / length:.1f} | {sparse_dice:.3f} |"
+            f"| {radius} | {length:.0f} | {1000 * pf:.0f} | {100_000 * pf / length:.1f} | "
+            f"{runs[(radius, 'narrow')][0][2]:.3f} | {1000 * sp:.0f} | {100_000 * sp / length:.1f} | "
+            f"{runs[(radius, 'sparse')][0][2]:.3f} |"
         )
         print(rows[-1], flush=True)
-    return rows, per_length
+    big = RADII[-1]
+    linearity = {
+        name: float(np.median((per[(big, name)] / lengths[big]) / (per[(40, name)] / lengths[40]))) for name in configs
+    }
+    return rows, linearity
 
 
-def thread_table(cases, n_frames):
-    """Rows of ms per frame with one thread and with two, and their ratio, for each of the main table's sequences."""
+def thread_table(cases, n_frames, rounds=ROUNDS):
+    """Rows of ms per frame with one thread and with two, and their ratio, for each of the main table's sequences.
+
+    One and two threads alternate, ``rounds`` times each; the times are medians and the scaling the median of
+    the ratios within a round.
+    """
     rows = ["| frame | object radius | one thread | two threads | scaling |", "|---|---|---|---|---|"]
+    one_config = load_config(overrides=["tracker.workers=1"])
+    two_config = load_config(overrides=["tracker.workers=2"])
+    warm_up(TRACKERS["deform_pfmt"], one_config)
     for kind, size, radius in cases:
         frames, truth = SEQUENCES[kind](size, radius, n_frames)
-        one, _, _ = time_pfseg(frames, truth, repeat=2, overrides=("tracker.workers=1",))
-        two, _, _ = time_pfseg(frames, truth, repeat=2, overrides=("tracker.workers=2",))
+        pairs = np.array(
+            [(tracked_once(one_config, frames, truth)[0], tracked_once(two_config, frames, truth)[0])
+             for _ in range(rounds)]
+        )  # fmt: skip
+        one, two = np.median(pairs, axis=0)
+        scaling = float(np.median(pairs[:, 0] / pairs[:, 1]))
         rows.append(f"| {kind} {size}x{size} | {radius:g} | {1000 * one:.0f} ms | {1000 * two:.0f} ms | "
-                    f"{one / two:.2f}x |")  # fmt: skip
+                    f"{scaling:.2f}x |")  # fmt: skip
         print(rows[-1], flush=True)
     return rows
 
@@ -423,7 +450,7 @@ def main(argv=None):
         print(lines[-1], flush=True)
 
     thread_lines = thread_table(cases, args.frames)
-    radius_lines, per_length = radius_table(args.frames)
+    radius_lines, linearity = radius_table(args.frames)
     frames, truth = blob_sequence(256, 40, args.frames)
     count_lines = ["| particles | ms per frame (256x256) | per particle |", "|---|---|---|"]
     for n in (16, 32, 64, 128):
@@ -435,8 +462,9 @@ def main(argv=None):
         f"512x512 / 256x256, same object (radius 40): {per[('blob', 512, 40)] / per[('blob', 256, 40)]:.2f}x (a dense-grid method: 4x)",
         f"512x512 with the object scaled to radius 80 / 256x256 radius 40: {per[('blob', 512, 80)] / per[('blob', 256, 40)]:.2f}x "
         f"(contour twice as long; a dense-grid method: 4x)",
-        f"ms per 100 px of contour at radius {RADII[-1]} / at radius 40, {RADIUS_FRAME}x{RADIUS_FRAME}: "
-        f"{per_length[RADII[-1]] / per_length[40]:.2f} (a cost linear in the contour's length: 1.00)",
+        f"ms per 100 px of contour at radius {RADII[-1]} / at radius 40, {RADIUS_FRAME}x{RADIUS_FRAME}, the median "
+        f"of the rounds' ratios: {linearity['narrow']:.2f}, sparse field {linearity['sparse']:.2f} (a cost linear in "
+        "the contour's length: 1.00)",
         f"wiggly outline (perimeter {per['wiggly_length']:.1f}x the blob's, the same area) / blob, 256x256: "
         f"{per[('wiggly', 256, WIGGLY_RADIUS)] / per[('blob', 256, 40)]:.2f}x",
     ]
@@ -468,12 +496,13 @@ def main(argv=None):
             "",
             *phase_lines,
             "",
-            f"Cost against the object's size on a {RADIUS_FRAME}x{RADIUS_FRAME} frame (a cost linear in the "
-            "contour's length keeps the ms per 100 px columns constant):",
+            f"Cost against the object's size on a {RADIUS_FRAME}x{RADIUS_FRAME} frame, the medians of {ROUNDS} rounds "
+            "that each track every radius once (a cost linear in the contour's length keeps the ms per 100 px "
+            "columns constant):",
             "",
             *radius_lines,
             "",
-            "Two threads against one (`tracker.workers` 2 and 1, the best of two runs each):",
+            f"Two threads against one (`tracker.workers` 2 and 1, alternated {ROUNDS} times; medians):",
             "",
             *thread_lines,
             "",
