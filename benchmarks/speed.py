@@ -406,8 +406,8 @@ def main(argv=None):
     parser.add_argument("--memory", action="store_true", help="also measure peak memory on 200 frames of 512x512")
     parser.add_argument("--markdown", type=Path, default=None, help="also write the tables to this file")
     args = parser.parse_args(argv)
-    print(f"{os.cpu_count()} cores; times are per frame: the first table's medians of {ROUNDS} rounds, the other "
-          f"tables' the best of {REPEAT} runs", flush=True)  # fmt: skip
+    print(f"{os.cpu_count()} cores; times are per frame, medians of {ROUNDS} rounds (the particle counts': the best "
+          "of 2 runs)", flush=True)  # fmt: skip
 
     lines = [
         "| frame | object radius | deform_pfmt (64 particles) | Dice | skimage chan_vese | ratio | "
