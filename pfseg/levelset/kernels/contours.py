@@ -141,6 +141,12 @@ def _edge_id(i, j, e, m, n):
     return m * (n - 1) + i * n + j + 1
 
 
+# multiplicative hashing of edge ids; the shift keeps the product's well-mixed middle bits (a product that wraps
+# past 2**63, on a grid of billions of pixels, is still a slot: the mask keeps it in the table)
+_HASH_MULTIPLIER = 2654435761
+_HASH_SHIFT = 16
+
+
 @njit(cache=True, nogil=True)
 def _edge_slot(keys, e):
     """The slot of edge id ``e`` in the open-addressing table ``keys`` (size a power of two): its own, or the
@@ -150,12 +156,6 @@ def _edge_slot(keys, e):
     while keys[h] != -1 and keys[h] != e:
         h = (h + 1) & mask
     return h
-
-
-# multiplicative hashing of edge ids; the shift keeps the product's well-mixed middle bits (a product that wraps
-# past 2**63, on a grid of billions of pixels, is still a slot: the mask keeps it in the table)
-_HASH_MULTIPLIER = 2654435761
-_HASH_SHIFT = 16
 
 
 @njit(cache=True, nogil=True)

@@ -48,17 +48,15 @@ def deform_move(phi, reach, t_r, t_c, deform, spline, y, second, freq, a, b):
     m, n = phi.shape
     if not deform and t_r == 0.0 and t_c == 0.0:
         return signed_distance(phi, reach)
-    moved = phi
-    # the displacement map, once used, is the reinitialisation's scratch: one window-sized array fewer (new
-    # memory faults in on its first write)
-    scratch = np.empty((0, 0))
     if deform:
+        # the displacement map, once used, is the reinitialisation's scratch: one window-sized array fewer (new
+        # memory faults in on its first write)
         ends = interpolant_values(params.ravel(), spline, y, second, freq, a, b).reshape((-1, 2))
         moved, scratch = _moved_and_displacement(phi, segments, ends, reach)
-    if t_r != 0.0 or t_c != 0.0:
+    else:
+        moved, scratch = phi, np.empty((m, n))
+    if t_r != 0.0 or t_c != 0.0:  # a new array: ``moved`` is never the caller's ``phi`` below
         moved = warp_affine(moved, 1.0, 0.0, 0.0, 1.0, -t_r, -t_c, reach, m, n)
-    if scratch.shape[0] != m or scratch.shape[1] != n:
-        scratch = np.empty((m, n))
     reinitialise_in_place(moved, reach, scratch)
     return moved
 
