@@ -7,6 +7,9 @@ each in a fresh process whose numba cache is an empty temporary folder
 (``NUMBA_CACHE_DIR``) the first time and the one the first run filled the
 second time, and reports ``timings.compile`` and ``timings.track`` of each
 ``report.json``.  The first is what a user waits for after installing.
+Then a first run again, pinned to one CPU: its kernels compile in one
+process, as on a single-core machine (:mod:`pfseg.parallel_compile` starts
+no helper there).
 Then ``pfseg compile`` on another empty cache (its whole process timed),
 and a track on the cache it filled.
 """
@@ -28,12 +31,17 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_data"
 
 
-def timed_track(cache: Path, out: Path) -> dict:
+def _one_cpu():
+    """In the child: run on one CPU only, so the compile is the one a single-core machine gets."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def timed_track(cache: Path, out: Path, one_cpu: bool = False) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
     cmd = [sys.executable, "-c", "from pfseg.entry import main; main()", "track",
            str(SAMPLE / "colin27_ventricles.nii.gz"), "--init", str(SAMPLE / "colin27_ventricles_init.png"),
            "-c", str(ROOT / "configs" / "mri.yaml"), "-o", str(out), "-q"]  # fmt: skip
-    subprocess.run(cmd, env=env, check=True, capture_output=True)
+    subprocess.run(cmd, env=env, check=True, capture_output=True, preexec_fn=_one_cpu if one_cpu else None)
     return json.loads((out / "report.json").read_text(encoding="utf-8"))["timings"]
 
 
@@ -54,6 +62,7 @@ def main(argv=None):
         cache = Path(tmp) / "numba"
         first = timed_track(cache, Path(tmp) / "first")
         second = timed_track(cache, Path(tmp) / "second")
+        single = timed_track(Path(tmp) / "numba-one-cpu", Path(tmp) / "one", one_cpu=True)
         compiled = Path(tmp) / "compiled"
         compile_seconds = timed_compile(compiled)
         after = timed_track(compiled, Path(tmp) / "after")
@@ -62,6 +71,7 @@ def main(argv=None):
         "|---|---|---|",
         f"| first, empty numba cache | {first['compile']:.1f} s | {first['track']:.1f} s |",
         f"| second, cache filled | {second['compile']:.1f} s | {second['track']:.1f} s |",
+        f"| first, empty cache, one CPU (compiled in one process) | {single['compile']:.1f} s | {single['track']:.1f} s |",
         f"| `pfseg compile` (every method and the smoother), empty cache | {compile_seconds:.1f} s (whole process) | |",
         f"| first track after `pfseg compile` | {after['compile']:.1f} s | {after['track']:.1f} s |",
     ]

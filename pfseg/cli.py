@@ -387,12 +387,12 @@ def batch(manifest, out, jobs, only, force, executor, scheduler, case_timeout, s
 @cli.command("compile")
 def compile_command():
     """Compile every method's kernels and the smoother's once after installing (numba caches them on disk),
-    so that no later run waits: a first track otherwise spends about 25 s compiling."""
+    so that no later run waits: a first track otherwise spends 10-25 s compiling (on every free CPU, at most 4)."""
     from .stages import compile_kernels
 
     seconds = compile_kernels(load_config())
     for name, s in seconds.items():
-        click.echo(f"{name:14s} {s:6.1f} s")
+        click.echo(f"{name:20s} {s:6.1f} s")
     where = os.environ.get("NUMBA_CACHE_DIR") or "numba's __pycache__ folders beside pfseg's sources"
     click.echo(f"compiled in {sum(seconds.values()):.1f} s; cached for every later run in {where}")
 

@@ -41,7 +41,7 @@ PREFIX = "numba-"
 # would only compile again
 STALE_AFTER_S = 24 * 3600.0
 # a kernel module imports numba itself (tests/test_compile_cache.py checks every @njit file does): the roots
-_IMPORTS_NUMBA = re.compile(r"^[ \t]*(from[ \t]+numba\b|import[ \t][^\n]*\bnumba\b)", re.MULTILINE)
+_IMPORTS_NUMBA = re.compile(r"^(from[ \t]+numba\b|import[ \t][^\n]*\bnumba\b)", re.MULTILINE)
 # the variable pfseg set NUMBA_CACHE_DIR from: a child process that inherits both is not the user's choice
 OURS = "PFSEG_NUMBA_CACHE_DIR"
 # an import statement, indented or not, its parenthesised names over several lines

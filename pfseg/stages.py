@@ -25,6 +25,7 @@ from .levelset import SCHEMES
 from .memory import release_freed, use_one_arena
 from .metrics import dice
 from .objects import PaintedFrames, disjoint, probability_of, saw_others, stepped_jointly
+from .parallel_compile import SMOOTHER, mark_warm, precompile, warm_up_key
 from .results import Smoothed, Track, Tracked
 from .smc import ParticleHistory
 from .tracking import TRACKERS, assess, planned_steps, track_frames, warm_up
@@ -286,23 +287,49 @@ def smoothing_moves(
 _WARM_TRAJECTORIES = 4
 
 
-def compile_kernels(config: Config) -> dict:
-    """Compile (or load from numba's cache) every method's kernels and the smoother's; seconds of each.
+def warm_ups(config: Config) -> list[str]:
+    """The warm-ups ``pfseg compile`` runs for ``config`` (:mod:`pfseg.parallel_compile`'s names), in order.
 
-    What ``pfseg compile`` runs once after installing, so that a first real
-    run (or every worker of a first batch) does not wait for numba.
+    Every method at the configured level-set scheme, the default method at
+    the other schemes (so switching it does not compile), then the smoother.
     """
-    seconds = {}
-    for name, cls in TRACKERS.items():
-        seconds[name] = warm_up(cls, replace(config, tracker=replace(config.tracker, method=name)))
-    for scheme in SCHEMES:  # the other level-set scheme's kernels too, so switching it does not compile
-        if scheme != config.levelset.scheme:
-            levelset = replace(config.levelset, scheme=scheme)
-            seconds[f"levelset {scheme}"] = warm_up(TRACKERS["deform_pfmt"], replace(config, levelset=levelset))
+    keys = [warm_up_key(name, config.levelset.scheme) for name in TRACKERS]
+    keys += [warm_up_key("deform_pfmt", s) for s in SCHEMES if s != config.levelset.scheme]
+    return keys + [SMOOTHER]
+
+
+def run_warm_up(key: str, config: Config) -> float:
+    """Run warm-up ``key`` of :func:`warm_ups` for ``config``, each kernel compiled here; its seconds."""
+    if key == SMOOTHER:
+        return warm_smoother(config)
+    method, scheme = key.split("/")
+    config = replace(config, tracker=replace(config.tracker, method=method))
+    return warm_up(TRACKERS[method], replace(config, levelset=replace(config.levelset, scheme=scheme)), parallel=False)
+
+
+def warm_smoother(config: Config) -> float:
+    """Smooth a tiny warm-up track with every kernel of the smoother (its moves too); seconds, the track's included."""
     t0 = time.perf_counter()
     result, history = warm_run(TRACKERS["deform_pfmt"], config)
     assert history is not None  # a particle tracker keeps its particles
     smoother = replace(config.smoother, trajectories=_WARM_TRAJECTORIES, moves=1)  # the moves' kernels too
     smooth_tracked(history, result.masks, {0}, smoother, warm_frames()[0], config)
-    seconds["smoother"] = time.perf_counter() - t0  # with the tiny track it smooths
+    return time.perf_counter() - t0
+
+
+def compile_kernels(config: Config) -> dict:
+    """Compile (or load from numba's cache) every method's kernels and the smoother's; seconds of each.
+
+    What ``pfseg compile`` runs once after installing, so that a first real
+    run (or every worker of a first batch) does not wait for numba.  On an
+    empty cache the kernels of every warm-up are first compiled in several
+    processes at once (``in parallel``), then each warm-up loads them.
+    """
+    keys = warm_ups(config)
+    t0 = time.perf_counter()
+    precompile(keys)
+    seconds = {"in parallel": time.perf_counter() - t0}
+    for key in keys:
+        seconds[key] = run_warm_up(key, config)
+    mark_warm(keys)
     return seconds

@@ -1116,9 +1116,13 @@ def test_a_constant_sequence_with_illumination_fields_is_tracked_without_nan(tmp
 def test_compile_compiles_every_method_and_the_smoother(capsys):
     code, out, err = run(["compile"], capsys)
     assert code == 0, err
+    from pfseg.config import load_config
+    from pfseg.stages import warm_ups
     from pfseg.tracking import TRACKERS
 
-    for name in [*TRACKERS, "smoother"]:
+    names = warm_ups(load_config())
+    assert {n.split("/")[0] for n in names} == {*TRACKERS, "smoother"}
+    for name in ["in parallel", *names]:
         assert re.search(rf"^{name}\s+\d+\.\d s$", out, re.M), out
     assert "cached for every later run" in out
 

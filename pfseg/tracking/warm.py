@@ -9,23 +9,27 @@ from dataclasses import replace
 import numpy as np
 
 from ..config import Config
+from ..parallel_compile import mark_warm, precompile, warm_up_key
 from .schedule import run_schedule
 
 # a run whose warm-up takes longer than this is compiling (a cached one loads in about 0.3 s): say so
 COMPILE_NOTICE_S = 1.5
 COMPILE_NOTICE = (
-    "compiling pfseg's kernels: once after installing, about 20-30 s (`pfseg compile` does it for every method)"
+    "compiling pfseg's kernels: once after installing, about 10-25 s (`pfseg compile` does it for every method)"
 )
 
 
-def warm_up(tracker_cls, config: Config, notice=None) -> float:
+def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> float:
     """Run ``tracker_cls`` on a tiny two-frame sequence; returns the seconds it took.
 
     The first run of pfseg compiles every numba kernel (later runs load
     them from numba's cache): paying that here, with the argument types of
     the real run, keeps compile time out of the tracking time and lets the
     report show it separately.  Its random draws come from a generator of
-    its own, so the user's seeded draws are untouched.  ``notice``
+    its own, so the user's seeded draws are untouched.  On a cache this
+    warm-up has not run on, ``parallel`` first compiles its kernels in
+    several processes at once (:func:`pfseg.parallel_compile.precompile`).
+    ``notice``
     (callable(str), optional) is called with ``COMPILE_NOTICE`` from a timer
     thread if the warm-up is still running after ``COMPILE_NOTICE_S``: a
     first run would otherwise sit silent for half a minute.
@@ -35,8 +39,12 @@ def warm_up(tracker_cls, config: Config, notice=None) -> float:
     if timer is not None:
         timer.daemon = True
         timer.start()
+    keys = [warm_up_key(tracker_cls.name, config.levelset.scheme)]
     try:
+        if parallel:
+            precompile(keys)
         warm_run(tracker_cls, config)
+        mark_warm(keys)
     finally:
         if timer is not None:
             timer.cancel()
