@@ -34,12 +34,26 @@ START_CAPACITY = 4
 def _push(lists, counts, row, p):
     """Append ``p`` to row ``row`` of ``lists``, doubling the rows' capacity when full; the (new) lists."""
     if counts[row] == lists.shape[1]:
-        grown = np.empty((lists.shape[0], 2 * lists.shape[1]), dtype=lists.dtype)
-        grown[:, : lists.shape[1]] = lists
-        lists = grown
+        lists = _grown(lists)
     lists[row, counts[row]] = p
     counts[row] += 1
     return lists
+
+
+@njit(cache=True, nogil=True)
+def _grown(lists):
+    """``lists`` (R, C) copied into (R, 2 C), the new half left unset.
+
+    Loops, not a slice assignment: inlined at each of the ten ``_push``
+    sites, numba's broadcasting checks compiled again at every one (the
+    sparse evolution compiled for 20.9 s on an empty cache, measured).
+    """
+    rows, cols = lists.shape
+    grown = np.empty((rows, 2 * cols), dtype=lists.dtype)
+    for r in range(rows):
+        for c in range(cols):
+            grown[r, c] = lists[r, c]
+    return grown
 
 
 @njit(cache=True, nogil=True)
