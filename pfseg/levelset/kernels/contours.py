@@ -123,7 +123,7 @@ def zero_segments(phi, level):
     cells = _crossing_cells(phi, level)
     count = cells.shape[0]
     out = np.empty((2 * count, 4))
-    k = 0
+    k = np.int64(0)  # not the literal 0: numba compiled _cell_segments a second time for it
     for c in range(count):
         k = _cell_segments(phi, cells[c] // n, cells[c] % n, level, out, k)
     return out[:k]
@@ -252,7 +252,7 @@ def zero_contours(phi, level):
     points = np.empty((2 * S, 2))
     starts = np.empty(S + 1, dtype=np.int64)
     closed = np.empty(S, dtype=np.bool_)
-    P = 0
+    P = np.int64(0)  # not the literal 0: numba compiled _reverse a second time for it
     C = 0
     for s0 in range(S):
         if visited[s0]:
