@@ -31,6 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "sample_data"
 
 
+PINNABLE = hasattr(os, "sched_setaffinity")
+
+
 def _one_cpu():
     """In the child: run on one CPU only, so the compile is the one a single-core machine gets."""
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -62,7 +65,8 @@ def main(argv=None):
         cache = Path(tmp) / "numba"
         first = timed_track(cache, Path(tmp) / "first")
         second = timed_track(cache, Path(tmp) / "second")
-        single = timed_track(Path(tmp) / "numba-one-cpu", Path(tmp) / "one", one_cpu=True)
+        # pinning needs Linux's affinity call: elsewhere the row is left out
+        single = timed_track(Path(tmp) / "numba-one-cpu", Path(tmp) / "one", one_cpu=True) if PINNABLE else None
         compiled = Path(tmp) / "compiled"
         compile_seconds = timed_compile(compiled)
         after = timed_track(compiled, Path(tmp) / "after")
@@ -71,7 +75,13 @@ def main(argv=None):
         "|---|---|---|",
         f"| first, empty numba cache | {first['compile']:.1f} s | {first['track']:.1f} s |",
         f"| second, cache filled | {second['compile']:.1f} s | {second['track']:.1f} s |",
-        f"| first, empty cache, one CPU (compiled in one process) | {single['compile']:.1f} s | {single['track']:.1f} s |",
+        *(
+            [
+                f"| first, empty cache, one CPU (compiled in one process) | {single['compile']:.1f} s | {single['track']:.1f} s |"
+            ]
+            if single
+            else []
+        ),
         f"| `pfseg compile` (every method and the smoother), empty cache | {compile_seconds:.1f} s (whole process) | |",
         f"| first track after `pfseg compile` | {after['compile']:.1f} s | {after['track']:.1f} s |",
     ]

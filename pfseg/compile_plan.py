@@ -172,7 +172,9 @@ def main(argv=None) -> int:
         return 0
     text = json.dumps(plan(load_config()), indent=1) + "\n"
     if args.check:
-        same = PLAN_FILE.exists() and _kernels(json.loads(PLAN_FILE.read_text())) == _kernels(json.loads(text))
+        same = PLAN_FILE.exists() and _kernels(json.loads(PLAN_FILE.read_text(encoding="utf-8"))) == _kernels(
+            json.loads(text)
+        )
         print("the plan is current" if same else "the plan differs: run python -m pfseg.compile_plan")
         return 0 if same else 1
     PLAN_FILE.write_text(text, encoding="utf-8")

@@ -29,6 +29,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from .cores import usable_cores
 from .errors import PfsegError
 
 EXECUTORS = ("local", "dask")
@@ -48,13 +49,6 @@ _PARENT_POLL = 1.0
 _LIVE: set = set()
 _LIVE_LOCK = threading.Lock()
 _STOPPING = threading.Event()
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its CPU affinity: a SLURM allocation, taskset), at least 1."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return os.cpu_count() or 1
 
 
 def core_share(jobs: int) -> int:

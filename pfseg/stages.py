@@ -327,7 +327,7 @@ def compile_kernels(config: Config) -> dict:
     """
     keys = warm_ups(config)
     t0 = time.perf_counter()
-    precompile(keys)
+    precompile(keys, processes=config.tracker.workers or None)
     seconds = {"in parallel": time.perf_counter() - t0}
     for key in keys:
         seconds[key] = run_warm_up(key, config)

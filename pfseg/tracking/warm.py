@@ -26,13 +26,22 @@ def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> 
     them from numba's cache): paying that here, with the argument types of
     the real run, keeps compile time out of the tracking time and lets the
     report show it separately.  Its random draws come from a generator of
-    its own, so the user's seeded draws are untouched.  On a cache this
-    warm-up has not run on, ``parallel`` first compiles its kernels in
-    several processes at once (:func:`pfseg.parallel_compile.precompile`).
-    ``notice``
-    (callable(str), optional) is called with ``COMPILE_NOTICE`` from a timer
-    thread if the warm-up is still running after ``COMPILE_NOTICE_S``: a
-    first run would otherwise sit silent for half a minute.
+    its own, so the user's seeded draws are untouched.
+
+    Parameters
+    ----------
+    tracker_cls : type
+        A tracker of :data:`pfseg.tracking.TRACKERS`.
+    config : Config
+    notice : callable(str), optional
+        Called with ``COMPILE_NOTICE`` from a timer thread if the warm-up
+        is still running after ``COMPILE_NOTICE_S``: a first run would
+        otherwise sit silent for seconds.
+    parallel : bool
+        On a cache this warm-up has not run on, first compile its kernels
+        in several processes at once (:func:`pfseg.parallel_compile.precompile`),
+        at most ``config.tracker.workers`` when that is set (a batch case's
+        share of the cores).
     """
     t0 = time.perf_counter()
     timer = threading.Timer(COMPILE_NOTICE_S, notice, args=(COMPILE_NOTICE,)) if notice is not None else None
@@ -42,7 +51,7 @@ def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> 
     keys = [warm_up_key(tracker_cls.name, config.levelset.scheme)]
     try:
         if parallel:
-            precompile(keys)
+            precompile(keys, processes=config.tracker.workers or None)
         warm_run(tracker_cls, config)
         mark_warm(keys)
     finally:
