@@ -137,9 +137,14 @@ def _roots(key: str) -> list[dict]:
 
 def plan(config: Config) -> dict:
     """Every warm-up's roots with what their compiles compile, each recorded in a fresh process on an empty cache."""
-    out, calls = {}, {}
+    out: dict[str, list] = {}
+    calls: dict[tuple, list] = {}
+    track = warm_up_key("deform_pfmt", config.levelset.scheme)
     for key in warm_ups(config):
         roots = _roots(key)
+        if key == SMOOTHER:  # its warm-up tracks first: the tracker's roots are the tracker's warm-up's
+            tracked = {(r["kernel"], r["types"]) for r in out[track]}
+            roots = [r for r in roots if (r["kernel"], r["types"]) not in tracked]
         for root in roots:
             ident = (root["kernel"], root["types"])
             if ident not in calls:

@@ -23,6 +23,7 @@ from .inputs import LoadedTrack, TrackOutput, load_track, read_input, read_masks
 from .io.html_report import PageInputs
 from .io.writers import atomic_output_dir, check_output_dir, write_json
 from .labels import read_label_names
+from .parallel_compile import SMOOTHER
 from .reports import report_header, smooth_summary, sysid_report, sysid_summary, track_summary
 from .results import Identified, Track
 from .stage_outputs import Written, page_into, write_smooth, write_sysid, write_track
@@ -244,7 +245,9 @@ def run(
 
         def track_stage(name, cfg, k_of=None):
             t = time.perf_counter()
-            track = track_sequence(sequence, spec, cfg, seed, None, progress_factory, notice, names, k_of)
+            # a run that smooths compiles the smoother's kernels with the tracker's on a first run
+            also = (SMOOTHER,) if pc.smooth else ()
+            track = track_sequence(sequence, spec, cfg, seed, None, progress_factory, notice, names, k_of, also)
             track.labels_file = labels_file
             written = write_track(_stage_folder(tmp, name), track, input_path, command, {"read": 0.0}, t)
             timings[name.replace("/", "_")] = round(time.perf_counter() - t, 4)

@@ -47,6 +47,7 @@ def track_sequence(
     notice=None,
     names: dict | None = None,
     k_of: dict | None = None,
+    compile_also: tuple = (),
 ) -> Track:
     """Track every object the outline(s) ``init`` gives through every frame of ``sequence``.
 
@@ -69,6 +70,9 @@ def track_sequence(
         ``{label value: (name, colour or None)}`` of the objects of a labelled ``init`` (``--labels``).
     k_of : dict, optional
         ``{label value: K}``: an object's own ``tracker.K`` (``tracker.K: auto`` measures one per object).
+    compile_also : tuple of str
+        Warm-ups of the stages after this one (:data:`pfseg.parallel_compile.SMOOTHER` for ``pfseg run``
+        that smooths): on a first run their kernels compile beside the tracker's, on the other cores.
 
     Returns
     -------
@@ -88,7 +92,7 @@ def track_sequence(
     use_one_arena()  # before the tracker's worker threads start (pfseg.memory)
     tracker_cls = TRACKERS[config.tracker.method]
     # numba compiles on a first run (later runs load its cache): timed apart from tracking
-    timings["compile"] = warm_up(tracker_cls, config, notice)
+    timings["compile"] = warm_up(tracker_cls, config, notice, also=compile_also)
     trackers = [tracker_cls(c, np.random.default_rng(seed)) for c in configs]
     t1 = time.perf_counter()
     try:

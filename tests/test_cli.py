@@ -632,7 +632,11 @@ def test_sysid_bad_input_exits_2(tmp_path, capsys):
     assert code == 2 and "--residual" in err
 
 
-def test_run_pipeline_with_k_auto(tmp_path, capsys):
+def test_run_pipeline_with_k_auto(tmp_path, capsys, monkeypatch):
+    import pfseg.tracking.warm as warm
+
+    asked, real = [], warm.precompile
+    monkeypatch.setattr(warm, "precompile", lambda keys, **kw: asked.append(list(keys)) or real(keys, **kw))
     frames, truth = moving_disk_sequence(n_frames=8, shape=(48, 56), noise=0.05)
     write_volume(tmp_path / "in.nii.gz", frames)
     code, out, err = run(
@@ -657,6 +661,8 @@ def test_run_pipeline_with_k_auto(tmp_path, capsys):
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     st = report["stages"]
     assert set(st) == {"first_pass", "track", "smooth", "sysid"} and report["stage"] == "run"
+    # a run that smooths compiles the smoother's kernels with the tracker's (both passes ask)
+    assert len(asked) == 2 and all(keys[-1] == "smoother" for keys in asked), asked
     assert st["sysid"]["shape_models"]["nssa"] > 0 and "nssa_jumps" in st["sysid"]["shape_models"]
     assert st["track"]["K"] == st["first_pass"]["K_used"] == max(3, min(256, st["first_pass"]["K_measured"]))
     for sub in ("track", "smooth", "sysid", "first_pass/track", "first_pass/sysid"):

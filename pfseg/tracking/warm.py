@@ -19,7 +19,7 @@ COMPILE_NOTICE = (
 )
 
 
-def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> float:
+def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True, also: tuple = ()) -> float:
     """Run ``tracker_cls`` on a tiny two-frame sequence; returns the seconds it took.
 
     The first run of pfseg compiles every numba kernel (later runs load
@@ -42,6 +42,10 @@ def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> 
         in several processes at once (:func:`pfseg.parallel_compile.precompile`),
         at most ``config.tracker.workers`` when that is set (a batch case's
         share of the cores).
+    also : tuple of str
+        Other warm-ups whose kernels to compile with this one's on a first
+        run (the smoother's, before ``pfseg run`` smooths): they are not run
+        here, only compiled, and load from the cache when their stage runs.
     """
     t0 = time.perf_counter()
     timer = threading.Timer(COMPILE_NOTICE_S, notice, args=(COMPILE_NOTICE,)) if notice is not None else None
@@ -51,7 +55,7 @@ def warm_up(tracker_cls, config: Config, notice=None, parallel: bool = True) -> 
     keys = [warm_up_key(tracker_cls.name, config.levelset.scheme)]
     try:
         if parallel:
-            precompile(keys, processes=config.tracker.workers or None)
+            precompile(keys + list(also), processes=config.tracker.workers or None)
         warm_run(tracker_cls, config)
         mark_warm(keys)
     finally:
