@@ -327,12 +327,13 @@ def compile_kernels(config: Config) -> dict:
     What ``pfseg compile`` runs once after installing, so that a first real
     run (or every worker of a first batch) does not wait for numba.  On an
     empty cache the kernels of every warm-up are first compiled in several
-    processes at once (``in parallel``), then each warm-up loads them.
+    processes at once (``in parallel``, absent when that did not run), then
+    each warm-up loads them.
     """
     keys = warm_ups(config)
     t0 = time.perf_counter()
-    precompile(keys, processes=config.tracker.workers or None)
-    seconds = {"in parallel": time.perf_counter() - t0}
+    ran = precompile(keys, processes=config.tracker.workers or None)
+    seconds = {"in parallel": time.perf_counter() - t0} if ran else {}
     for key in keys:
         seconds[key] = run_warm_up(key, config)
     mark_warm(keys)

@@ -1128,7 +1128,7 @@ def test_compile_compiles_every_method_and_the_smoother(capsys):
 
     names = warm_ups(load_config())
     assert {n.split("/")[0] for n in names} == {*TRACKERS, "smoother"}
-    for name in ["in parallel", *names]:
+    for name in names:  # and "in parallel" first when the cache was new to them
         assert re.search(rf"^{name}\s+\d+\.\d s$", out, re.M), out
     assert "cached for every later run" in out
 
