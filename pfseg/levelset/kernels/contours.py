@@ -175,11 +175,17 @@ def _segment_table(phi, level):
     seg_cell = np.empty(2 * count, dtype=np.int64)
     seg_type = np.empty(2 * count, dtype=np.int64)
     seg_edge = np.empty((2 * count, 2), dtype=np.int64)
-    partner = np.full((2 * count, 2), -1, dtype=np.int64)
+    # filled by loops, not np.full: each of np.full's signatures compiled for 0.15-0.4 s on a first run
+    partner = np.empty((2 * count, 2), dtype=np.int64)
+    for q in range(2 * count):
+        partner[q, 0] = -1
+        partner[q, 1] = -1
     size = 4
     while size < 8 * count:  # at most 4 * count edges: the table stays at most half full
         size *= 2
-    keys = np.full(size, -1, dtype=np.int64)
+    keys = np.empty(size, dtype=np.int64)
+    for q in range(size):
+        keys[q] = -1
     first = np.empty(size, dtype=np.int64)  # the first segment seen on the edge, times 2, plus its end
     S = 0
     for c in range(count):

@@ -76,7 +76,11 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
     distances are compared and one square root taken per pixel at the end
     (the same minimum: the root is monotonic and correctly rounded).
     """
-    dist = np.full((shape_r, shape_c), width * width)
+    dist = np.empty((shape_r, shape_c))  # filled by a loop: np.full compiled for 0.3 s on a first run
+    far = width * width
+    for i in range(shape_r):
+        for j in range(shape_c):
+            dist[i, j] = far
     val = np.zeros((shape_r, shape_c))
     w = int(math.ceil(width))
     for s in range(segments.shape[0]):

@@ -77,7 +77,9 @@ def sparse_layers(phi):
     m, n = phi.shape
     w = n + 2
     work = np.zeros((m + 2) * w)
-    label = np.full((m + 2) * w, BORDER, dtype=np.int8)
+    label = np.empty((m + 2) * w, dtype=np.int8)  # filled by a loop: np.full compiled for 0.3 s on a first run
+    for p in range((m + 2) * w):
+        label[p] = BORDER
     lists = np.empty((5, START_CAPACITY * (m + n)), dtype=np.int64)
     counts = np.zeros(5, dtype=np.int64)
     unbridged = False
