@@ -31,6 +31,7 @@ from typing import Any
 
 from .cores import usable_cores
 from .errors import PfsegError
+from .parent_watch import exit_with_parent
 
 EXECUTORS = ("local", "dask")
 # the longest --case-timeout (about 11.6 days): the OS's poll cannot wait longer than a few weeks
@@ -260,27 +261,18 @@ def _absolute_init(spec: str) -> str:
     return spec if spec == "auto" or ":" in spec else os.path.abspath(spec)
 
 
-def _exit_with_parent(parent: int) -> None:
-    """End this process, and remove its TMPDIR, once the process that started it is gone.
-
-    (A Dask worker killed, a batch stopped.)  ``parent`` comes from the
-    environment, so a parent gone before this process got here is noticed too.
-    """
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(_PARENT_POLL)
-        scratch = os.environ.get("TMPDIR", "")
-        if Path(scratch).name.startswith(_SCRATCH_PREFIX):  # the folder run_limited made for this case only
-            shutil.rmtree(scratch, ignore_errors=True)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
+def _remove_scratch() -> None:
+    """Remove this case process's TMPDIR if it is the folder run_limited made for this case only."""
+    scratch = os.environ.get("TMPDIR", "")
+    if Path(scratch).name.startswith(_SCRATCH_PREFIX):
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _child_main() -> None:
     """``python -m pfseg.executors``: one case from the JSON on stdin; its row printed after a marker."""
-    _exit_with_parent(int(os.environ.get(_PARENT_ENV, os.getppid())))
+    # a Dask worker killed, a batch stopped: the case ends and its TMPDIR goes; the parent comes from the
+    # environment, so one gone before this process got here is noticed too
+    exit_with_parent(int(os.environ.get(_PARENT_ENV, os.getppid())), _remove_scratch, _PARENT_POLL)
     from .case import Case, run_case
 
     doc = json.loads(sys.stdin.read())

@@ -36,7 +36,6 @@ import json
 import os
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -44,6 +43,7 @@ from pathlib import Path
 
 from .compile_cache import cache_key, kernel_sources
 from .cores import usable_cores
+from .parent_watch import exit_with_parent
 
 PLAN_FILE = Path(__file__).resolve().parent / "kernel_plan.json"
 # at most this many processes compile at once: one root's compile (the deform move's, about 10 s alone) bounds a
@@ -52,8 +52,6 @@ MAX_PROCESSES = 4
 # helpers still compiling this long after they started are stopped: the warm-up compiles what they did not save
 # (a whole warm-up compiles in about 20 s on one core)
 HELPERS_DEADLINE_S = 120.0
-# how often a helper checks that the process that started it is still there
-PARENT_POLL_S = 0.5
 SMOOTHER = "smoother"
 # the syntax of a plan's argument types: numba's repr of a tuple of types, nothing else evaluated
 _TYPE_NODES = (ast.Expression, ast.Tuple, ast.Call, ast.Name, ast.Constant, ast.keyword, ast.Load)
@@ -286,17 +284,6 @@ def _start_helper(keys, i: int, n: int, plan_file: Path):
         return None
 
 
-def _exit_with_parent(parent: int) -> None:
-    """End this helper once the process that started it is gone (a batch case killed at its time limit)."""
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
 def main(argv=None) -> int:
     """A helper's entry: compile share ``--share`` of ``--of`` of the named warm-ups' roots."""
     parser = argparse.ArgumentParser(description="compile one share of pfseg warm-ups' kernels into numba's cache")
@@ -306,8 +293,8 @@ def main(argv=None) -> int:
     parser.add_argument("--parent", type=int, default=None, help="stop when this process is gone")
     parser.add_argument("keys", nargs="+")
     args = parser.parse_args(argv)
-    if args.parent is not None:
-        _exit_with_parent(args.parent)
+    if args.parent is not None:  # a batch case killed at its time limit: its helpers stop too
+        exit_with_parent(args.parent)
     compile_roots(shares(roots_of(args.keys, load_plan(args.plan)), args.of)[args.share])
     return 0
 

@@ -126,8 +126,8 @@ def test_a_helper_stops_when_its_parent_is_gone(tmp_path):
     # a parent that starts a helper watching it, then exits at once: the helper must not keep compiling
     code = (
         "import subprocess, sys, os; "
-        "p = subprocess.Popen([sys.executable, '-c', 'import time; from pfseg import parallel_compile as pc; "
-        'pc._exit_with_parent(int(__import__("sys").argv[1])); time.sleep(60)\', str(os.getpid())]); '
+        "p = subprocess.Popen([sys.executable, '-c', 'import time; from pfseg.parent_watch import exit_with_parent; "
+        'exit_with_parent(int(__import__("sys").argv[1])); time.sleep(60)\', str(os.getpid())]); '
         "print(p.pid)"
     )
     pid = int(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)

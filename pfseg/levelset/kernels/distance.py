@@ -45,7 +45,7 @@ def _squared_distances_into(segments, d2, width):
     which segment is nearest, as :func:`band_distance_values` must).
     """
     shape_r, shape_c = d2.shape
-    d2[:, :] = width * width
+    _fill(d2, width * width)
     w = int(math.ceil(width))
     for s in range(segments.shape[0]):
         ar = segments[s, 0]
@@ -76,11 +76,8 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
     distances are compared and one square root taken per pixel at the end
     (the same minimum: the root is monotonic and correctly rounded).
     """
-    dist = np.empty((shape_r, shape_c))  # filled by a loop: np.full compiled for 0.3 s on a first run
-    far = width * width
-    for i in range(shape_r):
-        for j in range(shape_c):
-            dist[i, j] = far
+    dist = np.empty((shape_r, shape_c))
+    _fill(dist, width * width)
     val = np.zeros((shape_r, shape_c))
     w = int(math.ceil(width))
     for s in range(segments.shape[0]):
@@ -104,6 +101,15 @@ def band_distance_values(segments, values, shape_r, shape_c, width):
                     val[i, j] = (1.0 - t) * values[s, 0] + t * values[s, 1]
     _sqrt_in_place(dist)
     return dist, val
+
+
+@njit(cache=True, nogil=True)
+def _fill(a, value):
+    """Every element of ``a`` (2-D) set to ``value``: by a loop, as ``np.full`` compiled its implementation for
+    0.3 s on a first run for each of its signatures."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            a[i, j] = value
 
 
 @njit(cache=True, nogil=True)
@@ -145,7 +151,7 @@ def _squared_distances_to_level(phi, width, d2):
     """``d2`` set to the squared distance to ``phi``'s zero level, exact within ``width``, ``width**2`` beyond."""
     segments = zero_segments(phi, 0.0)
     if segments.shape[0] == 0:
-        d2[:, :] = width * width
+        _fill(d2, width * width)
     else:
         _squared_distances_into(segments, d2, width)
 
